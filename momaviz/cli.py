@@ -1,0 +1,353 @@
+"""The ``momaviz`` command line: parse, call one library function, print, map errors to exit codes."""
+
+from __future__ import annotations
+
+import functools
+import logging
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import click
+
+from . import __version__
+from .errors import MomavizError
+from .taxonomy import CATEGORIES, CLASSES, EVAL_SPLITS, SPLITS, Split, parse_category, parse_split
+
+
+class CommandError(click.ClickException):
+    def __init__(self, message: str, exit_code: int) -> None:
+        super().__init__(message)
+        self.exit_code = exit_code
+
+
+def handle_errors(fn: Callable) -> Callable:
+    """Turn a ``MomavizError`` into one line on stderr and its exit code (no traceback)."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return fn(*args, **kwargs)
+        except MomavizError as e:
+            raise CommandError(str(e), e.exit_code) from None
+        except KeyboardInterrupt:
+            raise CommandError("interrupted", 130) from None
+
+    return wrapper
+
+
+def _splits(values: tuple[str, ...], default: tuple[Split, ...] | None) -> tuple[Split, ...] | None:
+    if not values:
+        return default
+    out: list[Split] = []
+    for v in values:
+        for part in v.split(","):
+            if part.strip():
+                s = parse_split(part)
+                if s not in out:
+                    out.append(s)
+    return tuple(out)
+
+
+def _bar(total: int, desc: str, unit: str = "it"):  # noqa: ANN202 - tqdm type
+    from tqdm import tqdm
+
+    return tqdm(
+        total=total, desc=desc, unit=unit, file=sys.stderr, disable=None, dynamic_ncols=True, leave=False
+    )
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="momaviz")
+@click.option("-v", "--verbose", is_flag=True, help="Log progress details to stderr.")
+def main(verbose: bool) -> None:
+    """Make, check, evaluate and show multi-grasp affordance detection (MOMA / MAD-Net)."""
+    logging.basicConfig(
+        level=logging.INFO if verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s"
+    )
+
+
+# ------------------------------------------------------------------------------------------ check
+
+
+def format_check_report(report: Any) -> str:
+    lines = [f"dataset {report.root}"]
+    for s in report.splits:
+        c = s.counts
+        lines.append(f"\n{s.split.display}: {c['images']} images")
+        for cat in CATEGORIES:
+            per = c[cat.value]
+            lines.append(
+                f"  {cat.value:<13} {sum(per.values()):>6}  " + "  ".join(f"{k} {v}" for k, v in per.items())
+            )
+        if s.findings:
+            lines.append(f"  problems: {len(s.findings)}")
+            for f in s.findings:
+                lines.append(f"  - [{f.kind.value}] {f.file}: {f.message}")
+    n = len(report.findings)
+    lines.append("\nclean: no problems found" if n == 0 else f"\n{n} problem(s) found")
+    return "\n".join(lines)
+
+
+@main.command()
+@click.argument("root", type=click.Path(path_type=Path))
+@click.option(
+    "--split",
+    "splits",
+    multiple=True,
+    help="Split to check (repeat or comma-separate; default: all present).",
+)
+@click.option(
+    "--json", "json_out", type=click.Path(path_type=Path), help="Also write the findings as JSON here."
+)
+@click.option("--no-images", is_flag=True, help="Skip opening image files (sizes, existence).")
+@handle_errors
+def check(root: Path, splits: tuple[str, ...], json_out: Path | None, no_images: bool) -> None:
+    """Validate a MOMA dataset; exit 0 when clean, 1 when problems were found."""
+    from .check import check_dataset
+    from .io import write_json_atomic
+
+    report = check_dataset(root, list(_splits(splits, None) or []) or None, check_images=not no_images)
+    click.echo(format_check_report(report))
+    if json_out:
+        write_json_atomic(json_out, report.to_json(), indent=1)
+        click.echo(f"findings written to {json_out}")
+    sys.exit(0 if report.clean else 1)
+
+
+# ------------------------------------------------------------------------------------------ synth
+
+
+@main.command()
+@click.argument("out", type=click.Path(path_type=Path))
+@click.option(
+    "--preset",
+    type=click.Choice(["mini", "full"]),
+    default="mini",
+    show_default=True,
+    help="mini: small, reduced resolution (tests, demo); full: the thesis's 20K images.",
+)
+@click.option("--scale", type=float, default=1.0, show_default=True, help="Multiply image counts.")
+@click.option("--split", "splits", multiple=True, help="Only these splits (default: all five).")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option(
+    "--workers", type=int, default=1, show_default=True, help="Parallel processes (same bytes as 1)."
+)
+@click.option(
+    "--min-visible",
+    type=float,
+    default=0.25,
+    show_default=True,
+    help="Drop annotations keeping less than this share of their area visible.",
+)
+@click.option("--jpeg-quality", type=int, default=90, show_default=True)
+@click.option(
+    "--resolution", type=float, help="Override the preset's resolution factor (1.0 = thesis sizes)."
+)
+@click.option(
+    "--foregrounds", type=click.Path(path_type=Path), help="Folder of RGBA PNG + LabelMe foregrounds."
+)
+@click.option("--backgrounds", type=click.Path(path_type=Path), help="Folder of background images.")
+@click.option("--overwrite", is_flag=True, help="Replace OUT if it exists.")
+@handle_errors
+def synth(
+    out: Path,
+    preset: str,
+    scale: float,
+    splits: tuple[str, ...],
+    seed: int,
+    workers: int,
+    min_visible: float,
+    jpeg_quality: int,
+    resolution: float | None,
+    foregrounds: Path | None,
+    backgrounds: Path | None,
+    overwrite: bool,
+) -> None:
+    """Generate a MOMA-format synthetic dataset (five splits, three categories)."""
+    from .synth.generate import Preset, SynthConfig, synthesize, total_images
+
+    cfg = SynthConfig(
+        preset=Preset(preset),
+        scale=scale,
+        seed=seed,
+        splits=_splits(splits, SPLITS) or SPLITS,
+        min_visible=min_visible,
+        jpeg_quality=jpeg_quality,
+        resolution=resolution,
+        foregrounds=str(foregrounds) if foregrounds else None,
+        backgrounds=str(backgrounds) if backgrounds else None,
+        workers=workers,
+    )
+    t0 = time.perf_counter()
+    with _bar(total_images(cfg), "synth", "img") as bar:
+        manifest = synthesize(out, cfg, overwrite=overwrite, progress=bar.update)
+    dt = time.perf_counter() - t0
+    n = sum(v["images"] for v in manifest["splits"].values())
+    click.echo(
+        f"wrote {n} images in {len(manifest['splits'])} splits to {out} ({dt:.1f} s, {n / max(dt, 1e-9):.1f} img/s)"
+    )
+    for s, c in manifest["splits"].items():
+        click.echo(
+            f"  {parse_split(s).display:<7} {c['images']:>6} images  "
+            + "  ".join(f"{cat.value} {sum(c[cat.value].values())}" for cat in CATEGORIES)
+        )
+
+
+@main.command()
+@click.argument("out", type=click.Path(path_type=Path))
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--resolution", type=float, default=1.0, show_default=True)
+@handle_errors
+def foregrounds(out: Path, seed: int, resolution: float) -> None:
+    """Export the built-in object library as RGBA PNG + LabelMe foregrounds (for --foregrounds)."""
+    from .synth.sources import export_builtin
+
+    n = export_builtin(out, seed, resolution)
+    click.echo(f"wrote {n} foreground images and manifest.json to {out}")
+
+
+# ------------------------------------------------------------------------------------------- eval
+
+
+def format_results(doc: dict) -> str:
+    """Compact terminal tables: per category, rows = splits, columns = classes + all (box | mask)."""
+    lines = [f"model {doc['model']['name']}  (protocol {doc['protocol']['name']}, AP at IoU 0.5)"]
+    for c in CATEGORIES:
+        names = CLASSES[c]
+        rows = []
+        for s, block in doc["splits"].items():
+            cb = block.get(c.value)
+            if not cb:
+                continue
+            rows.append((parse_split(s).display, cb))
+        if not rows:
+            continue
+        head = " ".join(f"{n[:9]:>9}" for n in (*names, "all"))
+        for t, label in (("bbox", "box"), ("segm", "mask")):
+            lines.append(f"\n{c.value} ({label})\n{'split':<13}{head}")
+            for s, cb in rows:
+                r = cb.get(t)
+                if r is None:
+                    lines.append(f"{s:<13}" + " ".join(f"{'-':>9}" for _ in (*names, "all")))
+                    continue
+                vals = [r["ap"][n] for n in names] + [r["all"]]
+                lines.append(f"{s:<13}" + " ".join(f"{'n/a' if v is None else f'{v:.3f}':>9}" for v in vals))
+            avg = doc["summary"][c.value][t]["average"]
+            if avg:
+                lines.append(
+                    f"{'Average mAP':<13}"
+                    + " ".join(f"{'n/a' if avg[n] is None else f'{avg[n]:.3f}':>9}" for n in (*names, "all"))
+                )
+    for ne in doc.get("not_evaluated", []):
+        lines.append(
+            f"not evaluated: {parse_split(ne['split']).display} {ne['category']}"
+            f"{' ' + ne['iou_type'] if ne['iou_type'] else ''} ({ne['reason']})"
+        )
+    return "\n".join(lines)
+
+
+@main.command("eval")
+@click.argument("root", type=click.Path(path_type=Path))
+@click.option(
+    "--predictions", type=click.Path(path_type=Path), help="PRED_DIR/<split>/<category>.json (COCO results)."
+)
+@click.option(
+    "--checkpoint", type=click.Path(path_type=Path), help="Predict with this checkpoint, then evaluate."
+)
+@click.option("--name", help="Model name in the results file and tables (default: folder / checkpoint name).")
+@click.option("--splits", "splits", multiple=True, help="Splits (default: Val-S1 Val-S2 Test-S Test-I).")
+@click.option("--category", "categories", multiple=True, help="Categories (default: all three).")
+@click.option("--protocol", type=click.Choice(["thesis", "coco"]), default="thesis", show_default=True)
+@click.option("--engine", type=click.Choice(["hotcoco", "pycocotools"]), default="hotcoco", show_default=True)
+@click.option(
+    "--match-by", type=click.Choice(["image_id", "file_name"]), default="image_id", show_default=True
+)
+@click.option(
+    "-o", "--output", type=click.Path(path_type=Path), help="Results file (default: results/NAME.json)."
+)
+@click.option("--rrd", type=click.Path(path_type=Path), help="Also write an evaluation recording (.rrd).")
+@click.option(
+    "--rrd-limit", type=int, default=20, show_default=True, help="Images per split in the recording."
+)
+@click.option("--device", default="cpu", show_default=True, help="With --checkpoint: cpu or cuda.")
+@click.option(
+    "--batch-size", type=int, default=4, show_default=True, help="With --checkpoint: images per forward."
+)
+@handle_errors
+def eval_cmd(
+    root: Path,
+    predictions: Path | None,
+    checkpoint: Path | None,
+    name: str | None,
+    splits: tuple[str, ...],
+    categories: tuple[str, ...],
+    protocol: str,
+    engine: str,
+    match_by: str,
+    output: Path | None,
+    rrd: Path | None,
+    rrd_limit: int,
+    device: str,
+    batch_size: int,
+) -> None:
+    """Evaluate predictions (or a checkpoint) with the thesis protocol and write a results file."""
+    from .detections import MatchBy
+    from .errors import UsageError
+    from .evaluate import Engine, EvalRequest, Protocol, evaluate, write_results_file
+
+    if (predictions is None) == (checkpoint is None):
+        raise CommandError("give exactly one of --predictions PRED_DIR or --checkpoint CKPT", 2)
+    name = name or (predictions.name if predictions else checkpoint.stem)  # type: ignore[union-attr]
+    output = output or Path("results") / f"{name}.json"
+    sp = _splits(splits, EVAL_SPLITS) or EVAL_SPLITS
+    cats = tuple(parse_category(c) for c in categories) or CATEGORIES
+    req = EvalRequest(
+        root=root,
+        name=name,
+        predictions=predictions,
+        splits=sp,
+        categories=cats,
+        protocol=Protocol(protocol),
+        engine=Engine(engine),
+        match_by=MatchBy(match_by),
+    )
+    preds = None
+    if checkpoint is not None:
+        preds, req.model = _predict_for_eval(root, checkpoint, sp, device, batch_size)
+    if rrd is not None and rrd_limit < 0:
+        raise UsageError(f"--rrd-limit must be >= 0, got {rrd_limit}")
+    with _bar(len(sp) * len(cats) * 2, "eval", "set") as bar:
+        doc = evaluate(req, preds, progress=lambda _msg: bar.update(1))
+    write_results_file(output, doc)
+    click.echo(format_results(doc))
+    click.echo(f"\nresults written to {output}")
+    if rrd is not None:
+        from .record import record_evaluation
+
+        with _bar(len(sp) * rrd_limit, "recording", "img") as bar:
+            record_evaluation(
+                rrd, root, doc, predictions, preds, sp, cats, rrd_limit, req.match_by, progress=bar.update
+            )
+        click.echo(f"recording written to {rrd}  (open it with: rerun {rrd})")
+
+
+def _predict_for_eval(root: Path, checkpoint: Path, splits: tuple[Split, ...], device: str, batch_size: int):  # noqa: ANN202
+    from .predict import predict_splits
+
+    with _bar(0, "predict", "img") as bar:
+        return predict_splits(
+            root,
+            checkpoint,
+            splits,
+            device=device,
+            batch_size=batch_size,
+            progress=bar.update,
+            total=lambda n: setattr(bar, "total", n),
+        )
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

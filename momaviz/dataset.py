@@ -1,0 +1,447 @@
+"""Typed records of a MOMA split, and their COCO / YOLO / LabelMe readers and writers.
+
+On-disk layout of a dataset ROOT::
+
+    ROOT/dataset.json                                  manifest (taxonomy, counts, provenance)
+    ROOT/<split>/images/<stem>.jpg
+    ROOT/<split>/annotations/{objects,grasp_types,task_regions}.json   COCO instances, polygons
+    ROOT/<split>/labels/<category>/<stem>.txt          YOLO TXT: ``class x1 y1 ... xn yn`` normalised
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import taxonomy
+from .errors import DatasetError
+from .geometry import merge_polygons, polygon_area, polygons_bbox_xywh
+from .io import read_json, write_json_atomic
+from .taxonomy import CATEGORIES, CLASSES, Category, Split
+
+log = logging.getLogger(__name__)
+
+MANIFEST = "dataset.json"
+FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True, eq=False)
+class Instance:
+    """One annotated instance of one category.
+
+    ``class_id`` is 0-based (YOLO order; COCO id = class_id + 1). ``polygons`` are float64 arrays of
+    shape (N, 2) in pixel xy; ``rle`` holds a COCO RLE instead for crowd / mask annotations.
+    ``bbox_xywh`` and ``area`` default to the tight box and the polygon area. ``source`` is written to
+    COCO as the extra key ``foreground``.
+    """
+
+    class_id: int
+    polygons: tuple[np.ndarray, ...] = ()
+    id: int = 0
+    iscrowd: bool = False
+    rle: dict | None = None
+    bbox_xywh: tuple[float, float, float, float] | None = None
+    area: float | None = None
+    source: str | None = None  # synthesized data: the foreground (object/pose) it was pasted from
+
+    def __post_init__(self) -> None:
+        polys = tuple(np.asarray(p, dtype=np.float64).reshape(-1, 2) for p in self.polygons)
+        object.__setattr__(self, "polygons", polys)
+        if self.bbox_xywh is None:
+            object.__setattr__(self, "bbox_xywh", polygons_bbox_xywh(polys))
+        else:
+            object.__setattr__(self, "bbox_xywh", tuple(float(v) for v in self.bbox_xywh))
+        if self.area is None:
+            object.__setattr__(self, "area", float(sum(polygon_area(p) for p in polys)))
+
+    @property
+    def bbox_xyxy(self) -> tuple[float, float, float, float]:
+        x, y, w, h = self.bbox_xywh  # type: ignore[misc]
+        return (x, y, x + w, y + h)
+
+
+@dataclass(frozen=True, eq=False)
+class ImageRecord:
+    """One image of a split with its instances per category."""
+
+    id: int
+    file_name: str
+    width: int
+    height: int
+    instances: Mapping[Category, tuple[Instance, ...]] = field(default_factory=dict)
+    background: str | None = None  # synthesized data: "<pool>/<index>" or the background file
+
+    def of(self, category: Category) -> tuple[Instance, ...]:
+        return tuple(self.instances.get(category, ()))
+
+    @property
+    def stem(self) -> str:
+        return Path(self.file_name).stem
+
+
+@dataclass(frozen=True, eq=False)
+class SplitData:
+    """All images of one split of a dataset at ``root``."""
+
+    root: Path
+    split: Split
+    images: tuple[ImageRecord, ...]
+
+    @property
+    def dir(self) -> Path:
+        return split_dir(self.root, self.split)
+
+    def image_path(self, rec: ImageRecord) -> Path:
+        return self.dir / "images" / rec.file_name
+
+    def by_id(self) -> dict[int, ImageRecord]:
+        return {r.id: r for r in self.images}
+
+
+def split_dir(root: Path, split: Split) -> Path:
+    return Path(root) / split.value
+
+
+def annotation_path(root: Path, split: Split, category: Category) -> Path:
+    return split_dir(root, split) / "annotations" / f"{category.value}.json"
+
+
+def available_splits(root: Path) -> list[Split]:
+    """Splits of ``root`` that have an annotations folder, in thesis order."""
+    return [s for s in taxonomy.SPLITS if (split_dir(root, s) / "annotations").is_dir()]
+
+
+# --------------------------------------------------------------------------------------------- COCO
+
+
+def _need(cond: bool, path: Path, msg: str) -> None:
+    if not cond:
+        raise DatasetError(f"{path}: {msg}")
+
+
+def read_coco_file(path: Path) -> dict:
+    """Read a COCO instances file and check its structure (not its semantics: see ``check``)."""
+    data = read_json(path, DatasetError, "COCO annotation file")
+    _need(isinstance(data, dict), path, "not a COCO instances file (top level is not an object)")
+    for key in ("images", "annotations", "categories"):
+        _need(isinstance(data.get(key), list), path, f"not a COCO instances file (no '{key}' list)")
+    for i, im in enumerate(data["images"]):
+        _need(isinstance(im, dict), path, f"images[{i}] is not an object")
+        for k, t in (("id", int), ("file_name", str), ("width", int), ("height", int)):
+            _need(
+                isinstance(im.get(k), t) and not isinstance(im.get(k), bool),
+                path,
+                f"images[{i}]: '{k}' missing or not {t.__name__}",
+            )
+    for i, a in enumerate(data["annotations"]):
+        _need(isinstance(a, dict), path, f"annotations[{i}] is not an object")
+        for k in ("id", "image_id", "category_id"):
+            _need(isinstance(a.get(k), int), path, f"annotations[{i}]: '{k}' missing or not an integer")
+        seg = a.get("segmentation")
+        ok = (isinstance(seg, list) and all(isinstance(p, list) for p in seg)) or (
+            isinstance(seg, dict) and "counts" in seg and "size" in seg
+        )
+        _need(
+            ok, path, f"annotations[{i}] (id {a['id']}): 'segmentation' must be a list of polygons or an RLE"
+        )
+        if isinstance(seg, list):
+            for p in seg:
+                _need(
+                    len(p) % 2 == 0 and all(isinstance(v, int | float) for v in p),
+                    path,
+                    f"annotations[{i}] (id {a['id']}): a polygon must be an even-length list of numbers",
+                )
+        bbox = a.get("bbox")
+        if bbox is not None:
+            _need(
+                isinstance(bbox, list) and len(bbox) == 4,
+                path,
+                f"annotations[{i}] (id {a['id']}): 'bbox' must be [x, y, w, h]",
+            )
+    return data
+
+
+def _instance_from_coco(a: dict) -> Instance:
+    seg = a["segmentation"]
+    polys: tuple[np.ndarray, ...] = ()
+    rle = None
+    if isinstance(seg, list):
+        polys = tuple(np.asarray(p, dtype=np.float64).reshape(-1, 2) for p in seg)
+    else:
+        rle = seg
+    return Instance(
+        class_id=int(a["category_id"]) - 1,
+        polygons=polys,
+        id=int(a["id"]),
+        iscrowd=bool(a.get("iscrowd", 0)),
+        rle=rle,
+        bbox_xywh=tuple(a["bbox"]) if a.get("bbox") is not None else None,
+        area=float(a["area"]) if a.get("area") is not None else None,
+        source=a.get("foreground") if isinstance(a.get("foreground"), str) else None,
+    )
+
+
+def load_split(root: str | Path, split: Split, strict: bool = True) -> SplitData:
+    """Load the three COCO files of ``split`` into records.
+
+    With ``strict`` an unknown category id, an annotation of an unknown image or files that disagree
+    on the image list raise ``DatasetError``; ``check`` loads with ``strict=False`` and reports them.
+    """
+    root = Path(root)
+    d = split_dir(root, split)
+    if not d.is_dir():
+        raise DatasetError(f"{d}: split folder not found (dataset root {root})")
+    files = {c: read_coco_file(annotation_path(root, split, c)) for c in CATEGORIES}
+    first = files[CATEGORIES[0]]
+    images: dict[int, dict] = {}
+    for im in first["images"]:
+        images.setdefault(im["id"], im)
+    per: dict[int, dict[Category, list[Instance]]] = {i: {c: [] for c in CATEGORIES} for i in images}
+    for c, data in files.items():
+        path = annotation_path(root, split, c)
+        ids = {im["id"] for im in data["images"]}
+        if strict and ids != set(images):
+            raise DatasetError(
+                f"{path}: image list differs from {annotation_path(root, split, CATEGORIES[0]).name}"
+            )
+        n = len(CLASSES[c])
+        for i, a in enumerate(data["annotations"]):
+            if a["image_id"] not in per:
+                if strict:
+                    raise DatasetError(
+                        f"{path}: annotations[{i}] (id {a['id']}) refers to unknown image id {a['image_id']}"
+                    )
+                continue
+            if strict and not 1 <= a["category_id"] <= n:
+                raise DatasetError(
+                    f"{path}: annotations[{i}] (id {a['id']}): category id {a['category_id']} "
+                    f"is not in the taxonomy (expected 1..{n} for {c.value})"
+                )
+            per[a["image_id"]][c].append(_instance_from_coco(a))
+    recs = tuple(
+        ImageRecord(
+            id=i,
+            file_name=im["file_name"],
+            width=im["width"],
+            height=im["height"],
+            instances={c: tuple(v) for c, v in per[i].items()},
+            background=im.get("background") if isinstance(im.get("background"), str) else None,
+        )
+        for i, im in images.items()
+    )
+    return SplitData(root=root, split=split, images=recs)
+
+
+def _round(v: float) -> float:
+    return round(float(v), 2)
+
+
+def to_coco(images: Iterable[ImageRecord], category: Category) -> dict:
+    """COCO instances dict of one category; annotation ids are renumbered 1.. in image order."""
+    out_images, anns = [], []
+    next_id = 1
+    for rec in images:
+        im: dict[str, Any] = {
+            "id": rec.id,
+            "file_name": rec.file_name,
+            "width": rec.width,
+            "height": rec.height,
+        }
+        if rec.background is not None:
+            im["background"] = rec.background
+        out_images.append(im)
+        for inst in rec.of(category):
+            seg: Any = (
+                inst.rle
+                if inst.rle is not None
+                else [[_round(v) for v in p.reshape(-1)] for p in inst.polygons]
+            )
+            anns.append(
+                {
+                    "id": next_id,
+                    "image_id": rec.id,
+                    "category_id": inst.class_id + 1,
+                    "segmentation": seg,
+                    "area": _round(inst.area or 0.0),
+                    "bbox": [_round(v) for v in inst.bbox_xywh],  # type: ignore[union-attr]
+                    "iscrowd": int(inst.iscrowd),
+                }
+            )
+            if inst.source is not None:
+                anns[-1]["foreground"] = inst.source
+            next_id += 1
+    return {
+        "info": {"description": f"MOMA {category.value}", "version": "1.0"},
+        "images": out_images,
+        "annotations": anns,
+        "categories": taxonomy.coco_categories(category),
+    }
+
+
+# --------------------------------------------------------------------------------------------- YOLO
+
+
+def yolo_lines(rec: ImageRecord, category: Category) -> list[str]:
+    """YOLO-seg lines of one image: ``class x1 y1 ... xn yn`` normalised to [0, 1], one per instance.
+
+    An instance made of several polygons (split by occlusion) is written as one ring joined by
+    zero-width bridges, so each line is still one instance. Crowd/RLE instances are skipped.
+    """
+    lines = []
+    for inst in rec.of(category):
+        if not inst.polygons:
+            continue
+        ring = merge_polygons(inst.polygons) if len(inst.polygons) > 1 else inst.polygons[0]
+        norm = ring / np.array([rec.width, rec.height], dtype=np.float64)
+        lines.append(" ".join([str(inst.class_id)] + [f"{v:.6f}" for v in norm.reshape(-1)]))
+    return lines
+
+
+def read_yolo_file(path: Path, width: int, height: int, category: Category) -> list[Instance]:
+    """Parse one YOLO-seg TXT file into instances (pixel coordinates)."""
+    out: list[Instance] = []
+    n = len(CLASSES[category])
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise DatasetError(f"{path}: YOLO label file not found") from None
+    for ln, line in enumerate(text.splitlines(), 1):
+        if not line.strip():
+            continue
+        parts = line.split()
+        try:
+            cls = int(parts[0])
+            vals = np.array([float(v) for v in parts[1:]], dtype=np.float64)
+        except ValueError:
+            raise DatasetError(f"{path}:{ln}: not a YOLO line (class x1 y1 ... xn yn)") from None
+        if not 0 <= cls < n:
+            raise DatasetError(
+                f"{path}:{ln}: class {cls} is not in the taxonomy (expected 0..{n - 1} for {category.value})"
+            )
+        if len(vals) < 6 or len(vals) % 2:
+            raise DatasetError(f"{path}:{ln}: a polygon needs at least 3 x y pairs")
+        poly = vals.reshape(-1, 2) * np.array([width, height], dtype=np.float64)
+        out.append(Instance(class_id=cls, polygons=(poly,), id=len(out) + 1))
+    return out
+
+
+def read_yolo_split(root: str | Path, split: Split, images: Iterable[ImageRecord]) -> tuple[ImageRecord, ...]:
+    """Records of ``images`` (ids, names, sizes) with instances read from the split's YOLO labels."""
+    d = split_dir(Path(root), split) / "labels"
+    out = []
+    for rec in images:
+        inst = {
+            c: tuple(read_yolo_file(d / c.value / f"{rec.stem}.txt", rec.width, rec.height, c))
+            for c in CATEGORIES
+        }
+        out.append(ImageRecord(rec.id, rec.file_name, rec.width, rec.height, inst, rec.background))
+    return tuple(out)
+
+
+# ---------------------------------------------------------------------------------------- writing
+
+
+def write_split_annotations(root: str | Path, split: Split, images: Iterable[ImageRecord]) -> None:
+    """Write the COCO files and YOLO labels of ``split`` (images themselves are written elsewhere)."""
+    images = list(images)
+    d = split_dir(Path(root), split)
+    for c in CATEGORIES:
+        write_json_atomic(annotation_path(Path(root), split, c), to_coco(images, c))
+        ldir = d / "labels" / c.value
+        ldir.mkdir(parents=True, exist_ok=True)
+        for rec in images:
+            lines = yolo_lines(rec, c)
+            (ldir / f"{rec.stem}.txt").write_text("".join(f"{ln}\n" for ln in lines))
+
+
+def read_manifest(root: str | Path) -> dict:
+    path = Path(root) / MANIFEST
+    data = read_json(path, DatasetError, "dataset manifest")
+    if not isinstance(data, dict) or "splits" not in data:
+        raise DatasetError(f"{path}: not a momaviz dataset manifest (no 'splits')")
+    return data
+
+
+def counts(images: Iterable[ImageRecord]) -> dict[str, Any]:
+    """Image count and per-category, per-class instance counts."""
+    images = list(images)
+    out: dict[str, Any] = {"images": len(images)}
+    for c in CATEGORIES:
+        per = dict.fromkeys(CLASSES[c], 0)
+        for rec in images:
+            for inst in rec.of(c):
+                if 0 <= inst.class_id < len(CLASSES[c]):
+                    per[CLASSES[c][inst.class_id]] += 1
+        out[c.value] = per
+    return out
+
+
+# ------------------------------------------------------------------------------------------ LabelMe
+
+
+def labelme_dict(image_path: str, width: int, height: int, shapes: Iterable[tuple[str, np.ndarray]]) -> dict:
+    """A LabelMe JSON document with one polygon shape per (label, (N, 2) points)."""
+    return {
+        "version": "5.2.1",
+        "flags": {},
+        "shapes": [
+            {
+                "label": label,
+                "points": [[_round(x), _round(y)] for x, y in pts],
+                "group_id": None,
+                "shape_type": "polygon",
+                "flags": {},
+            }
+            for label, pts in shapes
+        ],
+        "imagePath": image_path,
+        "imageData": None,
+        "imageHeight": int(height),
+        "imageWidth": int(width),
+    }
+
+
+def read_labelme(
+    path: Path, category: Category | None = None
+) -> tuple[int, int, list[tuple[str, np.ndarray]]]:
+    """Read a LabelMe JSON file: (width, height, [(label, points (N, 2))]).
+
+    With ``category`` every label must be a class of that category.
+    """
+    data = read_json(path, DatasetError, "LabelMe file")
+    if not isinstance(data, dict) or not isinstance(data.get("shapes"), list):
+        raise DatasetError(f"{path}: not a LabelMe file (no 'shapes' list)")
+    w, h = data.get("imageWidth"), data.get("imageHeight")
+    if not isinstance(w, int) or not isinstance(h, int):
+        raise DatasetError(f"{path}: 'imageWidth'/'imageHeight' missing")
+    shapes = []
+    for i, s in enumerate(data["shapes"]):
+        if (
+            not isinstance(s, dict)
+            or not isinstance(s.get("label"), str)
+            or not isinstance(s.get("points"), list)
+        ):
+            raise DatasetError(f"{path}: shapes[{i}] needs a 'label' and 'points'")
+        if s.get("shape_type", "polygon") != "polygon":
+            raise DatasetError(
+                f"{path}: shapes[{i}] is a {s.get('shape_type')!r}, only polygons are supported"
+            )
+        label = s["label"]
+        if category is not None and label not in CLASSES[category]:
+            raise DatasetError(
+                f"{path}: shapes[{i}] label {label!r} is not a {category.value} class "
+                f"({', '.join(CLASSES[category])})"
+            )
+        try:
+            pts = np.asarray(s["points"], dtype=np.float64).reshape(-1, 2)
+        except (ValueError, TypeError):
+            raise DatasetError(f"{path}: shapes[{i}] points are not [[x, y], ...]") from None
+        if len(pts) < 3:
+            raise DatasetError(f"{path}: shapes[{i}] has fewer than 3 points")
+        shapes.append((label, pts))
+    return w, h, shapes

@@ -1,0 +1,400 @@
+"""Thesis-protocol evaluation (Sec. 3.5.2) on COCO results, through a COCO engine.
+
+Protocol ``thesis``: keep detections with score >= 0.5, IoU threshold 0.5, up to 100 detections per
+image, AP per class = mean of the 101-point interpolated precision (the COCO definition), "all" =
+mean over the classes that have ground truth. Protocol ``coco``: no score filter, AP@[.5:.95], AP50
+and AP75 (the PR curves and TP/FP/FN are those at IoU 0.5).
+
+The engine is hotcoco (a Rust COCO engine) by default; pycocotools is the reference and gives the
+same numbers (the tests check this).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from enum import StrEnum
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from pycocotools import mask as mask_utils
+
+from . import __version__
+from .dataset import MANIFEST, SplitData, annotation_path, load_split, read_coco_file
+from .detections import MatchBy, read_results
+from .errors import PredictionsError, ResultsError, UsageError
+from .io import read_json, sha256_file, write_json_atomic
+from .taxonomy import (
+    CATEGORIES,
+    CLASSES,
+    EVAL_SPLITS,
+    TEST_SPLITS,
+    VALIDATION_SPLITS,
+    Category,
+    Split,
+    parse_split,
+)
+
+log = logging.getLogger(__name__)
+
+SCHEMA_VERSION = 1
+IouType = Literal["bbox", "segm"]
+IOU_TYPES: tuple[IouType, ...] = ("bbox", "segm")
+RECALL_THRESHOLDS = np.linspace(0.0, 1.0, 101)
+
+
+class Protocol(StrEnum):
+    THESIS = "thesis"
+    COCO = "coco"
+
+
+class Engine(StrEnum):
+    HOTCOCO = "hotcoco"
+    PYCOCOTOOLS = "pycocotools"
+
+
+SCORE_THRESHOLD = {Protocol.THESIS: 0.5, Protocol.COCO: 0.0}
+
+
+@dataclass
+class ClassCurves:
+    """Engine output for one category: arrays indexed [class] (and [recall point])."""
+
+    ap: list[float | None]
+    ap50: list[float | None]
+    ap75: list[float | None]
+    precision: np.ndarray  # (K, 101) at IoU 0.5, -1 where a class has no ground truth
+    scores: np.ndarray  # (K, 101)
+    tp: list[int]
+    fp: list[int]
+    n_gt: list[int]
+
+
+def _mean_valid(a: np.ndarray) -> float | None:
+    v = a[a > -1]
+    return float(np.mean(v)) if v.size else None
+
+
+def _quiet() -> contextlib.AbstractContextManager:
+    return contextlib.redirect_stdout(io.StringIO())
+
+
+def _named(gt: dict, category: Category) -> dict:
+    """Ground truth with the taxonomy's category list (names included: hotcoco warns without them)."""
+    return {**gt, "categories": [{"id": i + 1, "name": n} for i, n in enumerate(CLASSES[category])]}
+
+
+def run_engine(
+    gt: dict,
+    dets: list[dict],
+    category: Category,
+    iou_type: IouType,
+    protocol: Protocol,
+    engine: Engine = Engine.HOTCOCO,
+) -> ClassCurves:
+    """Evaluate validated ``dets`` (already score-filtered) against the COCO dict ``gt``."""
+    k = len(CLASSES[category])
+    gt = _named(gt, category)
+    iou_thrs = np.array([0.5]) if protocol is Protocol.THESIS else np.linspace(0.5, 0.95, 10)
+    if engine is Engine.HOTCOCO:
+        import hotcoco as lib
+
+        coco_gt = lib.COCO(gt)
+        coco_dt = coco_gt.loadRes(dets) if dets else coco_gt.loadRes([])
+        ev = lib.COCOeval(coco_gt, coco_dt, iou_type)
+        set_thr = list(iou_thrs)
+    else:
+        from pycocotools.coco import COCO
+        from pycocotools.cocoeval import COCOeval
+
+        with _quiet():
+            coco_gt = COCO()
+            coco_gt.dataset = gt
+            coco_gt.createIndex()
+            coco_dt = coco_gt.loadRes(dets) if dets else None
+        if coco_dt is None:  # pycocotools cannot load an empty result list
+            return _no_detections(gt, category)
+        ev = COCOeval(coco_gt, coco_dt, iou_type)
+        set_thr = iou_thrs
+    ev.params.catIds = list(range(1, k + 1))
+    ev.params.iouThrs = set_thr
+    ev.params.maxDets = [1, 10, 100]
+    ev.params.areaRng = [[0.0, 1e10]]
+    ev.params.areaRngLbl = ["all"]
+    with _quiet():
+        ev.evaluate()
+        ev.accumulate()
+    prec = np.asarray(ev.eval["precision"], dtype=np.float64)  # [T, R, K, A, M]
+    scores = np.asarray(ev.eval["scores"], dtype=np.float64)
+    t50 = int(np.argmin(np.abs(iou_thrs - 0.5)))
+    t75 = int(np.argmin(np.abs(iou_thrs - 0.75)))
+    ap = [_mean_valid(prec[:, :, c, 0, -1]) for c in range(k)]
+    ap50 = [_mean_valid(prec[t50, :, c, 0, -1]) for c in range(k)]
+    ap75 = [_mean_valid(prec[t75, :, c, 0, -1]) for c in range(k)]
+    tp, fp, ngt = [0] * k, [0] * k, [0] * k
+    for e in ev.evalImgs:
+        if not e:
+            continue
+        c = int(e["category_id"]) - 1
+        ign = np.asarray(e["dtIgnore"], dtype=bool).reshape(len(iou_thrs), -1)[t50]
+        matched = np.asarray(e["dtMatches"], dtype=np.float64).reshape(len(iou_thrs), -1)[t50] > 0
+        tp[c] += int((matched & ~ign).sum())
+        fp[c] += int((~matched & ~ign).sum())
+        ngt[c] += int((~np.asarray(e["gtIgnore"], dtype=bool)).sum())
+    return ClassCurves(
+        ap, ap50, ap75, prec[t50, :, :, 0, -1].T.copy(), scores[t50, :, :, 0, -1].T.copy(), tp, fp, ngt
+    )
+
+
+def _no_detections(gt: dict, category: Category) -> ClassCurves:
+    k = len(CLASSES[category])
+    ngt = [0] * k
+    for a in gt["annotations"]:
+        if not a.get("iscrowd", 0) and 1 <= a["category_id"] <= k:
+            ngt[a["category_id"] - 1] += 1
+    prec = np.array([[0.0 if n else -1.0] * 101 for n in ngt])
+    ap = [0.0 if n else None for n in ngt]
+    return ClassCurves(ap, list(ap), list(ap), prec, np.where(prec > -1, 0.0, -1.0), [0] * k, [0] * k, ngt)
+
+
+def prepare_dets(entries: list[dict], iou_type: IouType, protocol: Protocol) -> list[dict]:
+    """Score-filter and shape entries for one IoU type (segm: no bbox, so box area cannot leak)."""
+    thr = SCORE_THRESHOLD[protocol]
+    out = []
+    for e in entries:
+        if e["score"] < thr:
+            continue
+        if iou_type == "segm":
+            out.append(
+                {
+                    "image_id": e["image_id"],
+                    "category_id": e["category_id"],
+                    "score": e["score"],
+                    "segmentation": e["segmentation"],
+                }
+            )
+        else:
+            bbox = e.get("bbox")
+            if bbox is None:
+                bbox = [float(v) for v in mask_utils.toBbox(_rle_bytes(e["segmentation"]))]
+            out.append(
+                {
+                    "image_id": e["image_id"],
+                    "category_id": e["category_id"],
+                    "score": e["score"],
+                    "bbox": bbox,
+                }
+            )
+    return out
+
+
+def _rle_bytes(seg: dict) -> dict:
+    if isinstance(seg["counts"], list):
+        return mask_utils.frPyObjects(seg, seg["size"][0], seg["size"][1])
+    return {"size": seg["size"], "counts": seg["counts"].encode("ascii")}
+
+
+def _r(v: float | None) -> float | None:
+    return None if v is None else round(float(v), 12)
+
+
+def category_result(curves: ClassCurves, category: Category, n_det: list[int], protocol: Protocol) -> dict:
+    """The results-file block of one split x category x IoU type."""
+    names = CLASSES[category]
+    valid = [a for a in curves.ap50 if a is not None]
+    out: dict[str, Any] = {
+        "ap": {n: _r(curves.ap50[i]) for i, n in enumerate(names)},
+        "all": _r(float(np.mean(valid))) if valid else None,
+        "n_gt": dict(zip(names, curves.n_gt, strict=True)),
+        "n_det": dict(zip(names, n_det, strict=True)),
+        "tp": dict(zip(names, curves.tp, strict=True)),
+        "fp": dict(zip(names, curves.fp, strict=True)),
+        "fn": {n: curves.n_gt[i] - curves.tp[i] for i, n in enumerate(names)},
+        "precision": {
+            n: None
+            if curves.n_gt[i] == 0 and curves.ap50[i] is None
+            else [_r(v) for v in curves.precision[i]]
+            for i, n in enumerate(names)
+        },
+        "scores": {
+            n: None if curves.ap50[i] is None else [_r(v) for v in curves.scores[i]]
+            for i, n in enumerate(names)
+        },
+    }
+    if protocol is Protocol.COCO:
+        for key, vals in (("ap_50_95", curves.ap), ("ap75", curves.ap75)):
+            v = [a for a in vals if a is not None]
+            out[key] = {n: _r(vals[i]) for i, n in enumerate(names)}
+            out[f"{key}_all"] = _r(float(np.mean(v))) if v else None
+    return out
+
+
+# ------------------------------------------------------------------------------------ the results
+
+
+@dataclass
+class EvalRequest:
+    root: Path
+    name: str
+    predictions: Path | None = None  # PRED_DIR/<split>/<category>.json
+    splits: tuple[Split, ...] = EVAL_SPLITS
+    categories: tuple[Category, ...] = CATEGORIES
+    protocol: Protocol = Protocol.THESIS
+    engine: Engine = Engine.HOTCOCO
+    match_by: MatchBy = MatchBy.IMAGE_ID
+    model: dict = field(default_factory=dict)  # model metadata (kind, training block) for the tables
+
+
+def predictions_file(pred_dir: Path, split: Split, category: Category) -> Path | None:
+    """``PRED_DIR/<split>/<category>.json``; the split folder may use either spelling."""
+    for name in (split.value, split.display):
+        p = Path(pred_dir) / name / f"{category.value}.json"
+        if p.is_file():
+            return p
+    return None
+
+
+def _average(blocks: list[dict | None], names: tuple[str, ...]) -> dict | None:
+    if not blocks or any(b is None for b in blocks):
+        return None
+    out: dict[str, Any] = {}
+    for n in names:
+        vals = [b["ap"][n] for b in blocks]  # type: ignore[index]
+        out[n] = None if any(v is None for v in vals) else _r(float(np.mean(vals)))
+    alls = [b["all"] for b in blocks]  # type: ignore[index]
+    out["all"] = None if any(v is None for v in alls) else _r(float(np.mean(alls)))
+    return out
+
+
+def summarize(splits_block: dict) -> dict:
+    """Average (four sets), validation (Val-S1, Val-S2) and test (Test-S, Test-I) per category x IoU type."""
+    out: dict[str, Any] = {}
+    for c in CATEGORIES:
+        out[c.value] = {}
+        for t in IOU_TYPES:
+
+            def get(s: Split, c: Category = c, t: str = t) -> dict | None:
+                return splits_block.get(s.value, {}).get(c.value, {}).get(t)
+
+            out[c.value][t] = {
+                "average": _average([get(s) for s in EVAL_SPLITS], CLASSES[c]),
+                "validation": _average([get(s) for s in VALIDATION_SPLITS], CLASSES[c]),
+                "test": _average([get(s) for s in TEST_SPLITS], CLASSES[c]),
+            }
+    return out
+
+
+def evaluate(
+    req: EvalRequest,
+    predictions: dict[tuple[Split, Category], list[dict]] | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> dict:
+    """Evaluate and return the results document (see README, "Results file").
+
+    Predictions come from ``req.predictions`` (files) or from ``predictions`` (validated entries per
+    split and category, e.g. straight from ``predict``). Absent ones are listed in ``not_evaluated``.
+    """
+    root = Path(req.root)
+    if req.predictions is not None and not Path(req.predictions).is_dir():
+        raise PredictionsError(f"{req.predictions}: predictions folder not found")
+    manifest = root / MANIFEST
+    doc: dict[str, Any] = {
+        "schema_version": SCHEMA_VERSION,
+        "model": {"name": req.name, **req.model},
+        "protocol": {
+            "name": req.protocol.value,
+            "score_threshold": SCORE_THRESHOLD[req.protocol],
+            "iou_thresholds": [0.5]
+            if req.protocol is Protocol.THESIS
+            else [round(v, 2) for v in np.linspace(0.5, 0.95, 10)],
+            "max_detections": 100,
+            "recall_thresholds": [round(v, 2) for v in RECALL_THRESHOLDS],
+        },
+        "provenance": {
+            "momaviz_version": __version__,
+            "engine": req.engine.value,
+            "dataset": {
+                "root": str(root),
+                "manifest_sha256": sha256_file(manifest) if manifest.is_file() else None,
+            },
+            "predictions": {},
+        },
+        "splits": {},
+        "not_evaluated": [],
+    }
+    for split in req.splits:
+        data: SplitData = load_split(root, split)
+        sblock: dict[str, Any] = {"images": len(data.images)}
+        for c in req.categories:
+            gt = read_coco_file(annotation_path(root, split, c))
+            if predictions is not None:
+                entries = predictions.get((split, c))
+                src = None
+            else:
+                src = predictions_file(req.predictions, split, c) if req.predictions else None  # type: ignore[arg-type]
+                entries = read_results(src, data, c, req.match_by) if src else None
+            if entries is None:
+                doc["not_evaluated"].append(
+                    {
+                        "split": split.value,
+                        "category": c.value,
+                        "iou_type": None,
+                        "reason": "no predictions file" if predictions is None else "no predictions",
+                    }
+                )
+                continue
+            if src is not None:
+                doc["provenance"]["predictions"].setdefault(split.value, {})[c.value] = {
+                    "path": str(src),
+                    "sha256": sha256_file(src),
+                }
+            cblock: dict[str, Any] = {}
+            for t in IOU_TYPES:
+                if progress:
+                    progress(f"{split.display} {c.value} {t}")
+                if t == "segm" and any("segmentation" not in e for e in entries):
+                    doc["not_evaluated"].append(
+                        {
+                            "split": split.value,
+                            "category": c.value,
+                            "iou_type": t,
+                            "reason": "predictions have no masks",
+                        }
+                    )
+                    continue
+                dets = prepare_dets(entries, t, req.protocol)
+                n_det = [0] * len(CLASSES[c])
+                for e in dets:
+                    n_det[e["category_id"] - 1] += 1
+                curves = run_engine(gt, dets, c, t, req.protocol, req.engine)
+                cblock[t] = category_result(curves, c, n_det, req.protocol)
+            sblock[c.value] = cblock
+        doc["splits"][split.value] = sblock
+    doc["summary"] = summarize(doc["splits"])
+    return doc
+
+
+def write_results_file(path: str | Path, doc: dict) -> None:
+    write_json_atomic(path, doc, indent=1)
+
+
+def load_results_file(path: str | Path) -> dict:
+    """Read a results file and check its schema version and shape."""
+    path = Path(path)
+    doc = read_json(path, ResultsError, "results file")
+    if not isinstance(doc, dict) or "splits" not in doc or "model" not in doc:
+        raise ResultsError(f"{path}: not a momaviz results file (no 'model'/'splits')")
+    if doc.get("schema_version") != SCHEMA_VERSION:
+        raise ResultsError(
+            f"{path}: schema_version {doc.get('schema_version')!r}, this momaviz reads {SCHEMA_VERSION}"
+        )
+    for s in doc["splits"]:
+        try:
+            parse_split(s)
+        except UsageError:
+            raise ResultsError(f"{path}: unknown split {s!r} in 'splits'") from None
+    return doc

@@ -1,0 +1,1 @@
+"""MOMA synthetic dataset generation: procedural foregrounds and backgrounds, compositing, splits."""

@@ -1,0 +1,96 @@
+"""Compositing (Eq. 3.7: x' = s*x + tx, y' = s*y + ty) with visible-area annotations."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ..geometry import mask_to_polygons
+from ..taxonomy import CATEGORIES, Category
+from .foreground import Foreground
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Paste ``fg`` scaled by ``scale`` with its top-left corner at (tx, ty) (integer pixels)."""
+
+    fg: Foreground
+    scale: float
+    tx: int
+    ty: int
+
+
+VisibleInstance = tuple[
+    int, list[np.ndarray], str
+]  # (0-based class id, polygons (N, 2) in pixels, foreground id)
+
+
+def scaled_size(fg: Foreground, scale: float) -> tuple[int, int]:
+    h, w = fg.rgba.shape[:2]
+    return max(int(round(w * scale)), 1), max(int(round(h * scale)), 1)
+
+
+def composite(
+    background: np.ndarray, placements: list[Placement], min_visible: float = 0.25, min_pixels: int = 12
+) -> tuple[np.ndarray, dict[Category, list[VisibleInstance]]]:
+    """Paste ``placements`` in order onto ``background`` ((H, W, 3) uint8 RGB, not modified).
+
+    Later pastes occlude earlier ones. Each annotation (object, grasp-type part, task region) is
+    clipped to the pixels of its object that stay visible; an annotation keeping less than
+    ``min_visible`` of its pasted area (or fewer than ``min_pixels`` pixels) is dropped, and so is
+    every annotation of an object that is dropped. A kept object always keeps its largest visible
+    grasp-type part, so no object is left without one. Blending is integer arithmetic inside each
+    object's box only.
+    """
+    canvas = background.copy()
+    H, W = canvas.shape[:2]
+    owner = np.zeros((H, W), np.uint8)
+    pasted: list[tuple[Placement, int, int, np.ndarray, list[tuple[Category, int]]]] = []
+    for k, p in enumerate(placements, start=1):
+        w, h = scaled_size(p.fg, p.scale)
+        x0, y0 = p.tx, p.ty
+        w, h = min(w, W - x0), min(h, H - y0)
+        fw, fh = scaled_size(p.fg, p.scale)
+        interp = cv2.INTER_AREA if p.scale < 1 else cv2.INTER_LINEAR
+        rgba = cv2.resize(p.fg.rgba, (fw, fh), interpolation=interp)[:h, :w]
+        keys = [(c, cid) for c in CATEGORIES for cid, _ in p.fg.layers[c]]
+        stack = np.dstack([m.astype(np.uint8) for c in CATEGORIES for _, m in p.fg.layers[c]])
+        masks = cv2.resize(stack, (fw, fh), interpolation=cv2.INTER_NEAREST).reshape(fh, fw, -1)[:h, :w]
+        a = rgba[..., 3:4].astype(np.uint16)
+        roi = canvas[y0 : y0 + h, x0 : x0 + w]
+        roi[:] = (
+            (rgba[..., :3].astype(np.uint16) * a + roi.astype(np.uint16) * (255 - a) + 127) // 255
+        ).astype(np.uint8)
+        owner[y0 : y0 + h, x0 : x0 + w][masks[..., 0] > 0] = k
+        pasted.append((p, x0, y0, masks, keys))
+    out: dict[Category, list[VisibleInstance]] = {c: [] for c in CATEGORIES}
+    for k, (p, x0, y0, masks, keys) in enumerate(pasted, start=1):
+        h, w = masks.shape[:2]
+        vis = owner[y0 : y0 + h, x0 : x0 + w] == k
+        found: dict[Category, list[tuple[int, list[np.ndarray], float, int]]] = {c: [] for c in CATEGORIES}
+        for j, (c, cid) in enumerate(keys):
+            full = masks[..., j] > 0
+            n_full = int(full.sum())
+            v = full & vis
+            n_vis = int(v.sum())
+            if n_full == 0 or n_vis == 0:
+                continue
+            polys = mask_to_polygons(v.astype(np.uint8), offset=(x0, y0))
+            if polys:
+                found[c].append((cid, polys, n_vis / n_full, n_vis))
+        objs = [f for f in found[Category.OBJECTS] if f[2] >= min_visible and f[3] >= min_pixels]
+        if not objs or not found[Category.GRASP_TYPES]:
+            continue
+        parts = [f for f in found[Category.GRASP_TYPES] if f[2] >= min_visible and f[3] >= min_pixels]
+        if not parts:
+            parts = [max(found[Category.GRASP_TYPES], key=lambda f: f[3])]
+        tasks = [f for f in found[Category.TASK_REGIONS] if f[2] >= min_visible and f[3] >= min_pixels]
+        for c, items in (
+            (Category.OBJECTS, objs),
+            (Category.GRASP_TYPES, parts),
+            (Category.TASK_REGIONS, tasks),
+        ):
+            out[c].extend((cid, polys, p.fg.pose_id) for cid, polys, _, _ in items)
+    return canvas, out

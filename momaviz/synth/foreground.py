@@ -1,0 +1,40 @@
+"""The foreground type shared by the procedural library and user-supplied LabelMe foregrounds."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..taxonomy import Category
+
+
+@dataclass(frozen=True, eq=False)
+class Foreground:
+    """One single-object RGBA image with its three annotation layers as masks.
+
+    ``rgba``: (H, W, 4) uint8, the object's box aligned to (0, 0). ``layers[c]``: list of
+    (0-based class id, (H, W) bool mask); ``layers[OBJECTS]`` holds exactly one entry.
+    ``object_id`` names the physical object, ``pose_id`` this view of it (unique in a library).
+    """
+
+    object_id: str
+    pose_id: str
+    object_set: str  # "standard" | "irregular"
+    rgba: np.ndarray
+    layers: dict[Category, list[tuple[int, np.ndarray]]]
+
+    def __post_init__(self) -> None:
+        if self.rgba.ndim != 3 or self.rgba.shape[2] != 4 or self.rgba.dtype != np.uint8:
+            raise ValueError(f"rgba must be (H, W, 4) uint8, got {self.rgba.shape} {self.rgba.dtype}")
+        h, w = self.rgba.shape[:2]
+        if len(self.layers.get(Category.OBJECTS, [])) != 1:
+            raise ValueError(f"{self.pose_id}: expected exactly one object mask")
+        for c, items in self.layers.items():
+            for k, m in items:
+                if m.shape != (h, w):
+                    raise ValueError(f"{self.pose_id}: {c.value} mask {k} is {m.shape}, expected {(h, w)}")
+
+    @property
+    def class_id(self) -> int:
+        return self.layers[Category.OBJECTS][0][0]

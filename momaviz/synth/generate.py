@@ -1,0 +1,280 @@
+"""Split assembly: presets (Table 3.3 spec groups), Table 3.4 split semantics, parallel generation."""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing as mp
+import os
+import shutil
+from collections.abc import Callable, Iterator
+from dataclasses import asdict, dataclass, field
+from enum import StrEnum
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from .. import __version__, taxonomy
+from ..dataset import FORMAT_VERSION, MANIFEST, ImageRecord, Instance, counts, write_split_annotations
+from ..errors import UsageError
+from ..io import write_bytes_atomic, write_json_atomic
+from ..taxonomy import CATEGORIES, CLASSES, Category, Split
+from .backgrounds import POOL_SIZE, Pool, folder_pools, load_background, procedural
+from .compose import Placement, composite, scaled_size
+from .library import PART_TABLE, _stable_seed
+from .sources import BuiltinSource, FolderSource, ForegroundSource
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class SpecGroup:
+    """One column of Table 3.3."""
+
+    objects: tuple[int, int]
+    scale: tuple[float, float]
+    sizes: tuple[tuple[int, int], ...]  # (width, height) choices
+
+
+SPEC_GROUPS = (
+    SpecGroup((5, 10), (0.5, 1.0), ((1920, 1080),)),
+    SpecGroup((5, 10), (0.25, 1.0), ((1920, 960),)),
+    SpecGroup((2, 5), (0.25, 0.5), ((960, 540),)),
+    SpecGroup((1, 3), (0.2, 0.3), ((480, 540), (540, 480))),
+)
+
+
+class Preset(StrEnum):
+    FULL = "full"
+    MINI = "mini"
+
+
+@dataclass(frozen=True)
+class PresetSpec:
+    resolution: float  # output sizes and foregrounds are multiplied by this
+    train_counts: tuple[int, int, int, int]  # images per spec group in Train-S
+    eval_counts: tuple[int, int, int, int]  # images per spec group in each val/test split
+
+
+PRESETS = {
+    Preset.FULL: PresetSpec(1.0, (2500, 2500, 2500, 2500), (1250, 0, 625, 625)),
+    Preset.MINI: PresetSpec(0.25, (40, 40, 40, 40), (20, 0, 10, 10)),
+}
+
+MAX_ATTEMPTS = 20
+SPLIT_POOL = {
+    Split.TRAIN_S: Pool.TRAIN,
+    Split.VAL_S1: Pool.B1,
+    Split.VAL_S2: Pool.B1,
+    Split.TEST_S: Pool.B2,
+    Split.TEST_I: Pool.B2,
+}
+
+
+@dataclass(frozen=True)
+class SynthConfig:
+    preset: Preset = Preset.MINI
+    scale: float = 1.0  # multiplies image counts
+    seed: int = 0
+    splits: tuple[Split, ...] = taxonomy.SPLITS
+    min_visible: float = 0.25
+    jpeg_quality: int = 90
+    foregrounds: str | None = None  # folder, or None for the built-in library
+    backgrounds: str | None = None  # folder, or None for the procedural generator
+    resolution: float | None = None  # override the preset's
+    workers: int = 1
+    extra: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.scale <= 0:
+            raise UsageError(f"--scale must be positive, got {self.scale}")
+        if not 0 <= self.min_visible <= 1:
+            raise UsageError(f"--min-visible must be in [0, 1], got {self.min_visible}")
+        if not 1 <= self.jpeg_quality <= 100:
+            raise UsageError(f"--jpeg-quality must be in 1..100, got {self.jpeg_quality}")
+        if self.workers < 1:
+            raise UsageError(f"--workers must be at least 1, got {self.workers}")
+
+    @property
+    def res(self) -> float:
+        return self.resolution if self.resolution is not None else PRESETS[self.preset].resolution
+
+    def plan(self, split: Split) -> list[int]:
+        """Images per spec group for ``split``."""
+        p = PRESETS[self.preset]
+        base = p.train_counts if split is Split.TRAIN_S else p.eval_counts
+        return [int(round(n * self.scale)) for n in base]
+
+
+# --------------------------------------------------------------------- per-process generator state
+
+_STATE: dict = {}
+
+
+def _init_worker(cfg: SynthConfig, out_dir: str) -> None:
+    cv2.setNumThreads(1)
+    src: ForegroundSource
+    if cfg.foregrounds:
+        src = FolderSource(Path(cfg.foregrounds), resolution=cfg.res)
+    else:
+        src = BuiltinSource(cfg.seed, cfg.res)
+    _STATE.update(
+        cfg=cfg,
+        src=src,
+        out=Path(out_dir),
+        bgs=folder_pools(Path(cfg.backgrounds)) if cfg.backgrounds else None,
+        cands={},
+    )
+
+
+def _candidates(split: Split) -> dict[int, list]:
+    cands = _STATE["cands"]
+    if split not in cands:
+        cands[split] = _STATE["src"].candidates(split)
+        missing = [CLASSES[Category.OBJECTS][k] for k, v in cands[split].items() if not v]
+        if missing:
+            raise UsageError(f"no foregrounds of class {', '.join(missing)} for split {split.display}")
+    return cands[split]
+
+
+def _make_image(job: tuple[Split, int, int]) -> tuple[str, int, int, str, dict]:
+    """Generate image ``index`` (0-based) of ``split`` in spec group ``group``; writes the JPEG."""
+    split, index, group = job
+    cfg: SynthConfig = _STATE["cfg"]
+    g = SPEC_GROUPS[group]
+    rng = np.random.default_rng(_stable_seed(cfg.seed, "image", split.value, index))
+    w0, h0 = g.sizes[int(rng.integers(len(g.sizes)))]
+    W, H = max(int(round(w0 * cfg.res)), 16), max(int(round(h0 * cfg.res)), 16)
+    pool = SPLIT_POOL[split]
+    if _STATE["bgs"] is None:
+        bi = int(rng.integers(POOL_SIZE[pool]))
+        bg, bg_name = procedural(cfg.seed, pool, bi, W, H), f"{pool.value}/{bi}"
+    else:
+        files = _STATE["bgs"][pool]
+        f = files[int(rng.integers(len(files)))]
+        bg, bg_name = load_background(f, W, H), f"{pool.value}/{f.name}"
+    cands = _candidates(split)
+    for _attempt in range(MAX_ATTEMPTS):  # re-draw the rare layout in which every object is dropped
+        n_obj = int(rng.integers(g.objects[0], g.objects[1] + 1))
+        placements = []
+        for _ in range(n_obj):
+            cls = int(rng.integers(len(cands)))  # each object class equally likely
+            keys = cands[cls]
+            fg = _STATE["src"].get(keys[int(rng.integers(len(keys)))])
+            s = float(rng.uniform(*g.scale))
+            fw, fh = scaled_size(fg, s)
+            if fw > W or fh > H:  # too large for this canvas: shrink to fit
+                s *= min(W / fw, H / fh) * 0.98
+                fw, fh = scaled_size(fg, s)
+            tx = int(rng.integers(0, W - fw + 1))
+            ty = int(rng.integers(0, H - fh + 1))
+            placements.append(Placement(fg, s, tx, ty))
+        img, inst = composite(bg, placements, cfg.min_visible)
+        if inst[Category.OBJECTS]:
+            break
+    name = f"{index + 1:06d}.jpg"
+    ok, buf = cv2.imencode(
+        ".jpg", cv2.cvtColor(img, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, cfg.jpeg_quality]
+    )
+    (_STATE["out"] / split.value / "images" / name).write_bytes(buf.tobytes())
+    return (
+        name,
+        W,
+        H,
+        bg_name,
+        {c.value: [(k, [p.tolist() for p in polys], src) for k, polys, src in v] for c, v in inst.items()},
+    )
+
+
+def _jobs(cfg: SynthConfig, split: Split) -> list[tuple[Split, int, int]]:
+    jobs, i = [], 0
+    for group, n in enumerate(cfg.plan(split)):
+        for _ in range(n):
+            jobs.append((split, i, group))
+            i += 1
+    return jobs
+
+
+def _run(cfg: SynthConfig, out_dir: Path, jobs: list) -> Iterator[tuple[str, int, int, str, dict]]:
+    if cfg.workers == 1:
+        _init_worker(cfg, str(out_dir))
+        for j in jobs:
+            yield _make_image(j)
+        return
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(cfg.workers, initializer=_init_worker, initargs=(cfg, str(out_dir))) as pool:
+        yield from pool.imap(_make_image, jobs, chunksize=4)
+
+
+def _record(image_id: int, name: str, w: int, h: int, background: str, inst: dict) -> ImageRecord:
+    per = {}
+    for c in CATEGORIES:
+        per[c] = tuple(
+            Instance(class_id=k, polygons=tuple(np.asarray(p) for p in polys), id=j + 1, source=src)
+            for j, (k, polys, src) in enumerate(inst[c.value])
+        )
+    return ImageRecord(id=image_id, file_name=name, width=w, height=h, instances=per, background=background)
+
+
+def synthesize(
+    out: str | Path, cfg: SynthConfig, overwrite: bool = False, progress: Callable[[int], None] | None = None
+) -> dict:
+    """Generate the dataset at ``out``; returns the manifest. Built in a temporary sibling folder
+    and renamed into place at the end, so a failed run leaves nothing half-written."""
+    out = Path(out)
+    if out.exists() and any(out.iterdir()) and not overwrite:
+        raise UsageError(f"{out}: folder exists and is not empty (use --overwrite)")
+    if cfg.foregrounds:
+        FolderSource(Path(cfg.foregrounds))  # validate the manifest before any work
+    if cfg.backgrounds:
+        folder_pools(Path(cfg.backgrounds))
+    tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    try:
+        split_counts = {}
+        for split in cfg.splits:
+            (tmp / split.value / "images").mkdir(parents=True, exist_ok=True)
+            recs = []
+            for i, (name, w, h, bg, inst) in enumerate(_run(cfg, tmp, _jobs(cfg, split))):
+                recs.append(_record(i + 1, name, w, h, bg, inst))
+                if progress:
+                    progress(1)
+            write_split_annotations(tmp, split, recs)
+            split_counts[split.value] = counts(recs)
+        manifest = {
+            "format": "momaviz-moma",
+            "format_version": FORMAT_VERSION,
+            "taxonomy": taxonomy.as_dict(),
+            "splits": split_counts,
+            "generator": {
+                "tool": "momaviz synth",
+                "momaviz_version": __version__,
+                "preset": cfg.preset.value,
+                "scale": cfg.scale,
+                "seed": cfg.seed,
+                "resolution": cfg.res,
+                "min_visible": cfg.min_visible,
+                "jpeg_quality": cfg.jpeg_quality,
+                "foregrounds": cfg.foregrounds or "builtin",
+                "backgrounds": cfg.backgrounds or "procedural",
+                "spec_groups": [asdict(g) for g in SPEC_GROUPS],
+                "images_per_group": {s.value: cfg.plan(s) for s in cfg.splits},
+            },
+            "part_table": PART_TABLE if not cfg.foregrounds else None,
+        }
+        write_json_atomic(tmp / MANIFEST, manifest, indent=1)
+        if out.exists():
+            shutil.rmtree(out)
+        os.replace(tmp, out)
+        return manifest
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def total_images(cfg: SynthConfig) -> int:
+    return sum(sum(cfg.plan(s)) for s in cfg.splits)
+
+
+__all__ = ["Preset", "SynthConfig", "synthesize", "total_images", "write_bytes_atomic"]

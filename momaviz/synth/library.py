@@ -1,0 +1,458 @@
+"""The built-in procedural foreground library: rendered bottles, cups, hammers and knives.
+
+Every object is a set of named parts; each part has one grasp type and belongs to zero or more
+task regions (a task region is the union of its parts). ``PART_TABLE`` is the mapping documented in
+the README. Objects are drawn upright at twice the target resolution (polygons filled into a part
+label map, shaded and textured per material), posed (rotation, flip, foreshortening), then reduced
+to the target resolution with area averaging, which anti-aliases the edges.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ..taxonomy import CLASSES, Category
+from .foreground import Foreground
+
+GT = CLASSES[Category.GRASP_TYPES]
+TK = CLASSES[Category.TASK_REGIONS]
+
+# kind -> part -> (grasp type, tasks). The knife blade (with its cutting edge) is in no task region.
+PART_TABLE: dict[str, dict[str, tuple[str, tuple[str, ...]]]] = {
+    "bottle": {
+        "cap": ("lateral_tripod", ("use",)),
+        "body": ("cylindrical", ("carry", "use")),
+        "base": ("precision_disk", ("handover",)),
+    },
+    "mug": {"body": ("cylindrical", ("use", "handover")), "handle": ("hook", ("carry", "use"))},
+    "hammer": {
+        "head": ("hook", ("handover",)),
+        "shaft": ("cylindrical", ("carry", "use")),
+        "grip": ("light_tool", ("carry", "use")),
+    },
+    "knife": {
+        "blade": ("prismatic_4_finger", ()),
+        "bolster": ("adducted_thumb", ("handover", "use")),
+        "handle": ("light_tool", ("carry", "use")),
+    },
+    "spray_bottle": {
+        "trigger_head": ("hook", ("use",)),
+        "body": ("cylindrical", ("carry", "use")),
+        "base": ("precision_disk", ("handover",)),
+    },
+    "wine_glass": {
+        "bowl": ("cylindrical", ("use",)),
+        "stem": ("prismatic_4_finger", ("carry", "use")),
+        "foot": ("precision_disk", ("handover",)),
+    },
+    "mallet": {"head": ("cylindrical", ("handover",)), "handle": ("light_tool", ("carry", "use"))},
+    "guard_knife": {
+        "blade": ("prismatic_4_finger", ()),
+        "guard": ("adducted_thumb", ("handover", "use")),
+        "handle": ("light_tool", ("carry", "use")),
+    },
+    "cleaver": {
+        "blade": ("prismatic_4_finger", ()),
+        "bolster": ("adducted_thumb", ("handover",)),
+        "handle": ("light_tool", ("carry", "use")),
+    },
+}
+KIND_CLASS = {
+    "bottle": "bottle",
+    "mug": "cup",
+    "hammer": "hammer",
+    "knife": "knife",
+    "spray_bottle": "bottle",
+    "wine_glass": "cup",
+    "mallet": "hammer",
+    "guard_knife": "knife",
+    "cleaver": "knife",
+}
+STANDARD_KINDS = ("bottle", "mug", "hammer", "knife")
+IRREGULAR_KINDS = {
+    "bottle": ("spray_bottle",),
+    "cup": ("wine_glass",),
+    "hammer": ("mallet",),
+    "knife": ("guard_knife", "cleaver"),
+}
+
+MATERIALS = {
+    "plastic": dict(noise=6, spec=0.5, grain=0.0),
+    "glass": dict(noise=3, spec=0.9, grain=0.0),
+    "ceramic": dict(noise=4, spec=0.6, grain=0.0),
+    "wood": dict(noise=8, spec=0.1, grain=28.0),
+    "metal": dict(noise=10, spec=0.8, grain=10.0),
+    "rubber": dict(noise=5, spec=0.15, grain=0.0),
+}
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    """A physical object of the library: ``kind`` + shape/colour parameters drawn from ``seed``."""
+
+    object_id: str
+    kind: str
+    object_set: str  # standard | irregular
+    seed: int
+
+    @property
+    def class_name(self) -> str:
+        return KIND_CLASS[self.kind]
+
+
+@dataclass(frozen=True)
+class Pose:
+    angle: float  # degrees, counter-clockwise
+    flip: bool
+    squash: float  # foreshortening along the object's long axis, 0.7..1
+    light: float  # -1 (light from the left) .. 1
+
+
+def _stable_seed(*parts: object) -> int:
+    return int.from_bytes(hashlib.sha256("/".join(map(str, parts)).encode()).digest()[:8], "little")
+
+
+def _rect(x0: float, y0: float, x1: float, y1: float) -> np.ndarray:
+    return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=np.float64)
+
+
+def _arc(cx: float, cy: float, rx: float, ry: float, a0: float, a1: float, n: int = 24) -> np.ndarray:
+    t = np.linspace(np.radians(a0), np.radians(a1), n)
+    return np.stack([cx + rx * np.cos(t), cy + ry * np.sin(t)], axis=1)
+
+
+def _colour(rng: np.random.Generator, material: str) -> tuple[int, int, int]:
+    if material == "wood":
+        base = np.array([120, 80, 45]) * rng.uniform(0.7, 1.3)
+    elif material == "metal":
+        base = np.array([160, 165, 170]) * rng.uniform(0.7, 1.15)
+    elif material == "rubber":
+        base = np.array(rng.choice([[40, 40, 45], [150, 30, 30], [30, 60, 140], [200, 140, 20]]))
+    elif material == "glass":
+        base = np.array(rng.choice([[90, 160, 90], [150, 110, 60], [170, 200, 215], [60, 110, 80]]))
+    else:
+        base = rng.uniform(40, 230, 3)
+    return tuple(int(v) for v in np.clip(base, 0, 255))  # type: ignore[return-value]
+
+
+def _parts(spec: ObjectSpec, u: float) -> list[tuple[str, list[np.ndarray], str]]:
+    """Upright part polygons (unit ``u`` = pixels per shape unit), drawn in list order."""
+    r = np.random.default_rng(spec.seed)
+    k = spec.kind
+    if k in ("bottle", "spray_bottle"):
+        h = r.uniform(2.4, 3.0)
+        bw = r.uniform(0.7, 1.0)
+        nw = bw * r.uniform(0.32, 0.45)
+        cx = bw / 2 + 0.05
+        if k == "bottle":
+            ch = r.uniform(0.18, 0.28)
+            top = [("cap", [_rect(cx - nw / 2 - 0.02, 0, cx + nw / 2 + 0.02, ch)], "plastic")]
+        else:
+            ch = r.uniform(0.45, 0.6)
+            head = np.array(
+                [
+                    [cx - nw / 2, ch],
+                    [cx - nw / 2, 0.1],
+                    [cx + nw * 1.6, 0.0],
+                    [cx + nw * 1.7, 0.12],
+                    [cx + nw / 2, 0.2],
+                    [cx + nw / 2 + 0.05, ch * 0.8],
+                    [cx + nw / 2, ch],
+                ]
+            )
+            top = [("trigger_head", [head], "plastic")]
+        sh = ch + r.uniform(0.25, 0.45)
+        base_h = r.uniform(0.12, 0.18)
+        body = np.concatenate(
+            [
+                [[cx - nw / 2, ch], [cx + nw / 2, ch]],
+                _arc(cx + nw / 2, sh, bw / 2 - nw / 2, sh - ch, -90, 0, 10),
+                [[cx + bw / 2, h - base_h], [cx - bw / 2, h - base_h]],
+                _arc(cx - nw / 2, sh, bw / 2 - nw / 2, sh - ch, 180, 270, 10),
+            ]
+        )
+        base = _rect(cx - bw / 2, h - base_h, cx + bw / 2, h)
+        mat = "glass" if k == "bottle" and r.random() < 0.5 else "plastic"
+        parts = top + [("body", [body], mat), ("base", [base], mat)]
+    elif k == "mug":
+        w, h = r.uniform(0.9, 1.2), r.uniform(0.9, 1.3)
+        body = np.concatenate(
+            [[[0.05, 0.05], [0.05 + w, 0.05]], _arc(0.05 + w / 2, h, w / 2, 0.08, 0, 180, 12)]
+        )
+        hy, hr = 0.05 + h * 0.45, h * r.uniform(0.28, 0.36)
+        outer = _arc(0.05 + w - 0.05, hy, hr * 1.1, hr, -80, 80, 20)
+        inner = _arc(0.05 + w - 0.05, hy, hr * 0.62, hr * 0.55, 80, -80, 20)
+        parts = [("handle", [np.concatenate([outer, inner])], "ceramic"), ("body", [body], "ceramic")]
+    elif k == "wine_glass":
+        bw, bh = r.uniform(0.7, 0.9), r.uniform(0.8, 1.0)
+        cx = 0.55
+        bowl = np.concatenate(
+            [
+                [[cx - bw / 2, 0.05], [cx + bw / 2, 0.05]],
+                _arc(cx, 0.05 + bh * 0.4, bw / 2, bh * 0.6, 0, 180, 20),
+            ]
+        )
+        sh = r.uniform(0.8, 1.1)
+        top = 0.05 + bh
+        stem = _rect(cx - 0.05, top - 0.02, cx + 0.05, top + sh)
+        foot = np.concatenate(
+            [
+                [[cx - 0.05, top + sh], [cx + 0.05, top + sh]],
+                [[cx + 0.4, top + sh + 0.1], [cx - 0.4, top + sh + 0.1]],
+            ]
+        )
+        parts = [("bowl", [bowl], "glass"), ("stem", [stem], "glass"), ("foot", [foot], "glass")]
+    elif k in ("hammer", "mallet"):
+        L = r.uniform(2.6, 3.2)
+        hw = r.uniform(0.16, 0.22)
+        cx = 0.7
+        if k == "hammer":
+            head = np.array(
+                [
+                    [cx - 0.55, 0.05],
+                    [cx + 0.35, 0.05],
+                    [cx + 0.7, 0.12],
+                    [cx + 0.72, 0.2],
+                    [cx + 0.35, 0.28],
+                    [cx - 0.55, 0.3],
+                    [cx - 0.6, 0.17],
+                ]
+            )
+            hb, mats = 0.3, ("metal", "wood", "rubber")
+            parts = [("head", [head], mats[0])]
+        else:
+            head = np.concatenate(
+                [_arc(cx - 0.45, 0.3, 0.08, 0.25, 90, 270, 10), _arc(cx + 0.45, 0.3, 0.08, 0.25, -90, 90, 10)]
+            )
+            hb, mats = 0.55, ("wood", "wood", "wood")
+            parts = [("head", [head], "rubber" if r.random() < 0.5 else "wood")]
+        if k == "hammer":
+            split = hb + (L - hb) * r.uniform(0.45, 0.6)
+            parts += [
+                ("shaft", [_rect(cx - hw / 2, hb - 0.02, cx + hw / 2, split)], mats[1]),
+                ("grip", [_rect(cx - hw / 2 - 0.03, split, cx + hw / 2 + 0.03, L)], mats[2]),
+            ]
+        else:
+            parts += [("handle", [_rect(cx - hw / 2, hb - 0.02, cx + hw / 2, L)], "wood")]
+    else:  # knives
+        L = r.uniform(2.6, 3.2)
+        cx = 0.45
+        bw = r.uniform(0.22, 0.3) if k != "cleaver" else r.uniform(0.6, 0.8)
+        hw = r.uniform(0.16, 0.22)
+        blade_len = L * r.uniform(0.55, 0.62)
+        tip = 0.05
+        if k == "cleaver":
+            blade = _rect(cx - hw / 2, tip, cx - hw / 2 + bw, tip + blade_len)
+        else:
+            blade = np.array(
+                [
+                    [cx - hw / 2, tip + 0.3],
+                    [cx - hw / 2 + bw * 0.3, tip],
+                    [cx - hw / 2 + bw, tip + 0.25],
+                    [cx - hw / 2 + bw, tip + blade_len],
+                    [cx - hw / 2, tip + blade_len],
+                ]
+            )
+        bt = tip + blade_len
+        if k == "guard_knife":
+            guard = _rect(cx - hw / 2 - 0.12, bt, cx + hw / 2 + 0.12 + (bw - hw), bt + 0.1)
+            second = ("guard", [guard], "metal")
+            ht = bt + 0.1
+        else:
+            bol = _rect(cx - hw / 2, bt, cx - hw / 2 + max(bw, hw), bt + 0.18)
+            second = ("bolster", [bol], "metal")
+            ht = bt + 0.18
+        handle = np.concatenate(
+            [[[cx - hw / 2, ht], [cx + hw / 2, ht]], _arc(cx, L - 0.08, hw / 2, 0.08, 0, 180, 10)]
+        )
+        parts = [
+            ("blade", [blade], "metal"),
+            second,
+            ("handle", [handle], "wood" if r.random() < 0.6 else "rubber"),
+        ]
+    return [(name, [p * u for p in polys], mat) for name, polys, mat in parts]
+
+
+def _shade(
+    mask: np.ndarray, colour: tuple[int, int, int], material: str, rng: np.random.Generator, light: float
+) -> np.ndarray:
+    """Shaded, textured colour (H, W, 3) float32 for one part; zero outside ``mask``."""
+    ys, xs = np.nonzero(mask)
+    if len(xs) == 0:
+        return np.zeros((*mask.shape, 3), np.float32)
+    x0, x1, y0, y1 = xs.min(), xs.max() + 1, ys.min(), ys.max() + 1
+    h, w = mask.shape
+    horizontal = (x1 - x0) > 1.6 * (y1 - y0)
+    if horizontal:
+        t = (np.arange(h, dtype=np.float32) - y0) / max(y1 - y0, 1)
+        t = np.clip(t, 0, 1)[:, None] * np.ones((1, w), np.float32)
+    else:
+        t = (np.arange(w, dtype=np.float32) - x0) / max(x1 - x0, 1)
+        t = np.clip(t, 0, 1)[None, :] * np.ones((h, 1), np.float32)
+    m = MATERIALS[material]
+    centre = 0.5 - 0.2 * light
+    shade = 0.35 + 0.65 * np.sin(np.pi * t) ** 0.6 * (1 - 0.25 * (t - centre))
+    spec = m["spec"] * np.exp(-((t - (centre - 0.15)) ** 2) / 0.004)
+    img = np.asarray(colour, np.float32)[None, None, :] * shade[..., None] + 255 * spec[..., None] * 0.6
+    if m["grain"]:
+        along = np.arange(w if horizontal else h, dtype=np.float32)
+        phase = rng.uniform(0, 6.28)
+        freq = rng.uniform(0.05, 0.12)
+        wob = cv2.resize(rng.normal(0, 1, (1, 8)).astype(np.float32), (max(w, h), 1))[0] * 3
+        if horizontal:
+            g = np.sin(
+                np.arange(h, dtype=np.float32)[:, None] * freq * 4
+                + phase
+                + wob[None, :w]
+                + 0.02 * along[None, :]
+            )
+        else:
+            g = np.sin(
+                np.arange(w, dtype=np.float32)[None, :] * freq * 4
+                + phase
+                + wob[:h, None]
+                + 0.02 * along[:, None]
+            )
+        img += m["grain"] * g[..., None] * 0.5
+    small = rng.normal(0, m["noise"], (max(h // 6, 1), max(w // 6, 1), 1)).astype(np.float32)
+    img += cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)[..., None]
+    dist = cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, 3)
+    img *= np.clip(0.55 + dist / 6.0, 0, 1)[..., None]
+    return np.where(mask[..., None], img, 0)
+
+
+def render(spec: ObjectSpec, pose: Pose, pose_id: str, resolution: float = 1.0) -> Foreground:
+    """Render ``spec`` in ``pose``; ``resolution`` 1.0 gives objects of about 300-750 px."""
+    ss = 2  # supersampling factor
+    u = 230.0 * resolution * ss
+    parts = _parts(spec, u)
+    rng = np.random.default_rng(spec.seed + 1)
+    pts = np.concatenate([p for _, polys, _ in parts for p in polys])
+    pad = 4 * ss
+    W = int(np.ceil(pts[:, 0].max())) + pad
+    H = int(np.ceil(pts[:, 1].max())) + pad
+    label = np.zeros((H, W), np.uint8)
+    for i, (_, polys, _) in enumerate(parts, start=1):
+        cv2.fillPoly(label, [np.round(p).astype(np.int32) for p in polys], i)
+    colours = {mat: _colour(np.random.default_rng(spec.seed + 7 + j), mat) for j, mat in enumerate(MATERIALS)}
+    rgb = np.zeros((H, W, 3), np.float32)
+    for i, (_name, _, mat) in enumerate(parts, start=1):
+        rgb += _shade(label == i, colours[mat], mat, rng, pose.light)
+    if spec.kind == "bottle":  # a printed label band on the body
+        bi = [n for n, _, _ in parts].index("body") + 1
+        ys, xs = np.nonzero(label == bi)
+        y0 = int(ys.min() + (ys.max() - ys.min()) * 0.45)
+        band = np.zeros_like(label, bool)
+        band[y0 : y0 + int((ys.max() - ys.min()) * 0.3)] = True
+        band &= label == bi
+        lab_col = np.asarray(_colour(np.random.default_rng(spec.seed + 99), "plastic"), np.float32)
+        rgb[band] = rgb[band] * 0.3 + lab_col * 0.7
+    alpha = (label > 0).astype(np.float32) * 255
+    # pose: foreshortening along y, flip, rotation; one affine for colour/alpha (linear) and labels (nearest)
+    c = np.array([W / 2, H / 2])
+    A = np.array([[1.0, 0, 0], [0, pose.squash, 0]])
+    A[:, 2] = c - A[:, :2] @ c
+    if pose.flip:
+        A = np.array([[-1.0, 0, W], [0, 1, 0]]) @ np.vstack([A, [0, 0, 1]])
+    R = cv2.getRotationMatrix2D((W / 2, H / 2), pose.angle, 1.0)
+    M = R @ np.vstack([A, [0, 0, 1]])
+    corners = np.array([[0, 0, 1], [W, 0, 1], [0, H, 1], [W, H, 1]], np.float64) @ M.T
+    mn, mx = corners.min(0), corners.max(0)
+    M[:, 2] -= mn
+    size = (int(np.ceil(mx[0] - mn[0])), int(np.ceil(mx[1] - mn[1])))
+    rgb_w = cv2.warpAffine(rgb, M, size, flags=cv2.INTER_LINEAR)
+    a_w = cv2.warpAffine(alpha, M, size, flags=cv2.INTER_LINEAR)
+    lab_w = cv2.warpAffine(label, M, size, flags=cv2.INTER_NEAREST)
+    out = (size[0] // ss, size[1] // ss)
+    rgb_s = cv2.resize(rgb_w, out, interpolation=cv2.INTER_AREA)
+    a_s = cv2.resize(a_w, out, interpolation=cv2.INTER_AREA)
+    lab_s = cv2.resize(lab_w, out, interpolation=cv2.INTER_NEAREST)
+    ys, xs = np.nonzero(a_s >= 128)
+    x0, x1, y0, y1 = xs.min(), xs.max() + 1, ys.min(), ys.max() + 1
+    rgb_s, a_s, lab_s = rgb_s[y0:y1, x0:x1], a_s[y0:y1, x0:x1], lab_s[y0:y1, x0:x1]
+    # area averaging premultiplied the colour by coverage: divide it back out (straight alpha)
+    rgba = np.dstack([np.clip(rgb_s / np.maximum(a_s[..., None] / 255, 1e-3), 0, 255), a_s]).astype(np.uint8)
+    obj = a_s >= 128
+    table = PART_TABLE[spec.kind]
+    layers: dict[Category, list[tuple[int, np.ndarray]]] = {
+        Category.OBJECTS: [(CLASSES[Category.OBJECTS].index(spec.class_name), obj)],
+        Category.GRASP_TYPES: [],
+        Category.TASK_REGIONS: [],
+    }
+    part_masks = {}
+    for i, (name, _, _) in enumerate(parts, start=1):
+        m = (lab_s == i) & obj
+        part_masks[name] = m
+        layers[Category.GRASP_TYPES].append((GT.index(table[name][0]), m))
+    for t in TK:
+        members = [part_masks[n] for n, (_, tasks) in table.items() if t in tasks]
+        if members:
+            layers[Category.TASK_REGIONS].append((TK.index(t), np.logical_or.reduce(members)))
+    return Foreground(spec.object_id, pose_id, spec.object_set, np.ascontiguousarray(rgba), layers)
+
+
+# ----------------------------------------------------------------------------------- the library
+
+OBJECT_CLASSES = CLASSES[Category.OBJECTS]
+
+
+@dataclass(frozen=True)
+class LibraryEntry:
+    spec: ObjectSpec
+    role: str  # "train" (Train-S/Val-S1/Val-S2), "test" (Test-S) or "irregular" (Test-I)
+    train_poses: tuple[Pose, ...]
+    val_poses: tuple[Pose, ...]
+
+
+def _pose(seed: int) -> Pose:
+    r = np.random.default_rng(seed)
+    return Pose(
+        angle=float(r.uniform(-180, 180)),
+        flip=bool(r.random() < 0.5),
+        squash=float(r.uniform(0.7, 1.0)),
+        light=float(r.uniform(-1, 1)),
+    )
+
+
+@functools.lru_cache(maxsize=8)
+def build_library(
+    seed: int = 0,
+    train_objects: int = 8,
+    test_objects: int = 3,
+    irregular_objects: int = 6,
+    train_poses: int = 6,
+    val_poses: int = 2,
+) -> tuple[LibraryEntry, ...]:
+    """The object list: per class ``train_objects`` standard objects (Train-S, Val-S1, Val-S2),
+    ``test_objects`` unseen standard objects (Test-S) and ``irregular_objects`` irregular ones (Test-I).
+    Training objects get ``train_poses`` poses for Train-S/Val-S1 and ``val_poses`` other poses for Val-S2;
+    test objects get ``train_poses`` poses."""
+    entries = []
+    for cls in OBJECT_CLASSES:
+        std_kind = {"bottle": "bottle", "cup": "mug", "hammer": "hammer", "knife": "knife"}[cls]
+        groups = [
+            ("train", std_kind, "standard", train_objects),
+            ("test", std_kind, "standard", test_objects),
+        ]
+        for role, kind, oset, n in groups:
+            for j in range(n):
+                oid = f"{cls}-{role}-{j:02d}"
+                spec = ObjectSpec(oid, kind, oset, _stable_seed(seed, oid) % (2**31))
+                poses = tuple(
+                    _pose(_stable_seed(seed, oid, "pose", p)) for p in range(train_poses + val_poses)
+                )
+                vp = poses[train_poses:] if role == "train" else ()
+                entries.append(LibraryEntry(spec, role, poses[:train_poses], vp))
+        kinds = IRREGULAR_KINDS[cls]
+        for j in range(irregular_objects):
+            kind = kinds[j % len(kinds)]
+            oid = f"{cls}-irregular-{j:02d}"
+            spec = ObjectSpec(oid, kind, "irregular", _stable_seed(seed, oid) % (2**31))
+            poses = tuple(_pose(_stable_seed(seed, oid, "pose", p)) for p in range(train_poses))
+            entries.append(LibraryEntry(spec, "irregular", poses, ()))
+    return tuple(entries)
