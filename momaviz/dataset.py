@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import msgspec
 import numpy as np
 
 from . import taxonomy
@@ -445,3 +446,81 @@ def read_labelme(
             raise DatasetError(f"{path}: shapes[{i}] has fewer than 3 points")
         shapes.append((label, pts))
     return w, h, shapes
+
+
+# ------------------------------------------------------------------ fast partial reads (evaluation)
+
+
+class _Img(msgspec.Struct):
+    id: int
+    file_name: str
+    width: int
+    height: int
+
+
+class _Cat(msgspec.Struct):
+    id: int
+    name: str | None = None
+
+
+class _Ann(msgspec.Struct):
+    image_id: int
+    category_id: int
+    iscrowd: int = 0
+
+
+class _CocoHead(msgspec.Struct):
+    images: list[_Img]
+    annotations: list[_Ann]
+    categories: list[_Cat]
+
+
+_HEAD = msgspec.json.Decoder(_CocoHead)
+
+
+@dataclass(frozen=True, eq=False)
+class GroundTruthHead:
+    """What evaluation needs of one COCO file without building polygons: the image table and, per
+    0-based class, the number of non-crowd instances; ``has_crowd`` and ``named`` (all categories named)."""
+
+    path: Path
+    image_ids: np.ndarray  # (N,) int64
+    widths: np.ndarray  # (N,) int64
+    heights: np.ndarray  # (N,) int64
+    file_names: tuple[str, ...]
+    n_gt: tuple[int, ...]
+    has_crowd: bool
+    named: bool
+
+
+def read_ground_truth_head(path: Path, category: Category) -> GroundTruthHead:
+    """Fast structural read of a COCO instances file (typed decode; polygons are skipped)."""
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise DatasetError(f"{path}: COCO annotation file not found") from None
+    try:
+        head = _HEAD.decode(raw)
+    except msgspec.ValidationError as e:
+        raise DatasetError(f"{path}: not a COCO instances file ({e})") from None
+    except msgspec.DecodeError:
+        read_coco_file(path)  # raises the precise malformed-JSON message
+        raise DatasetError(f"{path}: malformed JSON") from None
+    k = len(CLASSES[category])
+    n_gt = [0] * k
+    crowd = False
+    for a in head.annotations:
+        if a.iscrowd:
+            crowd = True
+        elif 1 <= a.category_id <= k:
+            n_gt[a.category_id - 1] += 1
+    return GroundTruthHead(
+        path=path,
+        image_ids=np.array([i.id for i in head.images], dtype=np.int64),
+        widths=np.array([i.width for i in head.images], dtype=np.int64),
+        heights=np.array([i.height for i in head.images], dtype=np.int64),
+        file_names=tuple(i.file_name for i in head.images),
+        n_gt=tuple(n_gt),
+        has_crowd=crowd,
+        named=all(c.name for c in head.categories),
+    )

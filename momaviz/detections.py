@@ -6,18 +6,22 @@ segmentation: RLE}``; ``category_id`` is 1-based, boxes are xywh in pixels.
 
 from __future__ import annotations
 
-import math
-from collections.abc import Iterable, Sequence
+import contextlib
+import gc
+import json
+import re
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import Path
 
+import msgspec
 import numpy as np
 
-from .dataset import SplitData
+from .dataset import GroundTruthHead
 from .errors import PredictionsError
-from .io import read_json, write_json_atomic
-from .taxonomy import CLASSES, Category
+from .io import write_json_atomic
+from .taxonomy import CLASSES, Category, Split
 
 
 class MatchBy(StrEnum):
@@ -82,6 +86,10 @@ class Detections:
             self.image_id, self.category, self.boxes_xyxy[idx], self.labels[idx], self.scores[idx], masks
         )
 
+    def to_results(self) -> list[Result]:
+        """The same entries as ``to_coco`` as typed ``Result`` structs."""
+        return msgspec.convert(self.to_coco(), list[Result])
+
     def to_coco(self) -> list[dict]:
         """COCO results entries (bbox xywh, rounded to 0.01 px; score to 1e-6)."""
         out = []
@@ -111,113 +119,250 @@ def write_results(path: str | Path, detections: Iterable[Detections]) -> int:
     return len(entries)
 
 
-def _finite(v: object) -> bool:
-    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+class Rle(msgspec.Struct, gc=False):
+    """A COCO RLE: ``size`` is [h, w]; ``counts`` compressed (str) or uncompressed (list)."""
+
+    size: list[int]
+    counts: str | list[int]
 
 
-def validate_results(
-    path: Path, data: object, split: SplitData, category: Category, match_by: MatchBy = MatchBy.IMAGE_ID
-) -> list[dict]:
-    """Check a loaded results list against ``split``; returns entries keyed by ``image_id``.
+class Result(msgspec.Struct, omit_defaults=True, gc=False):
+    """One COCO results entry (bbox is xywh in pixels, category_id 1-based)."""
 
-    Raises ``PredictionsError`` naming the file and the first offending entry.
-    """
+    image_id: int | str
+    category_id: int
+    score: float
+    bbox: list[float] | None = None
+    segmentation: Rle | None = None
+    file_name: str | None = None
+
+
+_DECODER = msgspec.json.Decoder(list[Result])
+
+
+@contextlib.contextmanager
+def gc_paused() -> Iterator[None]:
+    """Pause the cyclic garbage collector while allocating many small acyclic objects (a decode of
+    100K entries otherwise triggers dozens of full collections); restores the previous state."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
+_AT = re.compile(r"at `\$\[(\d+)\](?:\.(\w+))?")
+
+
+def _located(path: Path, err: msgspec.ValidationError) -> PredictionsError:
+    """Turn msgspec's ``... - at `$[12].score``` into ``PATH: entry 12: ...``."""
+    msg = str(err)
+    m = _AT.search(msg)
+    if m is None:
+        return PredictionsError(
+            f"{path}: not a COCO results file (expected a JSON list of detections): {msg}"
+        )
+    text = msg.split(" - at ")[0]
+    missing = re.match(r"Object missing required field `(\w+)`", text)
+    if missing:
+        text = f"'{missing.group(1)}' missing"
+    elif m.group(2):
+        text = f"'{m.group(2)}': {text[0].lower()}{text[1:]}"
+    return PredictionsError(f"{path}: entry {m.group(1)}: {text}")
+
+
+def decode_results(path: Path, raw: bytes) -> list[Result]:
+    """Typed decode of a results file. Non-standard JSON (NaN, Infinity) goes through the standard
+    library, so such entries are still reported by index rather than as unreadable."""
+    try:
+        with gc_paused():
+            return _DECODER.decode(raw)
+    except msgspec.ValidationError as e:
+        raise _located(path, e) from None
+    except msgspec.DecodeError:
+        pass
+    try:
+        data = json.loads(raw)
+    except json.JSONDecodeError as e:
+        raise PredictionsError(
+            f"{path}: malformed JSON at line {e.lineno} column {e.colno}: {e.msg}"
+        ) from None
+    except UnicodeDecodeError:
+        raise PredictionsError(f"{path}: not a UTF-8 text file") from None
     if not isinstance(data, list):
         raise PredictionsError(f"{path}: not a COCO results file (expected a JSON list of detections)")
-    images = split.by_id()
-    by_name: dict[str, int] = {}
+    try:
+        return msgspec.convert(data, list[Result])
+    except msgspec.ValidationError as e:
+        raise _located(path, e) from None
+
+
+def _first(bad: np.ndarray) -> int | None:
+    idx = np.flatnonzero(bad)
+    return int(idx[0]) if idx.size else None
+
+
+def check_results(
+    path: Path,
+    items: list[Result],
+    gt: GroundTruthHead,
+    split: Split,
+    category: Category,
+    match_by: MatchBy = MatchBy.IMAGE_ID,
+) -> list[Result]:
+    """Check decoded entries against the split's images and the taxonomy (vectorised); the entry
+    reported is the first offending one. With ``match_by`` file_name, ids are resolved in place."""
+    n = len(items)
+    if n == 0:
+        return items
+    problems: list[tuple[int, str]] = []
+    pos = {int(i): j for j, i in enumerate(gt.image_ids)}
     if match_by is MatchBy.FILE_NAME:
-        for r in split.images:
-            by_name[r.file_name] = r.id
-            by_name.setdefault(r.stem, r.id)
+        by_name: dict[str, int] = {}
+        for j, name in enumerate(gt.file_names):
+            by_name[name] = j
+            by_name.setdefault(Path(name).stem, j)
+        keys = [it.file_name if it.file_name is not None else it.image_id for it in items]
+        rows = np.array([by_name.get(k, -1) if isinstance(k, str) else -1 for k in keys], dtype=np.int64)
+        b = _first(rows < 0)
+        if b is not None:
+            problems.append((b, f"file name {keys[b]!r} is not an image of {split.display}"))
+    else:
+        ids = [it.image_id for it in items]
+        rows = np.array([pos.get(i, -1) if type(i) is int else -2 for i in ids], dtype=np.int64)
+        b = _first(rows == -2)
+        if b is not None:
+            problems.append((b, "'image_id' is not an integer (use --match-by file_name for names)"))
+        b = _first(rows == -1)
+        if b is not None:
+            problems.append((b, f"unknown image id {ids[b]} (not in {split.display})"))
     k = len(CLASSES[category])
-    out = []
-    for i, e in enumerate(data):
-        where = f"{path}: entry {i}"
-        if not isinstance(e, dict):
-            raise PredictionsError(f"{where}: not an object")
-        if match_by is MatchBy.FILE_NAME:
-            key = e.get("file_name", e.get("image_id"))
-            if not isinstance(key, str) or key not in by_name:
-                raise PredictionsError(f"{where}: file name {key!r} is not an image of {split.split.display}")
-            iid = by_name[key]
+    cids = np.fromiter((it.category_id for it in items), np.int64, n)
+    b = _first((cids < 1) | (cids > k))
+    if b is not None:
+        problems.append(
+            (b, f"category id {int(cids[b])} is not in the taxonomy (expected 1..{k} for {category.value})")
+        )
+    scores = np.fromiter((it.score for it in items), np.float64, n)
+    b = _first(~np.isfinite(scores))
+    if b is not None:
+        problems.append((b, f"'score' is not a finite number ({scores[b]})"))
+    has_box = np.fromiter((it.bbox is not None for it in items), bool, n)
+    has_seg = np.fromiter((it.segmentation is not None for it in items), bool, n)
+    b = _first(~has_box & ~has_seg)
+    if b is not None:
+        problems.append((b, "needs a 'bbox' or a 'segmentation'"))
+    bi = np.flatnonzero(has_box)
+    if bi.size:
+        lens = np.fromiter((len(items[i].bbox) for i in bi), np.int64, bi.size)  # type: ignore[arg-type]
+        b = _first(lens != 4)
+        if b is not None:
+            problems.append((int(bi[b]), f"'bbox' must be 4 numbers [x, y, w, h], got {items[bi[b]].bbox}"))
         else:
-            iid = e.get("image_id")
-            if not isinstance(iid, int) or isinstance(iid, bool):
-                raise PredictionsError(
-                    f"{where}: 'image_id' missing or not an integer (use --match-by file_name for names)"
+            boxes = np.array([items[i].bbox for i in bi], dtype=np.float64)
+            b = _first(~np.isfinite(boxes).all(1))
+            if b is not None:
+                problems.append(
+                    (int(bi[b]), f"'bbox' must be 4 finite numbers [x, y, w, h], got {items[bi[b]].bbox}")
                 )
-            if iid not in images:
-                raise PredictionsError(f"{where}: unknown image id {iid} (not in {split.split.display})")
-        cid = e.get("category_id")
-        if not isinstance(cid, int) or isinstance(cid, bool) or not 1 <= cid <= k:
-            raise PredictionsError(
-                f"{where}: category id {cid!r} is not in the taxonomy (expected 1..{k} for {category.value})"
-            )
-        if "score" not in e:
-            raise PredictionsError(f"{where}: 'score' missing")
-        if not _finite(e["score"]):
-            raise PredictionsError(f"{where}: 'score' is not a finite number ({e['score']!r})")
-        bbox = e.get("bbox")
-        seg = e.get("segmentation")
-        if bbox is None and seg is None:
-            raise PredictionsError(f"{where}: needs a 'bbox' or a 'segmentation'")
-        if bbox is not None:
-            if not isinstance(bbox, list) or len(bbox) != 4 or not all(_finite(v) for v in bbox):
-                raise PredictionsError(f"{where}: 'bbox' must be 4 finite numbers [x, y, w, h], got {bbox!r}")
-            if bbox[2] < 0 or bbox[3] < 0:
-                raise PredictionsError(
-                    f"{where}: 'bbox' has a negative width or height ({bbox[2]}, {bbox[3]})"
+            b = _first((boxes[:, 2] < 0) | (boxes[:, 3] < 0))
+            if b is not None:
+                problems.append(
+                    (int(bi[b]), f"'bbox' has a negative width or height ({boxes[b, 2]}, {boxes[b, 3]})")
                 )
-        rec = images[iid]
-        if seg is not None:
-            if not isinstance(seg, dict) or "counts" not in seg or "size" not in seg:
-                raise PredictionsError(f"{where}: 'segmentation' must be an RLE {{size, counts}}")
-            if list(seg["size"]) != [rec.height, rec.width]:
-                raise PredictionsError(
-                    f"{where}: RLE size {list(seg['size'])} differs from image {rec.file_name} "
-                    f"({rec.height}x{rec.width}, [h, w])"
+    si = np.flatnonzero(has_seg & (rows >= 0))
+    if si.size:
+        sizes = [items[i].segmentation.size for i in si]  # type: ignore[union-attr]
+        ok = np.fromiter((len(z) == 2 for z in sizes), bool, si.size)
+        b = _first(~ok)
+        if b is not None:
+            problems.append((int(si[b]), "RLE 'size' must be [h, w]"))
+        else:
+            hw = np.array(sizes, dtype=np.int64)
+            r = rows[si]
+            b = _first((hw[:, 0] != gt.heights[r]) | (hw[:, 1] != gt.widths[r]))
+            if b is not None:
+                j = int(r[b])
+                problems.append(
+                    (
+                        int(si[b]),
+                        f"RLE size {sizes[b]} differs from image {gt.file_names[j]} "
+                        f"([h, w] = [{gt.heights[j]}, {gt.widths[j]}])",
+                    )
                 )
-            if not isinstance(seg["counts"], str | list):
-                raise PredictionsError(f"{where}: RLE 'counts' must be a string or a list")
-        entry = {"image_id": iid, "category_id": cid, "score": float(e["score"])}
-        if bbox is not None:
-            entry["bbox"] = [float(v) for v in bbox]
-        if seg is not None:
-            entry["segmentation"] = {"size": [rec.height, rec.width], "counts": seg["counts"]}
-        out.append(entry)
-    return out
+    if problems:
+        i, msg = min(problems)
+        raise PredictionsError(f"{path}: entry {i}: {msg}")
+    if match_by is MatchBy.FILE_NAME:
+        for it, r in zip(items, rows, strict=True):
+            it.image_id = int(gt.image_ids[r])
+            it.file_name = None
+    return items
 
 
 def read_results(
-    path: str | Path, split: SplitData, category: Category, match_by: MatchBy = MatchBy.IMAGE_ID
-) -> list[dict]:
+    path: str | Path,
+    gt: GroundTruthHead,
+    split: Split,
+    category: Category,
+    match_by: MatchBy = MatchBy.IMAGE_ID,
+) -> list[Result]:
+    """Read and check one COCO results file; raises ``PredictionsError`` naming file and entry."""
     path = Path(path)
-    return validate_results(
-        path, read_json(path, PredictionsError, "COCO results file"), split, category, match_by
-    )
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise PredictionsError(f"{path}: COCO results file not found") from None
+    return check_results(path, decode_results(path, raw), gt, split, category, match_by)
 
 
 def results_to_detections(
-    entries: Sequence[dict], category: Category, image_ids: Iterable[int]
+    entries: Sequence[Result], category: Category, image_ids: Iterable[int]
 ) -> dict[int, Detections]:
-    """Group validated entries into per-image ``Detections`` (every id in ``image_ids`` present)."""
-    per: dict[int, list[dict]] = {i: [] for i in image_ids}
+    """Group checked entries into per-image ``Detections`` (every id in ``image_ids`` present).
+
+    A box-only entry set gives ``masks_rle=None``; a mask-only entry gets its box from the RLE.
+    """
+    from pycocotools import mask as mask_utils
+
+    per: dict[int, list[Result]] = {int(i): [] for i in image_ids}
     for e in entries:
-        per.setdefault(e["image_id"], []).append(e)
+        per.setdefault(int(e.image_id), []).append(e)
+    has_masks = all(e.segmentation is not None for e in entries)
     out = {}
-    has_masks = all("segmentation" in e for e in entries)
     for iid, es in per.items():
-        boxes = np.array(
-            [[b[0], b[1], b[0] + b[2], b[1] + b[3]] for b in (e.get("bbox", [0, 0, 0, 0]) for e in es)],
-            dtype=np.float64,
-        ).reshape(-1, 4)
+        boxes = []
+        for e in es:
+            if e.bbox is not None:
+                x, y, w, h = e.bbox
+            else:
+                seg = e.segmentation
+                x, y, w, h = mask_utils.toBbox(rle_for_pycocotools(seg))  # type: ignore[arg-type]
+            boxes.append([x, y, x + w, y + h])
+        masks = (
+            tuple({"size": list(e.segmentation.size), "counts": e.segmentation.counts} for e in es)
+            if has_masks
+            else None
+        )  # type: ignore[union-attr]
         out[iid] = Detections(
             iid,
             category,
-            boxes,
-            np.array([e["category_id"] - 1 for e in es], np.int64),
-            np.array([e["score"] for e in es], np.float64),
-            tuple(e["segmentation"] for e in es) if has_masks else None,
+            np.array(boxes, np.float64).reshape(-1, 4),
+            np.array([e.category_id - 1 for e in es], np.int64),
+            np.array([e.score for e in es], np.float64),
+            masks,
         )
     return out
+
+
+def rle_for_pycocotools(seg: Rle | dict) -> dict:
+    """An RLE in the form pycocotools' C functions take (compressed ``counts`` as bytes)."""
+    from pycocotools import mask as mask_utils
+
+    size = list(seg.size if isinstance(seg, Rle) else seg["size"])
+    counts = seg.counts if isinstance(seg, Rle) else seg["counts"]
+    if isinstance(counts, list):
+        return mask_utils.frPyObjects({"size": size, "counts": counts}, size[0], size[1])
+    return {"size": size, "counts": counts.encode("ascii")}

@@ -14,19 +14,28 @@ from __future__ import annotations
 import contextlib
 import io
 import logging
-from collections.abc import Callable
+import tempfile
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import Path
 from typing import Any, Literal
 
+import msgspec
 import numpy as np
 from pycocotools import mask as mask_utils
 
 from . import __version__
-from .dataset import MANIFEST, SplitData, annotation_path, load_split, read_coco_file
-from .detections import MatchBy, read_results
-from .errors import PredictionsError, ResultsError, UsageError
+from .dataset import (
+    MANIFEST,
+    GroundTruthHead,
+    annotation_path,
+    read_coco_file,
+    read_ground_truth_head,
+    split_dir,
+)
+from .detections import MatchBy, Result, Rle, gc_paused, read_results, rle_for_pycocotools
+from .errors import DatasetError, PredictionsError, ResultsError, UsageError
 from .io import read_json, sha256_file, write_json_atomic
 from .taxonomy import (
     CATEGORIES,
@@ -74,6 +83,25 @@ class ClassCurves:
     n_gt: list[int]
 
 
+class BoxResult(msgspec.Struct, gc=False):
+    image_id: int
+    category_id: int
+    score: float
+    bbox: list[float]
+
+
+class SegResult(msgspec.Struct, gc=False):
+    """No bbox on purpose: with one, COCO engines take the box area as the mask area."""
+
+    image_id: int
+    category_id: int
+    score: float
+    segmentation: Rle
+
+
+EngineDet = BoxResult | SegResult
+
+
 def _mean_valid(a: np.ndarray) -> float | None:
     v = a[a > -1]
     return float(np.mean(v)) if v.size else None
@@ -83,41 +111,92 @@ def _quiet() -> contextlib.AbstractContextManager:
     return contextlib.redirect_stdout(io.StringIO())
 
 
-def _named(gt: dict, category: Category) -> dict:
-    """Ground truth with the taxonomy's category list (names included: hotcoco warns without them)."""
+def _gt_dict(gt: dict | Path, category: Category) -> dict:
+    """Ground truth as a dict with the taxonomy's named category list (hotcoco warns without names)."""
+    if isinstance(gt, Path):
+        gt = read_coco_file(gt)
     return {**gt, "categories": [{"id": i + 1, "name": n} for i, n in enumerate(CLASSES[category])]}
 
 
+def prepare_dets(entries: Sequence[Result | dict], iou_type: IouType, protocol: Protocol) -> list[EngineDet]:
+    """Score-filter checked entries and shape them for one IoU type (bbox from the RLE if missing)."""
+    items = [e if isinstance(e, Result) else msgspec.convert(e, Result) for e in entries]
+    thr = SCORE_THRESHOLD[protocol]
+    if iou_type == "segm":
+        return [
+            SegResult(int(e.image_id), e.category_id, e.score, e.segmentation)  # type: ignore[arg-type]
+            for e in items
+            if e.score >= thr
+        ]
+    out: list[EngineDet] = []
+    for e in items:
+        if e.score < thr:
+            continue
+        bbox = e.bbox
+        if bbox is None:
+            bbox = [float(v) for v in mask_utils.toBbox(rle_for_pycocotools(e.segmentation))]  # type: ignore[arg-type]
+        out.append(BoxResult(int(e.image_id), e.category_id, e.score, bbox))
+    return out
+
+
+def _considered(dets: Sequence[EngineDet], k: int, max_dets: int = 100) -> list[int]:
+    """Per class, detections an engine evaluates: at most ``max_dets`` per image and class."""
+    if not dets:
+        return [0] * k
+    key = np.fromiter((d.image_id * (k + 1) + d.category_id for d in dets), np.int64, len(dets))
+    uniq, cnt = np.unique(key, return_counts=True)
+    return (
+        np.bincount(uniq % (k + 1) - 1, weights=np.minimum(cnt, max_dets), minlength=k)
+        .astype(int)
+        .tolist()[:k]
+    )
+
+
 def run_engine(
-    gt: dict,
-    dets: list[dict],
+    gt: dict | Path,
+    dets: Sequence[EngineDet],
     category: Category,
     iou_type: IouType,
     protocol: Protocol,
     engine: Engine = Engine.HOTCOCO,
+    head: GroundTruthHead | None = None,
+    exact_counts: bool = False,
 ) -> ClassCurves:
-    """Evaluate validated ``dets`` (already score-filtered) against the COCO dict ``gt``."""
+    """Evaluate prepared ``dets`` against ground truth (a COCO dict or file).
+
+    TP/FP at IoU 0.5 come from the engine's recall and the per-image detection counts when the
+    ground truth has no crowd regions (then no detection is ignored), else, or with
+    ``exact_counts``, from its per-image match records.
+    """
     k = len(CLASSES[category])
-    gt = _named(gt, category)
     iou_thrs = np.array([0.5]) if protocol is Protocol.THESIS else np.linspace(0.5, 0.95, 10)
     if engine is Engine.HOTCOCO:
         import hotcoco as lib
 
-        coco_gt = lib.COCO(gt)
-        coco_dt = coco_gt.loadRes(dets) if dets else coco_gt.loadRes([])
+        if isinstance(gt, Path) and head is not None and head.named:
+            coco_gt = lib.COCO(str(gt))  # hotcoco parses the file itself (much faster than Python)
+        else:
+            coco_gt = lib.COCO(_gt_dict(gt, category))
+        with tempfile.NamedTemporaryFile(suffix=".json") as f:
+            f.write(msgspec.json.encode(list(dets)))
+            f.flush()
+            coco_dt = coco_gt.loadRes(f.name)
         ev = lib.COCOeval(coco_gt, coco_dt, iou_type)
-        set_thr = list(iou_thrs)
+        set_thr: Any = list(iou_thrs)
     else:
         from pycocotools.coco import COCO
         from pycocotools.cocoeval import COCOeval
 
+        gd = _gt_dict(gt, category)
+        # pycocotools writes into what it is given (result boxes/areas, GT segmentations): copy first
+        gd = {**gd, "annotations": [dict(a) for a in gd["annotations"]]}
+        if not dets:  # pycocotools cannot load an empty result list
+            return _no_detections(gd, category)
         with _quiet():
             coco_gt = COCO()
-            coco_gt.dataset = gt
+            coco_gt.dataset = gd
             coco_gt.createIndex()
-            coco_dt = coco_gt.loadRes(dets) if dets else None
-        if coco_dt is None:  # pycocotools cannot load an empty result list
-            return _no_detections(gt, category)
+            coco_dt = coco_gt.loadRes(msgspec.to_builtins(list(dets)))
         ev = COCOeval(coco_gt, coco_dt, iou_type)
         set_thr = iou_thrs
     ev.params.catIds = list(range(1, k + 1))
@@ -135,67 +214,53 @@ def run_engine(
     ap = [_mean_valid(prec[:, :, c, 0, -1]) for c in range(k)]
     ap50 = [_mean_valid(prec[t50, :, c, 0, -1]) for c in range(k)]
     ap75 = [_mean_valid(prec[t75, :, c, 0, -1]) for c in range(k)]
-    tp, fp, ngt = [0] * k, [0] * k, [0] * k
-    for e in ev.evalImgs:
-        if not e:
-            continue
-        c = int(e["category_id"]) - 1
-        ign = np.asarray(e["dtIgnore"], dtype=bool).reshape(len(iou_thrs), -1)[t50]
-        matched = np.asarray(e["dtMatches"], dtype=np.float64).reshape(len(iou_thrs), -1)[t50] > 0
-        tp[c] += int((matched & ~ign).sum())
-        fp[c] += int((~matched & ~ign).sum())
-        ngt[c] += int((~np.asarray(e["gtIgnore"], dtype=bool)).sum())
+    has_crowd = (
+        head.has_crowd
+        if head is not None
+        else any(a.get("iscrowd", 0) for a in _gt_dict(gt, category)["annotations"])
+    )
+    if has_crowd or exact_counts:
+        tp, fp, ngt = _counts_from_records(ev.evalImgs, k, len(iou_thrs), t50)
+    else:
+        ngt = list(head.n_gt) if head is not None else _n_gt(_gt_dict(gt, category), k)
+        recall = np.asarray(ev.eval["recall"], dtype=np.float64)[t50, :, 0, -1]
+        tp = [int(round(recall[c] * ngt[c])) if ngt[c] else 0 for c in range(k)]
+        fp = [n - t for n, t in zip(_considered(dets, k), tp, strict=True)]
     return ClassCurves(
         ap, ap50, ap75, prec[t50, :, :, 0, -1].T.copy(), scores[t50, :, :, 0, -1].T.copy(), tp, fp, ngt
     )
 
 
-def _no_detections(gt: dict, category: Category) -> ClassCurves:
-    k = len(CLASSES[category])
+def _counts_from_records(
+    records: list, k: int, n_thr: int, t50: int
+) -> tuple[list[int], list[int], list[int]]:
+    tp, fp, ngt = [0] * k, [0] * k, [0] * k
+    for e in records:
+        if not e:
+            continue
+        c = int(e["category_id"]) - 1
+        ign = np.asarray(e["dtIgnore"], dtype=bool).reshape(n_thr, -1)[t50]
+        matched = np.asarray(e["dtMatches"], dtype=np.float64).reshape(n_thr, -1)[t50] > 0
+        tp[c] += int((matched & ~ign).sum())
+        fp[c] += int((~matched & ~ign).sum())
+        ngt[c] += int((~np.asarray(e["gtIgnore"], dtype=bool)).sum())
+    return tp, fp, ngt
+
+
+def _n_gt(gt: dict, k: int) -> list[int]:
     ngt = [0] * k
     for a in gt["annotations"]:
         if not a.get("iscrowd", 0) and 1 <= a["category_id"] <= k:
             ngt[a["category_id"] - 1] += 1
+    return ngt
+
+
+def _no_detections(gt: dict, category: Category) -> ClassCurves:
+    k = len(CLASSES[category])
+    ngt = _n_gt(gt, k)
     prec = np.array([[0.0 if n else -1.0] * 101 for n in ngt])
     ap = [0.0 if n else None for n in ngt]
     return ClassCurves(ap, list(ap), list(ap), prec, np.where(prec > -1, 0.0, -1.0), [0] * k, [0] * k, ngt)
-
-
-def prepare_dets(entries: list[dict], iou_type: IouType, protocol: Protocol) -> list[dict]:
-    """Score-filter and shape entries for one IoU type (segm: no bbox, so box area cannot leak)."""
-    thr = SCORE_THRESHOLD[protocol]
-    out = []
-    for e in entries:
-        if e["score"] < thr:
-            continue
-        if iou_type == "segm":
-            out.append(
-                {
-                    "image_id": e["image_id"],
-                    "category_id": e["category_id"],
-                    "score": e["score"],
-                    "segmentation": e["segmentation"],
-                }
-            )
-        else:
-            bbox = e.get("bbox")
-            if bbox is None:
-                bbox = [float(v) for v in mask_utils.toBbox(_rle_bytes(e["segmentation"]))]
-            out.append(
-                {
-                    "image_id": e["image_id"],
-                    "category_id": e["category_id"],
-                    "score": e["score"],
-                    "bbox": bbox,
-                }
-            )
-    return out
-
-
-def _rle_bytes(seg: dict) -> dict:
-    if isinstance(seg["counts"], list):
-        return mask_utils.frPyObjects(seg, seg["size"][0], seg["size"][1])
-    return {"size": seg["size"], "counts": seg["counts"].encode("ascii")}
 
 
 def _r(v: float | None) -> float | None:
@@ -247,6 +312,16 @@ class EvalRequest:
     engine: Engine = Engine.HOTCOCO
     match_by: MatchBy = MatchBy.IMAGE_ID
     model: dict = field(default_factory=dict)  # model metadata (kind, training block) for the tables
+
+    def __post_init__(self) -> None:
+        try:
+            self.protocol = Protocol(self.protocol)
+            self.engine = Engine(self.engine)
+            self.match_by = MatchBy(self.match_by)
+        except ValueError as e:
+            raise UsageError(str(e)) from None
+        self.root = Path(self.root)
+        self.predictions = Path(self.predictions) if self.predictions is not None else None
 
 
 def predictions_file(pred_dir: Path, split: Split, category: Category) -> Path | None:
@@ -327,16 +402,20 @@ def evaluate(
         "not_evaluated": [],
     }
     for split in req.splits:
-        data: SplitData = load_split(root, split)
-        sblock: dict[str, Any] = {"images": len(data.images)}
+        if not split_dir(root, split).is_dir():
+            raise DatasetError(f"{split_dir(root, split)}: split folder not found (dataset root {root})")
+        sblock: dict[str, Any] = {}
         for c in req.categories:
-            gt = read_coco_file(annotation_path(root, split, c))
+            gt_path = annotation_path(root, split, c)
+            head = read_ground_truth_head(gt_path, c)
+            sblock.setdefault("images", len(head.image_ids))
             if predictions is not None:
                 entries = predictions.get((split, c))
                 src = None
             else:
                 src = predictions_file(req.predictions, split, c) if req.predictions else None  # type: ignore[arg-type]
-                entries = read_results(src, data, c, req.match_by) if src else None
+                with gc_paused():
+                    entries = read_results(src, head, split, c, req.match_by) if src else None
             if entries is None:
                 doc["not_evaluated"].append(
                     {
@@ -356,7 +435,7 @@ def evaluate(
             for t in IOU_TYPES:
                 if progress:
                     progress(f"{split.display} {c.value} {t}")
-                if t == "segm" and any("segmentation" not in e for e in entries):
+                if t == "segm" and any(e.segmentation is None for e in entries):
                     doc["not_evaluated"].append(
                         {
                             "split": split.value,
@@ -366,11 +445,10 @@ def evaluate(
                         }
                     )
                     continue
-                dets = prepare_dets(entries, t, req.protocol)
-                n_det = [0] * len(CLASSES[c])
-                for e in dets:
-                    n_det[e["category_id"] - 1] += 1
-                curves = run_engine(gt, dets, c, t, req.protocol, req.engine)
+                with gc_paused():
+                    dets = prepare_dets(entries, t, req.protocol)
+                n_det = np.bincount([d.category_id - 1 for d in dets], minlength=len(CLASSES[c])).tolist()
+                curves = run_engine(gt_path, dets, c, t, req.protocol, req.engine, head=head)
                 cblock[t] = category_result(curves, c, n_det, req.protocol)
             sblock[c.value] = cblock
         doc["splits"][split.value] = sblock

@@ -23,10 +23,12 @@ def oracle_results(
     false_pos: float = 0.5,
     jitter: float = 0.08,
     with_masks: bool = True,
+    score_range: tuple[float, float] = (0.3, 1.0),
 ) -> list[dict]:
     """COCO results entries for ``category`` of ``data``: each GT instance is detected with probability
     1 - ``miss`` (class swapped with probability ``swap``), box corners jittered by ``jitter`` of its
-    size; ``false_pos`` extra random boxes per instance on average; scores uniform-ish per outcome."""
+    size; ``false_pos`` extra random boxes per instance on average; true detections score uniformly in
+    ``score_range``, false positives in [0, 0.9)."""
     rng = np.random.default_rng([seed, list(Category).index(category), len(data.images)])
     k = len(CLASSES[category])
     out: list[dict] = []
@@ -40,7 +42,7 @@ def oracle_results(
             e: dict = {
                 "image_id": rec.id,
                 "category_id": cls + 1,
-                "score": round(float(rng.uniform(0.3, 1.0)), 6),
+                "score": round(float(rng.uniform(*score_range)), 6),
                 "bbox": [
                     round(float(x + dx), 2),
                     round(float(y + dy), 2),
@@ -73,7 +75,7 @@ def oracle_results(
     return out
 
 
-def write_oracle_predictions(pred_dir: Path, splits: dict, seed: int = 0, **kw: float) -> None:
+def write_oracle_predictions(pred_dir: Path, splits: dict, seed: int = 0, **kw: object) -> None:
     """Write ``PRED_DIR/<split>/<category>.json`` for each loaded split in ``splits`` (Split -> SplitData)."""
     for split, data in splits.items():
         for c in Category:
