@@ -242,6 +242,11 @@ def _round(v: float) -> float:
     return round(float(v), 2)
 
 
+def _round_list(a: np.ndarray) -> list[float]:
+    """Coordinates rounded to 0.01 px as a flat list (vectorised; the files' precision)."""
+    return np.round(np.asarray(a, dtype=np.float64), 2).reshape(-1).tolist()
+
+
 def to_coco(images: Iterable[ImageRecord], category: Category) -> dict:
     """COCO instances dict of one category; annotation ids are renumbered 1.. in image order."""
     out_images, anns = [], []
@@ -257,11 +262,7 @@ def to_coco(images: Iterable[ImageRecord], category: Category) -> dict:
             im["background"] = rec.background
         out_images.append(im)
         for inst in rec.of(category):
-            seg: Any = (
-                inst.rle
-                if inst.rle is not None
-                else [[_round(v) for v in p.reshape(-1)] for p in inst.polygons]
-            )
+            seg: Any = inst.rle if inst.rle is not None else [_round_list(p) for p in inst.polygons]
             anns.append(
                 {
                     "id": next_id,
@@ -269,7 +270,7 @@ def to_coco(images: Iterable[ImageRecord], category: Category) -> dict:
                     "category_id": inst.class_id + 1,
                     "segmentation": seg,
                     "area": _round(inst.area or 0.0),
-                    "bbox": [_round(v) for v in inst.bbox_xywh],  # type: ignore[union-attr]
+                    "bbox": _round_list(inst.bbox_xywh),  # type: ignore[arg-type]
                     "iscrowd": int(inst.iscrowd),
                 }
             )
@@ -299,7 +300,8 @@ def yolo_lines(rec: ImageRecord, category: Category) -> list[str]:
             continue
         ring = merge_polygons(inst.polygons) if len(inst.polygons) > 1 else inst.polygons[0]
         norm = ring / np.array([rec.width, rec.height], dtype=np.float64)
-        lines.append(" ".join([str(inst.class_id)] + [f"{v:.6f}" for v in norm.reshape(-1)]))
+        vals = norm.reshape(-1).tolist()
+        lines.append(("%d" + " %.6f" * len(vals)) % (inst.class_id, *vals))
     return lines
 
 
@@ -347,17 +349,24 @@ def read_yolo_split(root: str | Path, split: Split, images: Iterable[ImageRecord
 # ---------------------------------------------------------------------------------------- writing
 
 
-def write_split_annotations(root: str | Path, split: Split, images: Iterable[ImageRecord]) -> None:
-    """Write the COCO files and YOLO labels of ``split`` (images themselves are written elsewhere)."""
+def write_yolo_labels(root: str | Path, split: Split, rec: ImageRecord) -> None:
+    """Write the three YOLO label files of one image."""
+    d = split_dir(Path(root), split) / "labels"
+    for c in CATEGORIES:
+        (d / c.value).mkdir(parents=True, exist_ok=True)
+        (d / c.value / f"{rec.stem}.txt").write_text("".join(f"{ln}\n" for ln in yolo_lines(rec, c)))
+
+
+def write_split_annotations(
+    root: str | Path, split: Split, images: Iterable[ImageRecord], yolo: bool = True
+) -> None:
+    """Write the COCO files (and, with ``yolo``, the YOLO labels) of ``split``; images are written elsewhere."""
     images = list(images)
-    d = split_dir(Path(root), split)
     for c in CATEGORIES:
         write_json_atomic(annotation_path(Path(root), split, c), to_coco(images, c))
-        ldir = d / "labels" / c.value
-        ldir.mkdir(parents=True, exist_ok=True)
+    if yolo:
         for rec in images:
-            lines = yolo_lines(rec, c)
-            (ldir / f"{rec.stem}.txt").write_text("".join(f"{ln}\n" for ln in lines))
+            write_yolo_labels(root, split, rec)
 
 
 def read_manifest(root: str | Path) -> dict:

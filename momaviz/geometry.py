@@ -12,7 +12,8 @@ from pycocotools import mask as mask_utils
 def polygon_area(poly: np.ndarray) -> float:
     """Shoelace area of one polygon (N, 2)."""
     x, y = poly[:, 0], poly[:, 1]
-    return float(abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))) / 2.0)
+    s = x[:-1] @ y[1:] - x[1:] @ y[:-1] + x[-1] * y[0] - x[0] * y[-1]
+    return float(abs(s) / 2.0)
 
 
 def polygons_bbox_xywh(polys: Sequence[np.ndarray]) -> tuple[float, float, float, float]:

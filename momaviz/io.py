@@ -11,6 +11,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import msgspec
+
 from .errors import MomavizError
 
 
@@ -36,9 +38,12 @@ def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
 
 
 def dumps_json(obj: Any, indent: int | None = None) -> str:
-    return json.dumps(
-        obj, indent=indent, sort_keys=False, allow_nan=False, separators=None if indent else (",", ":")
-    )
+    """Compact JSON (or indented with ``indent``); keys keep insertion order. msgspec encodes ~10x
+    faster than the standard library, which matters for 20K-image COCO files."""
+    raw = msgspec.json.encode(obj)
+    if indent:
+        raw = msgspec.json.format(raw, indent=indent)
+    return raw.decode()
 
 
 def write_json_atomic(path: str | os.PathLike, obj: Any, indent: int | None = None) -> None:

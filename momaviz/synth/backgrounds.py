@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from enum import StrEnum
 from pathlib import Path
 
@@ -28,10 +29,20 @@ def _noise(rng: np.random.Generator, w: int, h: int, cells: int) -> np.ndarray:
     return cv2.resize(small, (w, h), interpolation=cv2.INTER_CUBIC)
 
 
-def procedural(seed: int, pool: Pool, index: int, width: int, height: int) -> np.ndarray:
-    """Background ``index`` of ``pool`` as (height, width, 3) uint8 RGB; drawn at half size, then upscaled."""
+def procedural(
+    seed: int, pool: Pool, index: int, width: int, height: int, base: tuple[int, int] | None = None
+) -> np.ndarray:
+    """Background ``index`` of ``pool`` as (height, width, 3) uint8 RGB.
+
+    Drawn once at ``base`` size (default: half the output) and cached per process, then resized."""
+    base = base or (max(width // 2, 8), max(height // 2, 8))
+    img = _procedural_base(seed, pool, index, base[0], base[1])
+    return cv2.resize(img, (width, height), interpolation=cv2.INTER_LINEAR)
+
+
+@functools.lru_cache(maxsize=256)
+def _procedural_base(seed: int, pool: Pool, index: int, w: int, h: int) -> np.ndarray:
     r = np.random.default_rng(_stable_seed(seed, "background", pool.value, index))
-    w, h = max(width // 2, 8), max(height // 2, 8)
     style = r.integers(0, 4)
     c0, c1 = r.uniform(30, 230, 3), r.uniform(30, 230, 3)
     grad = cv2.resize(
@@ -65,7 +76,8 @@ def procedural(seed: int, pool: Pool, index: int, width: int, height: int) -> np
         img *= (0.8 + 0.2 * chk)[..., None]
     img += r.normal(0, 4, (h // 4 + 1, w // 4 + 1, 1)).astype(np.float32).repeat(4, 0).repeat(4, 1)[:h, :w]
     img = np.clip(img, 0, 255).astype(np.uint8)
-    return cv2.resize(img, (width, height), interpolation=cv2.INTER_LINEAR)
+    img.setflags(write=False)
+    return img
 
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp")

@@ -47,37 +47,40 @@ def composite(
     canvas = background.copy()
     H, W = canvas.shape[:2]
     owner = np.zeros((H, W), np.uint8)
-    pasted: list[tuple[Placement, int, int, np.ndarray, list[tuple[Category, int]]]] = []
+    pasted: list[
+        tuple[Placement, int, int, np.ndarray, tuple[tuple[Category, int], ...]]
+    ] = []  # masks: bit planes
     for k, p in enumerate(placements, start=1):
-        w, h = scaled_size(p.fg, p.scale)
-        x0, y0 = p.tx, p.ty
-        w, h = min(w, W - x0), min(h, H - y0)
         fw, fh = scaled_size(p.fg, p.scale)
-        interp = cv2.INTER_AREA if p.scale < 1 else cv2.INTER_LINEAR
-        rgba = cv2.resize(p.fg.rgba, (fw, fh), interpolation=interp)[:h, :w]
-        keys = [(c, cid) for c in CATEGORIES for cid, _ in p.fg.layers[c]]
-        stack = np.dstack([m.astype(np.uint8) for c in CATEGORIES for _, m in p.fg.layers[c]])
-        masks = cv2.resize(stack, (fw, fh), interpolation=cv2.INTER_NEAREST).reshape(fh, fw, -1)[:h, :w]
-        a = rgba[..., 3:4].astype(np.uint16)
+        x0, y0 = p.tx, p.ty
+        w, h = min(fw, W - x0), min(fh, H - y0)
+        # bilinear from the full or the half-size image keeps the reduction at most 2:1 (no aliasing)
+        src = p.fg.half if p.scale < 0.5 else p.fg.rgba
+        rgba = cv2.resize(src, (fw, fh), interpolation=cv2.INTER_LINEAR)[:h, :w]
+        packed, keys = p.fg.packed_masks
+        masks = cv2.resize(packed, (fw, fh), interpolation=cv2.INTER_NEAREST)[:h, :w]
         roi = canvas[y0 : y0 + h, x0 : x0 + w]
-        roi[:] = (
-            (rgba[..., :3].astype(np.uint16) * a + roi.astype(np.uint16) * (255 - a) + 127) // 255
-        ).astype(np.uint8)
-        owner[y0 : y0 + h, x0 : x0 + w][masks[..., 0] > 0] = k
+        a3 = cv2.cvtColor(np.ascontiguousarray(rgba[..., 3]), cv2.COLOR_GRAY2RGB)
+        fg_part = cv2.multiply(np.ascontiguousarray(rgba[..., :3]), a3, dtype=cv2.CV_16U)
+        bg_part = cv2.multiply(roi, cv2.bitwise_not(a3), dtype=cv2.CV_16U)
+        roi[:] = cv2.convertScaleAbs(cv2.add(fg_part, bg_part), alpha=1 / 255)
+        owner[y0 : y0 + h, x0 : x0 + w][(masks & 1) > 0] = k
         pasted.append((p, x0, y0, masks, keys))
     out: dict[Category, list[VisibleInstance]] = {c: [] for c in CATEGORIES}
     for k, (p, x0, y0, masks, keys) in enumerate(pasted, start=1):
         h, w = masks.shape[:2]
-        vis = owner[y0 : y0 + h, x0 : x0 + w] == k
+        vis = (owner[y0 : y0 + h, x0 : x0 + w] == k).view(np.uint8)
         found: dict[Category, list[tuple[int, list[np.ndarray], float, int]]] = {c: [] for c in CATEGORIES}
         for j, (c, cid) in enumerate(keys):
-            full = masks[..., j] > 0
-            n_full = int(full.sum())
-            v = full & vis
-            n_vis = int(v.sum())
-            if n_full == 0 or n_vis == 0:
+            full = ((masks >> j) & 1).astype(np.uint8)
+            n_full = cv2.countNonZero(full)
+            if n_full == 0:
                 continue
-            polys = mask_to_polygons(v.astype(np.uint8), offset=(x0, y0))
+            v = cv2.bitwise_and(full, vis)
+            n_vis = cv2.countNonZero(v)
+            if n_vis == 0:
+                continue
+            polys = mask_to_polygons(v, offset=(x0, y0))
             if polys:
                 found[c].append((cid, polys, n_vis / n_full, n_vis))
         objs = [f for f in found[Category.OBJECTS] if f[2] >= min_visible and f[3] >= min_pixels]

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
-from ..taxonomy import Category
+from ..taxonomy import CATEGORIES, Category
 
 
 @dataclass(frozen=True, eq=False)
@@ -34,6 +36,26 @@ class Foreground:
             for k, m in items:
                 if m.shape != (h, w):
                     raise ValueError(f"{self.pose_id}: {c.value} mask {k} is {m.shape}, expected {(h, w)}")
+
+    @functools.cached_property
+    def packed_masks(self) -> tuple[np.ndarray, tuple[tuple[Category, int], ...]]:
+        """All layer masks packed as bit planes of one (H, W) uint8 (uint16 past 8 layers) image:
+        bit j is layer j; and (category, class id) per bit. One nearest-neighbour resize moves them all."""
+        keys = tuple((c, cid) for c in CATEGORIES for cid, _ in self.layers.get(c, []))
+        if len(keys) > 16:
+            raise ValueError(f"{self.pose_id}: at most 16 annotation layers, got {len(keys)}")
+        dtype = np.uint8 if len(keys) <= 8 else np.uint16
+        packed = np.zeros(self.rgba.shape[:2], dtype)
+        masks = [m for c in CATEGORIES for _, m in self.layers.get(c, [])]
+        for j, m in enumerate(masks):
+            packed |= m.astype(dtype) << j
+        return packed, keys
+
+    @functools.cached_property
+    def half(self) -> np.ndarray:
+        """``rgba`` at half size (area-averaged), the source for pastes below scale 0.5."""
+        h, w = self.rgba.shape[:2]
+        return cv2.resize(self.rgba, (max(w // 2, 1), max(h // 2, 1)), interpolation=cv2.INTER_AREA)
 
     @property
     def class_id(self) -> int:

@@ -15,7 +15,15 @@ import cv2
 import numpy as np
 
 from .. import __version__, taxonomy
-from ..dataset import FORMAT_VERSION, MANIFEST, ImageRecord, Instance, counts, write_split_annotations
+from ..dataset import (
+    FORMAT_VERSION,
+    MANIFEST,
+    ImageRecord,
+    Instance,
+    counts,
+    write_split_annotations,
+    write_yolo_labels,
+)
 from ..errors import UsageError
 from ..io import write_bytes_atomic, write_json_atomic
 from ..taxonomy import CATEGORIES, CLASSES, Category, Split
@@ -148,7 +156,8 @@ def _make_image(job: tuple[Split, int, int]) -> tuple[str, int, int, str, dict]:
     pool = SPLIT_POOL[split]
     if _STATE["bgs"] is None:
         bi = int(rng.integers(POOL_SIZE[pool]))
-        bg, bg_name = procedural(cfg.seed, pool, bi, W, H), f"{pool.value}/{bi}"
+        base = (max(int(960 * cfg.res), 8), max(int(540 * cfg.res), 8))  # one cached drawing per background
+        bg, bg_name = procedural(cfg.seed, pool, bi, W, H, base), f"{pool.value}/{bi}"
     else:
         files = _STATE["bgs"][pool]
         f = files[int(rng.integers(len(files)))]
@@ -177,13 +186,10 @@ def _make_image(job: tuple[Split, int, int]) -> tuple[str, int, int, str, dict]:
         ".jpg", cv2.cvtColor(img, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, cfg.jpeg_quality]
     )
     (_STATE["out"] / split.value / "images" / name).write_bytes(buf.tobytes())
-    return (
-        name,
-        W,
-        H,
-        bg_name,
-        {c.value: [(k, [p.tolist() for p in polys], src) for k, polys, src in v] for c, v in inst.items()},
-    )
+    # the worker writes this image's YOLO labels too; the parent assembles the COCO files
+    by_cat = {c.value: v for c, v in inst.items()}
+    write_yolo_labels(_STATE["out"], split, _record(index + 1, name, W, H, bg_name, by_cat))
+    return name, W, H, bg_name, by_cat
 
 
 def _jobs(cfg: SynthConfig, split: Split) -> list[tuple[Split, int, int]]:
@@ -233,15 +239,18 @@ def synthesize(
         shutil.rmtree(tmp)
     try:
         split_counts = {}
+        jobs = [j for split in cfg.splits for j in _jobs(cfg, split)]
         for split in cfg.splits:
             (tmp / split.value / "images").mkdir(parents=True, exist_ok=True)
-            recs = []
-            for i, (name, w, h, bg, inst) in enumerate(_run(cfg, tmp, _jobs(cfg, split))):
-                recs.append(_record(i + 1, name, w, h, bg, inst))
-                if progress:
-                    progress(1)
-            write_split_annotations(tmp, split, recs)
-            split_counts[split.value] = counts(recs)
+        recs: dict[Split, list[ImageRecord]] = {s: [] for s in cfg.splits}
+        # one worker pool for every split: each worker renders a foreground once and keeps it
+        for (split, _i, _g), (name, w, h, bg, inst) in zip(jobs, _run(cfg, tmp, jobs), strict=True):
+            recs[split].append(_record(len(recs[split]) + 1, name, w, h, bg, inst))
+            if progress:
+                progress(1)
+        for split in cfg.splits:
+            write_split_annotations(tmp, split, recs[split], yolo=False)
+            split_counts[split.value] = counts(recs[split])
         manifest = {
             "format": "momaviz-moma",
             "format_version": FORMAT_VERSION,

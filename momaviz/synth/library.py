@@ -280,55 +280,49 @@ def _parts(spec: ObjectSpec, u: float) -> list[tuple[str, list[np.ndarray], str]
 
 def _shade(
     mask: np.ndarray, colour: tuple[int, int, int], material: str, rng: np.random.Generator, light: float
-) -> np.ndarray:
-    """Shaded, textured colour (H, W, 3) float32 for one part; zero outside ``mask``."""
+) -> tuple[np.ndarray, tuple[slice, slice]] | None:
+    """Shaded, textured colour of one part on its box: ((h, w, 3) float32, zero outside ``mask``;
+    the (rows, cols) slices of that box), or None for an empty part. Work is done on the box only."""
     ys, xs = np.nonzero(mask)
     if len(xs) == 0:
-        return np.zeros((*mask.shape, 3), np.float32)
-    x0, x1, y0, y1 = xs.min(), xs.max() + 1, ys.min(), ys.max() + 1
+        return None
+    x0, x1, y0, y1 = int(xs.min()), int(xs.max()) + 1, int(ys.min()), int(ys.max()) + 1
+    box = (slice(y0, y1), slice(x0, x1))
+    mask = mask[box]
     h, w = mask.shape
-    horizontal = (x1 - x0) > 1.6 * (y1 - y0)
+    horizontal = w > 1.6 * h
     if horizontal:
-        t = (np.arange(h, dtype=np.float32) - y0) / max(y1 - y0, 1)
-        t = np.clip(t, 0, 1)[:, None] * np.ones((1, w), np.float32)
+        t = np.broadcast_to(np.linspace(0, 1, h, dtype=np.float32)[:, None], (h, w))
     else:
-        t = (np.arange(w, dtype=np.float32) - x0) / max(x1 - x0, 1)
-        t = np.clip(t, 0, 1)[None, :] * np.ones((h, 1), np.float32)
+        t = np.broadcast_to(np.linspace(0, 1, w, dtype=np.float32)[None, :], (h, w))
     m = MATERIALS[material]
     centre = 0.5 - 0.2 * light
-    shade = 0.35 + 0.65 * np.sin(np.pi * t) ** 0.6 * (1 - 0.25 * (t - centre))
+    shade = 0.35 + 0.65 * np.maximum(np.sin(np.pi * t), 0) ** 0.6 * (1 - 0.25 * (t - centre))
     spec = m["spec"] * np.exp(-((t - (centre - 0.15)) ** 2) / 0.004)
-    img = np.asarray(colour, np.float32)[None, None, :] * shade[..., None] + 255 * spec[..., None] * 0.6
+    img = np.asarray(colour, np.float32)[None, None, :] * shade[..., None] + (255 * 0.6) * spec[..., None]
     if m["grain"]:
-        along = np.arange(w if horizontal else h, dtype=np.float32)
+        n_along = w if horizontal else h
         phase = rng.uniform(0, 6.28)
         freq = rng.uniform(0.05, 0.12)
         wob = cv2.resize(rng.normal(0, 1, (1, 8)).astype(np.float32), (max(w, h), 1))[0] * 3
-        if horizontal:
-            g = np.sin(
-                np.arange(h, dtype=np.float32)[:, None] * freq * 4
-                + phase
-                + wob[None, :w]
-                + 0.02 * along[None, :]
-            )
-        else:
-            g = np.sin(
-                np.arange(w, dtype=np.float32)[None, :] * freq * 4
-                + phase
-                + wob[:h, None]
-                + 0.02 * along[:, None]
-            )
-        img += m["grain"] * g[..., None] * 0.5
-    small = rng.normal(0, m["noise"], (max(h // 6, 1), max(w // 6, 1), 1)).astype(np.float32)
+        along = np.arange(n_along, dtype=np.float32)
+        across = np.arange(h if horizontal else w, dtype=np.float32)
+        g = np.sin(across[:, None] * freq * 4 + phase + wob[None, :n_along] + 0.02 * along[None, :])
+        img += (m["grain"] * 0.5) * (g if horizontal else g.T)[..., None]
+    small = rng.normal(0, m["noise"], (max(h // 6, 1), max(w // 6, 1))).astype(np.float32)
     img += cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)[..., None]
     dist = cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, 3)
     img *= np.clip(0.55 + dist / 6.0, 0, 1)[..., None]
-    return np.where(mask[..., None], img, 0)
+    img[~mask] = 0
+    return img, box
 
 
 def render(spec: ObjectSpec, pose: Pose, pose_id: str, resolution: float = 1.0) -> Foreground:
-    """Render ``spec`` in ``pose``; ``resolution`` 1.0 gives objects of about 300-750 px."""
-    ss = 2  # supersampling factor
+    """Render ``spec`` in ``pose``; ``resolution`` 1.0 gives objects of about 300-750 px.
+
+    Small renders (resolution < 0.5) are drawn at 2x and area-averaged; larger ones are drawn once
+    with anti-aliased polygon edges in the alpha channel (4x less work, same look at that size)."""
+    ss = 2 if resolution < 0.5 else 1  # supersampling factor
     u = 230.0 * resolution * ss
     parts = _parts(spec, u)
     rng = np.random.default_rng(spec.seed + 1)
@@ -342,7 +336,9 @@ def render(spec: ObjectSpec, pose: Pose, pose_id: str, resolution: float = 1.0) 
     colours = {mat: _colour(np.random.default_rng(spec.seed + 7 + j), mat) for j, mat in enumerate(MATERIALS)}
     rgb = np.zeros((H, W, 3), np.float32)
     for i, (_name, _, mat) in enumerate(parts, start=1):
-        rgb += _shade(label == i, colours[mat], mat, rng, pose.light)
+        shaded = _shade(label == i, colours[mat], mat, rng, pose.light)
+        if shaded is not None:
+            rgb[shaded[1]] += shaded[0]
     if spec.kind == "bottle":  # a printed label band on the body
         bi = [n for n, _, _ in parts].index("body") + 1
         ys, xs = np.nonzero(label == bi)
@@ -352,7 +348,20 @@ def render(spec: ObjectSpec, pose: Pose, pose_id: str, resolution: float = 1.0) 
         band &= label == bi
         lab_col = np.asarray(_colour(np.random.default_rng(spec.seed + 99), "plastic"), np.float32)
         rgb[band] = rgb[band] * 0.3 + lab_col * 0.7
-    alpha = (label > 0).astype(np.float32) * 255
+    if ss == 1:
+        aa = np.zeros((H, W), np.uint8)
+        cv2.fillPoly(
+            aa,
+            [np.round(p * 16).astype(np.int32) for _, polys, _ in parts for p in polys],
+            255,
+            cv2.LINE_AA,
+            shift=4,
+        )
+        alpha = aa.astype(np.float32)
+        # spread the colour two pixels past the hard label edge so the soft alpha fringe is not dark
+        rgb = np.where((label > 0)[..., None], rgb, cv2.dilate(rgb, np.ones((5, 5), np.uint8)))
+    else:
+        alpha = (label > 0).astype(np.float32) * 255
     # pose: foreshortening along y, flip, rotation; one affine for colour/alpha (linear) and labels (nearest)
     c = np.array([W / 2, H / 2])
     A = np.array([[1.0, 0, 0], [0, pose.squash, 0]])
@@ -368,15 +377,19 @@ def render(spec: ObjectSpec, pose: Pose, pose_id: str, resolution: float = 1.0) 
     rgb_w = cv2.warpAffine(rgb, M, size, flags=cv2.INTER_LINEAR)
     a_w = cv2.warpAffine(alpha, M, size, flags=cv2.INTER_LINEAR)
     lab_w = cv2.warpAffine(label, M, size, flags=cv2.INTER_NEAREST)
-    out = (size[0] // ss, size[1] // ss)
-    rgb_s = cv2.resize(rgb_w, out, interpolation=cv2.INTER_AREA)
-    a_s = cv2.resize(a_w, out, interpolation=cv2.INTER_AREA)
-    lab_s = cv2.resize(lab_w, out, interpolation=cv2.INTER_NEAREST)
+    if ss == 1:
+        rgb_s, a_s, lab_s = rgb_w, a_w, lab_w
+    else:
+        out = (size[0] // ss, size[1] // ss)
+        rgb_s = cv2.resize(rgb_w, out, interpolation=cv2.INTER_AREA)
+        a_s = cv2.resize(a_w, out, interpolation=cv2.INTER_AREA)
+        lab_s = cv2.resize(lab_w, out, interpolation=cv2.INTER_NEAREST)
     ys, xs = np.nonzero(a_s >= 128)
     x0, x1, y0, y1 = xs.min(), xs.max() + 1, ys.min(), ys.max() + 1
     rgb_s, a_s, lab_s = rgb_s[y0:y1, x0:x1], a_s[y0:y1, x0:x1], lab_s[y0:y1, x0:x1]
-    # area averaging premultiplied the colour by coverage: divide it back out (straight alpha)
-    rgba = np.dstack([np.clip(rgb_s / np.maximum(a_s[..., None] / 255, 1e-3), 0, 255), a_s]).astype(np.uint8)
+    if ss == 2:  # area averaging premultiplied the colour by coverage: divide it back out (straight alpha)
+        rgb_s = rgb_s / np.maximum(a_s[..., None] / 255, 1e-3)
+    rgba = np.dstack([np.clip(rgb_s, 0, 255), a_s]).astype(np.uint8)
     obj = a_s >= 128
     table = PART_TABLE[spec.kind]
     layers: dict[Category, list[tuple[int, np.ndarray]]] = {
