@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import msgspec
+import numpy as np
 
 from .errors import MomavizError
 
@@ -37,10 +38,23 @@ def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
         tmp.write_bytes(data)
 
 
+def _enc_hook(obj: Any) -> Any:
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"cannot write {type(obj).__name__} as JSON")
+
+
+_ENCODER = msgspec.json.Encoder(enc_hook=_enc_hook)
+
+
 def dumps_json(obj: Any, indent: int | None = None) -> str:
     """Compact JSON (or indented with ``indent``); keys keep insertion order. msgspec encodes ~10x
     faster than the standard library, which matters for 20K-image COCO files."""
-    raw = msgspec.json.encode(obj)
+    raw = _ENCODER.encode(obj)
     if indent:
         raw = msgspec.json.format(raw, indent=indent)
     return raw.decode()
