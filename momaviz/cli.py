@@ -349,5 +349,221 @@ def _predict_for_eval(root: Path, checkpoint: Path, splits: tuple[Split, ...], d
         )
 
 
+# ----------------------------------------------------------------------------------------- tables
+
+
+@main.command()
+@click.argument("results", nargs=-1, type=click.Path(path_type=Path))
+@click.option(
+    "--reference", type=click.Choice(["thesis"]), help="Add the thesis's published numbers as rows."
+)
+@click.option("--format", "fmt", type=click.Choice(["md", "csv", "json"]), default="md", show_default=True)
+@click.option("-o", "--output", type=click.Path(path_type=Path), help="Write here (default: print).")
+@handle_errors
+def tables(results: tuple[Path, ...], reference: str | None, fmt: str, output: Path | None) -> None:
+    """Build the thesis's Tables 4.1-4.9 from results files."""
+    from .io import write_bytes_atomic
+    from .report import build_tables
+
+    text = build_tables(list(results), reference, fmt)
+    if output:
+        write_bytes_atomic(output, text.encode())
+        click.echo(f"tables written to {output}")
+    else:
+        click.echo(text, nl=False)
+
+
+# ------------------------------------------------------------------------------------------- view
+
+
+@main.command()
+@click.argument("root", type=click.Path(path_type=Path))
+@click.option("--split", "splits", multiple=True, help="Splits to show (default: all present).")
+@click.option("--limit", type=int, help="At most this many images per split.")
+@click.option("--check", "with_check", is_flag=True, help="Also log the findings of momaviz check.")
+@click.option(
+    "-o", "--output", type=click.Path(path_type=Path), required=True, help="Recording (.rrd) to write."
+)
+@handle_errors
+def view(root: Path, splits: tuple[str, ...], limit: int | None, with_check: bool, output: Path) -> None:
+    """Write a spot-check recording of a dataset for the Rerun viewer."""
+    from .dataset import available_splits
+    from .errors import DatasetError, UsageError
+    from .record import record_view
+
+    if limit is not None and limit < 1:
+        raise UsageError(f"--limit must be at least 1, got {limit}")
+    if not Path(root).is_dir():
+        raise DatasetError(f"{root}: dataset folder not found")
+    sp = _splits(splits, None) or tuple(available_splits(root))
+    if not sp:
+        raise DatasetError(f"{root}: no MOMA split found")
+    findings = None
+    if with_check:
+        from .check import check_dataset
+
+        findings = check_dataset(root, list(sp)).findings
+    t0 = time.perf_counter()
+    with _bar(0, "view", "img") as bar:
+        n = record_view(output, root, sp, limit, findings, progress=bar.update)
+    dt = time.perf_counter() - t0
+    click.echo(
+        f"logged {n} images to {output} in {dt:.1f} s"
+        + (f", {len(findings)} finding(s)" if findings is not None else "")
+    )
+    click.echo(f"open it with: rerun {output}")
+
+
+# ------------------------------------------------------------------------------------ train, predict
+
+
+@main.command("train")
+@click.argument("root", type=click.Path(path_type=Path))
+@click.option(
+    "--model", "kind", type=click.Choice(["madnet", "maskrcnn"]), default="madnet", show_default=True
+)
+@click.option("--category", help="With --model maskrcnn: objects, grasp_types or task_regions.")
+@click.option(
+    "--backbone",
+    type=click.Choice(["resnet50", "resnet18", "mobilenet_v3_large"]),
+    default="resnet50",
+    show_default=True,
+    help="resnet50: the thesis's; the other two train in minutes on a CPU.",
+)
+@click.option(
+    "--task-head",
+    type=click.Choice(["softmax", "multilabel"]),
+    default="softmax",
+    show_default=True,
+    help="MAD-Net task-region classifier: multilabel lets one proposal carry carry and use.",
+)
+@click.option("--epochs", type=int, default=10, show_default=True)
+@click.option("--batch-size", type=int, default=2, show_default=True)
+@click.option("--lr", type=float, default=1e-3, show_default=True)
+@click.option("--momentum", type=float, default=0.9, show_default=True)
+@click.option("--min-size", type=int, default=800, show_default=True)
+@click.option("--max-size", type=int, default=1344, show_default=True)
+@click.option("--device", default="cpu", show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--max-iters", type=int, help="Stop after this many iterations.")
+@click.option("--minutes", type=float, help="Stop after this much training time.")
+@click.option("--workers", type=int, default=1, show_default=True, help="Data-loading worker processes.")
+@click.option("--weights", type=click.Path(path_type=Path), help="Local torchvision/COCO Mask R-CNN weights.")
+@click.option("--resume", is_flag=True, help="Continue from the checkpoint at -o.")
+@click.option("-o", "--output", type=click.Path(path_type=Path), required=True, help="Checkpoint to write.")
+@handle_errors
+def train_cmd(
+    root: Path,
+    kind: str,
+    category: str | None,
+    backbone: str,
+    task_head: str,
+    epochs: int,
+    batch_size: int,
+    lr: float,
+    momentum: float,
+    min_size: int,
+    max_size: int,
+    device: str,
+    seed: int,
+    max_iters: int | None,
+    minutes: float | None,
+    workers: int,
+    weights: Path | None,
+    resume: bool,
+    output: Path,
+) -> None:
+    """Train MAD-Net or a per-category Mask R-CNN on Train-S."""
+    import os
+
+    from .models.build import ModelConfig
+    from .train import TrainOptions, train
+
+    cfg = ModelConfig(
+        kind=kind,
+        backbone=backbone,
+        category=parse_category(category) if category else None,
+        min_size=min_size,
+        max_size=max_size,
+        norm="frozen" if weights else "batch",
+        task_head=task_head,
+    )
+    opts = TrainOptions(
+        epochs=epochs,
+        batch_size=batch_size,
+        lr=lr,
+        momentum=momentum,
+        device=device,
+        seed=seed,
+        max_iters=max_iters,
+        minutes=minutes,
+        workers=workers,
+    )
+    rank0 = os.environ.get("RANK", "0") == "0"
+    bar = _bar(0, "train", "it") if rank0 else None
+
+    def progress(it: int, total: int, losses: dict[str, float]) -> None:
+        if bar is not None:
+            bar.total = total
+            bar.update(it - bar.n)
+            bar.set_postfix(loss=f"{losses['loss']:.3f}")
+
+    try:
+        meta = train(root, cfg, opts, output, resume=resume, weights=weights, progress=progress)
+    finally:
+        if bar is not None:
+            bar.close()
+    if rank0:
+        for h in meta["loss_history"]:
+            val = f"  Val-S1 loss {h['val_s1_loss']:.4f}" if "val_s1_loss" in h else ""
+            click.echo(
+                f"epoch {h['epoch']}: {h['iterations']} iterations, train loss {h['train_loss']:.4f}{val}"
+            )
+        click.echo(
+            f"checkpoint written to {output} ({meta['iterations']} iterations, {meta['train_seconds']:.0f} s)"
+        )
+
+
+@main.command("predict")
+@click.argument("root", type=click.Path(path_type=Path))
+@click.option("--checkpoint", type=click.Path(path_type=Path), required=True)
+@click.option("--split", "splits", multiple=True, help="Splits (default: Val-S1 Val-S2 Test-S Test-I).")
+@click.option("--device", default="cpu", show_default=True)
+@click.option("--batch-size", type=int, default=4, show_default=True)
+@click.option("--score-threshold", type=float, default=0.5, show_default=True)
+@click.option("--workers", type=int, default=1, show_default=True)
+@click.option("-o", "--output", type=click.Path(path_type=Path), required=True, help="PRED_DIR to write.")
+@handle_errors
+def predict_cmd(
+    root: Path,
+    checkpoint: Path,
+    splits: tuple[str, ...],
+    device: str,
+    batch_size: int,
+    score_threshold: float,
+    workers: int,
+    output: Path,
+) -> None:
+    """Run a checkpoint over splits and write COCO results (PRED_DIR/<split>/<category>.json)."""
+    from .predict import predict_splits, write_predictions
+
+    sp = _splits(splits, EVAL_SPLITS) or EVAL_SPLITS
+    with _bar(0, "predict", "img") as bar:
+        preds, _ = predict_splits(
+            root,
+            checkpoint,
+            sp,
+            device=device,
+            batch_size=batch_size,
+            score_threshold=score_threshold,
+            workers=workers,
+            progress=bar.update,
+            total=lambda n: setattr(bar, "total", n),
+        )
+    paths = write_predictions(output, preds)
+    n = sum(len(v) for v in preds.values())
+    click.echo(f"wrote {n} detections in {len(paths)} files under {output}")
+
+
 if __name__ == "__main__":  # pragma: no cover
     main()

@@ -476,3 +476,44 @@ def load_results_file(path: str | Path) -> dict:
         except UsageError:
             raise ResultsError(f"{path}: unknown split {s!r} in 'splits'") from None
     return doc
+
+
+def match_image(
+    gt_boxes_xywh: np.ndarray,
+    gt_labels: np.ndarray,
+    gt_crowd: np.ndarray,
+    det_boxes_xywh: np.ndarray,
+    det_labels: np.ndarray,
+    det_scores: np.ndarray,
+    iou_threshold: float = 0.5,
+    gt_rles: list | None = None,
+    det_rles: list | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """COCO-style greedy matching on one image (per class, detections by descending score).
+
+    Boxes are xywh; with ``gt_rles``/``det_rles`` the IoU is mask IoU. Returns (det_tp (D,) bool,
+    gt_matched (G,) bool). Crowd ground truth is never counted as matched or missed.
+    """
+    nd, ng = len(det_labels), len(gt_labels)
+    det_tp = np.zeros(nd, bool)
+    gt_matched = np.zeros(ng, bool)
+    if nd == 0 or ng == 0:
+        return det_tp, gt_matched
+    if gt_rles is not None and det_rles is not None:
+        iou = mask_utils.iou(
+            [rle_for_pycocotools(r) for r in det_rles], list(gt_rles), [int(c) for c in gt_crowd]
+        )
+    else:
+        iou = mask_utils.iou(
+            det_boxes_xywh.astype(np.float64).tolist(),
+            gt_boxes_xywh.astype(np.float64).tolist(),
+            [int(c) for c in gt_crowd],
+        )
+    iou = np.asarray(iou, dtype=np.float64).reshape(nd, ng)
+    for d in np.argsort(-det_scores, kind="stable"):
+        cand = (gt_labels == det_labels[d]) & ~gt_matched & ~gt_crowd.astype(bool) & (iou[d] >= iou_threshold)
+        if cand.any():
+            g = int(np.argmax(np.where(cand, iou[d], -1.0)))
+            gt_matched[g] = True
+            det_tp[d] = True
+    return det_tp, gt_matched

@@ -90,6 +90,7 @@ class SynthConfig:
     foregrounds: str | None = None  # folder, or None for the built-in library
     backgrounds: str | None = None  # folder, or None for the procedural generator
     resolution: float | None = None  # override the preset's
+    size: tuple[int, int] | None = None  # every image this (width, height), whatever its spec group
     workers: int = 1
     extra: dict = field(default_factory=dict)
 
@@ -100,6 +101,8 @@ class SynthConfig:
             raise UsageError(f"--min-visible must be in [0, 1], got {self.min_visible}")
         if not 1 <= self.jpeg_quality <= 100:
             raise UsageError(f"--jpeg-quality must be in 1..100, got {self.jpeg_quality}")
+        if self.size is not None and (len(self.size) != 2 or min(self.size) < 16):
+            raise UsageError(f"--size must be WIDTHxHEIGHT of at least 16x16, got {self.size}")
         if self.workers < 1:
             raise UsageError(f"--workers must be at least 1, got {self.workers}")
 
@@ -153,6 +156,8 @@ def _make_image(job: tuple[Split, int, int]) -> tuple[str, int, int, str, dict]:
     rng = np.random.default_rng(_stable_seed(cfg.seed, "image", split.value, index))
     w0, h0 = g.sizes[int(rng.integers(len(g.sizes)))]
     W, H = max(int(round(w0 * cfg.res)), 16), max(int(round(h0 * cfg.res)), 16)
+    if cfg.size is not None:
+        W, H = cfg.size
     pool = SPLIT_POOL[split]
     if _STATE["bgs"] is None:
         bi = int(rng.integers(POOL_SIZE[pool]))
@@ -263,6 +268,7 @@ def synthesize(
                 "scale": cfg.scale,
                 "seed": cfg.seed,
                 "resolution": cfg.res,
+                "size": list(cfg.size) if cfg.size else None,
                 "min_visible": cfg.min_visible,
                 "jpeg_quality": cfg.jpeg_quality,
                 "foregrounds": cfg.foregrounds or "builtin",

@@ -1,0 +1,160 @@
+"""Inference: a checkpoint over a split's images -> COCO results per category."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import torch
+from pycocotools import mask as mask_utils
+from torch.utils.data import DataLoader, Dataset
+
+from .dataset import SplitData, load_split
+from .detections import Result, Rle
+from .errors import DatasetError
+from .io import write_json_atomic
+from .models.build import ModelKind
+from .models.checkpoint import Checkpoint, load_checkpoint
+from .taxonomy import Category, Split
+
+log = logging.getLogger(__name__)
+SCORE_THRESHOLD = 0.5  # the thesis keeps detections with score >= 0.5
+
+
+class ImageDataset(Dataset):
+    def __init__(self, data: SplitData) -> None:
+        self.data = data
+
+    def __len__(self) -> int:
+        return len(self.data.images)
+
+    def __getitem__(self, i: int) -> tuple[int, torch.Tensor]:
+        import cv2
+
+        rec = self.data.images[i]
+        img = cv2.imread(str(self.data.image_path(rec)), cv2.IMREAD_COLOR)
+        if img is None:
+            raise DatasetError(f"{self.data.image_path(rec)}: image cannot be read")
+        return rec.id, torch.from_numpy(cv2.cvtColor(img, cv2.COLOR_BGR2RGB)).permute(2, 0, 1).float().div_(
+            255
+        )
+
+
+def _set_score_threshold(model: torch.nn.Module, thr: float) -> None:
+    """Detections below ``thr`` are dropped before the mask head, so only kept ones are pasted."""
+    heads = model.heads.values() if hasattr(model, "heads") else [model.roi_heads]
+    for h in heads:
+        h.score_thresh = thr
+
+
+def to_results(image_id: int, out: dict[str, torch.Tensor]) -> list[Result]:
+    """One image's torchvision output (boxes xyxy, 1-based labels, scores, (K, 1, H, W) mask
+    probabilities) as COCO results: masks binarised at 0.5 and RLE-encoded in one call."""
+    boxes = out["boxes"].cpu().numpy().astype(np.float64)
+    if len(boxes) == 0:
+        return []
+    masks = (out["masks"][:, 0] >= 0.5).cpu().numpy().astype(np.uint8)
+    rles = mask_utils.encode(np.asfortranarray(masks.transpose(1, 2, 0)))
+    labels = out["labels"].cpu().numpy()
+    scores = out["scores"].cpu().numpy()
+    res = []
+    for i in range(len(boxes)):
+        x0, y0, x1, y1 = boxes[i]
+        res.append(
+            Result(
+                image_id=image_id,
+                category_id=int(labels[i]),
+                score=round(float(scores[i]), 6),
+                bbox=[
+                    round(float(x0), 2),
+                    round(float(y0), 2),
+                    round(float(x1 - x0), 2),
+                    round(float(y1 - y0), 2),
+                ],
+                segmentation=Rle(
+                    size=[int(v) for v in rles[i]["size"]], counts=rles[i]["counts"].decode("ascii")
+                ),
+            )
+        )
+    return res
+
+
+def predict_split(
+    model: torch.nn.Module,
+    ck: Checkpoint,
+    data: SplitData,
+    device: str = "cpu",
+    batch_size: int = 4,
+    score_threshold: float = SCORE_THRESHOLD,
+    workers: int = 1,
+    progress: Callable[[int], None] | None = None,
+) -> dict[Category, list[Result]]:
+    """Detections of every image of ``data`` per category (batched forward passes)."""
+    _set_score_threshold(model, score_threshold)
+    out: dict[Category, list[Result]] = {c: [] for c in ck.config.categories}
+    loader = DataLoader(
+        ImageDataset(data),
+        batch_size=batch_size,
+        num_workers=workers,
+        collate_fn=lambda b: ([x[0] for x in b], [x[1] for x in b]),
+    )
+    with torch.inference_mode():
+        for ids, images in loader:
+            preds = model([im.to(device) for im in images])
+            for iid, p in zip(ids, preds, strict=True):
+                if ck.config.kind is ModelKind.MADNET:
+                    for c in ck.config.categories:
+                        out[c].extend(to_results(iid, p[c.value]))
+                else:
+                    out[ck.config.categories[0]].extend(to_results(iid, p))
+            if progress:
+                progress(len(ids))
+    return out
+
+
+def predict_splits(
+    root: str | Path,
+    checkpoint: str | Path,
+    splits: tuple[Split, ...],
+    device: str = "cpu",
+    batch_size: int = 4,
+    score_threshold: float = SCORE_THRESHOLD,
+    workers: int = 1,
+    progress: Callable[[int], None] | None = None,
+    total: Callable[[int], None] | None = None,
+) -> tuple[dict[tuple[Split, Category], list[Result]], dict]:
+    """Predict every split; returns (results per (split, category), model block for the results file)."""
+    ck = load_checkpoint(checkpoint)
+    model = ck.model(device)
+    datas = [load_split(root, s) for s in splits]
+    if total:
+        total(sum(len(d.images) for d in datas))
+    preds: dict[tuple[Split, Category], list[Result]] = {}
+    for s, d in zip(splits, datas, strict=True):
+        for c, res in predict_split(
+            model, ck, d, device, batch_size, score_threshold, workers, progress
+        ).items():
+            preds[(s, c)] = res
+    model_block = {
+        "kind": ck.config.kind.value,
+        "backbone": ck.config.backbone,
+        "categories": [c.value for c in ck.config.categories],
+        "checkpoint": str(checkpoint),
+        "config": ck.config.to_json(),
+        "training": {k: v for k, v in ck.meta.items() if k != "train_state"},
+    }
+    return preds, model_block
+
+
+def write_predictions(pred_dir: str | Path, preds: dict[tuple[Split, Category], list[Result]]) -> list[Path]:
+    """``PRED_DIR/<split>/<category>.json`` (COCO results), one file per (split, category)."""
+    import msgspec
+
+    paths = []
+    for (s, c), res in preds.items():
+        p = Path(pred_dir) / s.value / f"{c.value}.json"
+        write_json_atomic(p, msgspec.to_builtins(res))
+        paths.append(p)
+    return paths

@@ -1,0 +1,269 @@
+"""The thesis's comparison tables (4.1-4.9) from results files, with the published numbers beside."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from dataclasses import dataclass, field
+from enum import StrEnum
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from .errors import ResultsError, UsageError
+from .evaluate import load_results_file
+from .taxonomy import CATEGORIES, CLASSES, EVAL_SPLITS, Category, parse_split
+
+SETS = (*(s.display for s in EVAL_SPLITS), "Average mAP")
+PER_CLASS_TABLES = {
+    ("bbox", Category.OBJECTS): "4.1",
+    ("bbox", Category.GRASP_TYPES): "4.2",
+    ("bbox", Category.TASK_REGIONS): "4.3",
+    ("segm", Category.OBJECTS): "4.4",
+    ("segm", Category.GRASP_TYPES): "4.5",
+    ("segm", Category.TASK_REGIONS): "4.6",
+}
+SUMMARY_TABLES = {Category.OBJECTS: "4.7", Category.GRASP_TYPES: "4.8", Category.TASK_REGIONS: "4.9"}
+SUMMARY_COLUMNS = (
+    "epochs",
+    "batch_size",
+    "training_time",
+    "gpu_memory_gb",
+    "val_map_boxes",
+    "val_map_masks",
+    "test_map_boxes",
+    "test_map_masks",
+)
+SUMMARY_HEADERS = (
+    "Epochs",
+    "Batch size",
+    "Training time",
+    "GPU memory (GB)",
+    "Val. mAP (box)",
+    "Val. mAP (mask)",
+    "Test mAP (box)",
+    "Test mAP (mask)",
+)
+
+
+class Format(StrEnum):
+    MD = "md"
+    CSV = "csv"
+    JSON = "json"
+
+
+@dataclass
+class ModelRow:
+    """One model's numbers: ``per_class[(iou_type, category)][set][class or 'all']`` and
+    ``summary[category]`` (the Table 4.7-4.9 columns; None where unknown)."""
+
+    name: str
+    reference: bool = False
+    per_class: dict[tuple[str, Category], dict[str, dict[str, float | None]]] = field(default_factory=dict)
+    summary: dict[Category, dict[str, Any]] = field(default_factory=dict)
+    joint: bool = False  # MAD-Net: one run for all categories
+
+
+def _hms(seconds: float | None) -> str | None:
+    if seconds is None:
+        return None
+    s = int(round(seconds))
+    return f"{s // 3600:02d}:{s % 3600 // 60:02d}:{s % 60:02d}"
+
+
+def rows_from_results(paths: list[Path]) -> list[ModelRow]:
+    """One row per model name; per-category files of one model (three Mask R-CNNs) merge."""
+    rows: dict[str, ModelRow] = {}
+    for p in paths:
+        doc = load_results_file(p)
+        name = doc["model"]["name"]
+        row = rows.setdefault(name, ModelRow(name))
+        training = doc["model"].get("training") or {}
+        joint = doc["model"].get("kind") == "madnet"
+        row.joint = row.joint or joint
+        for c in CATEGORIES:
+            present = any(c.value in doc["splits"].get(s.value, {}) for s in EVAL_SPLITS)
+            if not present:
+                continue
+            if any((t, c) in row.per_class for t in ("bbox", "segm")):
+                raise ResultsError(f"{p}: model {name!r} has {c.value} results in two files")
+            for t in ("bbox", "segm"):
+                table: dict[str, dict[str, float | None]] = {}
+                for s in EVAL_SPLITS:
+                    block = doc["splits"].get(s.value, {}).get(c.value, {}).get(t)
+                    if block is not None:
+                        table[s.display] = {**block["ap"], "all": block["all"]}
+                avg = doc["summary"][c.value][t]["average"]
+                if avg is not None:
+                    table["Average mAP"] = avg
+                if table:
+                    row.per_class[(t, c)] = table
+            secs = training.get("train_seconds")
+            gpu = training.get("peak_gpu_memory_bytes")
+            sm = doc["summary"][c.value]
+            row.summary[c] = {
+                "epochs": training.get("epochs"),
+                "batch_size": training.get("batch_size"),
+                "training_time": _hms(secs / 3 if (secs is not None and joint) else secs),
+                "gpu_memory_gb": round(gpu / 1e9, 2) if gpu else None,
+                "val_map_boxes": (sm["bbox"]["validation"] or {}).get("all"),
+                "val_map_masks": (sm["segm"]["validation"] or {}).get("all"),
+                "test_map_boxes": (sm["bbox"]["test"] or {}).get("all"),
+                "test_map_masks": (sm["segm"]["test"] or {}).get("all"),
+            }
+    return list(rows.values())
+
+
+def thesis_reference(path: Path | None = None) -> dict:
+    if path is not None:
+        return json.loads(Path(path).read_text())
+    return json.loads(resources.files("momaviz").joinpath("data/thesis_results.json").read_text())
+
+
+def rows_from_thesis(ref: dict | None = None, suffix: str = " (thesis)") -> list[ModelRow]:
+    """The published numbers as printed (the thesis's "All" and averages are not recomputed)."""
+    ref = ref or thesis_reference()
+    rows: dict[str, ModelRow] = {}
+    for t in ref["per_class"]:
+        c = Category(t["category"])
+        for model, sets in t["models"].items():
+            row = rows.setdefault(model, ModelRow(model + suffix, reference=True))
+            row.per_class[(t["iou_type"], c)] = {
+                ("Average mAP" if k == "average" else parse_split(k).display): dict(v)
+                for k, v in sets.items()
+            }
+    for t in ref["summary"]:
+        c = Category(t["category"])
+        for model, v in t["models"].items():
+            row = rows.setdefault(model, ModelRow(model + suffix, reference=True))
+            row.summary[c] = {k: v.get(k) for k in SUMMARY_COLUMNS}
+            row.joint = row.joint or bool(v.get("training_time_is_average_of_joint_run"))
+    return list(rows.values())
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "n/a"
+    if isinstance(v, float):
+        return f"{v:.3f}"
+    return str(v)
+
+
+def per_class_table(rows: list[ModelRow], iou_type: str, c: Category) -> tuple[list[str], list[list[Any]]]:
+    header = ["Model", "Set", *CLASSES[c], "All"]
+    body = []
+    for r in rows:
+        t = r.per_class.get((iou_type, c))
+        if not t:
+            continue
+        for s in SETS:
+            if s in t:
+                body.append([r.name, s, *[t[s].get(n) for n in CLASSES[c]], t[s].get("all")])
+    return header, body
+
+
+def summary_table(rows: list[ModelRow], c: Category) -> tuple[list[str], list[list[Any]]]:
+    header = ["Model", *SUMMARY_HEADERS]
+    body = []
+    for r in rows:
+        sm = r.summary.get(c)
+        if sm is None:
+            continue
+        time = sm.get("training_time")
+        if time is not None and r.joint:
+            time = f"{time} †"
+        body.append([r.name, *[time if k == "training_time" else sm.get(k) for k in SUMMARY_COLUMNS]])
+    return header, body
+
+
+def _bold_best(
+    header: list[str], body: list[list[Any]], first: int, group_col: int | None
+) -> list[list[str]]:
+    """Cells as text, the largest number per column (per evaluation set, when ``group_col``) in bold."""
+    out = [
+        [_fmt(v) if header[j] != "GPU memory (GB)" or v is None else f"{v:.2f}" for j, v in enumerate(row)]
+        for row in body
+    ]
+    groups: dict[Any, list[int]] = {}
+    for i, row in enumerate(body):
+        groups.setdefault(row[group_col] if group_col is not None else None, []).append(i)
+    for idx in groups.values():
+        for j in range(first, len(header)):
+            vals = [body[i][j] for i in idx if isinstance(body[i][j], float)]
+            if len(vals) < 2:
+                continue
+            best = max(vals)
+            for i in idx:
+                if isinstance(body[i][j], float) and body[i][j] == best:
+                    out[i][j] = f"**{out[i][j]}**"
+    return out
+
+
+def _md(header: list[str], cells: list[list[str]]) -> str:
+    lines = [
+        "| " + " | ".join(header) + " |",
+        "|" + "|".join("---" if i < 2 else "---:" for i in range(len(header))) + "|",
+    ]
+    lines += ["| " + " | ".join(r) + " |" for r in cells]
+    return "\n".join(lines)
+
+
+def all_tables(rows: list[ModelRow]) -> list[tuple[str, str, list[str], list[list[Any]]]]:
+    """(table number, title, header, rows) for Tables 4.1-4.9."""
+    out = []
+    for (t, c), num in PER_CLASS_TABLES.items():
+        kind = "box" if t == "bbox" else "mask"
+        out.append((num, f"{kind} AP at IoU 0.5, {c.value}", *per_class_table(rows, t, c)))
+    for c, num in SUMMARY_TABLES.items():
+        out.append((num, f"training and average mAP, {c.value}", *summary_table(rows, c)))
+    return out
+
+
+def render(rows: list[ModelRow], fmt: Format = Format.MD) -> str:
+    tables = all_tables(rows)
+    if fmt is Format.JSON:
+        return (
+            json.dumps(
+                [{"table": n, "title": ti, "header": h, "rows": b} for n, ti, h, b in tables], indent=1
+            )
+            + "\n"
+        )
+    if fmt is Format.CSV:
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        for n, ti, h, b in tables:
+            w.writerow([f"Table {n}", ti])
+            w.writerow(h)
+            for r in b:
+                w.writerow(["" if v is None else (f"{v:.3f}" if isinstance(v, float) else v) for v in r])
+            w.writerow([])
+        return buf.getvalue()
+    parts = [
+        "# MOMA comparison tables\n",
+        "AP at IoU 0.5 per class (thesis protocol); rows marked (thesis) are the "
+        "published numbers as printed. Best value per column (per evaluation set) in bold.\n",
+    ]
+    for n, ti, h, b in tables:
+        if not b:
+            continue
+        is_summary = n in SUMMARY_TABLES.values()
+        cells = _bold_best(h, b, first=5 if is_summary else 2, group_col=None if is_summary else 1)
+        parts.append(f"## Table {n}: {ti}\n\n{_md(h, cells)}\n")
+        if is_summary and any(r.joint for r in rows if any(row[0] == r.name for row in b)):
+            parts.append(
+                "† MAD-Net trains all three categories in one run; its time is that run divided by three.\n"
+            )
+    return "\n".join(parts)
+
+
+def build_tables(results: list[Path], reference: str | None = None, fmt: Format = Format.MD) -> str:
+    """Tables from results files (and ``reference='thesis'`` rows)."""
+    if not results and reference is None:
+        raise UsageError("give at least one results file (or --reference thesis)")
+    rows = rows_from_results(results)
+    if reference == "thesis":
+        rows += rows_from_thesis()
+    elif reference is not None:
+        raise UsageError(f"unknown reference {reference!r}: only 'thesis'")
+    return render(rows, Format(fmt))

@@ -1,0 +1,243 @@
+import os
+import pickle
+
+import numpy as np
+import pytest
+import torch
+
+from momaviz.errors import CheckpointError
+from momaviz.models import ModelConfig, build_model, load_checkpoint, save_checkpoint
+from momaviz.taxonomy import CATEGORIES, CLASSES
+from momaviz.train import DetectionDataset, rotate_target
+
+from .conftest import assert_one_line_error, run_cli
+
+TINY = dict(backbone="resnet18", min_size=64, max_size=128)
+
+
+def _targets(h, w):
+    t = {}
+    for c in CATEGORIES:
+        m = torch.zeros(1, h, w, dtype=torch.uint8)
+        m[0, 10:40, 12:50] = 1
+        t[c.value] = {
+            "boxes": torch.tensor([[12.0, 10, 50, 40]]),
+            "labels": torch.tensor([len(CLASSES[c])]),
+            "masks": m,
+        }
+    return t
+
+
+def test_madnet_forward_returns_all_three_categories():
+    torch.manual_seed(0)
+    model = build_model(ModelConfig(**TINY))
+    model.train()
+    losses = model([torch.rand(3, 64, 96), torch.rand(3, 70, 90)], [_targets(64, 96), _targets(70, 90)])
+    for c in CATEGORIES:
+        assert {f"{c.value}_loss_classifier", f"{c.value}_loss_box_reg", f"{c.value}_loss_mask"} <= set(
+            losses
+        )
+    assert {"loss_objectness", "loss_rpn_box_reg"} <= set(losses)
+    sum(losses.values()).backward()
+    model.eval()
+    with torch.no_grad():
+        out = model([torch.rand(3, 64, 96)])
+    assert set(out[0]) == {c.value for c in CATEGORIES}
+    for c in CATEGORIES:
+        d = out[0][c.value]
+        k = len(d["boxes"])
+        assert d["boxes"].shape == (k, 4) and d["scores"].shape == (k,) and d["masks"].shape == (k, 1, 64, 96)
+        if k:
+            assert int(d["labels"].min()) >= 1 and int(d["labels"].max()) <= len(CLASSES[c])
+
+
+@pytest.mark.parametrize("k", [1, -1])
+def test_rotation_moves_boxes_with_the_pixels(k):
+    h, w = 30, 50
+    m = np.zeros((h, w), np.uint8)
+    m[5:12, 20:41] = 1  # box x 20..41, y 5..12
+    r = np.rot90(m, k)
+    ys, xs = np.nonzero(r)
+    box = rotate_target(np.array([[20.0, 5, 41, 12]]), w, h, k)[0]
+    np.testing.assert_allclose(box, [xs.min(), ys.min(), xs.max() + 1, ys.max() + 1])
+
+
+def test_dataset_targets_match_records(tiny_root):
+    from momaviz.dataset import load_split
+    from momaviz.taxonomy import Split
+
+    ds = DetectionDataset(load_split(tiny_root, Split.VAL_S1), CATEGORIES)
+    img, t = ds[0]
+    assert (
+        img.dtype == torch.float32 and img.shape[0] == 3 and float(img.min()) >= 0 and float(img.max()) <= 1
+    )
+    for c in CATEGORIES:
+        n = len(t[c.value]["boxes"])
+        assert t[c.value]["masks"].shape == (n, *img.shape[1:]) and t[c.value]["labels"].min() >= 1
+
+
+def test_checkpoint_round_trip_and_rejections(tmp_path):
+    cfg = ModelConfig(**TINY)
+    model = build_model(cfg).eval()
+    p = tmp_path / "m.pt"
+    save_checkpoint(p, model, cfg, {"epochs": 1, "batch_size": 2, "train_seconds": 3.0})
+    ck = load_checkpoint(p)
+    assert ck.config == cfg and ck.meta["epochs"] == 1
+    again = ck.model()
+    x = [torch.rand(3, 64, 80)]
+    torch.manual_seed(1)
+    with torch.no_grad():
+        a = model(x)[0]["objects"]["scores"]
+        b = again(x)[0]["objects"]["scores"]
+    assert torch.equal(a, b)
+    with pytest.raises(CheckpointError, match="expected maskrcnn"):
+        load_checkpoint(p, expect=ModelConfig(kind="maskrcnn", category="objects", **TINY))
+    # other classes
+    data = torch.load(p, weights_only=True)
+    data["meta"]["taxonomy"] = {"objects": ["spoon"]}
+    torch.save(data, tmp_path / "other.pt")
+    with pytest.raises(CheckpointError, match="other classes"):
+        load_checkpoint(tmp_path / "other.pt")
+    # weights of another architecture under a MAD-Net config
+    data = torch.load(p, weights_only=True)
+    data["config"]["backbone"] = "mobilenet_v3_large"
+    torch.save(data, tmp_path / "mixed.pt")
+    with pytest.raises(CheckpointError, match="do not fit"):
+        load_checkpoint(tmp_path / "mixed.pt").model()
+
+    # a pickle that would run code is refused, not executed
+    class Evil:
+        def __reduce__(self):
+            return (os.system, ("touch " + str(tmp_path / "pwned"),))
+
+    (tmp_path / "evil.pt").write_bytes(pickle.dumps({"format": "momaviz-checkpoint", "x": Evil()}))
+    with pytest.raises(CheckpointError, match="not a readable checkpoint"):
+        load_checkpoint(tmp_path / "evil.pt")
+    assert not (tmp_path / "pwned").exists()
+    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
+    code, _, err = run_cli("predict", tmp_path, "--checkpoint", tmp_path / "junk.pt", "-o", tmp_path / "p")
+    assert_one_line_error(code, err, 2, "junk.pt", "not a readable checkpoint")
+
+
+def test_cli_train_predict_eval_checkpoint(tiny_root, tmp_path):
+    ck = tmp_path / "m.pt"
+    code, out, err = run_cli(
+        "train",
+        tiny_root,
+        "--backbone",
+        "resnet18",
+        "--min-size",
+        "64",
+        "--max-size",
+        "128",
+        "--max-iters",
+        "3",
+        "--workers",
+        "0",
+        "-o",
+        ck,
+    )
+    assert code == 0, err
+    meta = load_checkpoint(ck).meta
+    assert meta["iterations"] == 3 and meta["batch_size"] == 2 and meta["loss_history"]
+    assert "val_s1_loss" in meta["loss_history"][0]
+    code, out, err = run_cli(
+        "predict",
+        tiny_root,
+        "--checkpoint",
+        ck,
+        "--split",
+        "val-s1",
+        "--score-threshold",
+        "0.0",
+        "--workers",
+        "0",
+        "-o",
+        tmp_path / "pred",
+    )
+    assert code == 0, err
+    for c in CATEGORIES:
+        assert (tmp_path / "pred" / "val-s1" / f"{c.value}.json").is_file()
+    res = tmp_path / "r.json"
+    code, out, err = run_cli("eval", tiny_root, "--checkpoint", ck, "--splits", "val-s1", "-o", res)
+    assert code == 0, err
+    import json
+
+    doc = json.loads(res.read_text())
+    assert doc["model"]["kind"] == "madnet" and doc["model"]["training"]["iterations"] == 3
+    assert set(doc["splits"]["val-s1"]) >= {c.value for c in CATEGORIES}
+    # resume continues the iteration count
+    code, _, err = run_cli(
+        "train",
+        tiny_root,
+        "--backbone",
+        "resnet18",
+        "--min-size",
+        "64",
+        "--max-size",
+        "128",
+        "--max-iters",
+        "5",
+        "--workers",
+        "0",
+        "--resume",
+        "-o",
+        ck,
+    )
+    assert code == 0, err
+    assert load_checkpoint(ck).meta["iterations"] == 5
+
+
+def test_maskrcnn_per_category_trains(tiny_root, tmp_path):
+    ck = tmp_path / "g.pt"
+    code, _, err = run_cli(
+        "train",
+        tiny_root,
+        "--model",
+        "maskrcnn",
+        "--category",
+        "grasp_types",
+        "--backbone",
+        "mobilenet_v3_large",
+        "--min-size",
+        "64",
+        "--max-size",
+        "128",
+        "--max-iters",
+        "2",
+        "--workers",
+        "0",
+        "-o",
+        ck,
+    )
+    assert code == 0, err
+    c = load_checkpoint(ck)
+    assert c.config.kind.value == "maskrcnn" and c.config.category.value == "grasp_types"
+    code, _, err = run_cli("train", tiny_root, "--model", "maskrcnn", "-o", tmp_path / "x.pt")
+    assert_one_line_error(code, err, 2, "--category")
+
+
+def _ddp_worker(rank: int, root: str, out_dir: str, port: int) -> None:
+    os.environ.update(
+        RANK=str(rank), WORLD_SIZE="2", LOCAL_RANK=str(rank), MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port)
+    )
+    from momaviz.train import TrainOptions, train
+
+    meta = train(
+        root, ModelConfig(**TINY), TrainOptions(max_iters=2, workers=0, val_loss=False), f"{out_dir}/ddp.pt"
+    )
+    with open(f"{out_dir}/rank{rank}.txt", "w") as f:
+        f.write(meta["weights_sha256"])
+
+
+def test_ddp_two_cpu_ranks_agree_on_weights(tiny_root, tmp_path):
+    import random
+
+    import torch.multiprocessing as tmp
+
+    port = random.randint(29500, 29900)
+    tmp.spawn(_ddp_worker, args=(str(tiny_root), str(tmp_path), port), nprocs=2, join=True)
+    a, b = (tmp_path / "rank0.txt").read_text(), (tmp_path / "rank1.txt").read_text()
+    assert a == b and len(a) == 64
+    meta = load_checkpoint(tmp_path / "ddp.pt").meta
+    assert meta["world_size"] == 2 and meta["batch_size"] == 4

@@ -1,0 +1,113 @@
+import json
+import re
+
+import pytest
+
+from momaviz.dataset import load_split
+from momaviz.evaluate import EvalRequest, evaluate, write_results_file
+from momaviz.oracle import write_oracle_predictions
+from momaviz.report import Format, render, rows_from_results, rows_from_thesis, thesis_reference
+from momaviz.taxonomy import CLASSES, EVAL_SPLITS, Category
+
+from .conftest import assert_one_line_error, run_cli
+
+
+def _parse_md_tables(md: str) -> dict[str, list[list[str]]]:
+    tables, current = {}, None
+    for line in md.splitlines():
+        m = re.match(r"## Table (4\.\d)", line)
+        if m:
+            current = m.group(1)
+            tables[current] = []
+        elif current and line.startswith("| ") and not line.startswith("| Model"):
+            tables[current].append([c.strip().strip("*") for c in line.strip("|").split("|")])
+    return tables
+
+
+def test_thesis_numbers_reproduce_tables_4_1_to_4_9():
+    ref = thesis_reference()
+    tables = _parse_md_tables(render(rows_from_thesis(ref), Format.MD))
+    assert sorted(tables) == [f"4.{i}" for i in range(1, 10)]
+    for t in ref["per_class"]:
+        rows = tables[t["table"]]
+        names = list(CLASSES[Category(t["category"])]) + ["all"]
+        for model, sets in t["models"].items():
+            for set_name, vals in sets.items():
+                label = "Average mAP" if set_name == "average" else set_name
+                row = next(r for r in rows if r[0] == f"{model} (thesis)" and r[1] == label)
+                assert [float(x) for x in row[2:]] == pytest.approx([vals[n] for n in names], abs=5e-4)
+    for t in ref["summary"]:
+        rows = tables[t["table"]]
+        for model, v in t["models"].items():
+            row = next(r for r in rows if r[0] == f"{model} (thesis)")
+            assert row[1] == str(v["epochs"]) and row[2] == str(v["batch_size"])
+            assert row[3].removesuffix(" †") == v["training_time"]
+            assert row[3].endswith("†") == v["training_time_is_average_of_joint_run"]
+            assert float(row[4]) == pytest.approx(v["gpu_memory_gb"])
+            assert [float(x) for x in row[5:]] == pytest.approx(
+                [v[k] for k in ("val_map_boxes", "val_map_masks", "test_map_boxes", "test_map_masks")],
+                abs=5e-4,
+            )
+
+
+def test_best_value_per_set_is_bold():
+    md = render(rows_from_thesis(), Format.MD)
+    section = md.split("## Table 4.2")[1].split("## Table")[0]
+    lines = [ln for ln in section.splitlines() if "| Val-S1 |" in ln]
+    last = {ln.split("|")[1].strip(): ln.rstrip(" |").split("|")[-1].strip() for ln in lines}
+    # Val-S1 "All" of grasp types: MAD-Net 0.994 is the best of the four models
+    assert last["MAD-Net (thesis)"] == "**0.994**"
+    assert not last["Mask R-CNN (thesis)"].startswith("**")
+
+
+@pytest.fixture(scope="module")
+def per_category_results(tiny_root, tmp_path_factory):
+    """Three single-category results files of one model name (as three Mask R-CNNs would give)."""
+    d = tmp_path_factory.mktemp("res")
+    pred = d / "pred"
+    write_oracle_predictions(pred, {s: load_split(tiny_root, s) for s in EVAL_SPLITS})
+    paths = []
+    for c in Category:
+        doc = evaluate(EvalRequest(tiny_root, "Mask R-CNN", pred, categories=(c,)))
+        p = d / f"maskrcnn-{c.value}.json"
+        write_results_file(p, doc)
+        paths.append(p)
+    return paths
+
+
+def test_single_category_files_merge_into_one_row(per_category_results):
+    rows = rows_from_results(per_category_results)
+    assert len(rows) == 1 and rows[0].name == "Mask R-CNN"
+    assert {c for _, c in rows[0].per_class} == set(Category)
+    md = render(rows, Format.MD)
+    assert md.count("| Mask R-CNN | Val-S1 |") == 6
+    # no training metadata in prediction-file results: shown as n/a, never 0
+    section = md.split("## Table 4.7")[1]
+    line = next(ln for ln in section.splitlines() if ln.startswith("| Mask R-CNN |"))
+    assert line.startswith("| Mask R-CNN | n/a | n/a | n/a | n/a |")  # epochs, batch, time, GPU memory
+
+
+def test_tables_cli_formats_and_reference(per_category_results, tmp_path):
+    out = tmp_path / "t.md"
+    code, _, err = run_cli("tables", *per_category_results, "--reference", "thesis", "-o", out)
+    assert code == 0, err
+    text = out.read_text()
+    assert "Mask R-CNN (thesis)" in text and "| Mask R-CNN | Test-I |" in text
+    code, stdout, _ = run_cli("tables", *per_category_results, "--format", "json")
+    assert code == 0 and json.loads(stdout)[0]["table"] == "4.1"
+    code, stdout, _ = run_cli("tables", *per_category_results, "--format", "csv")
+    assert code == 0 and stdout.startswith("Table 4.1,")
+    a = run_cli("tables", *per_category_results, "--reference", "thesis")[1]
+    b = run_cli("tables", *per_category_results, "--reference", "thesis")[1]
+    assert a == b
+
+
+def test_tables_bad_input(tmp_path, per_category_results):
+    bad = tmp_path / "bad.json"
+    bad.write_text("{}")
+    code, _, err = run_cli("tables", bad)
+    assert_one_line_error(code, err, 2, "bad.json", "not a momaviz results file")
+    code, _, err = run_cli("tables", per_category_results[0], per_category_results[0])
+    assert_one_line_error(code, err, 2, "two files")
+    code, _, err = run_cli("tables")
+    assert_one_line_error(code, err, 2, "results file")
