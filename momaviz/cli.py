@@ -105,7 +105,10 @@ def format_check_report(report: Any) -> str:
 @click.option("--no-images", is_flag=True, help="Skip opening image files (sizes, existence).")
 @handle_errors
 def check(root: Path, splits: tuple[str, ...], json_out: Path | None, no_images: bool) -> None:
-    """Validate a MOMA dataset; exit 0 when clean, 1 when problems were found."""
+    """Validate a MOMA dataset and report problems.
+
+    Exit 0 when clean, 1 when problems were found, 2 for usage errors.
+    """
     from .check import check_dataset
     from .io import write_json_atomic
 
@@ -166,7 +169,10 @@ def synth(
     backgrounds: Path | None,
     overwrite: bool,
 ) -> None:
-    """Generate a MOMA-format synthetic dataset (five splits, three categories)."""
+    """Generate a MOMA-format synthetic dataset.
+
+    Five splits (Table 3.4), three annotation categories, COCO + YOLO + manifest.
+    """
     from .synth.generate import Preset, SynthConfig, synthesize, total_images
 
     cfg = SynthConfig(
@@ -202,7 +208,10 @@ def synth(
 @click.option("--resolution", type=float, default=1.0, show_default=True)
 @handle_errors
 def foregrounds(out: Path, seed: int, resolution: float) -> None:
-    """Export the built-in object library as RGBA PNG + LabelMe foregrounds (for --foregrounds)."""
+    """Export the built-in objects as LabelMe files.
+
+    RGBA PNG + three LabelMe files per image and a manifest: the --foregrounds layout.
+    """
     from .synth.sources import export_builtin
 
     n = export_builtin(out, seed, resolution)
@@ -293,7 +302,10 @@ def eval_cmd(
     device: str,
     batch_size: int,
 ) -> None:
-    """Evaluate predictions (or a checkpoint) with the thesis protocol and write a results file."""
+    """Score predictions with the thesis protocol.
+
+    From COCO results files (--predictions) or a checkpoint (--checkpoint); writes a results file.
+    """
     from .detections import MatchBy
     from .errors import UsageError
     from .evaluate import Engine, EvalRequest, Protocol, evaluate, write_results_file
@@ -386,7 +398,10 @@ def tables(results: tuple[Path, ...], reference: str | None, fmt: str, output: P
 )
 @handle_errors
 def view(root: Path, splits: tuple[str, ...], limit: int | None, with_check: bool, output: Path) -> None:
-    """Write a spot-check recording of a dataset for the Rerun viewer."""
+    """Write a spot-check recording of a dataset.
+
+    Open it with: rerun FILE.rrd
+    """
     from .dataset import available_splits
     from .errors import DatasetError, UsageError
     from .record import record_view
@@ -473,7 +488,7 @@ def train_cmd(
     resume: bool,
     output: Path,
 ) -> None:
-    """Train MAD-Net or a per-category Mask R-CNN on Train-S."""
+    """Train MAD-Net or a per-category Mask R-CNN."""
     import os
 
     from .models.build import ModelConfig
@@ -485,7 +500,7 @@ def train_cmd(
         category=parse_category(category) if category else None,
         min_size=min_size,
         max_size=max_size,
-        norm="frozen" if weights else "batch",
+        norm="frozen" if weights else "group",
         task_head=task_head,
     )
     opts = TrainOptions(
@@ -544,7 +559,10 @@ def predict_cmd(
     workers: int,
     output: Path,
 ) -> None:
-    """Run a checkpoint over splits and write COCO results (PRED_DIR/<split>/<category>.json)."""
+    """Predict with a checkpoint; write COCO results.
+
+    Layout: PRED_DIR/<split>/<category>.json.
+    """
     from .predict import predict_splits, write_predictions
 
     sp = _splits(splits, EVAL_SPLITS) or EVAL_SPLITS
@@ -563,6 +581,131 @@ def predict_cmd(
     paths = write_predictions(output, preds)
     n = sum(len(v) for v in preds.values())
     click.echo(f"wrote {n} detections in {len(paths)} files under {output}")
+
+
+# ---------------------------------------------------------------------------------------- analyze
+
+
+@main.command("analyze")
+@click.argument("root", type=click.Path(path_type=Path))
+@click.option("--predictions", type=click.Path(path_type=Path), help="PRED_DIR/<split>/<category>.json.")
+@click.option("--checkpoint", type=click.Path(path_type=Path), help="Predict with this checkpoint first.")
+@click.option("--name", help="Model name in the report.")
+@click.option("--splits", "splits", multiple=True, help="Splits (default: Val-S1 Val-S2 Test-S Test-I).")
+@click.option(
+    "--max-grasps", type=int, default=8, show_default=True, help="Pre-programmed grasps a hand holds."
+)
+@click.option(
+    "--match-by", type=click.Choice(["image_id", "file_name"]), default="image_id", show_default=True
+)
+@click.option("--device", default="cpu", show_default=True)
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(path_type=Path),
+    required=True,
+    help="Analysis JSON (a .md goes beside).",
+)
+@handle_errors
+def analyze_cmd(
+    root: Path,
+    predictions: Path | None,
+    checkpoint: Path | None,
+    name: str | None,
+    splits: tuple[str, ...],
+    max_grasps: int,
+    match_by: str,
+    device: str,
+    output: Path,
+) -> None:
+    """Why a model fails, and its grasp menu.
+
+    Error breakdown (TIDE), twin instances, confusion matrices and the grasp menu.
+    """
+    from .analyze import analyze, report_markdown
+    from .dataset import annotation_path, read_ground_truth_head
+    from .detections import MatchBy, read_results
+    from .errors import PredictionsError, UsageError
+    from .evaluate import predictions_file
+    from .io import write_bytes_atomic, write_json_atomic
+
+    if (predictions is None) == (checkpoint is None):
+        raise CommandError("give exactly one of --predictions PRED_DIR or --checkpoint CKPT", 2)
+    if max_grasps < 1:
+        raise UsageError("--max-grasps must be at least 1")
+    sp = _splits(splits, EVAL_SPLITS) or EVAL_SPLITS
+    name = name or (predictions.name if predictions else checkpoint.stem)  # type: ignore[union-attr]
+    if checkpoint is not None:
+        preds, _ = _predict_for_eval(root, checkpoint, sp, device, 4)
+    else:
+        if not Path(predictions).is_dir():  # type: ignore[arg-type]
+            raise PredictionsError(f"{predictions}: predictions folder not found")
+        preds = {}
+        for s in sp:
+            for c in CATEGORIES:
+                f = predictions_file(predictions, s, c)  # type: ignore[arg-type]
+                if f:
+                    head = read_ground_truth_head(annotation_path(root, s, c), c)
+                    preds[(s, c)] = read_results(f, head, s, c, MatchBy(match_by))
+    with _bar(len(sp) * 3, "analyze", "set") as bar:
+        doc = analyze(root, preds, sp, max_grasps, progress=lambda _m: bar.update(1))
+    doc["model"] = name
+    write_json_atomic(output, doc, indent=1)
+    md = report_markdown(doc, name)
+    write_bytes_atomic(output.with_suffix(".md"), md.encode())
+    click.echo(md)
+    click.echo(f"analysis written to {output} and {output.with_suffix('.md')}")
+
+
+# ------------------------------------------------------------------------------------------- demo
+
+
+@main.command()
+@click.option("--minutes", type=float, default=7.5, show_default=True, help="MAD-Net training time.")
+@click.option(
+    "--baselines", is_flag=True, help="Also train three per-category Mask R-CNNs (same iterations)."
+)
+@click.option(
+    "--out",
+    type=click.Path(path_type=Path),
+    default=Path("demo-out"),
+    show_default=True,
+    help="Dataset and checkpoints.",
+)
+@click.option("--seed", type=int, default=0, show_default=True)
+@handle_errors
+def demo(minutes: float, baselines: bool, out: Path, seed: int) -> None:
+    """Run the whole pipeline on synthesized data.
+
+    Synthesize, train, evaluate, record and tabulate; no data or network needed.
+    """
+    from .demo import DemoConfig, run_demo
+
+    bars: list = []
+
+    def stage(name: str, total: int) -> Callable[[int], None]:
+        for b in bars:
+            b.close()
+        bars.clear()
+        click.echo(f"- {name}", err=True)
+        b = _bar(total, name)
+        bars.append(b)
+        return b.update
+
+    try:
+        r = run_demo(DemoConfig(out=out, minutes=minutes, baselines=baselines, seed=seed), stage)
+    finally:
+        for b in bars:
+            b.close()
+    for doc in r["results"].values():
+        click.echo(format_results(doc) + "\n")
+    o = r["outputs"]
+    click.echo(f"dataset:     {o['dataset']}  (momaviz check {o['dataset']})")
+    click.echo("checkpoints: " + ", ".join(str(p) for p in o["checkpoints"]))
+    click.echo("results:     " + ", ".join(str(p) for p in o["results"]))
+    click.echo(f"tables:      {o['tables']}")
+    click.echo(f"recording:   {o['recording']}  (open it with: .venv/bin/rerun {o['recording']})")
+    click.echo("time:        " + ", ".join(f"{k} {v:.0f} s" for k, v in r["seconds"].items()))
 
 
 if __name__ == "__main__":  # pragma: no cover

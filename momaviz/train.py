@@ -236,7 +236,7 @@ def train(
     if distributed:
         from torch.nn.parallel import DistributedDataParallel as DDP
 
-        if device.type == "cuda" and cfg.norm == "batch":
+        if device.type == "cuda" and cfg.norm == "batch":  # (GroupNorm needs no synchronisation)
             model = torch.nn.SyncBatchNorm.convert_sync_batchnorm(model)
         model = DDP(model, device_ids=[device.index] if device.type == "cuda" else None)
     if device.type == "cuda":

@@ -241,3 +241,30 @@ def test_ddp_two_cpu_ranks_agree_on_weights(tiny_root, tmp_path):
     assert a == b and len(a) == 64
     meta = load_checkpoint(tmp_path / "ddp.pt").meta
     assert meta["world_size"] == 2 and meta["batch_size"] == 4
+
+
+def test_multilabel_task_head_trains_and_gives_two_classes_for_one_proposal():
+    from momaviz.models.multilabel import postprocess_multilabel
+
+    torch.manual_seed(0)
+    model = build_model(ModelConfig(task_head="multilabel", **TINY))
+    assert getattr(model.heads["task_regions"], "multilabel", False)
+    t = _targets(64, 96)
+    box, mask = t["task_regions"]["boxes"], t["task_regions"]["masks"]
+    t["task_regions"] = {
+        "boxes": box.repeat(2, 1),
+        "labels": torch.tensor([1, 3]),
+        "masks": mask.repeat(2, 1, 1),
+    }  # carry + use twins
+    model.train()
+    losses = model([torch.rand(3, 64, 96)], [t])
+    assert torch.isfinite(sum(losses.values()))
+    sum(losses.values()).backward()
+    head = model.heads["task_regions"]
+    head.score_thresh = 0.5
+    proposal = [torch.tensor([[10.0, 10.0, 50.0, 40.0]])]
+    logits = torch.tensor([[-4.0, 3.0, -4.0, 3.0]])  # background, carry, handover, use
+    boxes, scores, labels = postprocess_multilabel(head, logits, torch.zeros(1, 16), proposal, [(64, 96)])
+    assert sorted(labels[0].tolist()) == [1, 3] and bool((scores[0] >= 0.5).all())
+    b2, s2, l2 = head.postprocess_detections(logits, torch.zeros(1, 16), proposal, [(64, 96)])
+    assert len(l2[0]) < 2  # softmax: the two classes share one proposal's probability mass

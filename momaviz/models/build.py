@@ -44,15 +44,18 @@ PROFILES: dict[str, dict[str, Any]] = {
         rpn_train=(2000, 2000),
         rpn_test=(1000, 1000),
         anchor_sizes=(32, 64, 128, 256, 512),
+        sampling_ratio=2,
     ),
+    # On a CPU, ROI-align's backward pass dominates a step: one sample per bin, 64 ROIs per image.
     "light": dict(
         fpn_channels=64,
         box_rep=256,
         mask_layers=(64, 64),
-        roi_batch=128,
+        roi_batch=64,
         rpn_train=(600, 300),
         rpn_test=(600, 300),
         anchor_sizes=(16, 32, 64, 128, 256),
+        sampling_ratio=1,
     ),
 }
 DEFAULT_PROFILE = {"resnet50": "standard", "resnet18": "light", "mobilenet_v3_large": "light"}
@@ -67,7 +70,9 @@ class ModelConfig:
     category: Category | None = None  # Mask R-CNN only
     min_size: int = 800
     max_size: int = 1344
-    norm: str = "batch"  # "batch" (trained from scratch) or "frozen" (pretrained weights)
+    norm: str = (
+        "group"  # "group" (from scratch: GroupNorm, no running statistics), "batch", or "frozen" (pretrained)
+    )
     task_head: TaskHead = TaskHead.SOFTMAX
     box_score_thresh: float = 0.05
     profile: str | None = None  # None: the backbone's default profile
@@ -84,8 +89,8 @@ class ModelConfig:
             raise UsageError("a Mask R-CNN model needs --category (objects, grasp_types or task_regions)")
         if self.kind is ModelKind.MADNET and self.category is not None:
             raise UsageError("MAD-Net covers all three categories: drop --category")
-        if self.norm not in ("batch", "frozen"):
-            raise UsageError(f"norm must be batch or frozen, got {self.norm!r}")
+        if self.norm not in ("group", "batch", "frozen"):
+            raise UsageError(f"norm must be group, batch or frozen, got {self.norm!r}")
         profile = self.profile or DEFAULT_PROFILE[self.backbone]
         if profile not in PROFILES:
             raise UsageError(f"unknown profile {profile!r}: expected one of {', '.join(PROFILES)}")
@@ -110,9 +115,18 @@ class ModelConfig:
         return cls(**{k: v for k, v in d.items() if k in cls.__dataclass_fields__})
 
 
+def group_norm(channels: int) -> nn.GroupNorm:
+    """GroupNorm with the largest group count <= 16 that divides ``channels``."""
+    groups = next(g for g in (16, 8, 4, 2, 1) if channels % g == 0)
+    return nn.GroupNorm(groups, channels)
+
+
 def make_backbone(name: str, norm: str, out_channels: int = 256) -> BackboneWithFPN:
-    """ResNet / MobileNetV3 with an FPN of ``out_channels``; all layers trainable from scratch."""
-    norm_layer = nn.BatchNorm2d if norm == "batch" else misc_nn_ops.FrozenBatchNorm2d
+    """ResNet / MobileNetV3 with an FPN of ``out_channels``; all layers trainable from scratch.
+
+    ``norm``: "group" (GroupNorm: trains from random weights with small batches and behaves the same
+    in evaluation), "batch" (BatchNorm), "frozen" (FrozenBatchNorm2d, for pretrained weights)."""
+    norm_layer = {"group": group_norm, "batch": nn.BatchNorm2d, "frozen": misc_nn_ops.FrozenBatchNorm2d}[norm]
     if name.startswith("resnet"):
         body = getattr(resnet, name)(weights=None, norm_layer=norm_layer)
         if norm == "frozen":  # pretrained weights: train layer2..4 only, as torchvision does
@@ -145,7 +159,7 @@ def make_roi_heads(cfg: ModelConfig, num_classes: int) -> RoIHeads:
     ch, rep, layers = a["fpn_channels"], a["box_rep"], tuple(a["mask_layers"])
     names = ["0", "1", "2", "3"]
     return RoIHeads(
-        MultiScaleRoIAlign(featmap_names=names, output_size=7, sampling_ratio=2),
+        MultiScaleRoIAlign(featmap_names=names, output_size=7, sampling_ratio=a["sampling_ratio"]),
         TwoMLPHead(ch * 7 * 7, rep),
         FastRCNNPredictor(rep, num_classes),
         fg_iou_thresh=0.5,
@@ -156,7 +170,9 @@ def make_roi_heads(cfg: ModelConfig, num_classes: int) -> RoIHeads:
         score_thresh=cfg.box_score_thresh,
         nms_thresh=0.5,
         detections_per_img=100,
-        mask_roi_pool=MultiScaleRoIAlign(featmap_names=names, output_size=14, sampling_ratio=2),
+        mask_roi_pool=MultiScaleRoIAlign(
+            featmap_names=names, output_size=14, sampling_ratio=a["sampling_ratio"]
+        ),
         mask_head=MaskRCNNHeads(ch, layers, 1),
         mask_predictor=MaskRCNNPredictor(layers[-1], layers[-1], num_classes),
     )

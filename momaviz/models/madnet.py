@@ -66,7 +66,13 @@ class MADNet(nn.Module):
             losses = dict(rpn_losses)
             for i, c in enumerate(CATEGORIES):
                 tc = [{k: m[k][m["cat"] == i] for k in ("boxes", "labels", "masks")} for m in merged]  # type: ignore[union-attr]
-                _, head_losses = self.heads[c.value](features, proposals, sizes, tc)
+                head = self.heads[c.value]
+                if getattr(head, "multilabel", False):
+                    from .multilabel import multilabel_losses
+
+                    head_losses = multilabel_losses(head, features, proposals, sizes, tc)
+                else:
+                    _, head_losses = head(features, proposals, sizes, tc)
                 losses.update({f"{c.value}_{k}": v for k, v in head_losses.items()})
             return losses
         return self._infer(features, proposals, sizes, original_sizes)

@@ -1,0 +1,395 @@
+"""Why a model fails, and what it would offer a prosthesis: error breakdown, twins, confusion, grasp menu.
+
+All functions return data (dicts of plain values); ``report_markdown`` and ``record`` display them.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+from pycocotools import mask as mask_utils
+
+from .dataset import ImageRecord, SplitData, annotation_path, load_split
+from .detections import Result, rle_for_pycocotools
+from .evaluate import _gt_dict, match_image, prepare_dets
+from .geometry import polygons_to_rle
+from .taxonomy import CATEGORIES, CLASSES, Category, Split
+
+TWIN_IOU = 0.9
+THRESHOLDS = (0.5, 0.3, 0.1)
+ERROR_TYPES = ("Cls", "Loc", "Both", "Dupe", "Bkg", "Miss")
+
+
+def _hotcoco_eval(gt_path: Path, dets: list, c: Category, iou_type: str):  # noqa: ANN202
+    import hotcoco
+    import msgspec
+
+    coco_gt = hotcoco.COCO(_gt_dict(gt_path, c))
+    coco_dt = coco_gt.loadRes(msgspec.to_builtins(dets)) if dets else coco_gt.loadRes([])
+    ev = hotcoco.COCOeval(coco_gt, coco_dt, iou_type)
+    ev.params.iouThrs = [0.5]
+    return coco_gt, coco_dt, ev
+
+
+def error_breakdown(
+    gt_path: Path,
+    entries: Sequence[Result],
+    c: Category,
+    iou_type: str = "segm",
+    score_threshold: float = 0.5,
+) -> dict:
+    """TIDE error types at IoU 0.5 (background below IoU 0.1): count of each and the AP each costs."""
+    from .evaluate import Protocol
+
+    dets = [d for d in prepare_dets(entries, iou_type, Protocol.THESIS) if d.score >= score_threshold]
+    _, _, ev = _hotcoco_eval(gt_path, dets, c, iou_type)
+    with contextlib.redirect_stdout(io.StringIO()):
+        ev.evaluate()
+        t = ev.tide_errors(pos_thr=0.5, bg_thr=0.1)
+    return {
+        "ap": t["ap_base"],
+        "counts": {k: int(t["counts"].get(k, 0)) for k in ERROR_TYPES},
+        "delta_ap": {k: float(t["delta_ap"].get(k, 0.0)) for k in (*ERROR_TYPES, "FP", "FN")},
+    }
+
+
+def confusion(gt_path: Path, entries: Sequence[Result], c: Category, score_threshold: float = 0.5) -> dict:
+    """Rows = ground-truth class (+ background), columns = predicted class (+ background), IoU 0.5."""
+    from .evaluate import Protocol
+
+    dets = [d for d in prepare_dets(entries, "bbox", Protocol.THESIS) if d.score >= score_threshold]
+    _, _, ev = _hotcoco_eval(gt_path, dets, c, "bbox")
+    cm = ev.confusion_matrix(iou_thr=0.5)
+    names = [*CLASSES[c], "background"]
+    return {"labels": names, "matrix": np.asarray(cm["matrix"]).astype(int).tolist()}
+
+
+# -------------------------------------------------------------------------------------------- twins
+
+
+def _gt_rles(rec: ImageRecord, c: Category) -> list[dict]:
+    return [polygons_to_rle(i.polygons, rec.height, rec.width) for i in rec.of(c)]
+
+
+def find_twins(rec: ImageRecord, c: Category, iou: float = TWIN_IOU) -> list[tuple[int, int]]:
+    """Index pairs (i, j) of ground-truth instances of different classes whose masks nearly coincide."""
+    inst = rec.of(c)
+    if len(inst) < 2:
+        return []
+    rles = _gt_rles(rec, c)
+    m = np.asarray(mask_utils.iou(rles, rles, [0] * len(rles))).reshape(len(rles), len(rles))
+    return [
+        (i, j)
+        for i in range(len(inst))
+        for j in range(i + 1, len(inst))
+        if inst[i].class_id != inst[j].class_id and m[i, j] >= iou
+    ]
+
+
+def twin_recall(
+    data: SplitData,
+    entries: Sequence[Result],
+    c: Category,
+    thresholds: Sequence[float] = THRESHOLDS,
+    iou: float = TWIN_IOU,
+) -> dict:
+    """Recall (mask IoU >= 0.5, same class) on twin instances vs the rest, per class and threshold,
+    and per twin pair how many members are found."""
+    names = CLASSES[c]
+    by_img: dict[int, list[Result]] = {}
+    for e in entries:
+        by_img.setdefault(int(e.image_id), []).append(e)
+    out: dict = {"thresholds": list(thresholds), "pairs": 0, "per_threshold": {}}
+    acc = {
+        t: {
+            "twin": np.zeros((len(names), 2), int),
+            "rest": np.zeros((len(names), 2), int),
+            "pairs": [0, 0, 0],
+        }
+        for t in thresholds
+    }
+    for rec in data.images:
+        inst = rec.of(c)
+        if not inst:
+            continue
+        twins = find_twins(rec, c, iou)
+        out["pairs"] += len(twins)
+        in_twin = {i for p in twins for i in p}
+        rles = _gt_rles(rec, c)
+        gl = np.array([i.class_id + 1 for i in inst])
+        crowd = np.array([int(i.iscrowd) for i in inst])
+        dets = by_img.get(rec.id, [])
+        for t in thresholds:
+            ds = [d for d in dets if d.score >= t and d.segmentation is not None]
+            _, matched = match_image(
+                np.zeros((len(inst), 4)),
+                gl,
+                crowd,
+                np.zeros((len(ds), 4)),
+                np.array([d.category_id for d in ds]),
+                np.array([d.score for d in ds]),
+                gt_rles=rles,
+                det_rles=[d.segmentation for d in ds],
+            )
+            a = acc[t]
+            for k, g in enumerate(inst):
+                key = "twin" if k in in_twin else "rest"
+                a[key][g.class_id, 0] += 1
+                a[key][g.class_id, 1] += int(matched[k])
+            for i, j in twins:
+                a["pairs"][int(matched[i]) + int(matched[j])] += 1
+    for t, a in acc.items():
+
+        def rate(arr: np.ndarray) -> dict:
+            per = {n: (float(arr[k, 1] / arr[k, 0]) if arr[k, 0] else None) for k, n in enumerate(names)}
+            tot = arr.sum(0)
+            return {"per_class": per, "all": float(tot[1] / tot[0]) if tot[0] else None, "n": int(tot[0])}
+
+        out["per_threshold"][str(t)] = {
+            "twin": rate(a["twin"]),
+            "rest": rate(a["rest"]),
+            "pairs_found": {"none": a["pairs"][0], "one": a["pairs"][1], "both": a["pairs"][2]},
+        }
+    return out
+
+
+def twin_verdict(tw: dict) -> str:
+    """Which explanation the numbers support (see README, "momaviz analyze")."""
+    pt = tw["per_threshold"]
+    if tw["pairs"] == 0:
+        return "no twin instances in these ground truths"
+    hi, lo = pt[str(max(tw["thresholds"]))], pt[str(min(tw["thresholds"]))]
+    if hi["twin"]["all"] is None or hi["rest"]["all"] is None:
+        return "not enough instances to compare"
+    gap_hi = hi["rest"]["all"] - hi["twin"]["all"]
+    gap_lo = lo["rest"]["all"] - lo["twin"]["all"]
+    both_hi, both_lo = hi["pairs_found"]["both"], lo["pairs_found"]["both"]
+    if gap_hi <= 0.05:
+        return f"twins are found as often as other instances at {max(tw['thresholds'])} (gap {gap_hi:+.2f})"
+    if gap_lo < gap_hi / 2 and both_lo > both_hi:
+        return (
+            f"the second twin is usually there but scores below {max(tw['thresholds'])}: the gap shrinks from "
+            f"{gap_hi:.2f} to {gap_lo:.2f} at {min(tw['thresholds'])} (a softmax head splits one proposal's score "
+            "between the two classes)"
+        )
+    return (
+        f"twins stay missed at low scores too (gap {gap_hi:.2f} -> {gap_lo:.2f}): the duplicate detection is never "
+        "produced, consistent with the proposal/detection NMS dropping it"
+    )
+
+
+# --------------------------------------------------------------------------------------- grasp menu
+
+
+def _on(inner: dict, outer: dict, share: float = 0.5) -> bool:
+    """At least ``share`` of ``inner``'s mask lies inside ``outer``."""
+    a = float(mask_utils.area(inner))
+    if a == 0:
+        return False
+    inter = float(mask_utils.area(mask_utils.merge([inner, outer], intersect=True)))
+    return inter / a >= share
+
+
+def grasp_menu(
+    objects: list[tuple[int, float, dict]],
+    grasps: list[tuple[int, float, dict]],
+    tasks: list[tuple[int, float, dict]],
+    max_grasps: int = 8,
+) -> list[dict]:
+    """Per object (class id, score, RLE): for each task on it, the grasp types on it that lie in that
+    task region, ranked by score (grasp score x task score); at most ``max_grasps`` distinct grasp
+    types per object (a commercial hand holds up to eight)."""
+    out = []
+    for oc, os_, orle in objects:
+        g_on = [(g, s, r) for g, s, r in grasps if _on(r, orle)]
+        t_on = [(t, s, r) for t, s, r in tasks if _on(r, orle)]
+        menu: dict[str, list[tuple[str, float]]] = {}
+        for t, ts, tr in t_on:
+            for g, gs, gr in g_on:
+                if _on(gr, tr):
+                    menu.setdefault(CLASSES[Category.TASK_REGIONS][t], []).append(
+                        (CLASSES[Category.GRASP_TYPES][g], gs * ts)
+                    )
+        allowed: list[str] = []
+        for opts in sorted(menu.values(), key=lambda v: -max(s for _, s in v)):
+            for g, _ in sorted(opts, key=lambda x: -x[1]):
+                if g not in allowed and len(allowed) < max_grasps:
+                    allowed.append(g)
+        final = {}
+        for task, opts in sorted(menu.items()):
+            best: dict[str, float] = {}
+            for g, s in opts:
+                if g in allowed:
+                    best[g] = max(best.get(g, 0.0), s)
+            final[task] = [
+                {"grasp": g, "score": round(s, 4)} for g, s in sorted(best.items(), key=lambda x: -x[1])
+            ]
+        out.append(
+            {"object": CLASSES[Category.OBJECTS][oc], "score": round(os_, 4), "rle": orle, "menu": final}
+        )
+    return out
+
+
+def _pairs(menu: dict) -> set[tuple[str, str]]:
+    return {(t, o["grasp"]) for t, opts in menu.items() for o in opts}
+
+
+def menu_scores(
+    data: SplitData, preds: dict[Category, list[Result]], max_grasps: int = 8, score_threshold: float = 0.5
+) -> dict:
+    """Predicted menus against ground-truth menus: per object matched by class and mask IoU >= 0.5,
+    precision and recall of its (task, grasp type) pairs; unmatched objects count as 0."""
+    by = {c: {} for c in CATEGORIES}
+    for c in CATEGORIES:
+        for e in preds.get(c, []):
+            if e.score >= score_threshold and e.segmentation is not None:
+                by[c].setdefault(int(e.image_id), []).append(
+                    (e.category_id - 1, e.score, rle_for_pycocotools(e.segmentation))
+                )
+    precs, recs, examples = [], [], []
+    for rec in data.images:
+        gt = {
+            c: [
+                (i.class_id, 1.0, polygons_to_rle(i.polygons, rec.height, rec.width))
+                for i in rec.of(c)
+                if i.polygons
+            ]
+            for c in CATEGORIES
+        }
+        gmenu = grasp_menu(
+            gt[Category.OBJECTS], gt[Category.GRASP_TYPES], gt[Category.TASK_REGIONS], max_grasps
+        )
+        pmenu = grasp_menu(*(by[c].get(rec.id, []) for c in CATEGORIES), max_grasps=max_grasps)
+        used = set()
+        for g in gmenu:
+            best, bi = 0.0, None
+            for k, p in enumerate(pmenu):
+                if k in used or p["object"] != g["object"]:
+                    continue
+                iou = float(np.asarray(mask_utils.iou([p["rle"]], [g["rle"]], [0]))[0, 0])
+                if iou > best:
+                    best, bi = iou, k
+            gp = _pairs(g["menu"])
+            if bi is not None and best >= 0.5:
+                used.add(bi)
+                pp = _pairs(pmenu[bi]["menu"])
+                tp = len(gp & pp)
+                precs.append(tp / len(pp) if pp else (1.0 if not gp else 0.0))
+                recs.append(tp / len(gp) if gp else 1.0)
+                if len(examples) < 20:
+                    examples.append(
+                        {
+                            "image_id": rec.id,
+                            "object": g["object"],
+                            "predicted": pmenu[bi]["menu"],
+                            "ground_truth": g["menu"],
+                        }
+                    )
+            else:
+                recs.append(0.0 if gp else 1.0)
+        precs.extend(0.0 for k in range(len(pmenu)) if k not in used)
+    return {
+        "objects_gt": len(recs),
+        "precision": float(np.mean(precs)) if precs else None,
+        "recall": float(np.mean(recs)) if recs else None,
+        "max_grasps": max_grasps,
+        "examples": examples,
+    }
+
+
+# ------------------------------------------------------------------------------------------ driver
+
+
+def analyze(
+    root: str | Path,
+    preds: dict[tuple[Split, Category], list[Result]],
+    splits: Sequence[Split],
+    max_grasps: int = 8,
+    progress: Callable[[str], None] | None = None,
+) -> dict:
+    """The whole analysis document for one model's predictions."""
+    root = Path(root)
+    doc: dict = {"schema_version": 1, "twin_iou": TWIN_IOU, "splits": {}}
+    for s in splits:
+        data = load_split(root, s)
+        sb: dict = {}
+        for c in CATEGORIES:
+            entries = preds.get((s, c))
+            if entries is None:
+                continue
+            if progress:
+                progress(f"{s.display} {c.value}")
+            gt = annotation_path(root, s, c)
+            sb[c.value] = {
+                "errors": {t: error_breakdown(gt, entries, c, t) for t in ("bbox", "segm")},
+                "confusion": confusion(gt, entries, c),
+                "twins": twin_recall(data, entries, c) if c is not Category.OBJECTS else None,
+            }
+            if sb[c.value]["twins"] is not None:
+                sb[c.value]["twins"]["verdict"] = twin_verdict(sb[c.value]["twins"])
+        if all((s, c) in preds for c in CATEGORIES):
+            m = menu_scores(data, {c: preds[(s, c)] for c in CATEGORIES}, max_grasps)
+            for ex in m["examples"]:
+                ex.pop("rle", None)
+            sb["grasp_menu"] = m
+        doc["splits"][s.value] = sb
+    return doc
+
+
+def report_markdown(doc: dict, name: str) -> str:
+    lines = [f"# Analysis: {name}\n"]
+    for s, sb in doc["splits"].items():
+        lines.append(f"## {Split(s).display}\n")
+        for c in CATEGORIES:
+            b = sb.get(c.value)
+            if not b:
+                continue
+            e = b["errors"]["segm"]
+            lines += [
+                f"### {c.value}\n",
+                "Errors (masks, IoU 0.5): AP {:.3f}\n".format(e["ap"]),
+                "| error | count | AP gained if fixed |",
+                "|---|---:|---:|",
+            ]
+            lines += [f"| {k} | {e['counts'][k]} | {e['delta_ap'][k]:.3f} |" for k in ERROR_TYPES]
+            cm = b["confusion"]
+            lines += [
+                "",
+                "Confusion (rows ground truth, columns predicted, boxes at IoU 0.5):",
+                "",
+                "| | " + " | ".join(cm["labels"]) + " |",
+                "|---" * (len(cm["labels"]) + 1) + "|",
+            ]
+            lines += [
+                f"| {cm['labels'][i]} | " + " | ".join(str(v) for v in row) + " |"
+                for i, row in enumerate(cm["matrix"])
+            ]
+            tw = b.get("twins")
+            if tw:
+                lines += [
+                    "",
+                    f"Twin instances (mask IoU >= {doc['twin_iou']}): {tw['pairs']} pairs. {tw['verdict']}.",
+                    "",
+                    "| score >= | recall on twins | recall on the rest | pairs: none / one / both |",
+                    "|---|---:|---:|---|",
+                ]
+                for t, r in tw["per_threshold"].items():
+                    f = r["pairs_found"]
+                    fmt = lambda v: "n/a" if v is None else f"{v:.3f}"  # noqa: E731
+                    lines.append(
+                        f"| {t} | {fmt(r['twin']['all'])} | {fmt(r['rest']['all'])} | {f['none']} / {f['one']} / {f['both']} |"
+                    )
+            lines.append("")
+        m = sb.get("grasp_menu")
+        if m:
+            fmt = lambda v: "n/a" if v is None else f"{v:.3f}"  # noqa: E731
+            lines.append(
+                f"Grasp menu (at most {m['max_grasps']} grasps per object), against the ground-truth menu over "
+                f"{m['objects_gt']} objects: precision {fmt(m['precision'])}, recall {fmt(m['recall'])} of "
+                "(task, grasp type) pairs.\n"
+            )
+    return "\n".join(lines) + "\n"

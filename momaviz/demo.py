@@ -1,0 +1,148 @@
+"""The whole pipeline on a fresh machine: synth -> train -> predict -> eval -> recording -> tables."""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .dataset import MANIFEST
+from .evaluate import EvalRequest, evaluate, write_results_file
+from .io import write_bytes_atomic
+from .models.build import ModelConfig
+from .predict import predict_splits
+from .record import record_evaluation
+from .report import build_tables
+from .synth.generate import SynthConfig, synthesize, total_images
+from .taxonomy import CATEGORIES, EVAL_SPLITS
+from .train import TrainOptions, train
+
+log = logging.getLogger(__name__)
+
+# The light CPU configuration the demo trains (measured on a 2-core machine, see README).
+DEMO_BACKBONE = "mobilenet_v3_large"
+DEMO_MODEL = dict(backbone=DEMO_BACKBONE, min_size=180, max_size=320)
+DEMO_TRAIN = dict(batch_size=4, lr=0.02, epochs=1000, workers=1)
+
+
+@dataclass
+class DemoConfig:
+    out: Path = Path("demo-out")
+    results_dir: Path = Path("results")
+    recording: Path = Path("recordings/demo.rrd")
+    tables: Path = Path("tables.md")
+    minutes: float = 7.5  # MAD-Net training time (the demo stays under 10 minutes on 2 cores)
+    baselines: bool = False  # also three per-category Mask R-CNNs, each for MAD-Net's iteration count
+    seed: int = 0
+    synth_scale: float = 1.0
+    max_iters: int | None = None  # tests: a few iterations instead of minutes
+    rrd_limit: int = 10
+    model: dict = field(default_factory=lambda: dict(DEMO_MODEL))
+    train: dict = field(default_factory=lambda: dict(DEMO_TRAIN))
+
+
+Stage = Callable[[str, int], Callable[[int], None]]  # (stage name, total) -> advance(n)
+
+
+def run_demo(cfg: DemoConfig, stage: Stage | None = None) -> dict:
+    """Run the pipeline; returns {"outputs": {...paths}, "seconds": {...per stage}, "results": {name: doc}}."""
+
+    def bar(name: str, total: int) -> Callable[[int], None]:
+        return stage(name, total) if stage else (lambda n: None)
+
+    t0 = time.perf_counter()
+    secs: dict[str, float] = {}
+    data = cfg.out / "data"
+    scfg = SynthConfig(scale=cfg.synth_scale, seed=cfg.seed)
+    if not (data / MANIFEST).is_file():
+        synthesize(data, scfg, overwrite=True, progress=bar("synth", total_images(scfg)))
+    secs["synth"] = time.perf_counter() - t0
+
+    def fit(name: str, mcfg: ModelConfig, minutes: float | None, iters: int | None) -> tuple[Path, dict]:
+        t = time.perf_counter()
+        ck = cfg.out / f"{name}.pt"
+        opts = TrainOptions(seed=cfg.seed, minutes=minutes, max_iters=iters, **cfg.train)
+        advance = bar(f"train {name}", iters or 0)
+        last = [0]
+
+        def progress(it: int, total: int, losses: dict[str, float]) -> None:
+            advance(it - last[0])
+            last[0] = it
+
+        meta = train(data, mcfg, opts, ck, progress=progress)
+        secs[f"train {name}"] = time.perf_counter() - t
+        return ck, meta
+
+    models: list[tuple[str, Path]] = []
+    ck, meta = fit(
+        "madnet",
+        ModelConfig(kind="madnet", **cfg.model),
+        None if cfg.max_iters else cfg.minutes,
+        cfg.max_iters,
+    )
+    models.append(("MAD-Net (demo)", ck))
+    if cfg.baselines:
+        for c in CATEGORIES:
+            ckc, _ = fit(
+                f"maskrcnn-{c.value}",
+                ModelConfig(kind="maskrcnn", category=c, **cfg.model),
+                None,
+                meta["iterations"],
+            )
+            models.append(("Mask R-CNN (demo)", ckc))
+    results: dict[str, dict] = {}
+    paths: list[Path] = []
+    first_preds = None
+    n_eval = sum(1 for _ in EVAL_SPLITS)
+    for name, ckp in models:
+        t = time.perf_counter()
+        advance = bar(f"predict {ckp.stem}", 0)
+        preds, block = predict_splits(data, ckp, EVAL_SPLITS, progress=advance, workers=0)
+        doc = evaluate(
+            EvalRequest(
+                data,
+                name,
+                splits=EVAL_SPLITS,
+                categories=tuple(c for c in CATEGORIES if any((s, c) in preds for s in EVAL_SPLITS)),
+                model=block,
+            ),
+            preds,
+        )
+        out = cfg.results_dir / f"{ckp.stem}.json"
+        write_results_file(out, doc)
+        paths.append(out)
+        results[ckp.stem] = doc
+        if first_preds is None:
+            first_preds = (doc, preds)
+        secs[f"evaluate {ckp.stem}"] = time.perf_counter() - t
+    t = time.perf_counter()
+    table_md = build_tables(paths, reference="thesis")
+    write_bytes_atomic(cfg.tables, table_md.encode())
+    doc, preds = first_preds  # type: ignore[misc]
+    record_evaluation(
+        cfg.recording,
+        data,
+        doc,
+        None,
+        preds,
+        EVAL_SPLITS,
+        CATEGORIES,
+        cfg.rrd_limit,
+        extra_tables_md="\n" + table_md,
+        progress=bar("recording", n_eval * cfg.rrd_limit),
+    )
+    secs["tables and recording"] = time.perf_counter() - t
+    secs["total"] = time.perf_counter() - t0
+    return {
+        "outputs": {
+            "dataset": data,
+            "checkpoints": [p for _, p in models],
+            "results": paths,
+            "recording": cfg.recording,
+            "tables": cfg.tables,
+        },
+        "seconds": secs,
+        "results": results,
+    }

@@ -1,0 +1,138 @@
+import json
+
+import msgspec
+import numpy as np
+import pytest
+from pycocotools import mask as mask_utils
+
+from momaviz.analyze import ERROR_TYPES, error_breakdown, find_twins, grasp_menu, menu_scores
+from momaviz.dataset import ImageRecord, Instance, load_split
+from momaviz.detections import Result
+from momaviz.oracle import oracle_results, write_oracle_predictions
+from momaviz.taxonomy import CATEGORIES, EVAL_SPLITS, Category, Split
+
+from .conftest import assert_one_line_error, run_cli
+
+
+def _sq(x, y, s=20):
+    return [x, y, x + s, y, x + s, y + s, x, y + s]
+
+
+def _gt_file(tmp_path, boxes):
+    anns = [
+        {
+            "id": i + 1,
+            "image_id": 1,
+            "category_id": c,
+            "bbox": [x, y, 20, 20],
+            "area": 400,
+            "iscrowd": 0,
+            "segmentation": [_sq(x, y)],
+        }
+        for i, (c, x, y) in enumerate(boxes)
+    ]
+    p = tmp_path / "gt.json"
+    p.write_text(
+        json.dumps(
+            {
+                "images": [{"id": 1, "file_name": "a.jpg", "width": 200, "height": 200}],
+                "annotations": anns,
+                "categories": [{"id": k} for k in range(1, 5)],
+            }
+        )
+    )
+    return p
+
+
+def _det(c, x, y, s=0.9, size=20):
+    return Result(image_id=1, category_id=c, score=s, bbox=[x, y, size, size])
+
+
+# ground truth: one bottle at (10, 10) and one cup at (100, 100)
+PLANTS = {
+    "Cls": [_det(1, 100, 100, 0.95), _det(1, 10, 10)],  # cup GT detected as a bottle (+ a correct bottle)
+    "Loc": [_det(1, 10, 10, 0.95), _det(2, 108, 108)],  # cup found with IoU ~0.22
+    "Both": [_det(1, 10, 10, 0.95), _det(3, 108, 108, 0.9), _det(2, 100, 100, 0.5)],
+    "Dupe": [_det(1, 10, 10, 0.95), _det(1, 11, 11, 0.9), _det(2, 100, 100, 0.9)],
+    "Bkg": [_det(1, 10, 10, 0.95), _det(2, 100, 100, 0.9), _det(3, 160, 20, 0.9)],
+    "Miss": [_det(1, 10, 10, 0.95)],
+}
+
+
+@pytest.mark.parametrize("kind", list(PLANTS))
+def test_one_planted_error_gives_exactly_that_type(tmp_path, kind):
+    gt = _gt_file(tmp_path, [(1, 10, 10), (2, 100, 100)])
+    e = error_breakdown(gt, PLANTS[kind], Category.OBJECTS, "bbox")
+    assert e["counts"][kind] == 1, e["counts"]
+    assert all(e["counts"][k] == 0 for k in ERROR_TYPES if k != kind), e["counts"]
+    assert e["delta_ap"][kind] >= 0
+
+
+def _rec(insts):
+    return ImageRecord(1, "a.jpg", 100, 100, {Category.TASK_REGIONS: tuple(insts)})
+
+
+def test_planted_twins_are_found():
+    square = np.array([[10, 10], [40, 10], [40, 40], [10, 40]], float)
+    almost = square + [[0, 0], [1, 0], [1, 0], [0, 0]]
+    other = square + 50
+    rec = _rec([Instance(0, (square,)), Instance(2, (almost,)), Instance(1, (other,)), Instance(0, (other,))])
+    assert find_twins(rec, Category.TASK_REGIONS) == [(0, 1), (2, 3)]
+    same_class = _rec([Instance(0, (square,)), Instance(0, (square,))])
+    assert find_twins(same_class, Category.TASK_REGIONS) == []
+
+
+def test_synthesized_hammers_have_carry_use_twins(tiny_root):
+    data = load_split(tiny_root, Split.TRAIN_S)
+    assert sum(len(find_twins(r, Category.TASK_REGIONS)) for r in data.images) > 0
+
+
+def test_menu_of_perfect_prediction_equals_ground_truth_menu(tiny_root):
+    data = load_split(tiny_root, Split.VAL_S1)
+    perfect = {
+        c: [
+            msgspec.convert(e, Result)
+            for e in oracle_results(data, c, miss=0, swap=0, false_pos=0, jitter=0, score_range=(0.9, 1.0))
+        ]
+        for c in CATEGORIES
+    }
+    m = menu_scores(data, perfect)
+    assert m["objects_gt"] > 0
+    assert m["precision"] == pytest.approx(1.0) and m["recall"] == pytest.approx(1.0)
+
+
+def test_grasp_menu_is_capped_and_ranked():
+    def rle(x0, x1):
+        m = np.zeros((50, 100), np.uint8, order="F")
+        m[10:40, x0:x1] = 1
+        return mask_utils.encode(m)
+
+    obj = [(2, 0.9, rle(0, 90))]  # a hammer
+    grasps = [
+        (1, 0.9, rle(0, 30)),
+        (4, 0.6, rle(30, 60)),
+        (2, 0.8, rle(60, 90)),
+    ]  # cylindrical, light_tool, hook
+    tasks = [(0, 0.9, rle(0, 60)), (1, 0.7, rle(60, 90))]  # carry over the handle, handover over the head
+    menu = grasp_menu(obj, grasps, tasks, max_grasps=2)[0]["menu"]
+    assert [o["grasp"] for o in menu["carry"]] == ["cylindrical", "light_tool"]
+    assert menu["handover"] == []  # the cap (2 grasps) is used up by the carry options
+    full = grasp_menu(obj, grasps, tasks, max_grasps=8)[0]["menu"]
+    assert [o["grasp"] for o in full["handover"]] == ["hook"]
+
+
+def test_analyze_cli(tiny_root, tmp_path):
+    pred = tmp_path / "pred"
+    write_oracle_predictions(pred, {s: load_split(tiny_root, s) for s in EVAL_SPLITS})
+    out = tmp_path / "a.json"
+    code, stdout, err = run_cli("analyze", tiny_root, "--predictions", pred, "--splits", "val-s1", "-o", out)
+    assert code == 0, err
+    doc = json.loads(out.read_text())
+    b = doc["splits"]["val-s1"]
+    assert set(b["objects"]["errors"]["segm"]["counts"]) == set(ERROR_TYPES)
+    assert len(b["grasp_types"]["confusion"]["matrix"]) == 8
+    assert "verdict" in b["task_regions"]["twins"]
+    assert 0 <= b["grasp_menu"]["precision"] <= 1
+    assert out.with_suffix(".md").is_file() and "Twin instances" in stdout
+    code, _, err = run_cli("analyze", tiny_root, "--predictions", tmp_path / "nope", "-o", out)
+    assert_one_line_error(code, err, 1, "nope", "not found")

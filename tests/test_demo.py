@@ -1,0 +1,64 @@
+import json
+
+from rerun.chunk import RrdReader
+
+from momaviz.demo import DemoConfig, run_demo
+from momaviz.evaluate import load_results_file
+
+from .conftest import run_cli
+
+
+def test_shrunken_demo_end_to_end(tmp_path):
+    cfg = DemoConfig(
+        out=tmp_path / "demo-out",
+        results_dir=tmp_path / "results",
+        recording=tmp_path / "demo.rrd",
+        tables=tmp_path / "tables.md",
+        baselines=True,
+        synth_scale=0.25,
+        max_iters=2,
+        rrd_limit=2,
+        model=dict(backbone="mobilenet_v3_large", min_size=64, max_size=128),
+        train=dict(batch_size=2, lr=0.01, epochs=5, workers=0),
+    )
+    stages = []
+    r = run_demo(cfg, lambda name, total: (stages.append(name), lambda n: None)[1])
+    assert stages[0] == "synth" and "train madnet" in stages and "recording" in stages
+    assert (cfg.out / "data" / "dataset.json").is_file()
+    assert len(r["outputs"]["checkpoints"]) == 4  # MAD-Net + three Mask R-CNNs
+    names = set()
+    for p in r["outputs"]["results"]:
+        doc = load_results_file(p)
+        names.add(doc["model"]["name"])
+        assert doc["model"]["training"]["iterations"] == 2
+    assert names == {"MAD-Net (demo)", "Mask R-CNN (demo)"}
+    md = cfg.tables.read_text()
+    assert (
+        "| MAD-Net (demo) | Val-S1 |" in md
+        and "| Mask R-CNN (demo) | Test-I |" in md
+        and "MAD-Net (thesis)" in md
+    )
+    assert "† MAD-Net trains all three categories in one run" in md
+    summary = RrdReader(cfg.recording).store().summary()
+    assert "/objects/pred/boxes" in summary and "/pr/segm/task_regions/test-i/curves" in summary
+    assert len(RrdReader(cfg.recording).blueprints()) == 1
+    assert r["seconds"]["total"] > 0
+    json.dumps({k: str(v) for k, v in r["outputs"].items()})
+
+
+def test_help_lists_every_command():
+    code, out, _ = run_cli("--help")
+    assert code == 0
+    for cmd in (
+        "synth",
+        "check",
+        "view",
+        "train",
+        "predict",
+        "eval",
+        "tables",
+        "analyze",
+        "demo",
+        "foregrounds",
+    ):
+        assert f"  {cmd} " in out
