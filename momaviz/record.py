@@ -160,7 +160,7 @@ def view_blueprint(check: bool) -> rrb.Blueprint:
     return rrb.Blueprint(rrb.Tabs(*tabs), *_PANELS)
 
 
-_PANELS = (rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"))
+_PANELS = (rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"), rrb.TimePanel(state="collapsed"))
 
 
 def _pr_views(iou_type: str, splits: Sequence[Split]) -> list:
@@ -174,7 +174,7 @@ def _pr_views(iou_type: str, splits: Sequence[Split]) -> list:
     ]
 
 
-def eval_blueprint(splits: Sequence[Split]) -> rrb.Blueprint:
+def eval_blueprint(splits: Sequence[Split], active_tab: str | None = None) -> rrb.Blueprint:
     rows = [
         rrb.Horizontal(
             rrb.Spatial2DView(
