@@ -160,7 +160,11 @@ def view_blueprint(check: bool) -> rrb.Blueprint:
     return rrb.Blueprint(rrb.Tabs(*tabs), *_PANELS)
 
 
-_PANELS = (rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"), rrb.TimePanel(state="collapsed"))
+_PANELS = (
+    rrb.BlueprintPanel(state="collapsed"),
+    rrb.SelectionPanel(state="collapsed"),
+    rrb.TimePanel(state="collapsed"),
+)
 
 
 def _pr_views(iou_type: str, splits: Sequence[Split]) -> list:

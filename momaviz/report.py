@@ -177,14 +177,21 @@ def summary_table(rows: list[ModelRow], c: Category) -> tuple[list[str], list[li
     return header, body
 
 
+def _cell(column: str, v: Any) -> str:
+    if v is None:
+        return "n/a"
+    if column == "GPU memory (GB)":
+        return f"{v:.2f}"
+    if column == "Epochs" and isinstance(v, float):
+        return str(int(v)) if v == int(v) else f"{v:.2f}"
+    return _fmt(v)
+
+
 def _bold_best(
     header: list[str], body: list[list[Any]], first: int, group_col: int | None
 ) -> list[list[str]]:
     """Cells as text, the largest number per column (per evaluation set, when ``group_col``) in bold."""
-    out = [
-        [_fmt(v) if header[j] != "GPU memory (GB)" or v is None else f"{v:.2f}" for j, v in enumerate(row)]
-        for row in body
-    ]
+    out = [[_cell(header[j], v) for j, v in enumerate(row)] for row in body]
     groups: dict[Any, list[int]] = {}
     for i, row in enumerate(body):
         groups.setdefault(row[group_col] if group_col is not None else None, []).append(i)

@@ -13,6 +13,7 @@ from momaviz.train import DetectionDataset, rotate_target
 from .conftest import assert_one_line_error, run_cli
 
 TINY = dict(backbone="resnet18", min_size=64, max_size=128)
+TINY_TRAIN = ["--backbone", "resnet18", "--min-size", "64", "--max-size", "128", "--workers", "0"]
 
 
 def _targets(h, w):
@@ -121,22 +122,7 @@ def test_checkpoint_round_trip_and_rejections(tmp_path):
 
 def test_cli_train_predict_eval_checkpoint(tiny_root, tmp_path):
     ck = tmp_path / "m.pt"
-    code, out, err = run_cli(
-        "train",
-        tiny_root,
-        "--backbone",
-        "resnet18",
-        "--min-size",
-        "64",
-        "--max-size",
-        "128",
-        "--max-iters",
-        "3",
-        "--workers",
-        "0",
-        "-o",
-        ck,
-    )
+    code, out, err = run_cli("train", tiny_root, *TINY_TRAIN, "--max-iters", "3", "-o", ck)
     assert code == 0, err
     meta = load_checkpoint(ck).meta
     assert meta["iterations"] == 3 and meta["batch_size"] == 2 and meta["loss_history"]
@@ -167,23 +153,7 @@ def test_cli_train_predict_eval_checkpoint(tiny_root, tmp_path):
     assert doc["model"]["kind"] == "madnet" and doc["model"]["training"]["iterations"] == 3
     assert set(doc["splits"]["val-s1"]) >= {c.value for c in CATEGORIES}
     # resume continues the iteration count
-    code, _, err = run_cli(
-        "train",
-        tiny_root,
-        "--backbone",
-        "resnet18",
-        "--min-size",
-        "64",
-        "--max-size",
-        "128",
-        "--max-iters",
-        "5",
-        "--workers",
-        "0",
-        "--resume",
-        "-o",
-        ck,
-    )
+    code, _, err = run_cli("train", tiny_root, *TINY_TRAIN, "--max-iters", "5", "--resume", "-o", ck)
     assert code == 0, err
     assert load_checkpoint(ck).meta["iterations"] == 5
 

@@ -111,3 +111,14 @@ def test_tables_bad_input(tmp_path, per_category_results):
     assert_one_line_error(code, err, 2, "two files")
     code, _, err = run_cli("tables")
     assert_one_line_error(code, err, 2, "results file")
+
+
+def test_summary_cells_format_epochs_and_memory():
+    from momaviz.report import ModelRow
+
+    rows = [
+        ModelRow("a", summary={Category.OBJECTS: {"epochs": 13.0, "batch_size": 4, "gpu_memory_gb": 2.0}}),
+        ModelRow("b", summary={Category.OBJECTS: {"epochs": 2.5, "batch_size": 2}}),
+    ]
+    md = render(rows, Format.MD).split("## Table 4.7")[1]
+    assert "| a | 13 | 4 | n/a | 2.00 |" in md and "| b | 2.50 | 2 | n/a | n/a |" in md
