@@ -338,10 +338,23 @@ def eval_cmd(
     click.echo(f"\nresults written to {output}")
     if rrd is not None:
         from .record import record_evaluation
+        from .report import build_tables
+
+        thesis_md = "\n" + build_tables([output], reference="thesis")
 
         with _bar(len(sp) * rrd_limit, "recording", "img") as bar:
             record_evaluation(
-                rrd, root, doc, predictions, preds, sp, cats, rrd_limit, req.match_by, progress=bar.update
+                rrd,
+                root,
+                doc,
+                predictions,
+                preds,
+                sp,
+                cats,
+                rrd_limit,
+                req.match_by,
+                extra_tables_md=thesis_md,
+                progress=bar.update,
             )
         click.echo(f"recording written to {rrd}  (open it with: rerun {rrd})")
 

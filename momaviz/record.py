@@ -178,7 +178,7 @@ def _pr_views(iou_type: str, splits: Sequence[Split]) -> list:
     ]
 
 
-def eval_blueprint(splits: Sequence[Split], active_tab: str | None = None) -> rrb.Blueprint:
+def eval_blueprint(splits: Sequence[Split]) -> rrb.Blueprint:
     rows = [
         rrb.Horizontal(
             rrb.Spatial2DView(

@@ -92,6 +92,11 @@ def test_eval_recording_has_gt_pred_pr_curves_and_tables(tiny_root, tmp_path):
                 assert f"/pr/{t}/{c.value}/{s.value}/curves" in summary
     assert _rows(out, "/image") == 8
     assert "/tables rows=1 static=True" in summary
+    ch = RrdReader(out).store().stream().filter(content="/tables").to_chunks()
+    tables = repr(
+        pa.Table.from_batches([c.to_record_batch() for c in ch]).column("TextDocument:text").to_pylist()
+    )
+    assert "Table 4.1" in tables and "MAD-Net (thesis)" in tables and "Average mAP" in tables
     # one PR line per class with ground truth, 101 points each
     ch = RrdReader(out).store().stream().filter(content="/pr/bbox/objects/val-s1/curves").to_chunks()
     strips = (
