@@ -1,4 +1,5 @@
-"""The one ``Detections`` type, and COCO results JSON reading (validated) and writing.
+"""The prediction type that crosses modules, ``Result`` (one COCO results entry), and COCO results
+JSON decoding and validation.
 
 A COCO results file is a JSON list of ``{image_id, category_id, score, bbox: [x, y, w, h],
 segmentation: RLE}``; ``category_id`` is 1-based, boxes are xywh in pixels.
@@ -10,8 +11,7 @@ import contextlib
 import gc
 import json
 import re
-from collections.abc import Iterable, Iterator, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Iterator
 from enum import StrEnum
 from pathlib import Path
 
@@ -20,103 +20,12 @@ import numpy as np
 
 from .dataset import GroundTruthHead
 from .errors import PredictionsError
-from .io import write_json_atomic
 from .taxonomy import CLASSES, Category, Split
 
 
 class MatchBy(StrEnum):
     IMAGE_ID = "image_id"
     FILE_NAME = "file_name"
-
-
-@dataclass(frozen=True, eq=False)
-class Detections:
-    """Detections of one category on one image.
-
-    ``boxes_xyxy``: (N, 4) float64 pixels; ``labels``: (N,) int64 0-based class ids; ``scores``:
-    (N,) float64; ``masks_rle``: N COCO RLEs (``counts`` str) or None for box-only detections.
-    """
-
-    image_id: int
-    category: Category
-    boxes_xyxy: np.ndarray
-    labels: np.ndarray
-    scores: np.ndarray
-    masks_rle: tuple[dict, ...] | None = None
-    extra: dict = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        b = np.asarray(self.boxes_xyxy, dtype=np.float64).reshape(-1, 4)
-        lab = np.asarray(self.labels, dtype=np.int64).reshape(-1)
-        s = np.asarray(self.scores, dtype=np.float64).reshape(-1)
-        object.__setattr__(self, "boxes_xyxy", b)
-        object.__setattr__(self, "labels", lab)
-        object.__setattr__(self, "scores", s)
-        n = len(b)
-        if len(lab) != n or len(s) != n:
-            raise ValueError(
-                f"Detections: expected {n} labels and scores for {n} boxes, got {len(lab)} and {len(s)}"
-            )
-        k = len(CLASSES[self.category])
-        if n and (lab.min() < 0 or lab.max() >= k):
-            raise ValueError(
-                f"Detections: labels must be in 0..{k - 1} for {self.category.value}, got {lab.min()}..{lab.max()}"
-            )
-        if self.masks_rle is not None and len(self.masks_rle) != n:
-            raise ValueError(f"Detections: expected {n} masks, got {len(self.masks_rle)}")
-
-    def __len__(self) -> int:
-        return len(self.boxes_xyxy)
-
-    @classmethod
-    def empty(cls, image_id: int, category: Category, with_masks: bool = True) -> Detections:
-        return cls(
-            image_id,
-            category,
-            np.zeros((0, 4)),
-            np.zeros(0, np.int64),
-            np.zeros(0),
-            () if with_masks else None,
-        )
-
-    def filter(self, keep: np.ndarray) -> Detections:
-        idx = np.flatnonzero(keep)
-        masks = tuple(self.masks_rle[i] for i in idx) if self.masks_rle is not None else None
-        return Detections(
-            self.image_id, self.category, self.boxes_xyxy[idx], self.labels[idx], self.scores[idx], masks
-        )
-
-    def to_results(self) -> list[Result]:
-        """The same entries as ``to_coco`` as typed ``Result`` structs."""
-        return msgspec.convert(self.to_coco(), list[Result])
-
-    def to_coco(self) -> list[dict]:
-        """COCO results entries (bbox xywh, rounded to 0.01 px; score to 1e-6)."""
-        out = []
-        for i in range(len(self)):
-            x0, y0, x1, y1 = self.boxes_xyxy[i]
-            e = {
-                "image_id": self.image_id,
-                "category_id": int(self.labels[i]) + 1,
-                "bbox": [
-                    round(float(x0), 2),
-                    round(float(y0), 2),
-                    round(float(x1 - x0), 2),
-                    round(float(y1 - y0), 2),
-                ],
-                "score": round(float(self.scores[i]), 6),
-            }
-            if self.masks_rle is not None:
-                e["segmentation"] = self.masks_rle[i]
-            out.append(e)
-        return out
-
-
-def write_results(path: str | Path, detections: Iterable[Detections]) -> int:
-    """Write one COCO results file (atomically); returns the number of entries."""
-    entries = [e for d in detections for e in d.to_coco()]
-    write_json_atomic(path, entries)
-    return len(entries)
 
 
 class Rle(msgspec.Struct, gc=False):
@@ -316,45 +225,6 @@ def read_results(
     except FileNotFoundError:
         raise PredictionsError(f"{path}: COCO results file not found") from None
     return check_results(path, decode_results(path, raw), gt, split, category, match_by)
-
-
-def results_to_detections(
-    entries: Sequence[Result], category: Category, image_ids: Iterable[int]
-) -> dict[int, Detections]:
-    """Group checked entries into per-image ``Detections`` (every id in ``image_ids`` present).
-
-    A box-only entry set gives ``masks_rle=None``; a mask-only entry gets its box from the RLE.
-    """
-    from pycocotools import mask as mask_utils
-
-    per: dict[int, list[Result]] = {int(i): [] for i in image_ids}
-    for e in entries:
-        per.setdefault(int(e.image_id), []).append(e)
-    has_masks = all(e.segmentation is not None for e in entries)
-    out = {}
-    for iid, es in per.items():
-        boxes = []
-        for e in es:
-            if e.bbox is not None:
-                x, y, w, h = e.bbox
-            else:
-                seg = e.segmentation
-                x, y, w, h = mask_utils.toBbox(rle_for_pycocotools(seg))  # type: ignore[arg-type]
-            boxes.append([x, y, x + w, y + h])
-        masks = (
-            tuple({"size": list(e.segmentation.size), "counts": e.segmentation.counts} for e in es)
-            if has_masks
-            else None
-        )  # type: ignore[union-attr]
-        out[iid] = Detections(
-            iid,
-            category,
-            np.array(boxes, np.float64).reshape(-1, 4),
-            np.array([e.category_id - 1 for e in es], np.int64),
-            np.array([e.score for e in es], np.float64),
-            masks,
-        )
-    return out
 
 
 def rle_for_pycocotools(seg: Rle | dict) -> dict:
