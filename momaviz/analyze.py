@@ -239,7 +239,11 @@ def _pairs(menu: dict) -> set[tuple[str, str]]:
 
 
 def menu_scores(
-    data: SplitData, preds: dict[Category, list[Result]], max_grasps: int = 8, score_threshold: float = 0.5
+    data: SplitData,
+    preds: dict[Category, list[Result]],
+    max_grasps: int = 8,
+    score_threshold: float = 0.5,
+    keep_menus: int = 0,
 ) -> dict:
     """Predicted menus against ground-truth menus: per object matched by class and mask IoU >= 0.5,
     precision and recall of its (task, grasp type) pairs; unmatched objects count as 0."""
@@ -251,6 +255,7 @@ def menu_scores(
                     (e.category_id - 1, e.score, rle_for_pycocotools(e.segmentation))
                 )
     precs, recs, examples = [], [], []
+    kept: dict[int, list[dict]] = {}
     for rec in data.images:
         gt = {
             c: [
@@ -264,6 +269,16 @@ def menu_scores(
             gt[Category.OBJECTS], gt[Category.GRASP_TYPES], gt[Category.TASK_REGIONS], max_grasps
         )
         pmenu = grasp_menu(*(by[c].get(rec.id, []) for c in CATEGORIES), max_grasps=max_grasps)
+        if len(kept) < keep_menus:
+            kept[rec.id] = [
+                {
+                    "object": p["object"],
+                    "score": p["score"],
+                    "menu": p["menu"],
+                    "bbox_xywh": [float(v) for v in mask_utils.toBbox(p["rle"])],
+                }
+                for p in pmenu
+            ]
         used = set()
         for g in gmenu:
             best, bi = 0.0, None
@@ -292,13 +307,16 @@ def menu_scores(
             else:
                 recs.append(0.0 if gp else 1.0)
         precs.extend(0.0 for k in range(len(pmenu)) if k not in used)
-    return {
+    out = {
         "objects_gt": len(recs),
         "precision": float(np.mean(precs)) if precs else None,
         "recall": float(np.mean(recs)) if recs else None,
         "max_grasps": max_grasps,
         "examples": examples,
     }
+    if keep_menus:
+        out["menus"] = kept  # image id -> predicted objects with their menus (for recordings)
+    return out
 
 
 # ------------------------------------------------------------------------------------------ driver
@@ -310,8 +328,10 @@ def analyze(
     splits: Sequence[Split],
     max_grasps: int = 8,
     progress: Callable[[str], None] | None = None,
+    keep_menus: int = 0,
 ) -> dict:
-    """The whole analysis document for one model's predictions."""
+    """The whole analysis document for one model's predictions (``keep_menus``: also keep the
+    predicted menus of that many images per split, for a recording)."""
     root = Path(root)
     doc: dict = {"schema_version": 1, "twin_iou": TWIN_IOU, "splits": {}}
     for s in splits:
@@ -332,7 +352,7 @@ def analyze(
             if sb[c.value]["twins"] is not None:
                 sb[c.value]["twins"]["verdict"] = twin_verdict(sb[c.value]["twins"])
         if all((s, c) in preds for c in CATEGORIES):
-            m = menu_scores(data, {c: preds[(s, c)] for c in CATEGORIES}, max_grasps)
+            m = menu_scores(data, {c: preds[(s, c)] for c in CATEGORIES}, max_grasps, keep_menus=keep_menus)
             for ex in m["examples"]:
                 ex.pop("rle", None)
             sb["grasp_menu"] = m

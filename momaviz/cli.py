@@ -619,6 +619,10 @@ def predict_cmd(
     required=True,
     help="Analysis JSON (a .md goes beside).",
 )
+@click.option("--rrd", type=click.Path(path_type=Path), help="Also write a recording: grasp menus, report.")
+@click.option(
+    "--rrd-limit", type=int, default=20, show_default=True, help="Images per split in the recording."
+)
 @handle_errors
 def analyze_cmd(
     root: Path,
@@ -630,6 +634,8 @@ def analyze_cmd(
     match_by: str,
     device: str,
     output: Path,
+    rrd: Path | None,
+    rrd_limit: int,
 ) -> None:
     """Why a model fails, and its grasp menu.
 
@@ -661,13 +667,23 @@ def analyze_cmd(
                     head = read_ground_truth_head(annotation_path(root, s, c), c)
                     preds[(s, c)] = read_results(f, head, s, c, MatchBy(match_by))
     with _bar(len(sp) * 3, "analyze", "set") as bar:
-        doc = analyze(root, preds, sp, max_grasps, progress=lambda _m: bar.update(1))
+        doc = analyze(
+            root, preds, sp, max_grasps, progress=lambda _m: bar.update(1), keep_menus=rrd_limit if rrd else 0
+        )
     doc["model"] = name
-    write_json_atomic(output, doc, indent=1)
     md = report_markdown(doc, name)
+    if rrd is not None:
+        from .record import record_analysis
+
+        record_analysis(rrd, root, doc, md, sp)
+        for sb in doc["splits"].values():
+            sb.get("grasp_menu", {}).pop("menus", None)
+    write_json_atomic(output, doc, indent=1)
     write_bytes_atomic(output.with_suffix(".md"), md.encode())
     click.echo(md)
     click.echo(f"analysis written to {output} and {output.with_suffix('.md')}")
+    if rrd is not None:
+        click.echo(f"recording written to {rrd}  (open it with: rerun {rrd})")
 
 
 # ------------------------------------------------------------------------------------------- demo

@@ -125,8 +125,27 @@ def test_analyze_cli(tiny_root, tmp_path):
     pred = tmp_path / "pred"
     write_oracle_predictions(pred, {s: load_split(tiny_root, s) for s in EVAL_SPLITS})
     out = tmp_path / "a.json"
-    code, stdout, err = run_cli("analyze", tiny_root, "--predictions", pred, "--splits", "val-s1", "-o", out)
+    rrd = tmp_path / "a.rrd"
+    code, stdout, err = run_cli(
+        "analyze",
+        tiny_root,
+        "--predictions",
+        pred,
+        "--splits",
+        "val-s1",
+        "-o",
+        out,
+        "--rrd",
+        rrd,
+        "--rrd-limit",
+        "3",
+    )
     assert code == 0, err
+    from rerun.chunk import RrdReader
+
+    summary = RrdReader(rrd).store().summary()
+    assert "/objects/pred/boxes" in summary and "/tables rows=1 static=True" in summary
+    assert len(RrdReader(rrd).blueprints()) == 1
     doc = json.loads(out.read_text())
     b = doc["splits"]["val-s1"]
     assert set(b["objects"]["errors"]["segm"]["counts"]) == set(ERROR_TYPES)
