@@ -158,27 +158,34 @@ def twin_recall(
 
 
 def twin_verdict(tw: dict) -> str:
-    """Which explanation the numbers support (see README, "momaviz analyze")."""
-    pt = tw["per_threshold"]
+    """Which explanation the numbers support, from the twin pairs with at least one member found:
+    if both members are found much more often at a low score threshold than at the thesis's 0.5, the
+    second detection exists with a split score (a softmax head shares one proposal's probability
+    between the two classes); if not, it is never produced (e.g. dropped by NMS)."""
     if tw["pairs"] == 0:
         return "no twin instances in these ground truths"
-    hi, lo = pt[str(max(tw["thresholds"]))], pt[str(min(tw["thresholds"]))]
-    if hi["twin"]["all"] is None or hi["rest"]["all"] is None:
-        return "not enough instances to compare"
-    gap_hi = hi["rest"]["all"] - hi["twin"]["all"]
-    gap_lo = lo["rest"]["all"] - lo["twin"]["all"]
-    both_hi, both_lo = hi["pairs_found"]["both"], lo["pairs_found"]["both"]
-    if gap_hi <= 0.05:
-        return f"twins are found as often as other instances at {max(tw['thresholds'])} (gap {gap_hi:+.2f})"
-    if gap_lo < gap_hi / 2 and both_lo > both_hi:
+    hi_t, lo_t = max(tw["thresholds"]), min(tw["thresholds"])
+    hi, lo = tw["per_threshold"][str(hi_t)]["pairs_found"], tw["per_threshold"][str(lo_t)]["pairs_found"]
+
+    def both_share(f: dict) -> float | None:
+        found = f["one"] + f["both"]
+        return f["both"] / found if found else None
+
+    sh, sl = both_share(hi), both_share(lo)
+    if sh is None:
+        return f"no twin pair has a member found at score >= {hi_t}"
+    if sh >= 0.8:
+        return f"of the twin pairs found at score >= {hi_t}, {sh:.0%} have both members: no twin problem"
+    if sl is not None and sl >= sh + 0.2:
         return (
-            f"the second twin is usually there but scores below {max(tw['thresholds'])}: the gap shrinks from "
-            f"{gap_hi:.2f} to {gap_lo:.2f} at {min(tw['thresholds'])} (a softmax head splits one proposal's score "
-            "between the two classes)"
+            f"both twins are found in {sh:.0%} of the found pairs at score >= {hi_t} but {sl:.0%} at >= {lo_t}: "
+            "the second twin is there with a split score, as a softmax head gives (one proposal cannot score "
+            "two classes >= 0.5)"
         )
     return (
-        f"twins stay missed at low scores too (gap {gap_hi:.2f} -> {gap_lo:.2f}): the duplicate detection is never "
-        "produced, consistent with the proposal/detection NMS dropping it"
+        f"both twins are found in {sh:.0%} of the found pairs at score >= {hi_t} and {sl if sl is None else format(sl, '.0%')} "
+        f"at >= {lo_t}: the second twin is not produced even at low scores, which points at the detection "
+        "being suppressed (NMS) rather than at softmax score splitting"
     )
 
 

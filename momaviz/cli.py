@@ -359,7 +359,14 @@ def eval_cmd(
         click.echo(f"recording written to {rrd}  (open it with: rerun {rrd})")
 
 
-def _predict_for_eval(root: Path, checkpoint: Path, splits: tuple[Split, ...], device: str, batch_size: int):  # noqa: ANN202
+def _predict_for_eval(
+    root: Path,
+    checkpoint: Path,
+    splits: tuple[Split, ...],
+    device: str,
+    batch_size: int,
+    score_threshold: float = 0.5,
+):  # noqa: ANN202
     from .predict import predict_splits
 
     with _bar(0, "predict", "img") as bar:
@@ -369,6 +376,7 @@ def _predict_for_eval(root: Path, checkpoint: Path, splits: tuple[Split, ...], d
             splits,
             device=device,
             batch_size=batch_size,
+            score_threshold=score_threshold,
             progress=bar.update,
             total=lambda n: setattr(bar, "total", n),
         )
@@ -641,7 +649,7 @@ def analyze_cmd(
 
     Error breakdown (TIDE), twin instances, confusion matrices and the grasp menu.
     """
-    from .analyze import analyze, report_markdown
+    from .analyze import THRESHOLDS, analyze, report_markdown
     from .dataset import annotation_path, read_ground_truth_head
     from .detections import MatchBy, read_results
     from .errors import PredictionsError, UsageError
@@ -655,7 +663,8 @@ def analyze_cmd(
     sp = _splits(splits, EVAL_SPLITS) or EVAL_SPLITS
     name = name or (predictions.name if predictions else checkpoint.stem)  # type: ignore[union-attr]
     if checkpoint is not None:
-        preds, _ = _predict_for_eval(root, checkpoint, sp, device, 4)
+        # low threshold: the twin analysis looks at recall below the thesis's 0.5 too
+        preds, _ = _predict_for_eval(root, checkpoint, sp, device, 4, score_threshold=min(THRESHOLDS) / 2)
     else:
         if not Path(predictions).is_dir():  # type: ignore[arg-type]
             raise PredictionsError(f"{predictions}: predictions folder not found")
