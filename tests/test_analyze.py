@@ -158,15 +158,19 @@ def test_analyze_cli(tiny_root, tmp_path):
 
 
 def _tw(hi, lo):
-    per = {"0.5": {"pairs_found": dict(zip(("none", "one", "both"), hi, strict=True))},
-           "0.1": {"pairs_found": dict(zip(("none", "one", "both"), lo, strict=True))}}
+    per = {
+        "0.5": {"pairs_found": dict(zip(("none", "one", "both"), hi, strict=True))},
+        "0.1": {"pairs_found": dict(zip(("none", "one", "both"), lo, strict=True))},
+    }
     return {"pairs": sum(hi), "thresholds": [0.5, 0.1], "per_threshold": per}
 
 
 def test_twin_verdict_tells_score_splitting_from_suppression():
     from momaviz.analyze import twin_verdict
 
-    assert "split score" in twin_verdict(_tw((10, 30, 5), (5, 10, 30)))  # the second twin appears at low scores
+    assert "split score" in twin_verdict(
+        _tw((10, 30, 5), (5, 10, 30))
+    )  # the second twin appears at low scores
     assert "suppressed" in twin_verdict(_tw((10, 30, 5), (8, 31, 6)))  # it does not
     assert "no twin problem" in twin_verdict(_tw((5, 2, 38), (5, 2, 38)))
     assert "no twin instances" in twin_verdict({"pairs": 0, "thresholds": [0.5], "per_threshold": {}})
