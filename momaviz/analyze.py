@@ -182,10 +182,16 @@ def twin_verdict(tw: dict) -> str:
             "the second twin is there with a split score, as a softmax head gives (one proposal cannot score "
             "two classes >= 0.5)"
         )
+    lo_txt = "n/a" if sl is None else f"{sl:.0%}"
+    if sh >= 0.5:
+        return (
+            f"both twins are found in most found pairs ({sh:.0%} at score >= {hi_t}, {lo_txt} at >= {lo_t}): "
+            "a mild twin deficit"
+        )
     return (
-        f"both twins are found in {sh:.0%} of the found pairs at score >= {hi_t} and {sl if sl is None else format(sl, '.0%')} "
-        f"at >= {lo_t}: the second twin is not produced even at low scores, which points at the detection "
-        "being suppressed (NMS) rather than at softmax score splitting"
+        f"both twins are found in {sh:.0%} of the found pairs at score >= {hi_t} and {lo_txt} at >= {lo_t}: the "
+        "second twin is not produced even at low scores, which points at the detection being suppressed (NMS) "
+        "rather than at softmax score splitting"
     )
 
 

@@ -174,3 +174,9 @@ def test_twin_verdict_tells_score_splitting_from_suppression():
     assert "suppressed" in twin_verdict(_tw((10, 30, 5), (8, 31, 6)))  # it does not
     assert "no twin problem" in twin_verdict(_tw((5, 2, 38), (5, 2, 38)))
     assert "no twin instances" in twin_verdict({"pairs": 0, "thresholds": [0.5], "per_threshold": {}})
+
+
+def test_twin_verdict_mild_deficit():
+    from momaviz.analyze import twin_verdict
+
+    assert "mild twin deficit" in twin_verdict(_tw((66, 14, 22), (55, 9, 38)))
