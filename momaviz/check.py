@@ -7,7 +7,6 @@ from dataclasses import asdict, dataclass
 from enum import StrEnum
 from pathlib import Path
 
-import cv2
 import numpy as np
 from PIL import Image
 
@@ -22,7 +21,7 @@ from .dataset import (
     read_coco_file,
 )
 from .errors import DatasetError
-from .geometry import polygon_area
+from .geometry import polygon_area, rasterize
 from .taxonomy import CATEGORIES, CLASSES, Category, Split
 
 # A grasp-type or task region counts as "on an object" when at least this share of it lies inside one.
@@ -172,24 +171,16 @@ def _raw_checks(root: Path, split: Split) -> list[Finding]:
     return out
 
 
-def _local_mask(polys: tuple[np.ndarray, ...], x0: int, y0: int, w: int, h: int) -> np.ndarray:
-    m = np.zeros((h, w), dtype=np.uint8)
-    pts = [np.round(p - (x0, y0)).astype(np.int32) for p in polys if len(p) >= 3]
-    if pts:
-        cv2.fillPoly(m, pts, 1)
-    return m
-
-
 def _share_inside(region: Instance, objects: list[Instance]) -> list[float]:
     """For each object, the share of ``region``'s pixels that lie inside it (on the region's box)."""
     x, y, w, h = region.bbox_xywh  # type: ignore[misc]
     x0, y0 = int(np.floor(x)), int(np.floor(y))
     W, H = int(np.ceil(x + w)) - x0 + 1, int(np.ceil(y + h)) - y0 + 1
-    rm = _local_mask(region.polygons, x0, y0, W, H)
+    rm = rasterize(region.polygons, H, W, offset=(x0, y0))
     total = int(rm.sum())
     if total == 0:
         return [0.0] * len(objects)
-    return [float((rm & _local_mask(o.polygons, x0, y0, W, H)).sum()) / total for o in objects]
+    return [float((rm & rasterize(o.polygons, H, W, offset=(x0, y0))).sum()) / total for o in objects]
 
 
 def _record_checks(data: SplitData, rec: ImageRecord, sizes_checked: bool) -> list[Finding]:

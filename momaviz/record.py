@@ -24,7 +24,6 @@ import logging
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 
-import cv2
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
@@ -32,6 +31,7 @@ from pycocotools import mask as mask_utils
 
 from .dataset import ImageRecord, Instance, SplitData, load_split
 from .detections import MatchBy, Result, read_results, rle_for_pycocotools
+from .geometry import mask_to_polygons
 from .io import atomic_path
 from .taxonomy import CATEGORIES, CLASSES, COLORS, Category, Split, parse_split
 
@@ -94,11 +94,13 @@ def _strips(polys: Iterable[np.ndarray]) -> list[np.ndarray]:
 def log_instances(
     rec: rr.RecordingStream,
     path: str,
+    category: Category,
     instances: Sequence[Instance],
     labels: Sequence[str] | None = None,
     colors: Sequence[tuple[int, int, int]] | None = None,
 ) -> None:
-    """Outlines and boxes of ``instances`` at ``path`` (logs empty batches when there are none)."""
+    """Outlines and boxes of ``category`` instances at ``path`` (logs empty batches when there are none);
+    boxes are labelled with ``labels``, or with the class names (shown on hover)."""
     strips, sids, scol = [], [], []
     for j, inst in enumerate(instances):
         for s in _strips(inst.polygons):
@@ -117,16 +119,11 @@ def log_instances(
             array=boxes,
             array_format=rr.Box2DFormat.XYXY,
             class_ids=[i.class_id + 1 for i in instances],
-            labels=list(labels)
-            if labels is not None
-            else [CLASSES_OF[path.split("/")[0]][i.class_id] for i in instances],
+            labels=list(labels) if labels is not None else [CLASSES[category][i.class_id] for i in instances],
             colors=list(colors) if colors is not None else None,
             show_labels=labels is not None,
         ),
     )
-
-
-CLASSES_OF = {c.value: CLASSES[c] for c in CATEGORIES}
 
 
 def log_image(
@@ -326,7 +323,7 @@ def record_view(
                 extra = "\n".join(f"- **{f.kind.value}**: {f.message}" for f in fs)
                 log_image(rec, n, s, data, img, extra)
                 for c in CATEGORIES:
-                    log_instances(rec, gt_path(c), img.of(c))
+                    log_instances(rec, gt_path(c), c, img.of(c))
                     if findings is not None:
                         flagged = {
                             f.annotation_id for f in fs if f.category is c and f.annotation_id is not None
@@ -357,8 +354,7 @@ def _instances_from_results(results: Sequence[Result], h: int, w: int) -> list[I
         polys: tuple[np.ndarray, ...] = ()
         if r.segmentation is not None:
             m = mask_utils.decode(rle_for_pycocotools(r.segmentation))
-            cs, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-            polys = tuple(c.reshape(-1, 2).astype(np.float64) for c in cs if len(c) >= 3)
+            polys = tuple(mask_to_polygons(m, epsilon=0.0, min_area=0.0))
         x, y, bw, bh = (
             r.bbox if r.bbox is not None else mask_utils.toBbox(rle_for_pycocotools(r.segmentation))
         )  # type: ignore[arg-type]
@@ -465,12 +461,13 @@ def record_evaluation(
                         np.array([d.score for d in dets]),
                     )
                     log_instances(
-                        rec, gt_path(c), [g for g, m in zip(gts, matched, strict=True) if m or g.iscrowd]
+                        rec, gt_path(c), c, [g for g, m in zip(gts, matched, strict=True) if m or g.iscrowd]
                     )
                     missed = [g for g, m in zip(gts, matched, strict=True) if not m and not g.iscrowd]
                     log_instances(
                         rec,
                         f"{gt_path(c)}/missed",
+                        c,
                         missed,
                         labels=[f"FN {CLASSES[c][g.class_id]}" for g in missed],
                         colors=[FN_COLOR] * len(missed),
@@ -480,7 +477,7 @@ def record_evaluation(
                         for d, r, t in zip(dinst, dets, tp, strict=True)
                     ]
                     cols = [COLORS[c][d.class_id] if t else FP_COLOR for d, t in zip(dinst, tp, strict=True)]
-                    log_instances(rec, pred_path(c), dinst, labels=labels, colors=cols)
+                    log_instances(rec, pred_path(c), c, dinst, labels=labels, colors=cols)
                 n += 1
                 if progress:
                     progress(1)
@@ -538,12 +535,12 @@ def record_analysis(
                     or "no object detected"
                 )
                 log_image(rec, n, s, data, img, "\n### Grasp menus\n" + md)
-                log_instances(rec, gt_path(obj), img.of(obj))
+                log_instances(rec, gt_path(obj), obj, img.of(obj))
                 inst = [
                     Instance(class_id=CLASSES[obj].index(o["object"]), bbox_xywh=tuple(o["bbox_xywh"]))
                     for o in objs
                 ]
-                log_instances(rec, pred_path(obj), inst, labels=[menu_label(o) for o in objs])
+                log_instances(rec, pred_path(obj), obj, inst, labels=[menu_label(o) for o in objs])
                 n += 1
                 if progress:
                     progress(1)

@@ -16,7 +16,7 @@ import torch
 from torch.utils.data import DataLoader, Dataset, Sampler
 
 from .dataset import SplitData, available_splits, load_split
-from .errors import CheckpointError, DatasetError, UsageError
+from .errors import DatasetError, UsageError
 from .geometry import rasterize
 from .models.build import ModelConfig, ModelKind, build_model
 from .models.checkpoint import load_checkpoint, save_checkpoint
@@ -343,6 +343,3 @@ def _meta(opts: TrainOptions, state: TrainState, device: torch.device, world: in
             "history": state.history,
         },
     }
-
-
-__all__ = ["CheckpointError", "DetectionDataset", "TrainOptions", "rotate_target", "train"]

@@ -26,6 +26,12 @@ def _summary(path):
     return RrdReader(path).store().summary()
 
 
+def _column(path, entity, column):
+    """One component column of ``entity``, one list entry per logged row."""
+    ch = RrdReader(path).store().stream().filter(content=entity).to_chunks()
+    return pa.Table.from_batches([c.to_record_batch() for c in ch]).column(column).to_pylist()
+
+
 def _rows(path, entity):
     return sum(ch.num_rows for ch in RrdReader(path).store().stream().filter(content=entity).to_chunks())
 
@@ -45,14 +51,7 @@ def test_view_recording_has_images_layers_and_blueprint(tiny_root, tmp_path):
     assert len(RrdReader(out).blueprints()) == 1
     # class ids of the object boxes are 1-based taxonomy ids
     data = load_split(tiny_root, Split.VAL_S1)
-    ch = RrdReader(out).store().stream().filter(content="/objects/gt/boxes").to_chunks()
-    ids = [
-        v
-        for row in pa.Table.from_batches([c.to_record_batch() for c in ch])
-        .column("Boxes2D:class_ids")
-        .to_pylist()
-        for v in row
-    ]
+    ids = [v for row in _column(out, "/objects/gt/boxes", "Boxes2D:class_ids") for v in row]
     expect = [i.class_id + 1 for r in data.images[:4] for i in r.of(CATEGORIES[0])]
     assert ids[: len(expect)] == expect
     assert not list(tmp_path.glob(".v.rrd*"))
@@ -70,8 +69,7 @@ def test_view_check_logs_findings(tiny_copy, tmp_path):
     out = tmp_path / "c.rrd"
     code, _, err = run_cli("view", tiny_copy, "--split", "val-s1", "--limit", "2", "--check", "-o", out)
     assert code == 0, err
-    ch = RrdReader(out).store().stream().filter(content="/findings").to_chunks()
-    text = pa.Table.from_batches([c.to_record_batch() for c in ch]).column("TextDocument:text").to_pylist()
+    text = _column(out, "/findings", "TextDocument:text")
     assert "missing_image" in repr(text)
 
 
@@ -92,26 +90,13 @@ def test_eval_recording_has_gt_pred_pr_curves_and_tables(tiny_root, tmp_path):
                 assert f"/pr/{t}/{c.value}/{s.value}/curves" in summary
     assert _rows(out, "/image") == 8
     assert "/tables rows=1 static=True" in summary
-    ch = RrdReader(out).store().stream().filter(content="/tables").to_chunks()
-    tables = repr(
-        pa.Table.from_batches([c.to_record_batch() for c in ch]).column("TextDocument:text").to_pylist()
-    )
+    tables = repr(_column(out, "/tables", "TextDocument:text"))
     assert "Table 4.1" in tables and "MAD-Net (thesis)" in tables and "Average mAP" in tables
     # one PR line per class with ground truth, 101 points each
-    ch = RrdReader(out).store().stream().filter(content="/pr/bbox/objects/val-s1/curves").to_chunks()
-    strips = (
-        pa.Table.from_batches([c.to_record_batch() for c in ch]).column("LineStrips2D:strips").to_pylist()[0]
-    )
+    strips = _column(out, "/pr/bbox/objects/val-s1/curves", "LineStrips2D:strips")[0]
     assert len(strips) == 4 and all(len(s) == 101 for s in strips)
     # predictions are labelled with class, score and TP/FP
-    ch = RrdReader(out).store().stream().filter(content="/objects/pred/boxes").to_chunks()
-    labels = [
-        v
-        for row in pa.Table.from_batches([c.to_record_batch() for c in ch])
-        .column("Boxes2D:labels")
-        .to_pylist()
-        for v in row
-    ]
+    labels = [v for row in _column(out, "/objects/pred/boxes", "Boxes2D:labels") for v in row]
     assert labels and all(lab.endswith((" TP", " FP")) for lab in labels)
     assert any(lab.endswith(" TP") for lab in labels)
 

@@ -25,7 +25,7 @@ from ..dataset import (
     write_yolo_labels,
 )
 from ..errors import UsageError
-from ..io import write_bytes_atomic, write_json_atomic
+from ..io import write_json_atomic
 from ..taxonomy import CATEGORIES, CLASSES, Category, Split
 from .backgrounds import POOL_SIZE, Pool, folder_pools, load_background, procedural
 from .compose import Placement, composite, scaled_size
@@ -290,6 +290,3 @@ def synthesize(
 
 def total_images(cfg: SynthConfig) -> int:
     return sum(sum(cfg.plan(s)) for s in cfg.splits)
-
-
-__all__ = ["Preset", "SynthConfig", "synthesize", "total_images", "write_bytes_atomic"]
