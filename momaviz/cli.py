@@ -477,6 +477,28 @@ def view(root: Path, splits: tuple[str, ...], limit: int | None, with_check: boo
 @click.option("--batch-size", type=int, default=2, show_default=True)
 @click.option("--lr", type=float, default=1e-3, show_default=True)
 @click.option("--momentum", type=float, default=0.9, show_default=True)
+@click.option(
+    "--optimizer",
+    type=click.Choice(["sgd", "adamw"]),
+    default="sgd",
+    show_default=True,
+    help="sgd: the thesis's (with --momentum); adamw trains faster from random weights.",
+)
+@click.option(
+    "--schedule",
+    type=click.Choice(["constant", "cosine"]),
+    default="constant",
+    show_default=True,
+    help="Learning rate after warm-up: constant (the thesis's) or cosine decay over the budget.",
+)
+@click.option(
+    "--roi-sampling",
+    type=click.Choice(["shared", "per-head"]),
+    default="shared",
+    show_default=True,
+    help="MAD-Net: one ROI sample pooled once for all three heads, or torchvision's sample per head.",
+)
+@click.option("--flip", is_flag=True, help="Also flip images horizontally (p=0.5; not in the thesis).")
 @click.option("--min-size", type=int, default=800, show_default=True)
 @click.option("--max-size", type=int, default=1344, show_default=True)
 @click.option("--device", default="cpu", show_default=True)
@@ -498,6 +520,10 @@ def train_cmd(
     batch_size: int,
     lr: float,
     momentum: float,
+    optimizer: str,
+    schedule: str,
+    roi_sampling: str,
+    flip: bool,
     min_size: int,
     max_size: int,
     device: str,
@@ -523,12 +549,16 @@ def train_cmd(
         max_size=max_size,
         norm="frozen" if weights else "group",
         task_head=task_head,
+        roi_sampling=roi_sampling.replace("-", "_"),
     )
     opts = TrainOptions(
         epochs=epochs,
         batch_size=batch_size,
         lr=lr,
         momentum=momentum,
+        optimizer=optimizer,
+        schedule=schedule,
+        flip=flip,
         device=device,
         seed=seed,
         max_iters=max_iters,

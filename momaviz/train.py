@@ -9,6 +9,7 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Literal
 
 import cv2
 import numpy as np
@@ -42,7 +43,10 @@ class TrainOptions:
         10.0  # max gradient norm (None: no clipping); keeps from-scratch training stable
     )
     rotate: bool = True  # 90-degree rotation augmentation, p=0.25 each way (Sec. 3.5)
+    flip: bool = False  # horizontal flip, p=0.5 (not in the thesis; helps on small training sets)
     val_loss: bool = True
+    optimizer: Literal["sgd", "adamw"] = "sgd"  # the thesis's SGD; AdamW trains faster from scratch
+    schedule: Literal["constant", "cosine"] = "constant"  # cosine: decay to 0 over the budget
 
     def __post_init__(self) -> None:
         for name in ("epochs", "batch_size"):
@@ -50,6 +54,10 @@ class TrainOptions:
                 raise UsageError(f"--{name.replace('_', '-')} must be at least 1")
         if self.lr <= 0:
             raise UsageError("--lr must be positive")
+        if self.optimizer not in ("sgd", "adamw"):
+            raise UsageError(f"--optimizer must be sgd or adamw, got {self.optimizer!r}")
+        if self.schedule not in ("constant", "cosine"):
+            raise UsageError(f"--schedule must be constant or cosine, got {self.schedule!r}")
         if self.device.startswith("cuda") and not torch.cuda.is_available():
             raise UsageError("--device cuda asked for, but no CUDA device is available here")
 
@@ -68,9 +76,15 @@ class DetectionDataset(Dataset):
     """Images of a split with per-category targets (torchvision tensors; see ``models.madnet``)."""
 
     def __init__(
-        self, data: SplitData, categories: tuple[Category, ...], augment: bool = False, seed: int = 0
+        self,
+        data: SplitData,
+        categories: tuple[Category, ...],
+        augment: bool = False,
+        seed: int = 0,
+        flip: bool = False,
     ) -> None:
         self.data, self.categories, self.augment, self.seed = data, categories, augment, seed
+        self.flip = flip
         self.epoch = 0
         self.records = [r for r in data.images if any(r.of(c) for c in categories)]
 
@@ -87,10 +101,11 @@ class DetectionDataset(Dataset):
         if img is None:
             raise DatasetError(f"{path}: image cannot be read")
         img = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
-        k = 0
-        if self.augment:
-            u = np.random.default_rng([self.seed, self.epoch, i]).random()
-            k = -1 if u < 0.25 else (1 if u < 0.5 else 0)
+        k, flip = 0, False
+        if self.augment or self.flip:
+            u, v = np.random.default_rng([self.seed, self.epoch, i]).random(2)
+            k = (-1 if u < 0.25 else (1 if u < 0.5 else 0)) if self.augment else 0
+            flip = self.flip and v < 0.5
         targets = {}
         for c in self.categories:
             inst = [x for x in rec.of(c) if x.polygons and x.bbox_xywh[2] >= 1 and x.bbox_xywh[3] >= 1]  # type: ignore[index]
@@ -100,16 +115,25 @@ class DetectionDataset(Dataset):
                 if inst
                 else np.zeros((0, rec.height, rec.width), np.uint8)
             )
+            if flip:
+                boxes = np.stack(
+                    [rec.width - boxes[:, 2], boxes[:, 1], rec.width - boxes[:, 0], boxes[:, 3]], 1
+                )
+                masks = masks[:, :, ::-1]
             if k:
                 boxes = rotate_target(boxes, rec.width, rec.height, k).astype(np.float32)
-                masks = np.ascontiguousarray(np.rot90(masks, k, axes=(1, 2)))
+                masks = np.rot90(masks, k, axes=(1, 2))
+            masks = np.ascontiguousarray(masks)
             targets[c.value] = {
                 "boxes": torch.from_numpy(boxes),
                 "masks": torch.from_numpy(masks),
                 "labels": torch.tensor([x.class_id + 1 for x in inst], dtype=torch.int64),
             }
+        if flip:
+            img = img[:, ::-1]
         if k:
-            img = np.ascontiguousarray(np.rot90(img, k))
+            img = np.rot90(img, k)
+        img = np.ascontiguousarray(img)
         return torch.from_numpy(img).permute(2, 0, 1).float().div_(255), targets
 
 
@@ -196,7 +220,9 @@ def train(
     if Split.TRAIN_S not in available_splits(root):
         raise DatasetError(f"{root}: no Train-S split to train on (expected {root}/train-s/annotations/)")
     cats = cfg.categories
-    train_ds = DetectionDataset(load_split(root, Split.TRAIN_S), cats, augment=opts.rotate, seed=opts.seed)
+    train_ds = DetectionDataset(
+        load_split(root, Split.TRAIN_S), cats, augment=opts.rotate, seed=opts.seed, flip=opts.flip
+    )
     if not len(train_ds):
         raise DatasetError(f"{root}/train-s: no annotated image for {', '.join(c.value for c in cats)}")
     sampler = EpochSampler(len(train_ds), opts.seed, rank, world)
@@ -219,10 +245,13 @@ def train(
     model = build_model(cfg).to(device)
     state = TrainState(history=[])
     params = [p for p in model.parameters() if p.requires_grad]
-    optimizer = torch.optim.SGD(params, lr=opts.lr, momentum=opts.momentum, weight_decay=opts.weight_decay)
+    optimizer = make_optimizer(params, opts)
     if resume and Path(out).is_file():
         ck = load_checkpoint(out, expect=cfg)
         model.load_state_dict(ck.state_dict)
+        was = ck.meta.get("options", {}).get("optimizer", "sgd")
+        if was != opts.optimizer:
+            raise UsageError(f"{out}: trained with --optimizer {was}; resume it with the same optimizer")
         if ck.optimizer:
             optimizer.load_state_dict(ck.optimizer)
         t = ck.meta.get("train_state", {})
@@ -258,9 +287,10 @@ def train(
             ):
                 stop = True
                 break
-            warm = min(1.0, (state.iteration + 1) / max(opts.warmup_iters, 1))
+            elapsed = time.perf_counter() - t_start
+            lr = learning_rate(opts, state.iteration, total, elapsed)
             for g in optimizer.param_groups:
-                g["lr"] = opts.lr * warm
+                g["lr"] = lr
             losses = model([im.to(device) for im in images], _to_device(targets, cfg.kind, device))
             loss = sum(losses.values())
             if not torch.isfinite(loss):
@@ -309,6 +339,25 @@ def train(
         dist.barrier()
         dist.destroy_process_group()
     return meta
+
+
+def make_optimizer(params: list[torch.nn.Parameter], opts: TrainOptions) -> torch.optim.Optimizer:
+    """SGD with momentum (the thesis's) or AdamW (betas 0.9/0.999; ``momentum`` is not used)."""
+    if opts.optimizer == "adamw":
+        return torch.optim.AdamW(params, lr=opts.lr, weight_decay=opts.weight_decay)
+    return torch.optim.SGD(params, lr=opts.lr, momentum=opts.momentum, weight_decay=opts.weight_decay)
+
+
+def learning_rate(opts: TrainOptions, iteration: int, total: int, elapsed: float) -> float:
+    """Linear warm-up over ``warmup_iters``, then constant or cosine decay. The cosine runs over the
+    iteration budget or, with ``minutes``, over whichever budget is nearer its end."""
+    warm = min(1.0, (iteration + 1) / max(opts.warmup_iters, 1))
+    if opts.schedule == "constant":
+        return opts.lr * warm
+    done = iteration / max(total, 1)
+    if opts.minutes:
+        done = max(done, elapsed / (opts.minutes * 60))
+    return opts.lr * warm * 0.5 * (1 + math.cos(math.pi * min(done, 1.0)))
 
 
 def weights_digest(model: torch.nn.Module) -> str:

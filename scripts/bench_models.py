@@ -2,9 +2,12 @@
 
 On the same images (a synthesized Val-S1 split at 960x540, resized by the models to 512 px), with the
 resnet50 backbone (torchvision's standard Mask R-CNN sizes), measures the median time of:
-  - one MAD-Net training step (forward + backward + SGD, batch 2) vs the sum of one step of each of
-    the three per-category Mask R-CNNs on the same batch;
-  - one MAD-Net inference (batch 2) vs the three Mask R-CNN inferences.
+  - one MAD-Net training step (forward + backward + SGD, batch 2; its default shared ROI sample, and
+    torchvision's per-head sampling for comparison) vs the sum of one step of each of the three
+    per-category Mask R-CNNs on the same batch;
+  - one MAD-Net inference (batch 2) vs the three Mask R-CNN inferences, at two loads: torchvision's
+    cap of 100 detections per image and category (random weights fill it: the worst case), and as
+    many detections as the batch has ground-truth instances (a trained model at score >= 0.5).
 Then prints end-to-end `eval --checkpoint` speed (predict + evaluate, images/s) for the light
 backbone. Pass --device cuda on a GPU machine (and --size 800 for the thesis's resolution).
 
@@ -86,26 +89,52 @@ def main() -> None:
 
             return run
 
-        def infer(model):  # noqa: ANN001, ANN202
+        def infer(model, caps=None):  # noqa: ANN001, ANN202
+            heads = model.heads if hasattr(model, "heads") else {None: model.roi_heads}
+
             def run() -> None:
                 model.eval()
+                for name, h in heads.items():
+                    h.detections_per_img = 100 if caps is None else caps[name]
                 with torch.inference_mode():
                     model(images)
 
             return run
 
-        t_mad = timed(step(mad, targets), a.steps, a.device)
+        # operating point: as many detections per image as the batch has ground-truth instances per
+        # category (what a trained model keeps at the thesis's score >= 0.5); random weights otherwise
+        # fill every head to torchvision's cap of 100 per image (the worst case).
+        gt = {
+            c.value: max(1, round(sum(len(t[c.value]["boxes"]) for t in targets) / len(targets)))
+            for c in CATEGORIES
+        }
+
+        t_mad = timed(step(mad, targets), a.steps, a.device)  # shared ROI sample (the default)
+        per_head = build_model(
+            ModelConfig(kind="madnet", backbone=a.backbone, roi_sampling="per_head", **size)
+        )
+        t_mad_ph = timed(step(per_head.to(a.device), targets), a.steps, a.device)
         t_three = sum(
             timed(step(m, [t[c.value] for t in targets]), a.steps, a.device) for c, m in mrc.items()
         )
         i_mad = timed(infer(mad), a.steps, a.device)
         i_three = sum(timed(infer(m), a.steps, a.device) for m in mrc.values())
+        o_mad = timed(infer(mad, gt), a.steps, a.device)
+        o_three = sum(timed(infer(m, {None: gt[c.value]}), a.steps, a.device) for c, m in mrc.items())
         print(f"backbone {a.backbone}, {a.size} px, batch 2, device {a.device}")
         print(
             f"train step: MAD-Net {t_mad:.2f} s, three Mask R-CNNs {t_three:.2f} s, ratio {t_mad / t_three:.2f} (target <= 0.50)"
         )
         print(
-            f"inference:  MAD-Net {i_mad:.2f} s, three Mask R-CNNs {i_three:.2f} s, ratio {i_mad / i_three:.2f} (target <= 0.45)"
+            f"train step, MAD-Net with per-head ROI sampling (torchvision's): {t_mad_ph:.2f} s, ratio {t_mad_ph / t_three:.2f}"
+        )
+        print(
+            f"inference, 100 detections per image per category (random weights, worst case): MAD-Net {i_mad:.2f} s, "
+            f"three Mask R-CNNs {i_three:.2f} s, ratio {i_mad / i_three:.2f} (target <= 0.45)"
+        )
+        print(
+            f"inference, detections per image = ground-truth instances per image {gt}: MAD-Net {o_mad:.2f} s, "
+            f"three Mask R-CNNs {o_three:.2f} s, ratio {o_mad / o_three:.2f} (target <= 0.45)"
         )
         print(f"MAD-Net inference: {2 / i_mad:.1f} images/s (forward only, batch 2)")
         # end-to-end eval --checkpoint for the light backbone (predict + evaluate, one split)

@@ -77,6 +77,30 @@ def test_dataset_targets_match_records(tiny_root):
         assert t[c.value]["masks"].shape == (n, *img.shape[1:]) and t[c.value]["labels"].min() >= 1
 
 
+def test_flip_moves_boxes_and_masks_with_the_pixels(tiny_root):
+    from momaviz.dataset import load_split
+    from momaviz.taxonomy import Split
+
+    data = load_split(tiny_root, Split.VAL_S1)
+    plain = DetectionDataset(data, CATEGORIES)
+    flipped = DetectionDataset(data, CATEGORIES, flip=True)
+    seen = 0
+    for i in range(len(plain)):
+        img, _ = plain[i]
+        img_f, t = flipped[i]
+        if torch.equal(img_f, img):
+            continue
+        assert torch.equal(img_f, img.flip(-1))
+        seen += 1
+        for c in CATEGORIES:
+            for box, m in zip(t[c.value]["boxes"], t[c.value]["masks"], strict=True):
+                ys, xs = torch.nonzero(m, as_tuple=True)
+                if len(xs):
+                    got = [float(xs.min()), float(ys.min()), float(xs.max()) + 1, float(ys.max()) + 1]
+                    np.testing.assert_allclose(box.numpy(), got, atol=1.01)
+    assert seen > 0
+
+
 def test_checkpoint_round_trip_and_rejections(tmp_path):
     cfg = ModelConfig(**TINY)
     model = build_model(cfg).eval()
@@ -122,10 +146,23 @@ def test_checkpoint_round_trip_and_rejections(tmp_path):
 
 def test_cli_train_predict_eval_checkpoint(tiny_root, tmp_path):
     ck = tmp_path / "m.pt"
-    code, out, err = run_cli("train", tiny_root, *TINY_TRAIN, "--max-iters", "3", "-o", ck)
+    code, out, err = run_cli(
+        "train",
+        tiny_root,
+        *TINY_TRAIN,
+        "--max-iters",
+        "3",
+        "--optimizer",
+        "adamw",
+        "--schedule",
+        "cosine",
+        "-o",
+        ck,
+    )
     assert code == 0, err
     meta = load_checkpoint(ck).meta
     assert meta["iterations"] == 3 and meta["batch_size"] == 2 and meta["loss_history"]
+    assert meta["options"]["optimizer"] == "adamw" and meta["options"]["schedule"] == "cosine"
     assert "val_s1_loss" in meta["loss_history"][0]
     code, out, err = run_cli(
         "predict",
@@ -154,6 +191,10 @@ def test_cli_train_predict_eval_checkpoint(tiny_root, tmp_path):
     assert set(doc["splits"]["val-s1"]) >= {c.value for c in CATEGORIES}
     # resume continues the iteration count
     code, _, err = run_cli("train", tiny_root, *TINY_TRAIN, "--max-iters", "5", "--resume", "-o", ck)
+    assert_one_line_error(code, err, 2, "m.pt", "--optimizer adamw")
+    code, _, err = run_cli(
+        "train", tiny_root, *TINY_TRAIN, "--max-iters", "5", "--optimizer", "adamw", "--resume", "-o", ck
+    )
     assert code == 0, err
     assert load_checkpoint(ck).meta["iterations"] == 5
 
@@ -266,3 +307,96 @@ def test_weights_from_a_mask_rcnn_state_dict_map_into_madnet(tmp_path):
     other = ModelConfig(backbone="mobilenet_v3_large", min_size=64, max_size=128)
     with pytest.raises(CheckpointError, match="shape"):
         load_pretrained(build_model(other), other, p)
+
+
+def _roi_inputs(seed: int, n_gt: int = 3):
+    """FPN-shaped features for two 64x64 images, random proposals and targets (tiny light profile)."""
+    g = torch.Generator().manual_seed(seed)
+    feats = {str(i): torch.rand(2, 64, 64 >> (i + 2), 64 >> (i + 2), generator=g) for i in range(4)}
+    props, targets = [], []
+    for _ in range(2):
+        xy = torch.rand(80, 2, generator=g) * 40
+        props.append(torch.cat([xy, xy + 4 + torch.rand(80, 2, generator=g) * 20], 1))
+        gxy = torch.rand(n_gt, 2, generator=g) * 30
+        boxes = torch.cat([gxy, gxy + 10 + torch.rand(n_gt, 2, generator=g) * 20], 1)
+        masks = torch.zeros(n_gt, 64, 64, dtype=torch.uint8)
+        for j, (x0, y0, x1, y1) in enumerate(boxes.round().int().tolist()):
+            masks[j, y0:y1, x0:x1] = 1
+        labels = torch.randint(1, 4, (n_gt,), generator=g)
+        targets.append({"boxes": boxes, "labels": labels, "masks": masks})
+    return feats, props, [(64, 64), (64, 64)], targets
+
+
+def test_shared_roi_sample_with_one_head_gives_torchvision_losses():
+    from momaviz.models.build import make_roi_heads
+    from momaviz.models.shared_rois import shared_losses
+
+    torch.manual_seed(0)
+    head = make_roi_heads(ModelConfig(**TINY), 4).train()
+    feats, props, shapes, targets = _roi_inputs(1)
+    torch.manual_seed(5)
+    _, ref = head(feats, [p.clone() for p in props], shapes, targets)  # torchvision's own sampling
+    torch.manual_seed(5)
+    got = shared_losses({"h": head}, feats, props, shapes, {"h": targets})
+    assert set(got) == {f"h_{k}" for k in ref}
+    for k, v in ref.items():
+        torch.testing.assert_close(got[f"h_{k}"], v, rtol=1e-5, atol=1e-6)
+
+
+def test_shared_roi_sample_respects_each_heads_quota_and_background():
+    from torchvision.ops import box_iou
+
+    from momaviz.models.build import make_roi_heads
+    from momaviz.models.shared_rois import sample_shared
+
+    cfg = ModelConfig(**TINY)
+    heads = {c.value: make_roi_heads(cfg, len(CLASSES[c]) + 1) for c in CATEGORIES}
+    per = {}
+    for j, c in enumerate(CATEGORIES):
+        _, props, _, per[c.value] = _roi_inputs(10 + j, n_gt=2 + j)
+    _, props, _, _ = _roi_inputs(1)
+    torch.manual_seed(0)
+    s = sample_shared(heads, props, per)
+    quota = int(cfg.arch["roi_batch"] * 0.25)
+    for i, p in enumerate(s.proposals):
+        k = s.n_pos[i]
+        assert len(p) >= cfg.arch["roi_batch"] - quota
+        for n in heads:
+            own = s.own[n][i]
+            assert len(own) <= quota and bool((own < k).all())
+            assert bool((s.labels[n][i][own] > 0).all())
+            iou = box_iou(p, per[n][i]["boxes"]).max(1).values
+            assert bool(((iou >= 0.5) == (s.labels[n][i] > 0)).all())
+        # everything after the union of positives is background for all three heads
+        assert all(bool((s.labels[n][i][k:] == 0).all()) for n in heads)
+
+
+@pytest.mark.parametrize(("sampling", "pools"), [("shared", 2), ("per_head", 6)])
+def test_madnet_training_pools_rois_once_with_a_shared_sample(monkeypatch, sampling, pools):
+    from torchvision.ops import MultiScaleRoIAlign
+
+    calls = []
+    forward = MultiScaleRoIAlign.forward
+    monkeypatch.setattr(
+        MultiScaleRoIAlign, "forward", lambda self, *a, **k: calls.append(1) or forward(self, *a, **k)
+    )
+    torch.manual_seed(0)
+    model = build_model(ModelConfig(**TINY, roi_sampling=sampling)).train()
+    losses = model([torch.rand(3, 64, 96)], [_targets(64, 96)])
+    assert len(calls) == pools and len(losses) == 2 + 9
+    sum(losses.values()).backward()
+
+
+def test_learning_rate_warms_up_then_follows_the_schedule():
+    from momaviz.train import TrainOptions, learning_rate
+
+    const = TrainOptions(lr=0.1, warmup_iters=10)
+    assert learning_rate(const, 0, 100, 0.0) == pytest.approx(0.01)
+    assert learning_rate(const, 50, 100, 0.0) == pytest.approx(0.1)
+    cos = TrainOptions(lr=0.1, warmup_iters=10, schedule="cosine")
+    assert learning_rate(cos, 50, 100, 0.0) == pytest.approx(0.05)
+    assert learning_rate(cos, 100, 100, 0.0) == pytest.approx(0.0, abs=1e-12)
+    timed = TrainOptions(lr=0.1, warmup_iters=1, schedule="cosine", minutes=1.0)
+    assert learning_rate(timed, 5, 10**6, 30.0) == pytest.approx(0.05)  # half the minutes gone
+    with pytest.raises(Exception, match="optimizer"):
+        TrainOptions(optimizer="adam")

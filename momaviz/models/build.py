@@ -28,6 +28,11 @@ class ModelKind(StrEnum):
     MASKRCNN = "maskrcnn"  # one category
 
 
+class RoiSampling(StrEnum):
+    SHARED = "shared"  # MAD-Net: one ROI sample per image serves all three heads (pooled once)
+    PER_HEAD = "per_head"  # torchvision's: every head samples (and pools) its own ROIs
+
+
 class TaskHead(StrEnum):
     SOFTMAX = "softmax"  # torchvision's: one class per proposal
     MULTILABEL = "multilabel"  # sigmoid per class: one proposal may carry several task classes
@@ -41,6 +46,7 @@ PROFILES: dict[str, dict[str, Any]] = {
         box_rep=1024,
         mask_layers=(256, 256, 256, 256),
         roi_batch=512,
+        positive_fraction=0.25,
         rpn_train=(2000, 2000),
         rpn_test=(1000, 1000),
         anchor_sizes=(32, 64, 128, 256, 512),
@@ -52,6 +58,7 @@ PROFILES: dict[str, dict[str, Any]] = {
         box_rep=256,
         mask_layers=(64, 64),
         roi_batch=64,
+        positive_fraction=0.25,
         rpn_train=(600, 300),
         rpn_test=(600, 300),
         anchor_sizes=(16, 32, 64, 128, 256),
@@ -74,6 +81,7 @@ class ModelConfig:
         "group"  # "group" (from scratch: GroupNorm, no running statistics), "batch", or "frozen" (pretrained)
     )
     task_head: TaskHead = TaskHead.SOFTMAX
+    roi_sampling: RoiSampling = RoiSampling.SHARED  # MAD-Net training only
     box_score_thresh: float = 0.05
     profile: str | None = None  # None: the backbone's default profile
     arch: dict = field(default_factory=dict)  # resolved profile values (filled in)
@@ -81,6 +89,7 @@ class ModelConfig:
     def __post_init__(self) -> None:
         object.__setattr__(self, "kind", ModelKind(self.kind))
         object.__setattr__(self, "task_head", TaskHead(self.task_head))
+        object.__setattr__(self, "roi_sampling", RoiSampling(self.roi_sampling))
         if self.category is not None:
             object.__setattr__(self, "category", Category(self.category))
         if self.backbone not in BACKBONES:
@@ -107,6 +116,7 @@ class ModelConfig:
         d["kind"] = self.kind.value
         d["category"] = self.category.value if self.category else None
         d["task_head"] = self.task_head.value
+        d["roi_sampling"] = self.roi_sampling.value
         d["arch"] = {k: list(v) if isinstance(v, tuple) else v for k, v in self.arch.items()}
         return d
 
@@ -165,7 +175,7 @@ def make_roi_heads(cfg: ModelConfig, num_classes: int) -> RoIHeads:
         fg_iou_thresh=0.5,
         bg_iou_thresh=0.5,
         batch_size_per_image=a["roi_batch"],
-        positive_fraction=0.25,
+        positive_fraction=a.get("positive_fraction", 0.25),
         bbox_reg_weights=None,
         score_thresh=cfg.box_score_thresh,
         nms_thresh=0.5,

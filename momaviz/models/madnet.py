@@ -18,7 +18,7 @@ from torchvision.models.detection.mask_rcnn import MaskRCNN
 from torchvision.models.detection.roi_heads import maskrcnn_inference
 
 from ..taxonomy import CATEGORIES, CLASSES, Category
-from .build import ModelConfig, TaskHead, make_roi_heads, make_rpn_kwargs
+from .build import ModelConfig, RoiSampling, TaskHead, make_roi_heads, make_rpn_kwargs
 
 
 class MADNet(nn.Module):
@@ -31,6 +31,7 @@ class MADNet(nn.Module):
         self.rpn = base.rpn
         self.heads = nn.ModuleDict({c.value: make_roi_heads(cfg, len(CLASSES[c]) + 1) for c in CATEGORIES})
         self.task_head = TaskHead(cfg.task_head)
+        self.roi_sampling = RoiSampling(cfg.roi_sampling)
         if self.task_head is TaskHead.MULTILABEL:
             from .multilabel import make_multilabel
 
@@ -64,16 +65,24 @@ class MADNet(nn.Module):
         sizes = image_list.image_sizes
         if self.training:
             losses = dict(rpn_losses)
-            for i, c in enumerate(CATEGORIES):
-                tc = [{k: m[k][m["cat"] == i] for k in ("boxes", "labels", "masks")} for m in merged]  # type: ignore[union-attr]
-                head = self.heads[c.value]
+            per_cat = {
+                c.value: [{k: m[k][m["cat"] == i] for k in ("boxes", "labels", "masks")} for m in merged]  # type: ignore[union-attr]
+                for i, c in enumerate(CATEGORIES)
+            }
+            if self.roi_sampling is RoiSampling.SHARED:
+                from .shared_rois import shared_losses
+
+                losses.update(shared_losses(dict(self.heads.items()), features, proposals, sizes, per_cat))
+                return losses
+            for name, tc in per_cat.items():
+                head = self.heads[name]
                 if getattr(head, "multilabel", False):
                     from .multilabel import multilabel_losses
 
                     head_losses = multilabel_losses(head, features, proposals, sizes, tc)
                 else:
                     _, head_losses = head(features, proposals, sizes, tc)
-                losses.update({f"{c.value}_{k}": v for k, v in head_losses.items()})
+                losses.update({f"{name}_{k}": v for k, v in head_losses.items()})
             return losses
         return self._infer(features, proposals, sizes, original_sizes)
 

@@ -31,6 +31,23 @@ def multilabel_losses(
     proposals, matched_idxs, labels, regression_targets = head.select_training_samples(proposals, targets)
     x = head.box_head(head.box_roi_pool(features, proposals, image_shapes))
     class_logits, box_regression = head.box_predictor(x)
+    loss_cls = multilabel_classification_loss(head, class_logits, proposals, targets)
+    _, loss_box = fastrcnn_loss(class_logits, box_regression, labels, regression_targets)
+    pos = [torch.where(lab > 0)[0] for lab in labels]
+    mask_props = [p[i] for p, i in zip(proposals, pos, strict=True)]
+    pos_matched = [m[i] for m, i in zip(matched_idxs, pos, strict=True)]
+    mask_logits = head.mask_predictor(head.mask_head(head.mask_roi_pool(features, mask_props, image_shapes)))
+    loss_mask = maskrcnn_loss(
+        mask_logits, mask_props, [t["masks"] for t in targets], [t["labels"] for t in targets], pos_matched
+    )
+    return {"loss_classifier": loss_cls, "loss_box_reg": loss_box, "loss_mask": loss_mask}
+
+
+def multilabel_classification_loss(
+    head: RoIHeads, class_logits: Tensor, proposals: list[Tensor], targets: list[dict[str, Tensor]]
+) -> Tensor:
+    """Binary cross-entropy of ``class_logits`` (sum(S_i), K) against multi-hot targets: a proposal is
+    positive for every ground-truth class with a box of IoU >= the head's foreground threshold."""
     k = class_logits.shape[1]
     hots = []
     for p, t in zip(proposals, targets, strict=True):
@@ -41,18 +58,9 @@ def multilabel_losses(
             hot[i, t["labels"][g]] = 1.0
         hots.append(hot)
     target = torch.cat(hots)[:, 1:]
-    loss_cls = F.binary_cross_entropy_with_logits(class_logits[:, 1:], target, reduction="sum") / max(
+    return F.binary_cross_entropy_with_logits(class_logits[:, 1:], target, reduction="sum") / max(
         len(target), 1
     )
-    _, loss_box = fastrcnn_loss(class_logits, box_regression, labels, regression_targets)
-    pos = [torch.where(lab > 0)[0] for lab in labels]
-    mask_props = [p[i] for p, i in zip(proposals, pos, strict=True)]
-    pos_matched = [m[i] for m, i in zip(matched_idxs, pos, strict=True)]
-    mask_logits = head.mask_predictor(head.mask_head(head.mask_roi_pool(features, mask_props, image_shapes)))
-    loss_mask = maskrcnn_loss(
-        mask_logits, mask_props, [t["masks"] for t in targets], [t["labels"] for t in targets], pos_matched
-    )
-    return {"loss_classifier": loss_cls, "loss_box_reg": loss_box, "loss_mask": loss_mask}
 
 
 def postprocess_multilabel(
