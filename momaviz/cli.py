@@ -328,7 +328,9 @@ def eval_cmd(
     )
     preds = None
     if checkpoint is not None:
-        preds, req.model = _predict_for_eval(root, checkpoint, sp, device, batch_size)
+        # the COCO protocol ranks every detection: predict down to torchvision's default 0.05
+        thr = 0.5 if req.protocol is Protocol.THESIS else 0.05
+        preds, req.model = _predict_for_eval(root, checkpoint, sp, device, batch_size, score_threshold=thr)
     if rrd is not None and rrd_limit < 0:
         raise UsageError(f"--rrd-limit must be >= 0, got {rrd_limit}")
     with _bar(len(sp) * len(cats) * 2, "eval", "set") as bar:
@@ -477,6 +479,7 @@ def view(root: Path, splits: tuple[str, ...], limit: int | None, with_check: boo
 @click.option("--batch-size", type=int, default=2, show_default=True)
 @click.option("--lr", type=float, default=1e-3, show_default=True)
 @click.option("--momentum", type=float, default=0.9, show_default=True)
+@click.option("--weight-decay", type=float, default=1e-4, show_default=True)
 @click.option(
     "--optimizer",
     type=click.Choice(["sgd", "adamw"]),
@@ -520,6 +523,7 @@ def train_cmd(
     batch_size: int,
     lr: float,
     momentum: float,
+    weight_decay: float,
     optimizer: str,
     schedule: str,
     roi_sampling: str,
@@ -556,6 +560,7 @@ def train_cmd(
         batch_size=batch_size,
         lr=lr,
         momentum=momentum,
+        weight_decay=weight_decay,
         optimizer=optimizer,
         schedule=schedule,
         flip=flip,

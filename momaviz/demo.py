@@ -24,8 +24,9 @@ log = logging.getLogger(__name__)
 # The light CPU configuration the demo trains (measured on a 2-core machine, see README).
 DEMO_BACKBONE = "mobilenet_v3_large"
 DEMO_MODEL = dict(backbone=DEMO_BACKBONE, min_size=180, max_size=320)
-# AdamW with a cosine decay over the time budget (measured: object box AP50 on Val-S1 after 7.5 min
-# 0.388, vs 0.300 with torchvision's per-head ROI sampling and 0.266 with SGD lr 0.02 at a constant rate)
+# AdamW with a cosine decay over the time budget. Measured on the mini set (object box AP50 on Val-S1
+# after 7.5 min): 0.385 (the demo run itself: 0.371), vs 0.300 with torchvision's per-head ROI
+# sampling and 0.266 with SGD lr 0.02 at a constant rate (README, "The demo").
 DEMO_TRAIN = dict(
     batch_size=4, lr=1e-3, optimizer="adamw", schedule="cosine", weight_decay=0.05, epochs=1000, workers=1
 )

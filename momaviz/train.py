@@ -54,6 +54,8 @@ class TrainOptions:
                 raise UsageError(f"--{name.replace('_', '-')} must be at least 1")
         if self.lr <= 0:
             raise UsageError("--lr must be positive")
+        if self.weight_decay < 0:
+            raise UsageError("--weight-decay must be >= 0")
         if self.optimizer not in ("sgd", "adamw"):
             raise UsageError(f"--optimizer must be sgd or adamw, got {self.optimizer!r}")
         if self.schedule not in ("constant", "cosine"):

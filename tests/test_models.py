@@ -156,13 +156,16 @@ def test_cli_train_predict_eval_checkpoint(tiny_root, tmp_path):
         "adamw",
         "--schedule",
         "cosine",
+        "--weight-decay",
+        "0.05",
         "-o",
         ck,
     )
     assert code == 0, err
     meta = load_checkpoint(ck).meta
     assert meta["iterations"] == 3 and meta["batch_size"] == 2 and meta["loss_history"]
-    assert meta["options"]["optimizer"] == "adamw" and meta["options"]["schedule"] == "cosine"
+    opts = meta["options"]
+    assert opts["optimizer"] == "adamw" and opts["schedule"] == "cosine" and opts["weight_decay"] == 0.05
     assert "val_s1_loss" in meta["loss_history"][0]
     code, out, err = run_cli(
         "predict",
@@ -188,6 +191,25 @@ def test_cli_train_predict_eval_checkpoint(tiny_root, tmp_path):
 
     doc = json.loads(res.read_text())
     assert doc["model"]["kind"] == "madnet" and doc["model"]["training"]["iterations"] == 3
+    # the COCO protocol sees the detections under 0.5 as well
+    code, _, err = run_cli(
+        "eval",
+        tiny_root,
+        "--checkpoint",
+        ck,
+        "--splits",
+        "val-s1",
+        "--protocol",
+        "coco",
+        "-o",
+        tmp_path / "c.json",
+    )
+    assert code == 0, err
+    coco = json.loads((tmp_path / "c.json").read_text())
+    for c in CATEGORIES:
+        n_thesis = sum(doc["splits"]["val-s1"][c.value]["bbox"]["n_det"].values())
+        n_coco = sum(coco["splits"]["val-s1"][c.value]["bbox"]["n_det"].values())
+        assert n_coco > n_thesis
     assert set(doc["splits"]["val-s1"]) >= {c.value for c in CATEGORIES}
     # resume continues the iteration count
     code, _, err = run_cli("train", tiny_root, *TINY_TRAIN, "--max-iters", "5", "--resume", "-o", ck)
