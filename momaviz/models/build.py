@@ -175,7 +175,7 @@ def make_roi_heads(cfg: ModelConfig, num_classes: int) -> RoIHeads:
         fg_iou_thresh=0.5,
         bg_iou_thresh=0.5,
         batch_size_per_image=a["roi_batch"],
-        positive_fraction=a.get("positive_fraction", 0.25),
+        positive_fraction=a["positive_fraction"],
         bbox_reg_weights=None,
         score_thresh=cfg.box_score_thresh,
         nms_thresh=0.5,
