@@ -502,6 +502,20 @@ def view(root: Path, splits: tuple[str, ...], limit: int | None, with_check: boo
     help="MAD-Net: one ROI sample pooled once for all three heads, or torchvision's sample per head.",
 )
 @click.option("--flip", is_flag=True, help="Also flip images horizontally (p=0.5; not in the thesis).")
+@click.option(
+    "--zoom",
+    type=float,
+    default=0.0,
+    show_default=True,
+    help="Random crops of side 1-ZOOM..1 of the image, enlarged by the resize (not in the thesis).",
+)
+@click.option(
+    "--color",
+    type=float,
+    default=0.0,
+    show_default=True,
+    help="Scale brightness, contrast and saturation by 1 +- COLOR at random (not in the thesis).",
+)
 @click.option("--min-size", type=int, default=800, show_default=True)
 @click.option("--max-size", type=int, default=1344, show_default=True)
 @click.option("--device", default="cpu", show_default=True)
@@ -528,6 +542,8 @@ def train_cmd(
     schedule: str,
     roi_sampling: str,
     flip: bool,
+    zoom: float,
+    color: float,
     min_size: int,
     max_size: int,
     device: str,
@@ -564,6 +580,8 @@ def train_cmd(
         optimizer=optimizer,
         schedule=schedule,
         flip=flip,
+        zoom=zoom,
+        color=color,
         device=device,
         seed=seed,
         max_iters=max_iters,

@@ -24,11 +24,11 @@ log = logging.getLogger(__name__)
 # The light CPU configuration the demo trains (measured on a 2-core machine, see README).
 DEMO_BACKBONE = "mobilenet_v3_large"
 DEMO_MODEL = dict(backbone=DEMO_BACKBONE, min_size=180, max_size=320)
-# AdamW with a cosine decay over the time budget. Measured on the mini set (object box AP50 on Val-S1
-# after 7.5 min): 0.385 (the demo run itself: 0.371), vs 0.300 with torchvision's per-head ROI
-# sampling and 0.266 with SGD lr 0.02 at a constant rate (README, "The demo").
+# AdamW with a cosine decay over the time budget. Measured on the mini set (object box AP50 on Val-S1,
+# 600 iterations, about 7.5 min): lr 3e-3 0.471 vs 1e-3 0.385 (2e-3 0.440, 4e-3 0.455, 6e-3 0.337);
+# SGD lr 0.02 at a constant rate gave 0.266 in 7.5 min (README, "The demo").
 DEMO_TRAIN = dict(
-    batch_size=4, lr=1e-3, optimizer="adamw", schedule="cosine", weight_decay=0.05, epochs=1000, workers=1
+    batch_size=4, lr=3e-3, optimizer="adamw", schedule="cosine", weight_decay=0.05, epochs=1000, workers=1
 )
 
 

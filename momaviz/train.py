@@ -43,7 +43,9 @@ class TrainOptions:
         10.0  # max gradient norm (None: no clipping); keeps from-scratch training stable
     )
     rotate: bool = True  # 90-degree rotation augmentation, p=0.25 each way (Sec. 3.5)
-    flip: bool = False  # horizontal flip, p=0.5 (not in the thesis; helps on small training sets)
+    flip: bool = False  # horizontal flip, p=0.5 (not in the thesis)
+    zoom: float = 0.0  # random crop of side (1 - zoom .. 1) x the image's (0: off; not in the thesis)
+    color: float = 0.0  # brightness, contrast, saturation each x (1 +- color) (0: off; not in the thesis)
     val_loss: bool = True
     optimizer: Literal["sgd", "adamw"] = "sgd"  # the thesis's SGD; AdamW trains faster from scratch
     schedule: Literal["constant", "cosine"] = "constant"  # cosine: decay to 0 over the budget
@@ -58,6 +60,10 @@ class TrainOptions:
             raise UsageError("--weight-decay must be >= 0")
         if self.optimizer not in ("sgd", "adamw"):
             raise UsageError(f"--optimizer must be sgd or adamw, got {self.optimizer!r}")
+        if not 0 <= self.zoom < 1:
+            raise UsageError(f"--zoom must be in [0, 1), got {self.zoom}")
+        if not 0 <= self.color < 1:
+            raise UsageError(f"--color must be in [0, 1), got {self.color}")
         if self.schedule not in ("constant", "cosine"):
             raise UsageError(f"--schedule must be constant or cosine, got {self.schedule!r}")
         if self.device.startswith("cuda") and not torch.cuda.is_available():
@@ -84,9 +90,11 @@ class DetectionDataset(Dataset):
         augment: bool = False,
         seed: int = 0,
         flip: bool = False,
+        zoom: float = 0.0,
+        color: float = 0.0,
     ) -> None:
         self.data, self.categories, self.augment, self.seed = data, categories, augment, seed
-        self.flip = flip
+        self.flip, self.zoom, self.color = flip, zoom, color
         self.epoch = 0
         self.records = [r for r in data.images if any(r.of(c) for c in categories)]
 
@@ -108,6 +116,9 @@ class DetectionDataset(Dataset):
             u, v = np.random.default_rng([self.seed, self.epoch, i]).random(2)
             k = (-1 if u < 0.25 else (1 if u < 0.5 else 0)) if self.augment else 0
             flip = self.flip and v < 0.5
+        # zoom and colour draw from their own stream so that rotation and flip stay as they were
+        extra = np.random.default_rng([self.seed, self.epoch, i, 1])
+        crop = zoom_window(extra, rec.width, rec.height, self.zoom) if self.zoom else None
         targets = {}
         for c in self.categories:
             inst = [x for x in rec.of(c) if x.polygons and x.bbox_xywh[2] >= 1 and x.bbox_xywh[3] >= 1]  # type: ignore[index]
@@ -117,26 +128,74 @@ class DetectionDataset(Dataset):
                 if inst
                 else np.zeros((0, rec.height, rec.width), np.uint8)
             )
+            labels = np.array([x.class_id + 1 for x in inst], np.int64)
+            if crop is not None:
+                boxes, masks, labels = crop_targets(boxes, masks, labels, crop)
+            w, h = masks.shape[2], masks.shape[1]
             if flip:
-                boxes = np.stack(
-                    [rec.width - boxes[:, 2], boxes[:, 1], rec.width - boxes[:, 0], boxes[:, 3]], 1
-                )
+                boxes = np.stack([w - boxes[:, 2], boxes[:, 1], w - boxes[:, 0], boxes[:, 3]], 1)
                 masks = masks[:, :, ::-1]
             if k:
-                boxes = rotate_target(boxes, rec.width, rec.height, k).astype(np.float32)
+                boxes = rotate_target(boxes, w, h, k).astype(np.float32)
                 masks = np.rot90(masks, k, axes=(1, 2))
             masks = np.ascontiguousarray(masks)
             targets[c.value] = {
-                "boxes": torch.from_numpy(boxes),
+                "boxes": torch.from_numpy(np.ascontiguousarray(boxes, np.float32)),
                 "masks": torch.from_numpy(masks),
-                "labels": torch.tensor([x.class_id + 1 for x in inst], dtype=torch.int64),
+                "labels": torch.from_numpy(labels),
             }
+        if crop is not None:
+            x0, y0, x1, y1 = crop
+            img = img[y0:y1, x0:x1]
         if flip:
             img = img[:, ::-1]
         if k:
             img = np.rot90(img, k)
         img = np.ascontiguousarray(img)
-        return torch.from_numpy(img).permute(2, 0, 1).float().div_(255), targets
+        out = torch.from_numpy(img).permute(2, 0, 1).float().div_(255)
+        if self.color:
+            out = jitter_colors(out, extra.uniform(1 - self.color, 1 + self.color, 3))
+        return out, targets
+
+
+def zoom_window(rng: np.random.Generator, w: int, h: int, zoom: float) -> tuple[int, int, int, int]:
+    """A random crop (x0, y0, x1, y1) of a (h, w) image, each side ``1 - zoom .. 1`` times the image's
+    (same aspect ratio); the model's resize then enlarges it, as a zoom in."""
+    f = rng.uniform(1 - zoom, 1)
+    cw, ch = max(int(round(w * f)), 1), max(int(round(h * f)), 1)
+    x0, y0 = int(rng.integers(0, w - cw + 1)), int(rng.integers(0, h - ch + 1))
+    return x0, y0, x0 + cw, y0 + ch
+
+
+def crop_targets(
+    boxes: np.ndarray, masks: np.ndarray, labels: np.ndarray, crop: tuple[int, int, int, int]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Targets inside ``crop``: boxes (N, 4) xyxy shifted (an instance the crop cuts gets the box of
+    its remaining mask), masks (N, H, W) cut; instances with no mask pixel left are dropped."""
+    x0, y0, x1, y1 = crop
+    masks = masks[:, y0:y1, x0:x1]
+    shifted = boxes - np.array([x0, y0, x0, y0], np.float32)
+    boxes = np.clip(shifted, 0, [x1 - x0, y1 - y0] * 2).astype(np.float32)
+    for j in np.nonzero((boxes != shifted).any(1))[0]:  # cut by the crop: the box of what is left
+        ys, xs = np.nonzero(masks[j])
+        if len(xs):
+            boxes[j] = [xs.min(), ys.min(), xs.max() + 1, ys.max() + 1]
+    keep = (
+        (boxes[:, 2] - boxes[:, 0] >= 1)
+        & (boxes[:, 3] - boxes[:, 1] >= 1)
+        & masks.reshape(len(masks), -1).any(1)
+    )
+    return boxes[keep], masks[keep], labels[keep]
+
+
+def jitter_colors(img: torch.Tensor, factors: np.ndarray) -> torch.Tensor:
+    """(3, H, W) float RGB in [0, 1] with brightness, contrast and saturation scaled by ``factors``."""
+    b, c, s = (float(v) for v in factors)
+    img = img * b
+    mean = img.mean()
+    img = (img - mean) * c + mean
+    gray = (0.299 * img[0] + 0.587 * img[1] + 0.114 * img[2]).unsqueeze(0)
+    return ((img - gray) * s + gray).clamp_(0, 1)
 
 
 def collate(batch: list) -> tuple[list, list]:
@@ -223,7 +282,13 @@ def train(
         raise DatasetError(f"{root}: no Train-S split to train on (expected {root}/train-s/annotations/)")
     cats = cfg.categories
     train_ds = DetectionDataset(
-        load_split(root, Split.TRAIN_S), cats, augment=opts.rotate, seed=opts.seed, flip=opts.flip
+        load_split(root, Split.TRAIN_S),
+        cats,
+        augment=opts.rotate,
+        seed=opts.seed,
+        flip=opts.flip,
+        zoom=opts.zoom,
+        color=opts.color,
     )
     if not len(train_ds):
         raise DatasetError(f"{root}/train-s: no annotated image for {', '.join(c.value for c in cats)}")

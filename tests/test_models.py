@@ -101,6 +101,66 @@ def test_flip_moves_boxes_and_masks_with_the_pixels(tiny_root):
     assert seen > 0
 
 
+def test_zoom_crops_pixels_and_targets_together(tiny_root):
+    from momaviz.dataset import load_split
+    from momaviz.taxonomy import Split
+    from momaviz.train import crop_targets, zoom_window
+
+    data = load_split(tiny_root, Split.VAL_S1)
+    plain = DetectionDataset(data, CATEGORIES)
+    zoomed = DetectionDataset(data, CATEGORIES, zoom=0.5, seed=3)
+    smaller = 0
+    for i in range(len(plain)):
+        img, t0 = plain[i]
+        img_z, t = zoomed[i]
+        h, w = img_z.shape[1:]
+        smaller += (h, w) != tuple(img.shape[1:])
+        # the crop is a window of the plain image with the same aspect ratio (within rounding)
+        assert abs(w / h - img.shape[2] / img.shape[1]) < 0.1
+        found = [
+            (y, x)
+            for y in range(img.shape[1] - h + 1)
+            for x in range(img.shape[2] - w + 1)
+            if torch.equal(img[:, y : y + h, x : x + w], img_z)
+        ]
+        assert found
+        for c in CATEGORIES:
+            boxes, masks, n0 = t[c.value]["boxes"], t[c.value]["masks"], len(t0[c.value]["boxes"])
+            assert masks.shape[1:] == (h, w) and len(boxes) == len(t[c.value]["labels"]) <= n0
+            for box, m in zip(boxes, masks, strict=True):
+                ys, xs = torch.nonzero(m, as_tuple=True)
+                got = [float(xs.min()), float(ys.min()), float(xs.max()) + 1, float(ys.max()) + 1]
+                np.testing.assert_allclose(box.numpy(), got, atol=1.01)
+    assert smaller > 0
+    # an instance outside the window is dropped, one the window cuts keeps the box of what is left
+    m = np.zeros((2, 20, 30), np.uint8)
+    m[0, 2:6, 2:6] = 1
+    m[1, 10:18, 12:28] = 1
+    boxes = np.array([[2, 2, 6, 6], [12, 10, 28, 18]], np.float32)
+    b, mk, lab = crop_targets(boxes, m, np.array([1, 2]), (10, 8, 25, 18))
+    assert lab.tolist() == [2] and b.tolist() == [[2, 2, 15, 10]] and mk.shape == (1, 10, 15)
+    x0, y0, x1, y1 = zoom_window(np.random.default_rng(0), 30, 20, 0.5)
+    assert 0 <= x0 < x1 <= 30 and 0 <= y0 < y1 <= 20 and x1 - x0 >= 15
+
+
+def test_color_jitter_changes_pixels_only(tiny_root):
+    from momaviz.dataset import load_split
+    from momaviz.taxonomy import Split
+    from momaviz.train import jitter_colors
+
+    data = load_split(tiny_root, Split.VAL_S1)
+    img, t0 = DetectionDataset(data, CATEGORIES)[0]
+    a, t = DetectionDataset(data, CATEGORIES, color=0.4, seed=1)[0]
+    b, _ = DetectionDataset(data, CATEGORIES, color=0.4, seed=1)[0]
+    assert torch.equal(a, b) and not torch.equal(a, img)  # seeded, and it does change the image
+    assert float(a.min()) >= 0 and float(a.max()) <= 1
+    for c in CATEGORIES:
+        assert torch.equal(t[c.value]["boxes"], t0[c.value]["boxes"])
+    assert torch.allclose(jitter_colors(img, np.ones(3)), img)
+    x = torch.full((3, 2, 2), 0.25)
+    assert torch.allclose(jitter_colors(x, np.array([2.0, 1.0, 1.0])), torch.full((3, 2, 2), 0.5))
+
+
 def test_checkpoint_round_trip_and_rejections(tmp_path):
     cfg = ModelConfig(**TINY)
     model = build_model(cfg).eval()
@@ -379,7 +439,7 @@ def test_shared_roi_sample_respects_each_heads_quota_and_background():
     _, props, _, _ = _roi_inputs(1)
     torch.manual_seed(0)
     s = sample_shared(heads, props, per)
-    quota = int(cfg.arch["roi_batch"] * 0.25)
+    quota = int(cfg.arch["roi_batch"] * cfg.arch["positive_fraction"])
     for i, p in enumerate(s.proposals):
         k = s.n_pos[i]
         assert len(p) >= cfg.arch["roi_batch"] - quota
@@ -391,6 +451,39 @@ def test_shared_roi_sample_respects_each_heads_quota_and_background():
             assert bool(((iou >= 0.5) == (s.labels[n][i] > 0)).all())
         # everything after the union of positives is background for all three heads
         assert all(bool((s.labels[n][i][k:] == 0).all()) for n in heads)
+
+
+def test_mask_rois_caps_the_rows_that_train_each_mask(monkeypatch):
+    from torchvision.ops import MultiScaleRoIAlign
+
+    from momaviz.models.build import make_roi_heads
+    from momaviz.models.shared_rois import sample_shared, shared_losses
+
+    cfg = ModelConfig(**TINY)
+    heads = {c.value: make_roi_heads(cfg, len(CLASSES[c]) + 1).train() for c in CATEGORIES}
+    feats, props, shapes, _ = _roi_inputs(1)
+    per = {c.value: _roi_inputs(10 + j, n_gt=3 + j)[3] for j, c in enumerate(CATEGORIES)}
+    torch.manual_seed(0)
+    full = sample_shared(heads, props, per)
+    torch.manual_seed(0)
+    capped = sample_shared(heads, props, per, mask_rois=2)
+    assert any(len(full.own[n][i]) > 2 for n in heads for i in range(2))
+    for n in heads:
+        for i in range(2):  # the same draw, cut to the first two positives
+            assert torch.equal(capped.own[n][i], full.own[n][i][:2])
+            assert torch.equal(capped.labels[n][i], full.labels[n][i])
+    pooled = []
+    forward = MultiScaleRoIAlign.forward
+    monkeypatch.setattr(
+        MultiScaleRoIAlign,
+        "forward",
+        lambda self, x, boxes, *a: pooled.append(sum(len(b) for b in boxes)) or forward(self, x, boxes, *a),
+    )
+    torch.manual_seed(0)
+    losses = shared_losses(heads, feats, props, shapes, per, mask_rois=2)
+    # box features for the whole sample, mask features for at most 2 rows per head and image
+    assert pooled[0] == sum(len(p) for p in capped.proposals) and pooled[1] <= 2 * 3 * 2
+    assert all(torch.isfinite(v) for v in losses.values())
 
 
 @pytest.mark.parametrize(("sampling", "pools"), [("shared", 2), ("per_head", 6)])

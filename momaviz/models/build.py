@@ -51,6 +51,7 @@ PROFILES: dict[str, dict[str, Any]] = {
         rpn_test=(1000, 1000),
         anchor_sizes=(32, 64, 128, 256, 512),
         sampling_ratio=2,
+        mask_rois=None,  # MAD-Net, shared ROI sample: all of a head's positives train its mask
     ),
     # On a CPU, ROI-align's backward pass dominates a step: one sample per bin, 64 ROIs per image.
     "light": dict(
@@ -58,11 +59,12 @@ PROFILES: dict[str, dict[str, Any]] = {
         box_rep=256,
         mask_layers=(64, 64),
         roi_batch=64,
-        positive_fraction=0.25,
+        positive_fraction=0.5,  # short runs from random weights: more positives, more confident
         rpn_train=(600, 300),
         rpn_test=(600, 300),
         anchor_sizes=(16, 32, 64, 128, 256),
         sampling_ratio=1,
+        mask_rois=16,  # per head and image (the quota at 25 % positives): keeps the mask cost down
     ),
 }
 DEFAULT_PROFILE = {"resnet50": "standard", "resnet18": "light", "mobilenet_v3_large": "light"}

@@ -32,6 +32,7 @@ class MADNet(nn.Module):
         self.heads = nn.ModuleDict({c.value: make_roi_heads(cfg, len(CLASSES[c]) + 1) for c in CATEGORIES})
         self.task_head = TaskHead(cfg.task_head)
         self.roi_sampling = RoiSampling(cfg.roi_sampling)
+        self.mask_rois: int | None = cfg.arch.get("mask_rois")  # shared sampling: mask ROIs per head
         if self.task_head is TaskHead.MULTILABEL:
             from .multilabel import make_multilabel
 
@@ -72,7 +73,11 @@ class MADNet(nn.Module):
             if self.roi_sampling is RoiSampling.SHARED:
                 from .shared_rois import shared_losses
 
-                losses.update(shared_losses(dict(self.heads.items()), features, proposals, sizes, per_cat))
+                losses.update(
+                    shared_losses(
+                        dict(self.heads.items()), features, proposals, sizes, per_cat, self.mask_rois
+                    )
+                )
                 return losses
             for name, tc in per_cat.items():
                 head = self.heads[name]

@@ -6,8 +6,9 @@ heads: each head's positives are sampled as torchvision does (at most ``positive
 batch), their union is kept, and proposals that are background for every head fill the batch (at least
 ``batch - positive_fraction * batch`` of them, as many as a head gets from torchvision's sampler). Each head then labels the shared set against its own ground truth, so a head also sees
 the other heads' positives (as background, or as positives where they match its own instances).
-Box features are pooled once; mask features are pooled once over the union of positives and each
-head trains its mask on the rows its own sampler drew. Every head's positive fraction stays at most what torchvision's sampler allows.
+Box features are pooled once; mask features are pooled once over the union of the heads' mask ROIs
+and each head trains its mask on the rows its own sampler drew (all of them, or a random
+``mask_rois`` of them per image). Every head's positive fraction stays at most what torchvision's sampler allows.
 """
 
 from __future__ import annotations
@@ -35,11 +36,15 @@ class SharedSample:
 
 
 def sample_shared(
-    heads: dict[str, RoIHeads], proposals: list[Tensor], targets: dict[str, list[dict[str, Tensor]]]
+    heads: dict[str, RoIHeads],
+    proposals: list[Tensor],
+    targets: dict[str, list[dict[str, Tensor]]],
+    mask_rois: int | None = None,
 ) -> SharedSample:
     """One ROI sample per image for all ``heads``; ``targets[head][image]`` holds "boxes" (N, 4) xyxy
     and "labels" (N,). Every head's ground-truth boxes are added to the proposals (as torchvision
-    adds its own)."""
+    adds its own). ``mask_rois``: at most this many of a head's (randomly drawn) positives per image
+    train its mask (None: all of them, as torchvision)."""
     first = next(iter(heads.values()))
     batch, frac = first.fg_bg_sampler.batch_size_per_image, first.fg_bg_sampler.positive_fraction
     out = SharedSample([], [], *({n: [] for n in heads} for _ in range(4)))
@@ -71,7 +76,7 @@ def sample_shared(
         out.proposals.append(props[keep])
         out.n_pos.append(len(pos_idx))
         for j, (n, head) in enumerate(heads.items()):
-            out.own[n].append(torch.searchsorted(pos_idx, pos[j]))
+            out.own[n].append(torch.searchsorted(pos_idx, pos[j][:mask_rois]))
             lab = labels[n][keep].clamp(min=0)  # (fg == bg threshold: no "ignore" proposals)
             mt = matched[n][keep]
             gt = gts[j] if len(gts[j]) else torch.zeros((1, 4), dtype=props.dtype, device=props.device)
@@ -87,15 +92,18 @@ def shared_losses(
     proposals: list[Tensor],
     image_shapes: list[tuple[int, int]],
     targets: dict[str, list[dict[str, Tensor]]],
+    mask_rois: int | None = None,
 ) -> dict[str, Tensor]:
     """The three heads' Mask R-CNN losses on one shared sample (keys ``<head>_loss_*``).
     ``targets[head][image]``: "boxes" (N, 4) xyxy, "labels" (N,) 1-based, "masks" (N, H, W) uint8."""
-    s = sample_shared(heads, proposals, targets)
+    s = sample_shared(heads, proposals, targets, mask_rois)
     first = next(iter(heads.values()))
     box_feats = first.box_roi_pool(features, s.proposals, image_shapes)
-    union = [p[:k] for p, k in zip(s.proposals, s.n_pos, strict=True)]
+    # mask features: pooled once over the positives that train some head's mask
+    rows_of = [torch.unique(torch.cat([s.own[n][i] for n in heads])) for i in range(len(s.n_pos))]
+    union = [p[r] for p, r in zip(s.proposals, rows_of, strict=True)]
     mask_feats = first.mask_roi_pool(features, union, image_shapes)
-    offsets = torch.tensor([0, *s.n_pos], device=mask_feats.device).cumsum(0)
+    offsets = torch.tensor([0, *(len(r) for r in rows_of)], device=mask_feats.device).cumsum(0)
     losses: dict[str, Tensor] = {}
     for n, head in heads.items():
         logits, reg = head.box_predictor(head.box_head(box_feats))
@@ -109,8 +117,8 @@ def shared_losses(
         rows, props, matched = [], [], []
         for i in range(len(s.n_pos)):
             p = s.own[n][i]
-            rows.append(p + offsets[i])
-            props.append(union[i][p])
+            rows.append(torch.searchsorted(rows_of[i], p) + offsets[i])
+            props.append(s.proposals[i][p])
             matched.append(s.matched[n][i][p])
         mask_logits = head.mask_predictor(head.mask_head(mask_feats[torch.cat(rows)]))
         loss_mask = maskrcnn_loss(
