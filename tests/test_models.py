@@ -218,6 +218,10 @@ def test_cli_train_predict_eval_checkpoint(tiny_root, tmp_path):
         "cosine",
         "--weight-decay",
         "0.05",
+        "--zoom",
+        "0.3",
+        "--color",
+        "0.2",
         "-o",
         ck,
     )
@@ -226,6 +230,10 @@ def test_cli_train_predict_eval_checkpoint(tiny_root, tmp_path):
     assert meta["iterations"] == 3 and meta["batch_size"] == 2 and meta["loss_history"]
     opts = meta["options"]
     assert opts["optimizer"] == "adamw" and opts["schedule"] == "cosine" and opts["weight_decay"] == 0.05
+    assert opts["zoom"] == 0.3 and opts["color"] == 0.2
+    code, _, err = run_cli("train", tiny_root, *TINY_TRAIN, "--zoom", "1.5", "-o", tmp_path / "z.pt")
+    assert_one_line_error(code, err, 2, "--zoom", "[0, 1)")
+    assert not (tmp_path / "z.pt").exists()
     assert "val_s1_loss" in meta["loss_history"][0]
     code, out, err = run_cli(
         "predict",
