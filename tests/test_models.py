@@ -289,6 +289,14 @@ def test_cli_train_predict_eval_checkpoint(tiny_root, tmp_path):
     assert load_checkpoint(ck).meta["iterations"] == 5
 
 
+def test_train_says_when_the_epoch_budget_ends_a_timed_run(tiny_root, tmp_path):
+    args = ("train", tiny_root, *TINY_TRAIN, "--epochs", "1", "--batch-size", "8", "--minutes", "30")
+    code, out, err = run_cli(*args, "-o", tmp_path / "e.pt")
+    assert code == 0, err
+    assert "--epochs 1 ended the run before --minutes 30" in err
+    assert load_checkpoint(tmp_path / "e.pt").meta["epochs"] == 1
+
+
 def test_maskrcnn_per_category_trains(tiny_root, tmp_path):
     ck = tmp_path / "g.pt"
     code, _, err = run_cli(
