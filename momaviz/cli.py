@@ -611,12 +611,7 @@ def train_cmd(
         click.echo(
             f"checkpoint written to {output} ({meta['iterations']} iterations, {meta['train_seconds']:.0f} s)"
         )
-        if (
-            minutes
-            and meta["train_seconds"] < 0.9 * minutes * 60
-            and meta["epochs"] >= epochs
-            and not max_iters
-        ):
+        if minutes and meta["stopped_by"] == "epochs":
             click.echo(
                 f"note: --epochs {epochs} ended the run before --minutes {minutes:g}; "
                 "raise --epochs to train for the whole time budget",

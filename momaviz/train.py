@@ -117,8 +117,10 @@ class DetectionDataset(Dataset):
             k = (-1 if u < 0.25 else (1 if u < 0.5 else 0)) if self.augment else 0
             flip = self.flip and v < 0.5
         # zoom and colour draw from their own stream so that rotation and flip stay as they were
-        extra = np.random.default_rng([self.seed, self.epoch, i, 1])
-        crop = zoom_window(extra, rec.width, rec.height, self.zoom) if self.zoom else None
+        extra = np.random.default_rng([self.seed, self.epoch, i, 1]) if self.zoom or self.color else None
+        crop = (
+            zoom_window(extra, rec.width, rec.height, self.zoom) if extra is not None and self.zoom else None
+        )
         targets = {}
         for c in self.categories:
             inst = [x for x in rec.of(c) if x.polygons and x.bbox_xywh[2] >= 1 and x.bbox_xywh[3] >= 1]  # type: ignore[index]
@@ -153,7 +155,7 @@ class DetectionDataset(Dataset):
             img = np.rot90(img, k)
         img = np.ascontiguousarray(img)
         out = torch.from_numpy(img).permute(2, 0, 1).float().div_(255)
-        if self.color:
+        if extra is not None and self.color:
             out = jitter_colors(out, extra.uniform(1 - self.color, 1 + self.color, 3))
         return out, targets
 
@@ -343,6 +345,7 @@ def train(
     )
     t_start = time.perf_counter() - state.seconds
     stop = False
+    stopped_by = "epochs"  # or "max_iters" / "minutes": which budget ended the run
     while state.epoch < opts.epochs and not stop:
         sampler.set_epoch(state.epoch)
         train_ds.set_epoch(state.epoch)
@@ -353,6 +356,7 @@ def train(
                 opts.minutes is not None and time.perf_counter() - t_start >= opts.minutes * 60
             ):
                 stop = True
+                stopped_by = "max_iters" if state.iteration >= total else "minutes"
                 break
             elapsed = time.perf_counter() - t_start
             lr = learning_rate(opts, state.iteration, total, elapsed)
@@ -398,6 +402,7 @@ def train(
             dist.broadcast(b, 0)
     meta = _meta(opts, state, device, world, per_epoch)
     meta["weights_sha256"] = weights_digest(model)
+    meta["stopped_by"] = stopped_by
     if rank == 0:
         save_checkpoint(out, model, cfg, meta, optimizer)
     if distributed:

@@ -228,6 +228,7 @@ def test_cli_train_predict_eval_checkpoint(tiny_root, tmp_path):
     assert code == 0, err
     meta = load_checkpoint(ck).meta
     assert meta["iterations"] == 3 and meta["batch_size"] == 2 and meta["loss_history"]
+    assert meta["stopped_by"] == "max_iters"
     opts = meta["options"]
     assert opts["optimizer"] == "adamw" and opts["schedule"] == "cosine" and opts["weight_decay"] == 0.05
     assert opts["zoom"] == 0.3 and opts["color"] == 0.2
@@ -294,7 +295,8 @@ def test_train_says_when_the_epoch_budget_ends_a_timed_run(tiny_root, tmp_path):
     code, out, err = run_cli(*args, "-o", tmp_path / "e.pt")
     assert code == 0, err
     assert "--epochs 1 ended the run before --minutes 30" in err
-    assert load_checkpoint(tmp_path / "e.pt").meta["epochs"] == 1
+    meta = load_checkpoint(tmp_path / "e.pt").meta
+    assert meta["epochs"] == 1 and meta["stopped_by"] == "epochs"
 
 
 def test_maskrcnn_per_category_trains(tiny_root, tmp_path):
