@@ -558,7 +558,7 @@ def train_cmd(
     """Train MAD-Net or a per-category Mask R-CNN."""
     import os
 
-    from .models.build import ModelConfig
+    from .models.config import ModelConfig
     from .train import TrainOptions, train
 
     cfg = ModelConfig(

@@ -11,7 +11,7 @@ from pathlib import Path
 from .dataset import MANIFEST
 from .evaluate import EvalRequest, evaluate, write_results_file
 from .io import write_bytes_atomic
-from .models.build import ModelConfig
+from .models.config import ModelConfig
 from .predict import predict_splits
 from .record import record_evaluation
 from .report import build_tables

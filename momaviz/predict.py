@@ -15,8 +15,8 @@ from .dataset import SplitData, load_split
 from .detections import Result, Rle
 from .errors import DatasetError
 from .io import write_json_atomic
-from .models.build import ModelKind
 from .models.checkpoint import Checkpoint, load_checkpoint
+from .models.config import ModelKind
 from .taxonomy import Category, Split
 
 log = logging.getLogger(__name__)

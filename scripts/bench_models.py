@@ -33,7 +33,7 @@ from momaviz.models import ModelConfig, build_model, save_checkpoint
 from momaviz.predict import predict_splits
 from momaviz.synth.generate import Preset, SynthConfig, synthesize
 from momaviz.taxonomy import CATEGORIES, Split
-from momaviz.train import DetectionDataset, collate
+from momaviz.train_data import DetectionDataset, collate
 
 
 def _sync(device: str) -> None:

@@ -8,7 +8,7 @@ import torch
 from momaviz.errors import CheckpointError
 from momaviz.models import ModelConfig, build_model, load_checkpoint, save_checkpoint
 from momaviz.taxonomy import CATEGORIES, CLASSES
-from momaviz.train import DetectionDataset, rotate_target
+from momaviz.train_data import DetectionDataset, rotate_target
 
 from .conftest import assert_one_line_error, run_cli
 
@@ -104,7 +104,7 @@ def test_flip_moves_boxes_and_masks_with_the_pixels(tiny_root):
 def test_zoom_crops_pixels_and_targets_together(tiny_root):
     from momaviz.dataset import load_split
     from momaviz.taxonomy import Split
-    from momaviz.train import crop_targets, zoom_window
+    from momaviz.train_data import crop_targets, zoom_window
 
     data = load_split(tiny_root, Split.VAL_S1)
     plain = DetectionDataset(data, CATEGORIES)
@@ -146,7 +146,7 @@ def test_zoom_crops_pixels_and_targets_together(tiny_root):
 def test_color_jitter_changes_pixels_only(tiny_root):
     from momaviz.dataset import load_split
     from momaviz.taxonomy import Split
-    from momaviz.train import jitter_colors
+    from momaviz.train_data import jitter_colors
 
     data = load_split(tiny_root, Split.VAL_S1)
     img, t0 = DetectionDataset(data, CATEGORIES)[0]
@@ -355,11 +355,14 @@ def test_ddp_two_cpu_ranks_agree_on_weights(tiny_root, tmp_path):
 
 
 def test_multilabel_task_head_trains_and_gives_two_classes_for_one_proposal():
-    from momaviz.models.multilabel import postprocess_multilabel
+    from torchvision.models.detection.roi_heads import RoIHeads
+
+    from momaviz.models.multilabel import MultiLabelRoIHeads
 
     torch.manual_seed(0)
     model = build_model(ModelConfig(task_head="multilabel", **TINY))
-    assert getattr(model.heads["task_regions"], "multilabel", False)
+    assert isinstance(model.heads["task_regions"], MultiLabelRoIHeads)
+    assert not isinstance(model.heads["objects"], MultiLabelRoIHeads)
     t = _targets(64, 96)
     box, mask = t["task_regions"]["boxes"], t["task_regions"]["masks"]
     t["task_regions"] = {
@@ -375,9 +378,9 @@ def test_multilabel_task_head_trains_and_gives_two_classes_for_one_proposal():
     head.score_thresh = 0.5
     proposal = [torch.tensor([[10.0, 10.0, 50.0, 40.0]])]
     logits = torch.tensor([[-4.0, 3.0, -4.0, 3.0]])  # background, carry, handover, use
-    boxes, scores, labels = postprocess_multilabel(head, logits, torch.zeros(1, 16), proposal, [(64, 96)])
+    boxes, scores, labels = head.postprocess_detections(logits, torch.zeros(1, 16), proposal, [(64, 96)])
     assert sorted(labels[0].tolist()) == [1, 3] and bool((scores[0] >= 0.5).all())
-    b2, s2, l2 = head.postprocess_detections(logits, torch.zeros(1, 16), proposal, [(64, 96)])
+    b2, s2, l2 = RoIHeads.postprocess_detections(head, logits, torch.zeros(1, 16), proposal, [(64, 96)])
     assert len(l2[0]) < 2  # softmax: the two classes share one proposal's probability mass
 
 
@@ -428,7 +431,7 @@ def _roi_inputs(seed: int, n_gt: int = 3):
 
 
 def test_shared_roi_sample_with_one_head_gives_torchvision_losses():
-    from momaviz.models.build import make_roi_heads
+    from momaviz.models.parts import make_roi_heads
     from momaviz.models.shared_rois import shared_losses
 
     torch.manual_seed(0)
@@ -446,7 +449,7 @@ def test_shared_roi_sample_with_one_head_gives_torchvision_losses():
 def test_shared_roi_sample_respects_each_heads_quota_and_background():
     from torchvision.ops import box_iou
 
-    from momaviz.models.build import make_roi_heads
+    from momaviz.models.parts import make_roi_heads
     from momaviz.models.shared_rois import sample_shared
 
     cfg = ModelConfig(**TINY)
@@ -474,7 +477,7 @@ def test_shared_roi_sample_respects_each_heads_quota_and_background():
 def test_mask_rois_caps_the_rows_that_train_each_mask(monkeypatch):
     from torchvision.ops import MultiScaleRoIAlign
 
-    from momaviz.models.build import make_roi_heads
+    from momaviz.models.parts import make_roi_heads
     from momaviz.models.shared_rois import sample_shared, shared_losses
 
     cfg = ModelConfig(**TINY)

@@ -1,7 +1,8 @@
 """MAD-Net and per-category Mask R-CNN on torchvision parts, and their checkpoints."""
 
-from .build import BACKBONES, ModelConfig, ModelKind, build_model
+from .build import build_model
 from .checkpoint import Checkpoint, load_checkpoint, save_checkpoint
+from .config import BACKBONES, ModelConfig, ModelKind
 
 __all__ = [
     "BACKBONES",

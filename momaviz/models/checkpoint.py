@@ -15,7 +15,8 @@ from torch import nn
 from .. import __version__, taxonomy
 from ..errors import CheckpointError
 from ..io import atomic_path
-from .build import ModelConfig, build_model
+from .build import build_model
+from .config import ModelConfig
 
 log = logging.getLogger(__name__)
 FORMAT = "momaviz-checkpoint"

@@ -18,7 +18,9 @@ from torchvision.models.detection.mask_rcnn import MaskRCNN
 from torchvision.models.detection.roi_heads import maskrcnn_inference
 
 from ..taxonomy import CATEGORIES, CLASSES, Category
-from .build import ModelConfig, RoiSampling, TaskHead, make_roi_heads, make_rpn_kwargs
+from .config import ModelConfig, RoiSampling, TaskHead
+from .parts import make_roi_heads, make_rpn_kwargs
+from .shared_rois import shared_losses
 
 
 class MADNet(nn.Module):
@@ -29,14 +31,17 @@ class MADNet(nn.Module):
         self.transform = base.transform
         self.backbone = base.backbone
         self.rpn = base.rpn
-        self.heads = nn.ModuleDict({c.value: make_roi_heads(cfg, len(CLASSES[c]) + 1) for c in CATEGORIES})
-        self.task_head = TaskHead(cfg.task_head)
+        multilabel = TaskHead(cfg.task_head) is TaskHead.MULTILABEL
+        self.heads = nn.ModuleDict(
+            {
+                c.value: make_roi_heads(
+                    cfg, len(CLASSES[c]) + 1, multilabel=multilabel and c is Category.TASK_REGIONS
+                )
+                for c in CATEGORIES
+            }
+        )
         self.roi_sampling = RoiSampling(cfg.roi_sampling)
         self.mask_rois: int | None = cfg.arch.get("mask_rois")  # shared sampling: mask ROIs per head
-        if self.task_head is TaskHead.MULTILABEL:
-            from .multilabel import make_multilabel
-
-            make_multilabel(self.heads[Category.TASK_REGIONS.value])
 
     def forward(self, images: list[Tensor], targets: list[dict[str, dict[str, Tensor]]] | None = None):  # noqa: ANN201
         if self.training and targets is None:
@@ -71,8 +76,6 @@ class MADNet(nn.Module):
                 for i, c in enumerate(CATEGORIES)
             }
             if self.roi_sampling is RoiSampling.SHARED:
-                from .shared_rois import shared_losses
-
                 losses.update(
                     shared_losses(
                         dict(self.heads.items()), features, proposals, sizes, per_cat, self.mask_rois
@@ -80,13 +83,7 @@ class MADNet(nn.Module):
                 )
                 return losses
             for name, tc in per_cat.items():
-                head = self.heads[name]
-                if getattr(head, "multilabel", False):
-                    from .multilabel import multilabel_losses
-
-                    head_losses = multilabel_losses(head, features, proposals, sizes, tc)
-                else:
-                    _, head_losses = head(features, proposals, sizes, tc)
+                _, head_losses = self.heads[name](features, proposals, sizes, tc)
                 losses.update({f"{name}_{k}": v for k, v in head_losses.items()})
             return losses
         return self._infer(features, proposals, sizes, original_sizes)
@@ -106,12 +103,7 @@ class MADNet(nn.Module):
             head = self.heads[c.value]
             x = head.box_head(pooled)
             logits, reg = head.box_predictor(x)
-            if self.task_head is TaskHead.MULTILABEL and c is Category.TASK_REGIONS:
-                from .multilabel import postprocess_multilabel
-
-                boxes, scores, labels = postprocess_multilabel(head, logits, reg, proposals, sizes)
-            else:
-                boxes, scores, labels = head.postprocess_detections(logits, reg, proposals, sizes)
+            boxes, scores, labels = head.postprocess_detections(logits, reg, proposals, sizes)
             mf = head.mask_head(head.mask_roi_pool(features, boxes, sizes))
             masks = maskrcnn_inference(head.mask_predictor(mf), labels)
             dets = [

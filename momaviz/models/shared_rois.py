@@ -19,6 +19,8 @@ import torch
 from torch import Tensor
 from torchvision.models.detection.roi_heads import RoIHeads, fastrcnn_loss, maskrcnn_loss
 
+from .multilabel import MultiLabelRoIHeads
+
 
 @dataclass
 class SharedSample:
@@ -107,10 +109,8 @@ def shared_losses(
     losses: dict[str, Tensor] = {}
     for n, head in heads.items():
         logits, reg = head.box_predictor(head.box_head(box_feats))
-        if getattr(head, "multilabel", False):
-            from .multilabel import multilabel_classification_loss
-
-            loss_cls = multilabel_classification_loss(head, logits, s.proposals, targets[n])
+        if isinstance(head, MultiLabelRoIHeads):
+            loss_cls = head.classification_loss(logits, s.proposals, targets[n])
             _, loss_box = fastrcnn_loss(logits, reg, s.labels[n], s.regression[n])
         else:
             loss_cls, loss_box = fastrcnn_loss(logits, reg, s.labels[n], s.regression[n])

@@ -9,7 +9,7 @@ import torch
 from torch import nn
 
 from ..errors import CheckpointError
-from .build import ModelConfig, ModelKind
+from .config import ModelConfig, ModelKind
 
 log = logging.getLogger(__name__)
 # class-specific layers that never transfer between taxonomies

@@ -1,0 +1,124 @@
+"""Model configuration: kinds, backbones, architecture profiles (stored in checkpoints).
+
+Knows nothing of torch: a config can be read, checked and printed without building a model.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from enum import StrEnum
+from typing import Any
+
+from ..errors import UsageError
+from ..taxonomy import CATEGORIES, Category
+
+BACKBONES = ("resnet50", "resnet18", "mobilenet_v3_large")
+
+
+class ModelKind(StrEnum):
+    MADNET = "madnet"  # one backbone + RPN, three heads
+    MASKRCNN = "maskrcnn"  # one category
+
+
+class RoiSampling(StrEnum):
+    SHARED = "shared"  # MAD-Net: one ROI sample per image serves all three heads (pooled once)
+    PER_HEAD = "per_head"  # torchvision's: every head samples (and pools) its own ROIs
+
+
+class TaskHead(StrEnum):
+    SOFTMAX = "softmax"  # torchvision's: one class per proposal
+    MULTILABEL = "multilabel"  # sigmoid per class: one proposal may carry several task classes
+
+
+# Architecture profiles. "standard" is torchvision's Mask R-CNN (the thesis's); "light" shrinks the
+# FPN, heads and proposal counts so that a model trains in minutes on a CPU.
+PROFILES: dict[str, dict[str, Any]] = {
+    "standard": dict(
+        fpn_channels=256,
+        box_rep=1024,
+        mask_layers=(256, 256, 256, 256),
+        roi_batch=512,
+        positive_fraction=0.25,
+        rpn_train=(2000, 2000),
+        rpn_test=(1000, 1000),
+        anchor_sizes=(32, 64, 128, 256, 512),
+        sampling_ratio=2,
+        mask_rois=None,  # MAD-Net, shared ROI sample: all of a head's positives train its mask
+    ),
+    # On a CPU, ROI-align's backward pass dominates a step: one sample per bin, 64 ROIs per image.
+    "light": dict(
+        fpn_channels=64,
+        box_rep=256,
+        mask_layers=(64, 64),
+        roi_batch=64,
+        positive_fraction=0.5,  # short runs from random weights: more positives, more confident
+        rpn_train=(600, 300),
+        rpn_test=(600, 300),
+        anchor_sizes=(16, 32, 64, 128, 256),
+        sampling_ratio=1,
+        mask_rois=16,  # per head and image (the quota at 25 % positives): keeps the mask cost down
+    ),
+}
+DEFAULT_PROFILE = {"resnet50": "standard", "resnet18": "light", "mobilenet_v3_large": "light"}
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Everything needed to rebuild a model's architecture (stored in checkpoints)."""
+
+    kind: ModelKind = ModelKind.MADNET
+    backbone: str = "resnet50"
+    category: Category | None = None  # Mask R-CNN only
+    min_size: int = 800
+    max_size: int = 1344
+    norm: str = (
+        "group"  # "group" (from scratch: GroupNorm, no running statistics), "batch", or "frozen" (pretrained)
+    )
+    task_head: TaskHead = TaskHead.SOFTMAX
+    roi_sampling: RoiSampling = RoiSampling.SHARED  # MAD-Net training only
+    box_score_thresh: float = 0.05
+    profile: str | None = None  # None: the backbone's default profile
+    arch: dict = field(default_factory=dict)  # resolved profile values (filled in)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "kind", ModelKind(self.kind))
+        object.__setattr__(self, "task_head", TaskHead(self.task_head))
+        object.__setattr__(self, "roi_sampling", RoiSampling(self.roi_sampling))
+        if self.category is not None:
+            object.__setattr__(self, "category", Category(self.category))
+        if self.backbone not in BACKBONES:
+            raise UsageError(f"unknown backbone {self.backbone!r}: expected one of {', '.join(BACKBONES)}")
+        if self.kind is ModelKind.MASKRCNN and self.category is None:
+            raise UsageError("a Mask R-CNN model needs --category (objects, grasp_types or task_regions)")
+        if self.kind is ModelKind.MADNET and self.category is not None:
+            raise UsageError("MAD-Net covers all three categories: drop --category")
+        if self.norm not in ("group", "batch", "frozen"):
+            raise UsageError(f"norm must be group, batch or frozen, got {self.norm!r}")
+        profile = self.profile or DEFAULT_PROFILE[self.backbone]
+        if profile not in PROFILES:
+            raise UsageError(f"unknown profile {profile!r}: expected one of {', '.join(PROFILES)}")
+        object.__setattr__(self, "profile", profile)
+        arch = {**PROFILES[profile], **self.arch}
+        object.__setattr__(self, "arch", {k: tuple(v) if isinstance(v, list) else v for k, v in arch.items()})
+
+    @property
+    def categories(self) -> tuple[Category, ...]:
+        return CATEGORIES if self.kind is ModelKind.MADNET else (self.category,)  # type: ignore[return-value]
+
+    def to_json(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["kind"] = self.kind.value
+        d["category"] = self.category.value if self.category else None
+        d["task_head"] = self.task_head.value
+        d["roi_sampling"] = self.roi_sampling.value
+        d["arch"] = {k: list(v) if isinstance(v, tuple) else v for k, v in self.arch.items()}
+        return d
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> ModelConfig:
+        return cls(**{k: v for k, v in d.items() if k in cls.__dataclass_fields__})
+
+
+def default_norm(pretrained: bool) -> str:
+    """FrozenBatchNorm for pretrained weights (their statistics are kept), GroupNorm from scratch."""
+    return "frozen" if pretrained else "group"
