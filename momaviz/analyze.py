@@ -15,12 +15,15 @@ from pycocotools import mask as mask_utils
 
 from .dataset import ImageRecord, SplitData, annotation_path, load_split
 from .detections import Result, rle_for_pycocotools
-from .evaluate import _gt_dict, match_image, prepare_dets
+from .evaluate import Protocol, _gt_dict, prepare_dets
 from .geometry import polygons_to_rle
+from .matching import match_image
+from .predictions import Predictions
+from .protocol import ANALYSIS_THRESHOLDS, MATCH_IOU, THESIS_SCORE
 from .taxonomy import CATEGORIES, CLASSES, Category, Split
 
 TWIN_IOU = 0.9
-THRESHOLDS = (0.5, 0.3, 0.1)
+THRESHOLDS = ANALYSIS_THRESHOLDS
 ERROR_TYPES = ("Cls", "Loc", "Both", "Dupe", "Bkg", "Miss")
 
 
@@ -31,7 +34,7 @@ def _hotcoco_eval(gt_path: Path, dets: list, c: Category, iou_type: str):  # noq
     coco_gt = hotcoco.COCO(_gt_dict(gt_path, c))
     coco_dt = coco_gt.loadRes(msgspec.to_builtins(dets)) if dets else coco_gt.loadRes([])
     ev = hotcoco.COCOeval(coco_gt, coco_dt, iou_type)
-    ev.params.iouThrs = [0.5]
+    ev.params.iouThrs = [MATCH_IOU]
     return coco_gt, coco_dt, ev
 
 
@@ -40,16 +43,14 @@ def error_breakdown(
     entries: Sequence[Result],
     c: Category,
     iou_type: str = "segm",
-    score_threshold: float = 0.5,
+    score_threshold: float = THESIS_SCORE,
 ) -> dict:
     """TIDE error types at IoU 0.5 (background below IoU 0.1): count of each and the AP each costs."""
-    from .evaluate import Protocol
-
     dets = [d for d in prepare_dets(entries, iou_type, Protocol.THESIS) if d.score >= score_threshold]
     _, _, ev = _hotcoco_eval(gt_path, dets, c, iou_type)
     with contextlib.redirect_stdout(io.StringIO()):
         ev.evaluate()
-        t = ev.tide_errors(pos_thr=0.5, bg_thr=0.1)
+        t = ev.tide_errors(pos_thr=MATCH_IOU, bg_thr=0.1)
     return {
         "ap": t["ap_base"],
         "counts": {k: int(t["counts"].get(k, 0)) for k in ERROR_TYPES},
@@ -57,13 +58,13 @@ def error_breakdown(
     }
 
 
-def confusion(gt_path: Path, entries: Sequence[Result], c: Category, score_threshold: float = 0.5) -> dict:
+def confusion(
+    gt_path: Path, entries: Sequence[Result], c: Category, score_threshold: float = THESIS_SCORE
+) -> dict:
     """Rows = ground-truth class (+ background), columns = predicted class (+ background), IoU 0.5."""
-    from .evaluate import Protocol
-
     dets = [d for d in prepare_dets(entries, "bbox", Protocol.THESIS) if d.score >= score_threshold]
     _, _, ev = _hotcoco_eval(gt_path, dets, c, "bbox")
-    cm = ev.confusion_matrix(iou_thr=0.5)
+    cm = ev.confusion_matrix(iou_thr=MATCH_IOU)
     names = [*CLASSES[c], "background"]
     return {"labels": names, "matrix": np.asarray(cm["matrix"]).astype(int).tolist()}
 
@@ -255,7 +256,7 @@ def menu_scores(
     data: SplitData,
     preds: dict[Category, list[Result]],
     max_grasps: int = 8,
-    score_threshold: float = 0.5,
+    score_threshold: float = THESIS_SCORE,
     keep_menus: int = 0,
 ) -> dict:
     """Predicted menus against ground-truth menus: per object matched by class and mask IoU >= 0.5,
@@ -302,7 +303,7 @@ def menu_scores(
                 if iou > best:
                     best, bi = iou, k
             gp = _pairs(g["menu"])
-            if bi is not None and best >= 0.5:
+            if bi is not None and best >= MATCH_IOU:
                 used.add(bi)
                 pp = _pairs(pmenu[bi]["menu"])
                 tp = len(gp & pp)
@@ -337,21 +338,22 @@ def menu_scores(
 
 def analyze(
     root: str | Path,
-    preds: dict[tuple[Split, Category], list[Result]],
+    preds: Predictions,
     splits: Sequence[Split],
     max_grasps: int = 8,
     progress: Callable[[str], None] | None = None,
     keep_menus: int = 0,
+    name: str | None = None,
 ) -> dict:
     """The whole analysis document for one model's predictions (``keep_menus``: also keep the
-    predicted menus of that many images per split, for a recording)."""
+    predicted menus of that many images per split, for a recording; ``name``: the model's)."""
     root = Path(root)
     doc: dict = {"schema_version": 1, "twin_iou": TWIN_IOU, "splits": {}}
     for s in splits:
         data = load_split(root, s)
         sb: dict = {}
         for c in CATEGORIES:
-            entries = preds.get((s, c))
+            entries = preds.get(s, c)
             if entries is None:
                 continue
             if progress:
@@ -365,64 +367,13 @@ def analyze(
             if sb[c.value]["twins"] is not None:
                 sb[c.value]["twins"]["verdict"] = twin_verdict(sb[c.value]["twins"])
         if all((s, c) in preds for c in CATEGORIES):
-            m = menu_scores(data, {c: preds[(s, c)] for c in CATEGORIES}, max_grasps, keep_menus=keep_menus)
+            m = menu_scores(
+                data, {c: preds.get(s, c) or [] for c in CATEGORIES}, max_grasps, keep_menus=keep_menus
+            )
             for ex in m["examples"]:
                 ex.pop("rle", None)
             sb["grasp_menu"] = m
         doc["splits"][s.value] = sb
+    if name is not None:
+        doc["model"] = name
     return doc
-
-
-def report_markdown(doc: dict, name: str) -> str:
-    lines = [f"# Analysis: {name}\n"]
-    for s, sb in doc["splits"].items():
-        lines.append(f"## {Split(s).display}\n")
-        for c in CATEGORIES:
-            b = sb.get(c.value)
-            if not b:
-                continue
-            e = b["errors"]["segm"]
-            lines += [
-                f"### {c.value}\n",
-                "Errors (masks, IoU 0.5): AP {:.3f}\n".format(e["ap"]),
-                "| error | count | AP gained if fixed |",
-                "|---|---:|---:|",
-            ]
-            lines += [f"| {k} | {e['counts'][k]} | {e['delta_ap'][k]:.3f} |" for k in ERROR_TYPES]
-            cm = b["confusion"]
-            lines += [
-                "",
-                "Confusion (rows ground truth, columns predicted, boxes at IoU 0.5):",
-                "",
-                "| | " + " | ".join(cm["labels"]) + " |",
-                "|---" * (len(cm["labels"]) + 1) + "|",
-            ]
-            lines += [
-                f"| {cm['labels'][i]} | " + " | ".join(str(v) for v in row) + " |"
-                for i, row in enumerate(cm["matrix"])
-            ]
-            tw = b.get("twins")
-            if tw:
-                lines += [
-                    "",
-                    f"Twin instances (mask IoU >= {doc['twin_iou']}): {tw['pairs']} pairs. {tw['verdict']}.",
-                    "",
-                    "| score >= | recall on twins | recall on the rest | pairs: none / one / both |",
-                    "|---|---:|---:|---|",
-                ]
-                for t, r in tw["per_threshold"].items():
-                    f = r["pairs_found"]
-                    fmt = lambda v: "n/a" if v is None else f"{v:.3f}"  # noqa: E731
-                    lines.append(
-                        f"| {t} | {fmt(r['twin']['all'])} | {fmt(r['rest']['all'])} | {f['none']} / {f['one']} / {f['both']} |"
-                    )
-            lines.append("")
-        m = sb.get("grasp_menu")
-        if m:
-            fmt = lambda v: "n/a" if v is None else f"{v:.3f}"  # noqa: E731
-            lines.append(
-                f"Grasp menu (at most {m['max_grasps']} grasps per object), against the ground-truth menu over "
-                f"{m['objects_gt']} objects: precision {fmt(m['precision'])}, recall {fmt(m['recall'])} of "
-                "(task, grasp type) pairs.\n"
-            )
-    return "\n".join(lines) + "\n"

@@ -9,12 +9,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .dataset import MANIFEST
-from .evaluate import EvalRequest, evaluate, write_results_file
+from .evaluate import EvalRequest, evaluate
 from .io import write_bytes_atomic
 from .models.config import ModelConfig
-from .predict import predict_splits
-from .record import record_evaluation
+from .pipelines import predict, record_eval
+from .progress import Stage, silent
+from .protocol import THESIS_SCORE
 from .report import build_tables
+from .results import write_results_file
 from .synth.generate import SynthConfig, synthesize, total_images
 from .taxonomy import CATEGORIES, EVAL_SPLITS
 from .train import TrainOptions, train
@@ -48,14 +50,11 @@ class DemoConfig:
     train: dict = field(default_factory=lambda: dict(DEMO_TRAIN))
 
 
-Stage = Callable[[str, int], Callable[[int], None]]  # (stage name, total) -> advance(n)
-
-
-def run_demo(cfg: DemoConfig, stage: Stage | None = None) -> dict:
+def run_demo(cfg: DemoConfig, stage: Stage = silent) -> dict:
     """Run the pipeline; returns {"outputs": {...paths}, "seconds": {...per stage}, "results": {name: doc}}."""
 
     def bar(name: str, total: int) -> Callable[[int], None]:
-        return stage(name, total) if stage else (lambda n: None)
+        return stage(name, total).update
 
     t0 = time.perf_counter()
     secs: dict[str, float] = {}
@@ -100,21 +99,12 @@ def run_demo(cfg: DemoConfig, stage: Stage | None = None) -> dict:
     results: dict[str, dict] = {}
     paths: list[Path] = []
     first_preds = None
-    n_eval = sum(1 for _ in EVAL_SPLITS)
     for name, ckp in models:
         t = time.perf_counter()
-        advance = bar(f"predict {ckp.stem}", 0)
-        preds, block = predict_splits(data, ckp, EVAL_SPLITS, progress=advance, workers=0)
-        doc = evaluate(
-            EvalRequest(
-                data,
-                name,
-                splits=EVAL_SPLITS,
-                categories=tuple(c for c in CATEGORIES if any((s, c) in preds for s in EVAL_SPLITS)),
-                model=block,
-            ),
-            preds,
+        preds, block = predict(
+            data, ckp, EVAL_SPLITS, THESIS_SCORE, stage=lambda n, k, c=ckp: stage(f"{n} {c.stem}", k)
         )
+        doc = evaluate(EvalRequest(data, name, EVAL_SPLITS, preds.categories(), model=block), preds)
         out = cfg.results_dir / f"{ckp.stem}.json"
         write_results_file(out, doc)
         paths.append(out)
@@ -126,18 +116,7 @@ def run_demo(cfg: DemoConfig, stage: Stage | None = None) -> dict:
     table_md = build_tables(paths, reference="thesis")
     write_bytes_atomic(cfg.tables, table_md.encode())
     doc, preds = first_preds  # type: ignore[misc]
-    record_evaluation(
-        cfg.recording,
-        data,
-        doc,
-        None,
-        preds,
-        EVAL_SPLITS,
-        CATEGORIES,
-        cfg.rrd_limit,
-        extra_tables_md="\n" + table_md,
-        progress=bar("recording", n_eval * cfg.rrd_limit),
-    )
+    record_eval(data, doc, preds, EVAL_SPLITS, cfg.recording, cfg.rrd_limit, "\n" + table_md, stage)
     secs["tables and recording"] = time.perf_counter() - t
     secs["total"] = time.perf_counter() - t0
     return {

@@ -17,56 +17,40 @@ import logging
 import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from enum import StrEnum
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import msgspec
 import numpy as np
 from pycocotools import mask as mask_utils
 
 from . import __version__
-from .dataset import (
-    MANIFEST,
-    GroundTruthHead,
-    annotation_path,
-    read_coco_file,
-    read_ground_truth_head,
-    split_dir,
+from .dataset import MANIFEST, GroundTruthHead, read_coco_file, split_dir
+from .detections import Result, Rle, gc_paused, rle_for_pycocotools
+from .errors import DatasetError, UsageError
+from .io import sha256_file
+from .predictions import GroundTruthHeads, Predictions, file_refs
+from .protocol import IOU_TYPES, MAX_DETECTIONS, RECALL_THRESHOLDS, Engine, IouType, Protocol
+from .results import (
+    SCHEMA_VERSION,
+    CategoryResult,
+    DatasetRef,
+    FileRef,
+    IouResult,
+    ModelInfo,
+    NotEvaluated,
+    ProtocolInfo,
+    Provenance,
+    ResultsDoc,
+    SplitResult,
+    summarize,
 )
-from .detections import MatchBy, Result, Rle, gc_paused, read_results, rle_for_pycocotools
-from .errors import DatasetError, PredictionsError, ResultsError, UsageError
-from .io import read_json, sha256_file, write_json_atomic
-from .taxonomy import (
-    CATEGORIES,
-    CLASSES,
-    EVAL_SPLITS,
-    TEST_SPLITS,
-    VALIDATION_SPLITS,
-    Category,
-    Split,
-    parse_split,
-)
+from .taxonomy import CATEGORIES, CLASSES, EVAL_SPLITS, Category, Split
 
 log = logging.getLogger(__name__)
 
-SCHEMA_VERSION = 1
-IouType = Literal["bbox", "segm"]
-IOU_TYPES: tuple[IouType, ...] = ("bbox", "segm")
-RECALL_THRESHOLDS = np.linspace(0.0, 1.0, 101)
 
-
-class Protocol(StrEnum):
-    THESIS = "thesis"
-    COCO = "coco"
-
-
-class Engine(StrEnum):
-    HOTCOCO = "hotcoco"
-    PYCOCOTOOLS = "pycocotools"
-
-
-SCORE_THRESHOLD = {Protocol.THESIS: 0.5, Protocol.COCO: 0.0}
+SCORE_THRESHOLD = {p: p.score_threshold for p in Protocol}
 
 
 @dataclass
@@ -169,7 +153,7 @@ def run_engine(
     ``exact_counts``, from its per-image match records.
     """
     k = len(CLASSES[category])
-    iou_thrs = np.array([0.5]) if protocol is Protocol.THESIS else np.linspace(0.5, 0.95, 10)
+    iou_thrs = protocol.iou_thresholds
     if engine is Engine.HOTCOCO:
         import hotcoco as lib
 
@@ -267,34 +251,36 @@ def _r(v: float | None) -> float | None:
     return None if v is None else round(float(v), 12)
 
 
-def category_result(curves: ClassCurves, category: Category, n_det: list[int], protocol: Protocol) -> dict:
+def category_result(
+    curves: ClassCurves, category: Category, n_det: list[int], protocol: Protocol
+) -> IouResult:
     """The results-file block of one split x category x IoU type."""
     names = CLASSES[category]
     valid = [a for a in curves.ap50 if a is not None]
-    out: dict[str, Any] = {
-        "ap": {n: _r(curves.ap50[i]) for i, n in enumerate(names)},
-        "all": _r(float(np.mean(valid))) if valid else None,
-        "n_gt": dict(zip(names, curves.n_gt, strict=True)),
-        "n_det": dict(zip(names, n_det, strict=True)),
-        "tp": dict(zip(names, curves.tp, strict=True)),
-        "fp": dict(zip(names, curves.fp, strict=True)),
-        "fn": {n: curves.n_gt[i] - curves.tp[i] for i, n in enumerate(names)},
-        "precision": {
+    out = IouResult(
+        ap={n: _r(curves.ap50[i]) for i, n in enumerate(names)},
+        all=_r(float(np.mean(valid))) if valid else None,
+        n_gt=dict(zip(names, curves.n_gt, strict=True)),
+        n_det=dict(zip(names, n_det, strict=True)),
+        tp=dict(zip(names, curves.tp, strict=True)),
+        fp=dict(zip(names, curves.fp, strict=True)),
+        fn={n: curves.n_gt[i] - curves.tp[i] for i, n in enumerate(names)},
+        precision={
             n: None
             if curves.n_gt[i] == 0 and curves.ap50[i] is None
-            else [_r(v) for v in curves.precision[i]]
+            else [_r(v) for v in curves.precision[i]]  # type: ignore[misc]
             for i, n in enumerate(names)
         },
-        "scores": {
-            n: None if curves.ap50[i] is None else [_r(v) for v in curves.scores[i]]
+        scores={
+            n: None if curves.ap50[i] is None else [_r(v) for v in curves.scores[i]]  # type: ignore[misc]
             for i, n in enumerate(names)
         },
-    }
+    )
     if protocol is Protocol.COCO:
         for key, vals in (("ap_50_95", curves.ap), ("ap75", curves.ap75)):
             v = [a for a in vals if a is not None]
-            out[key] = {n: _r(vals[i]) for i, n in enumerate(names)}
-            out[f"{key}_all"] = _r(float(np.mean(v))) if v else None
+            setattr(out, key, {n: _r(vals[i]) for i, n in enumerate(names)})
+            setattr(out, f"{key}_all", _r(float(np.mean(v))) if v else None)
     return out
 
 
@@ -305,215 +291,85 @@ def category_result(curves: ClassCurves, category: Category, n_det: list[int], p
 class EvalRequest:
     root: Path
     name: str
-    predictions: Path | None = None  # PRED_DIR/<split>/<category>.json
     splits: tuple[Split, ...] = EVAL_SPLITS
     categories: tuple[Category, ...] = CATEGORIES
     protocol: Protocol = Protocol.THESIS
     engine: Engine = Engine.HOTCOCO
-    match_by: MatchBy = MatchBy.IMAGE_ID
     model: dict = field(default_factory=dict)  # model metadata (kind, training block) for the tables
 
     def __post_init__(self) -> None:
         try:
             self.protocol = Protocol(self.protocol)
             self.engine = Engine(self.engine)
-            self.match_by = MatchBy(self.match_by)
         except ValueError as e:
             raise UsageError(str(e)) from None
         self.root = Path(self.root)
-        self.predictions = Path(self.predictions) if self.predictions is not None else None
 
 
-def predictions_file(pred_dir: Path, split: Split, category: Category) -> Path | None:
-    """``PRED_DIR/<split>/<category>.json``; the split folder may use either spelling."""
-    for name in (split.value, split.display):
-        p = Path(pred_dir) / name / f"{category.value}.json"
-        if p.is_file():
-            return p
-    return None
-
-
-def _average(blocks: list[dict | None], names: tuple[str, ...]) -> dict | None:
-    if not blocks or any(b is None for b in blocks):
-        return None
-    out: dict[str, Any] = {}
-    for n in names:
-        vals = [b["ap"][n] for b in blocks]  # type: ignore[index]
-        out[n] = None if any(v is None for v in vals) else _r(float(np.mean(vals)))
-    alls = [b["all"] for b in blocks]  # type: ignore[index]
-    out["all"] = None if any(v is None for v in alls) else _r(float(np.mean(alls)))
-    return out
-
-
-def summarize(splits_block: dict) -> dict:
-    """Average (four sets), validation (Val-S1, Val-S2) and test (Test-S, Test-I) per category x IoU type."""
-    out: dict[str, Any] = {}
-    for c in CATEGORIES:
-        out[c.value] = {}
-        for t in IOU_TYPES:
-
-            def get(s: Split, c: Category = c, t: str = t) -> dict | None:
-                return splits_block.get(s.value, {}).get(c.value, {}).get(t)
-
-            out[c.value][t] = {
-                "average": _average([get(s) for s in EVAL_SPLITS], CLASSES[c]),
-                "validation": _average([get(s) for s in VALIDATION_SPLITS], CLASSES[c]),
-                "test": _average([get(s) for s in TEST_SPLITS], CLASSES[c]),
-            }
-    return out
+def protocol_info(protocol: Protocol) -> ProtocolInfo:
+    return ProtocolInfo(
+        name=protocol.value,
+        score_threshold=SCORE_THRESHOLD[protocol],
+        iou_thresholds=[round(float(v), 2) for v in protocol.iou_thresholds],
+        max_detections=MAX_DETECTIONS,
+        recall_thresholds=[round(v, 2) for v in RECALL_THRESHOLDS],
+    )
 
 
 def evaluate(
     req: EvalRequest,
-    predictions: dict[tuple[Split, Category], list[dict]] | None = None,
+    predictions: Predictions,
     progress: Callable[[str], None] | None = None,
-) -> dict:
-    """Evaluate and return the results document (see README, "Results file").
+    heads: GroundTruthHeads | None = None,
+) -> ResultsDoc:
+    """Evaluate loaded ``predictions`` and return the results document (README, "Results file").
 
-    Predictions come from ``req.predictions`` (files) or from ``predictions`` (validated entries per
-    split and category, e.g. straight from ``predict``). Absent ones are listed in ``not_evaluated``.
-    """
+    Absent (split, category) pairs are listed in ``not_evaluated``, never scored as zero."""
     root = Path(req.root)
-    if req.predictions is not None and not Path(req.predictions).is_dir():
-        raise PredictionsError(f"{req.predictions}: predictions folder not found")
+    heads = heads or GroundTruthHeads(root)
     manifest = root / MANIFEST
-    doc: dict[str, Any] = {
-        "schema_version": SCHEMA_VERSION,
-        "model": {"name": req.name, **req.model},
-        "protocol": {
-            "name": req.protocol.value,
-            "score_threshold": SCORE_THRESHOLD[req.protocol],
-            "iou_thresholds": [0.5]
-            if req.protocol is Protocol.THESIS
-            else [round(v, 2) for v in np.linspace(0.5, 0.95, 10)],
-            "max_detections": 100,
-            "recall_thresholds": [round(v, 2) for v in RECALL_THRESHOLDS],
-        },
-        "provenance": {
-            "momaviz_version": __version__,
-            "engine": req.engine.value,
-            "dataset": {
-                "root": str(root),
-                "manifest_sha256": sha256_file(manifest) if manifest.is_file() else None,
-            },
-            "predictions": {},
-        },
-        "splits": {},
-        "not_evaluated": [],
-    }
+    doc = ResultsDoc(
+        schema_version=SCHEMA_VERSION,
+        model=msgspec.convert({"name": req.name, **req.model}, ModelInfo),
+        protocol=protocol_info(req.protocol),
+        provenance=Provenance(
+            momaviz_version=__version__,
+            engine=req.engine.value,
+            dataset=DatasetRef(str(root), sha256_file(manifest) if manifest.is_file() else None),
+            predictions=msgspec.convert(file_refs(predictions), dict[str, dict[str, FileRef]]),
+        ),
+        splits={},
+        not_evaluated=[],
+    )
     for split in req.splits:
         if not split_dir(root, split).is_dir():
             raise DatasetError(f"{split_dir(root, split)}: split folder not found (dataset root {root})")
-        sblock: dict[str, Any] = {}
+        sblock: SplitResult | None = None
         for c in req.categories:
-            gt_path = annotation_path(root, split, c)
-            head = read_ground_truth_head(gt_path, c)
-            sblock.setdefault("images", len(head.image_ids))
-            if predictions is not None:
-                entries = predictions.get((split, c))
-                src = None
-            else:
-                src = predictions_file(req.predictions, split, c) if req.predictions else None  # type: ignore[arg-type]
-                with gc_paused():
-                    entries = read_results(src, head, split, c, req.match_by) if src else None
+            head = heads.get(split, c)
+            if sblock is None:
+                sblock = SplitResult(images=len(head.image_ids))
+            entries = predictions.get(split, c)
             if entries is None:
-                doc["not_evaluated"].append(
-                    {
-                        "split": split.value,
-                        "category": c.value,
-                        "iou_type": None,
-                        "reason": "no predictions file" if predictions is None else "no predictions",
-                    }
-                )
+                reason = "no predictions file" if predictions.from_files else "no predictions"
+                doc.not_evaluated.append(NotEvaluated(split.value, c.value, None, reason))
                 continue
-            if src is not None:
-                doc["provenance"]["predictions"].setdefault(split.value, {})[c.value] = {
-                    "path": str(src),
-                    "sha256": sha256_file(src),
-                }
-            cblock: dict[str, Any] = {}
+            cblock = CategoryResult()
             for t in IOU_TYPES:
                 if progress:
                     progress(f"{split.display} {c.value} {t}")
                 if t == "segm" and any(e.segmentation is None for e in entries):
-                    doc["not_evaluated"].append(
-                        {
-                            "split": split.value,
-                            "category": c.value,
-                            "iou_type": t,
-                            "reason": "predictions have no masks",
-                        }
+                    doc.not_evaluated.append(
+                        NotEvaluated(split.value, c.value, t, "predictions have no masks")
                     )
                     continue
                 with gc_paused():
                     dets = prepare_dets(entries, t, req.protocol)
                 n_det = np.bincount([d.category_id - 1 for d in dets], minlength=len(CLASSES[c])).tolist()
-                curves = run_engine(gt_path, dets, c, t, req.protocol, req.engine, head=head)
-                cblock[t] = category_result(curves, c, n_det, req.protocol)
-            sblock[c.value] = cblock
-        doc["splits"][split.value] = sblock
-    doc["summary"] = summarize(doc["splits"])
+                curves = run_engine(head.path, dets, c, t, req.protocol, req.engine, head=head)
+                setattr(cblock, t, category_result(curves, c, n_det, req.protocol))
+            setattr(sblock, c.value, cblock)
+        if sblock is not None:
+            doc.splits[split.value] = sblock
+    doc.summary = summarize(doc)
     return doc
-
-
-def write_results_file(path: str | Path, doc: dict) -> None:
-    write_json_atomic(path, doc, indent=1)
-
-
-def load_results_file(path: str | Path) -> dict:
-    """Read a results file and check its schema version and shape."""
-    path = Path(path)
-    doc = read_json(path, ResultsError, "results file")
-    if not isinstance(doc, dict) or "splits" not in doc or "model" not in doc:
-        raise ResultsError(f"{path}: not a momaviz results file (no 'model'/'splits')")
-    if doc.get("schema_version") != SCHEMA_VERSION:
-        raise ResultsError(
-            f"{path}: schema_version {doc.get('schema_version')!r}, this momaviz reads {SCHEMA_VERSION}"
-        )
-    for s in doc["splits"]:
-        try:
-            parse_split(s)
-        except UsageError:
-            raise ResultsError(f"{path}: unknown split {s!r} in 'splits'") from None
-    return doc
-
-
-def match_image(
-    gt_boxes_xywh: np.ndarray,
-    gt_labels: np.ndarray,
-    gt_crowd: np.ndarray,
-    det_boxes_xywh: np.ndarray,
-    det_labels: np.ndarray,
-    det_scores: np.ndarray,
-    iou_threshold: float = 0.5,
-    gt_rles: list | None = None,
-    det_rles: list | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
-    """COCO-style greedy matching on one image (per class, detections by descending score).
-
-    Boxes are xywh; with ``gt_rles``/``det_rles`` the IoU is mask IoU. Returns (det_tp (D,) bool,
-    gt_matched (G,) bool). Crowd ground truth is never counted as matched or missed.
-    """
-    nd, ng = len(det_labels), len(gt_labels)
-    det_tp = np.zeros(nd, bool)
-    gt_matched = np.zeros(ng, bool)
-    if nd == 0 or ng == 0:
-        return det_tp, gt_matched
-    if gt_rles is not None and det_rles is not None:
-        iou = mask_utils.iou(
-            [rle_for_pycocotools(r) for r in det_rles], list(gt_rles), [int(c) for c in gt_crowd]
-        )
-    else:
-        iou = mask_utils.iou(
-            det_boxes_xywh.astype(np.float64).tolist(),
-            gt_boxes_xywh.astype(np.float64).tolist(),
-            [int(c) for c in gt_crowd],
-        )
-    iou = np.asarray(iou, dtype=np.float64).reshape(nd, ng)
-    for d in np.argsort(-det_scores, kind="stable"):
-        cand = (gt_labels == det_labels[d]) & ~gt_matched & ~gt_crowd.astype(bool) & (iou[d] >= iou_threshold)
-        if cand.any():
-            g = int(np.argmax(np.where(cand, iou[d], -1.0)))
-            gt_matched[g] = True
-            det_tp[d] = True
-    return det_tp, gt_matched

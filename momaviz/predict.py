@@ -14,13 +14,13 @@ from torch.utils.data import DataLoader, Dataset
 from .dataset import SplitData, load_split
 from .detections import Result, Rle
 from .errors import DatasetError
-from .io import write_json_atomic
 from .models.checkpoint import Checkpoint, load_checkpoint
 from .models.config import ModelKind
+from .predictions import Predictions
+from .protocol import THESIS_SCORE
 from .taxonomy import Category, Split
 
 log = logging.getLogger(__name__)
-SCORE_THRESHOLD = 0.5  # the thesis keeps detections with score >= 0.5
 
 
 class ImageDataset(Dataset):
@@ -87,7 +87,7 @@ def predict_split(
     data: SplitData,
     device: str = "cpu",
     batch_size: int = 4,
-    score_threshold: float = SCORE_THRESHOLD,
+    score_threshold: float = THESIS_SCORE,
     workers: int = 1,
     progress: Callable[[int], None] | None = None,
 ) -> dict[Category, list[Result]]:
@@ -120,23 +120,23 @@ def predict_splits(
     splits: tuple[Split, ...],
     device: str = "cpu",
     batch_size: int = 4,
-    score_threshold: float = SCORE_THRESHOLD,
+    score_threshold: float = THESIS_SCORE,
     workers: int = 1,
     progress: Callable[[int], None] | None = None,
     total: Callable[[int], None] | None = None,
-) -> tuple[dict[tuple[Split, Category], list[Result]], dict]:
-    """Predict every split; returns (results per (split, category), model block for the results file)."""
+) -> tuple[Predictions, dict]:
+    """Predict every split; returns (the predictions, the model block for the results file)."""
     ck = load_checkpoint(checkpoint)
     model = ck.model(device)
     datas = [load_split(root, s) for s in splits]
     if total:
         total(sum(len(d.images) for d in datas))
-    preds: dict[tuple[Split, Category], list[Result]] = {}
+    preds = Predictions()
     for s, d in zip(splits, datas, strict=True):
         for c, res in predict_split(
             model, ck, d, device, batch_size, score_threshold, workers, progress
         ).items():
-            preds[(s, c)] = res
+            preds.entries[(s, c)] = res
     model_block = {
         "kind": ck.config.kind.value,
         "backbone": ck.config.backbone,
@@ -146,15 +146,3 @@ def predict_splits(
         "training": {k: v for k, v in ck.meta.items() if k != "train_state"},
     }
     return preds, model_block
-
-
-def write_predictions(pred_dir: str | Path, preds: dict[tuple[Split, Category], list[Result]]) -> list[Path]:
-    """``PRED_DIR/<split>/<category>.json`` (COCO results), one file per (split, category)."""
-    import msgspec
-
-    paths = []
-    for (s, c), res in preds.items():
-        p = Path(pred_dir) / s.value / f"{c.value}.json"
-        write_json_atomic(p, msgspec.to_builtins(res))
-        paths.append(p)
-    return paths

@@ -25,7 +25,7 @@ from pycocotools import mask as mask_utils
 from pycocotools.coco import COCO
 from pycocotools.cocoeval import COCOeval
 
-from momaviz.evaluate import EvalRequest, evaluate
+from momaviz.pipelines import evaluate_dir
 from momaviz.taxonomy import CATEGORIES, CLASSES, Split
 
 W, H = 960, 540
@@ -94,7 +94,7 @@ def build(root: Path, pred: Path, n_images: int, seed: int = 0) -> None:
 
 
 def run_momaviz(root: Path, pred: Path) -> dict:
-    return evaluate(EvalRequest(root, "bench", pred, splits=(Split.TEST_S,)))
+    return evaluate_dir(root, "bench", pred, splits=(Split.TEST_S,))
 
 
 def run_pycocotools(root: Path, pred: Path) -> dict:

@@ -29,7 +29,9 @@ import torch
 
 from momaviz.dataset import load_split
 from momaviz.evaluate import EvalRequest, evaluate
-from momaviz.models import ModelConfig, build_model, save_checkpoint
+from momaviz.models.build import build_model
+from momaviz.models.checkpoint import save_checkpoint
+from momaviz.models.config import ModelConfig
 from momaviz.predict import predict_splits
 from momaviz.synth.generate import Preset, SynthConfig, synthesize
 from momaviz.taxonomy import CATEGORIES, Split

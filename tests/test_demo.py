@@ -3,7 +3,7 @@ import json
 from rerun.chunk import RrdReader
 
 from momaviz.demo import DemoConfig, run_demo
-from momaviz.evaluate import load_results_file
+from momaviz.results import load_results_file
 
 from .conftest import run_cli
 
@@ -21,16 +21,18 @@ def test_shrunken_demo_end_to_end(tmp_path):
         model=dict(backbone="mobilenet_v3_large", min_size=64, max_size=128),
         train=dict(batch_size=2, lr=0.01, epochs=5, workers=0),
     )
+    from momaviz.progress import silent
+
     stages = []
-    r = run_demo(cfg, lambda name, total: (stages.append(name), lambda n: None)[1])
+    r = run_demo(cfg, lambda name, total: (stages.append(name), silent(name, total))[1])
     assert stages[0] == "synth" and "train madnet" in stages and "recording" in stages
     assert (cfg.out / "data" / "dataset.json").is_file()
     assert len(r["outputs"]["checkpoints"]) == 4  # MAD-Net + three Mask R-CNNs
     names = set()
     for p in r["outputs"]["results"]:
         doc = load_results_file(p)
-        names.add(doc["model"]["name"])
-        assert doc["model"]["training"]["iterations"] == 2
+        names.add(doc.model.name)
+        assert doc.model.training_info()["iterations"] == 2
     assert names == {"MAD-Net (demo)", "Mask R-CNN (demo)"}
     md = cfg.tables.read_text()
     assert (

@@ -12,16 +12,10 @@ from pycocotools.coco import COCO
 from pycocotools.cocoeval import COCOeval
 
 from momaviz.dataset import load_split
-from momaviz.evaluate import (
-    Engine,
-    EvalRequest,
-    Protocol,
-    evaluate,
-    load_results_file,
-    prepare_dets,
-    run_engine,
-)
+from momaviz.evaluate import Engine, Protocol, prepare_dets, run_engine
 from momaviz.oracle import oracle_results, write_oracle_predictions
+from momaviz.pipelines import evaluate_dir
+from momaviz.results import NotEvaluated, load_results_file
 from momaviz.taxonomy import CATEGORIES, CLASSES, EVAL_SPLITS, Category, Split
 
 from .conftest import assert_one_line_error, run_cli
@@ -204,12 +198,12 @@ def test_perfect_predictions_score_one(tiny_root, tmp_path):
         jitter=0,
         score_range=(0.6, 1.0),
     )
-    doc = evaluate(EvalRequest(tiny_root, "perfect", pred, splits=(Split.VAL_S1,)))
+    doc = evaluate_dir(tiny_root, "perfect", pred, splits=(Split.VAL_S1,))
     for c in CATEGORIES:
         for t in ("bbox", "segm"):
-            r = doc["splits"]["val-s1"][c.value][t]
-            assert r["all"] == pytest.approx(1.0)
-            assert sum(r["fp"].values()) == 0 and sum(r["fn"].values()) == 0
+            r = doc.block(Split.VAL_S1, c, t)
+            assert r.all == pytest.approx(1.0)
+            assert sum(r.fp.values()) == 0 and sum(r.fn.values()) == 0
 
 
 def test_cli_eval_writes_results_and_matches_pycocotools(tiny_root, oracle_dir, tmp_path):
@@ -218,8 +212,8 @@ def test_cli_eval_writes_results_and_matches_pycocotools(tiny_root, oracle_dir, 
     assert code == 0, err
     assert "Average mAP" in stdout and "objects (box)" in stdout
     doc = load_results_file(out)
-    assert doc["schema_version"] == 1 and doc["model"]["name"] == "oracle"
-    assert doc["provenance"]["predictions"]["val-s1"]["objects"]["sha256"]
+    assert doc.schema_version == 1 and doc.model.name == "oracle"
+    assert doc.provenance.predictions["val-s1"]["objects"].sha256
     data = load_split(tiny_root, Split.TEST_I)
     gt = json.loads((tiny_root / "test-i" / "annotations" / "task_regions.json").read_text())
     entries = oracle_results(data, Category.TASK_REGIONS)
@@ -230,14 +224,16 @@ def test_cli_eval_writes_results_and_matches_pycocotools(tiny_root, oracle_dir, 
             t,
             3,
         )
-        got = [doc["splits"]["test-i"]["task_regions"][t]["ap"][n] for n in CLASSES[Category.TASK_REGIONS]]
+        got = [
+            doc.block(Split.TEST_I, Category.TASK_REGIONS, t).ap[n] for n in CLASSES[Category.TASK_REGIONS]
+        ]
         assert got == pytest.approx(ref, abs=1e-9)
-    r = doc["splits"]["val-s1"]["objects"]["bbox"]
-    assert len(r["precision"]["bottle"]) == 101 and len(r["scores"]["bottle"]) == 101
-    s = doc["summary"]["objects"]["bbox"]
-    vals = [doc["splits"][x.value]["objects"]["bbox"]["all"] for x in EVAL_SPLITS]
-    assert s["average"]["all"] == pytest.approx(np.mean(vals))
-    assert s["validation"]["all"] == pytest.approx(np.mean(vals[:2]))
+    r = doc.block(Split.VAL_S1, Category.OBJECTS, "bbox")
+    assert len(r.precision["bottle"]) == 101 and len(r.scores["bottle"]) == 101
+    s = doc.summary_of(Category.OBJECTS, "bbox")
+    vals = [doc.block(x, Category.OBJECTS, "bbox").all for x in EVAL_SPLITS]
+    assert s.average["all"] == pytest.approx(np.mean(vals))
+    assert s.validation["all"] == pytest.approx(np.mean(vals[:2]))
 
 
 def test_missing_category_is_not_evaluated_not_zero(tiny_root, oracle_dir, tmp_path):
@@ -246,16 +242,11 @@ def test_missing_category_is_not_evaluated_not_zero(tiny_root, oracle_dir, tmp_p
     pred = tmp_path / "p"
     shutil.copytree(oracle_dir, pred)
     (pred / "val-s2" / "objects.json").unlink()
-    doc = evaluate(EvalRequest(tiny_root, "x", pred))
-    assert "objects" not in doc["splits"]["val-s2"]
-    assert {
-        "split": "val-s2",
-        "category": "objects",
-        "iou_type": None,
-        "reason": "no predictions file",
-    } in doc["not_evaluated"]
-    assert doc["summary"]["objects"]["bbox"]["average"] is None
-    assert doc["summary"]["objects"]["bbox"]["test"] is not None
+    doc = evaluate_dir(tiny_root, "x", pred)
+    assert doc.splits["val-s2"].of(Category.OBJECTS) is None
+    assert NotEvaluated("val-s2", "objects", None, "no predictions file") in doc.not_evaluated
+    assert doc.summary_of(Category.OBJECTS, "bbox").average is None
+    assert doc.summary_of(Category.OBJECTS, "bbox").test is not None
 
 
 def test_coco_protocol_and_match_by_file_name(tiny_root, tmp_path):
@@ -267,20 +258,18 @@ def test_coco_protocol_and_match_by_file_name(tiny_root, tmp_path):
     for e in entries:
         e["image_id"] = names[e["image_id"]]
     (pred / "objects.json").write_text(json.dumps(entries))
-    doc = evaluate(
-        EvalRequest(
-            tiny_root,
-            "x",
-            tmp_path / "p",
-            splits=(Split.VAL_S1,),
-            categories=(Category.OBJECTS,),
-            protocol=Protocol.COCO,
-            match_by="file_name",
-        )
+    doc = evaluate_dir(
+        tiny_root,
+        "x",
+        tmp_path / "p",
+        splits=(Split.VAL_S1,),
+        categories=(Category.OBJECTS,),
+        protocol=Protocol.COCO,
+        match_by="file_name",
     )
-    r = doc["splits"]["val-s1"]["objects"]["bbox"]
-    assert r["ap_50_95_all"] <= r["all"]
-    assert set(r["ap75"]) == set(CLASSES[Category.OBJECTS])
+    r = doc.block(Split.VAL_S1, Category.OBJECTS, "bbox")
+    assert r.ap_50_95_all <= r.all
+    assert set(r.ap75) == set(CLASSES[Category.OBJECTS])
 
 
 BAD = [

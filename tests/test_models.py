@@ -6,7 +6,9 @@ import pytest
 import torch
 
 from momaviz.errors import CheckpointError
-from momaviz.models import ModelConfig, build_model, load_checkpoint, save_checkpoint
+from momaviz.models.build import build_model
+from momaviz.models.checkpoint import load_checkpoint, save_checkpoint
+from momaviz.models.config import ModelConfig
 from momaviz.taxonomy import CATEGORIES, CLASSES
 from momaviz.train_data import DetectionDataset, rotate_target
 

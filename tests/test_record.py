@@ -3,8 +3,10 @@ import pytest
 from rerun.chunk import RrdReader
 
 from momaviz.dataset import load_split
-from momaviz.evaluate import EvalRequest, evaluate
+from momaviz.matching import match_splits
 from momaviz.oracle import write_oracle_predictions
+from momaviz.pipelines import evaluate_dir
+from momaviz.predictions import load_predictions
 from momaviz.record import record_evaluation, record_view
 from momaviz.taxonomy import CATEGORIES, EVAL_SPLITS, Split
 
@@ -104,10 +106,12 @@ def test_eval_recording_has_gt_pred_pr_curves_and_tables(tiny_root, tmp_path):
 def test_eval_recording_library_entry_is_deterministic(tiny_root, tmp_path):
     pred = tmp_path / "pred"
     write_oracle_predictions(pred, {s: load_split(tiny_root, s) for s in (Split.VAL_S1,)})
-    doc = evaluate(EvalRequest(tiny_root, "x", pred, splits=(Split.VAL_S1,)))
+    doc = evaluate_dir(tiny_root, "x", pred, splits=(Split.VAL_S1,))
+    preds = load_predictions(tiny_root, pred, (Split.VAL_S1,), CATEGORIES)
+    matches = match_splits([load_split(tiny_root, Split.VAL_S1)], preds, 0.5, 2)
     a, b = tmp_path / "a.rrd", tmp_path / "b.rrd"
     for p in (a, b):
-        record_evaluation(p, tiny_root, doc, pred, None, (Split.VAL_S1,), CATEGORIES, 2)
+        record_evaluation(p, doc, matches, "# tables", 2)
     assert _content(a) == _content(b)
 
 

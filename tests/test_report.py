@@ -4,9 +4,10 @@ import re
 import pytest
 
 from momaviz.dataset import load_split
-from momaviz.evaluate import EvalRequest, evaluate, write_results_file
 from momaviz.oracle import write_oracle_predictions
+from momaviz.pipelines import evaluate_dir
 from momaviz.report import Format, render, rows_from_results, rows_from_thesis, thesis_reference
+from momaviz.results import write_results_file
 from momaviz.taxonomy import CLASSES, EVAL_SPLITS, Category
 
 from .conftest import assert_one_line_error, run_cli
@@ -68,7 +69,7 @@ def per_category_results(tiny_root, tmp_path_factory):
     write_oracle_predictions(pred, {s: load_split(tiny_root, s) for s in EVAL_SPLITS})
     paths = []
     for c in Category:
-        doc = evaluate(EvalRequest(tiny_root, "Mask R-CNN", pred, categories=(c,)))
+        doc = evaluate_dir(tiny_root, "Mask R-CNN", pred, categories=(c,))
         p = d / f"maskrcnn-{c.value}.json"
         write_results_file(p, doc)
         paths.append(p)

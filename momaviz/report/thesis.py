@@ -11,9 +11,9 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from .errors import ResultsError, UsageError
-from .evaluate import load_results_file
-from .taxonomy import CATEGORIES, CLASSES, EVAL_SPLITS, Category, parse_split
+from ..errors import ResultsError, UsageError
+from ..results import load_results_file
+from ..taxonomy import CATEGORIES, CLASSES, EVAL_SPLITS, Category, parse_split
 
 SETS = (*(s.display for s in EVAL_SPLITS), "Average mAP")
 PER_CLASS_TABLES = {
@@ -77,40 +77,39 @@ def rows_from_results(paths: list[Path]) -> list[ModelRow]:
     rows: dict[str, ModelRow] = {}
     for p in paths:
         doc = load_results_file(p)
-        name = doc["model"]["name"]
+        name = doc.model.name
         row = rows.setdefault(name, ModelRow(name))
-        training = doc["model"].get("training") or {}
-        joint = doc["model"].get("kind") == "madnet"
+        training = doc.model.training_info()
+        joint = doc.model.kind == "madnet"
         row.joint = row.joint or joint
         for c in CATEGORIES:
-            present = any(c.value in doc["splits"].get(s.value, {}) for s in EVAL_SPLITS)
-            if not present:
+            if not any(c is cat for _, cat in doc.evaluated()):
                 continue
             if any((t, c) in row.per_class for t in ("bbox", "segm")):
                 raise ResultsError(f"{p}: model {name!r} has {c.value} results in two files")
             for t in ("bbox", "segm"):
                 table: dict[str, dict[str, float | None]] = {}
                 for s in EVAL_SPLITS:
-                    block = doc["splits"].get(s.value, {}).get(c.value, {}).get(t)
+                    block = doc.block(s, c, t)
                     if block is not None:
-                        table[s.display] = {**block["ap"], "all": block["all"]}
-                avg = doc["summary"][c.value][t]["average"]
+                        table[s.display] = {**block.ap, "all": block.all}
+                avg = doc.summary_of(c, t).average
                 if avg is not None:
                     table["Average mAP"] = avg
                 if table:
                     row.per_class[(t, c)] = table
             secs = training.get("train_seconds")
             gpu = training.get("peak_gpu_memory_bytes")
-            sm = doc["summary"][c.value]
+            box, mask = doc.summary_of(c, "bbox"), doc.summary_of(c, "segm")
             row.summary[c] = {
                 "epochs": training.get("epochs"),
                 "batch_size": training.get("batch_size"),
                 "training_time": _hms(secs / 3 if (secs is not None and joint) else secs),
                 "gpu_memory_gb": round(gpu / 1e9, 2) if gpu else None,
-                "val_map_boxes": (sm["bbox"]["validation"] or {}).get("all"),
-                "val_map_masks": (sm["segm"]["validation"] or {}).get("all"),
-                "test_map_boxes": (sm["bbox"]["test"] or {}).get("all"),
-                "test_map_masks": (sm["segm"]["test"] or {}).get("all"),
+                "val_map_boxes": (box.validation or {}).get("all"),
+                "val_map_masks": (mask.validation or {}).get("all"),
+                "test_map_boxes": (box.test or {}).get("all"),
+                "test_map_masks": (mask.test or {}).get("all"),
             }
     return list(rows.values())
 

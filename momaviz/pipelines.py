@@ -1,0 +1,277 @@
+"""The jobs the commands and the demo run: each checks its inputs before any work, then calls the
+stages in order and returns what it made. Nothing here prints; progress goes to a ``Stage``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .check import check_dataset
+from .dataset import available_splits, load_split
+from .detections import MatchBy
+from .errors import DatasetError, UsageError
+from .evaluate import Engine, EvalRequest, evaluate
+from .io import write_bytes_atomic, write_json_atomic
+from .matching import match_splits
+from .predictions import GroundTruthHeads, Predictions, load_predictions, write_predictions
+from .progress import Stage, silent
+from .protocol import ANALYSIS_PREDICT_THRESHOLD, Protocol
+from .report import analysis_markdown, build_tables, results_markdown
+from .results import ResultsDoc, write_results_file
+from .taxonomy import CATEGORIES, EVAL_SPLITS, Category, Split
+
+
+def _one_source(predictions: Path | None, checkpoint: Path | None) -> None:
+    if (predictions is None) == (checkpoint is None):
+        raise UsageError("give exactly one of --predictions PRED_DIR or --checkpoint CKPT")
+
+
+def _limit(value: int, option: str) -> None:
+    if value < 0:
+        raise UsageError(f"{option} must be >= 0, got {value}")
+
+
+def predict(
+    root: Path,
+    checkpoint: Path,
+    splits: tuple[Split, ...],
+    score_threshold: float,
+    device: str = "cpu",
+    batch_size: int = 4,
+    workers: int = 0,
+    stage: Stage = silent,
+) -> tuple[Predictions, dict]:
+    """A checkpoint's predictions on ``splits`` and its model block (see ``predict.predict_splits``)."""
+    from .predict import predict_splits
+
+    bar = stage("predict", 0)
+    return predict_splits(
+        root,
+        checkpoint,
+        splits,
+        device=device,
+        batch_size=batch_size,
+        score_threshold=score_threshold,
+        workers=workers,
+        progress=bar.update,
+        total=lambda n: setattr(bar, "total", n),
+    )
+
+
+def run_predict(
+    root: Path,
+    checkpoint: Path,
+    splits: tuple[Split, ...],
+    output: Path,
+    score_threshold: float,
+    device: str = "cpu",
+    batch_size: int = 4,
+    workers: int = 1,
+    stage: Stage = silent,
+) -> tuple[Predictions, list[Path]]:
+    """Predict and write ``output/<split>/<category>.json``; returns the predictions and the files."""
+    preds, _ = predict(root, checkpoint, splits, score_threshold, device, batch_size, workers, stage)
+    return preds, write_predictions(output, preds)
+
+
+# ------------------------------------------------------------------------------------------ eval
+
+
+@dataclass
+class EvalJob:
+    """``momaviz eval``: predictions from files (``predictions``) or from a ``checkpoint``."""
+
+    root: Path
+    predictions: Path | None = None
+    checkpoint: Path | None = None
+    name: str | None = None  # default: the folder's / checkpoint's name
+    splits: tuple[Split, ...] = EVAL_SPLITS
+    categories: tuple[Category, ...] = CATEGORIES
+    protocol: Protocol = Protocol.THESIS
+    engine: Engine = Engine.HOTCOCO
+    match_by: MatchBy = MatchBy.IMAGE_ID
+    output: Path | None = None  # default: results/NAME.json
+    rrd: Path | None = None
+    rrd_limit: int = 20
+    device: str = "cpu"
+    batch_size: int = 4
+
+    def __post_init__(self) -> None:
+        _one_source(self.predictions, self.checkpoint)
+        if self.rrd is not None:
+            _limit(self.rrd_limit, "--rrd-limit")
+        self.protocol, self.engine, self.match_by = (
+            Protocol(self.protocol),
+            Engine(self.engine),
+            MatchBy(self.match_by),
+        )
+        src = self.predictions if self.predictions is not None else self.checkpoint
+        self.name = self.name or (src.name if self.predictions is not None else src.stem)  # type: ignore[union-attr]
+        self.output = self.output or Path("results") / f"{self.name}.json"
+
+
+@dataclass
+class EvalOutcome:
+    doc: ResultsDoc
+    output: Path
+    predictions: Predictions
+    recording: Path | None = None
+
+
+def evaluate_dir(
+    root: Path,
+    name: str,
+    pred_dir: Path,
+    splits: tuple[Split, ...] = EVAL_SPLITS,
+    categories: tuple[Category, ...] = CATEGORIES,
+    protocol: Protocol = Protocol.THESIS,
+    engine: Engine = Engine.HOTCOCO,
+    match_by: MatchBy = MatchBy.IMAGE_ID,
+) -> ResultsDoc:
+    """Load ``pred_dir``'s predictions and evaluate them (no file is written)."""
+    heads = GroundTruthHeads(root)
+    preds = load_predictions(root, pred_dir, splits, categories, match_by, heads)
+    return evaluate(EvalRequest(root, name, splits, categories, protocol, engine), preds, heads=heads)
+
+
+def record_eval(
+    root: Path,
+    doc: ResultsDoc,
+    preds: Predictions,
+    splits: tuple[Split, ...],
+    out: Path,
+    limit: int,
+    tables_md: str,
+    stage: Stage = silent,
+) -> int:
+    """The evaluation recording of ``doc``: matches at the protocol's operating point, then logging."""
+    from .record import record_evaluation
+
+    datas = [load_split(root, s) for s in splits]
+    matches = match_splits(datas, preds, Protocol(doc.protocol.name).operating_threshold, limit)
+    bar = stage("recording", sum(len(m.images) for m in matches))
+    return record_evaluation(out, doc, matches, results_markdown(doc) + tables_md, limit, bar.update)
+
+
+def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
+    """Predict (with a checkpoint) or load predictions, evaluate, write the results file and, with
+    ``job.rrd``, the recording (its Tables tab holds the thesis's tables with this row)."""
+    root = Path(job.root)
+    heads = GroundTruthHeads(root)
+    model: dict = {}
+    if job.checkpoint is not None:
+        preds, model = predict(
+            root,
+            job.checkpoint,
+            job.splits,
+            job.protocol.predict_threshold,
+            job.device,
+            job.batch_size,
+            0,
+            stage,
+        )
+    else:
+        preds = load_predictions(root, job.predictions, job.splits, job.categories, job.match_by, heads)  # type: ignore[arg-type]
+    req = EvalRequest(root, job.name, job.splits, job.categories, job.protocol, job.engine, model)  # type: ignore[arg-type]
+    bar = stage("eval", len(job.splits) * len(job.categories) * 2)
+    doc = evaluate(req, preds, progress=lambda _msg: bar.update(1), heads=heads)
+    write_results_file(job.output, doc)  # type: ignore[arg-type]
+    out = EvalOutcome(doc, job.output, preds)  # type: ignore[arg-type]
+    if job.rrd is not None:
+        thesis_md = "\n" + build_tables([job.output], reference="thesis")  # type: ignore[list-item]
+        record_eval(root, doc, preds, job.splits, job.rrd, job.rrd_limit, thesis_md, stage)
+        out.recording = job.rrd
+    return out
+
+
+# ---------------------------------------------------------------------------------------- analyze
+
+
+@dataclass
+class AnalysisJob:
+    root: Path
+    output: Path  # the analysis JSON; the markdown report goes beside it (.md)
+    predictions: Path | None = None
+    checkpoint: Path | None = None
+    name: str | None = None
+    splits: tuple[Split, ...] = EVAL_SPLITS
+    max_grasps: int = 8
+    match_by: MatchBy = MatchBy.IMAGE_ID
+    device: str = "cpu"
+    rrd: Path | None = None
+    rrd_limit: int = 20
+
+    def __post_init__(self) -> None:
+        _one_source(self.predictions, self.checkpoint)
+        if self.max_grasps < 1:
+            raise UsageError("--max-grasps must be at least 1")
+        if self.rrd is not None:
+            _limit(self.rrd_limit, "--rrd-limit")
+        src = self.predictions if self.predictions is not None else self.checkpoint
+        self.name = self.name or (src.name if self.predictions is not None else src.stem)  # type: ignore[union-attr]
+
+
+@dataclass
+class AnalysisOutcome:
+    doc: dict
+    markdown: str
+    outputs: list[Path] = field(default_factory=list)
+
+
+def run_analysis(job: AnalysisJob, stage: Stage = silent) -> AnalysisOutcome:
+    """Error breakdown, confusion, twins and grasp menus; writes the JSON, the markdown and, with
+    ``job.rrd``, a recording of the grasp menus. A checkpoint predicts down to half the lowest
+    analysis threshold (the twin analysis looks below the thesis's 0.5 too)."""
+    root = Path(job.root)
+    if job.checkpoint is not None:
+        preds, _ = predict(
+            root, job.checkpoint, job.splits, ANALYSIS_PREDICT_THRESHOLD, job.device, stage=stage
+        )
+    else:
+        preds = load_predictions(root, job.predictions, job.splits, CATEGORIES, job.match_by)  # type: ignore[arg-type]
+    from .analyze import analyze
+
+    bar = stage("analyze", len(job.splits) * 3)
+    keep = job.rrd_limit if job.rrd else 0
+    doc = analyze(
+        root, preds, job.splits, job.max_grasps, lambda _m: bar.update(1), keep_menus=keep, name=job.name
+    )
+    md = analysis_markdown(doc, job.name)  # type: ignore[arg-type]
+    out = AnalysisOutcome(doc, md)
+    if job.rrd is not None:
+        from .record import record_analysis
+
+        record_analysis(job.rrd, root, doc, md, job.splits)
+        for sb in doc["splits"].values():
+            sb.get("grasp_menu", {}).pop("menus", None)
+        out.outputs.append(job.rrd)
+    write_json_atomic(job.output, doc, indent=1)
+    write_bytes_atomic(job.output.with_suffix(".md"), md.encode())
+    out.outputs[:0] = [job.output, job.output.with_suffix(".md")]
+    return out
+
+
+# ------------------------------------------------------------------------------------------- view
+
+
+def run_view(
+    root: Path,
+    splits: tuple[Split, ...] | None,
+    output: Path,
+    limit: int | None = None,
+    with_check: bool = False,
+    stage: Stage = silent,
+) -> tuple[int, int | None]:
+    """The spot-check recording; returns (images logged, findings or ``None`` without ``with_check``)."""
+    from .record import record_view
+
+    if limit is not None and limit < 1:
+        raise UsageError(f"--limit must be at least 1, got {limit}")
+    if not Path(root).is_dir():
+        raise DatasetError(f"{root}: dataset folder not found")
+    sp = splits or tuple(available_splits(root))
+    if not sp:
+        raise DatasetError(f"{root}: no MOMA split found")
+    findings = check_dataset(root, list(sp)).findings if with_check else None
+    n = record_view(output, root, sp, limit, findings, progress=stage("view", 0).update)
+    return n, None if findings is None else len(findings)

@@ -1,0 +1,112 @@
+"""Predictions on disk: the one loader (and its writer) for ``PRED_DIR/<split>/<category>.json``.
+
+Every stage that scores, records or analyses predictions takes a loaded ``Predictions``; none reads
+prediction files itself. Entries are checked against the split's images and the taxonomy when they
+are read (``detections.read_results``), so a stage never sees an entry that does not fit.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import msgspec
+
+from .dataset import GroundTruthHead, annotation_path, read_ground_truth_head
+from .detections import MatchBy, Result, gc_paused, read_results
+from .errors import PredictionsError
+from .io import sha256_file, write_json_atomic
+from .taxonomy import Category, Split
+
+Key = tuple[Split, Category]
+
+
+class GroundTruthHeads:
+    """The ground-truth heads of one dataset, each file read once per run."""
+
+    def __init__(self, root: str | Path) -> None:
+        self.root = Path(root)
+        self._heads: dict[Key, GroundTruthHead] = {}
+
+    def get(self, split: Split, category: Category) -> GroundTruthHead:
+        key = (split, category)
+        if key not in self._heads:
+            self._heads[key] = read_ground_truth_head(annotation_path(self.root, split, category), category)
+        return self._heads[key]
+
+
+@dataclass
+class Predictions:
+    """Checked COCO results per (split, category); ``files`` the file each came from (provenance),
+    empty for predictions made in this run. A missing key means "no predictions", never "none found"."""
+
+    entries: dict[Key, list[Result]] = field(default_factory=dict)
+    files: dict[Key, Path] = field(default_factory=dict)
+    from_files: bool = False
+
+    def get(self, split: Split, category: Category) -> list[Result] | None:
+        return self.entries.get((split, category))
+
+    def __contains__(self, key: Key) -> bool:
+        return key in self.entries
+
+    def __iter__(self) -> Iterator[Key]:
+        return iter(self.entries)
+
+    def categories(self) -> tuple[Category, ...]:
+        """The categories present, in taxonomy order."""
+        return tuple(c for c in Category if any(k[1] is c for k in self.entries))
+
+
+def predictions_file(pred_dir: Path, split: Split, category: Category) -> Path | None:
+    """``PRED_DIR/<split>/<category>.json``; the split folder may use either spelling."""
+    for name in (split.value, split.display):
+        p = Path(pred_dir) / name / f"{category.value}.json"
+        if p.is_file():
+            return p
+    return None
+
+
+def load_predictions(
+    root: str | Path,
+    pred_dir: str | Path,
+    splits: Iterable[Split],
+    categories: Iterable[Category],
+    match_by: MatchBy = MatchBy.IMAGE_ID,
+    heads: GroundTruthHeads | None = None,
+) -> Predictions:
+    """Read and check the predictions files of ``pred_dir`` that exist for ``splits`` x ``categories``."""
+    pred_dir = Path(pred_dir)
+    if not pred_dir.is_dir():
+        raise PredictionsError(f"{pred_dir}: predictions folder not found")
+    heads = heads or GroundTruthHeads(root)
+    out = Predictions(from_files=True)
+    cats = tuple(categories)
+    for s in splits:
+        for c in cats:
+            f = predictions_file(pred_dir, s, c)
+            if f is None:
+                continue
+            with gc_paused():
+                out.entries[(s, c)] = read_results(f, heads.get(s, c), s, c, MatchBy(match_by))
+            out.files[(s, c)] = f
+    return out
+
+
+def file_refs(preds: Predictions) -> dict[str, dict[str, dict[str, str]]]:
+    """split -> category -> {path, sha256} of the files the predictions came from."""
+    out: dict[str, dict[str, dict[str, str]]] = {}
+    for (s, c), f in preds.files.items():
+        out.setdefault(s.value, {})[c.value] = {"path": str(f), "sha256": sha256_file(f)}
+    return out
+
+
+def write_predictions(pred_dir: str | Path, preds: Predictions) -> list[Path]:
+    """``PRED_DIR/<split>/<category>.json`` (COCO results), one file per (split, category)."""
+    paths = []
+    for (s, c), res in preds.entries.items():
+        p = Path(pred_dir) / s.value / f"{c.value}.json"
+        write_json_atomic(p, msgspec.to_builtins(res))
+        paths.append(p)
+    return paths

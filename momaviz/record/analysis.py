@@ -1,0 +1,101 @@
+"""The analysis recording (``momaviz analyze --rrd``): detected objects with their grasp menus."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import rerun as rr
+import rerun.blueprint as rrb
+
+from ..dataset import Instance, load_split
+from ..taxonomy import CLASSES, Category, Split
+from .common import (
+    _PANELS,
+    INFO,
+    TABLES,
+    _save,
+    gt_path,
+    log_contexts,
+    log_image,
+    log_instances,
+    new_recording,
+    pred_path,
+)
+
+
+def menu_label(o: dict) -> str:
+    """``hammer 0.91 | carry: cylindrical, light_tool | handover: hook``"""
+    parts = [f"{t}: {', '.join(g['grasp'] for g in opts)}" for t, opts in o["menu"].items() if opts]
+    return (
+        " | ".join([f"{o['object']} {o['score']:.2f}", *parts])
+        if parts
+        else f"{o['object']} {o['score']:.2f} (no menu)"
+    )
+
+
+def record_analysis(
+    out: str | Path,
+    root: str | Path,
+    doc: dict,
+    report_md: str,
+    splits: Sequence[Split],
+    progress: Callable[[int], None] | None = None,
+) -> int:
+    """Analysis recording: per image the detected objects labelled with their grasp menus, and the
+    report (error breakdown, confusion matrices, twins) as a document. Needs ``analyze(keep_menus=N)``."""
+    root = Path(root)
+    rec = new_recording("analysis", f"{root.resolve()}|{doc.get('model')}")
+    n = 0
+    obj = Category.OBJECTS
+
+    def fill(rec: rr.RecordingStream) -> None:
+        nonlocal n
+        log_contexts(rec)
+        rec.log(TABLES, rr.TextDocument(report_md, media_type=rr.MediaType.MARKDOWN), static=True)
+        for s in splits:
+            menus = doc["splits"].get(s.value, {}).get("grasp_menu", {}).get("menus", {})
+            if not menus:
+                continue
+            data = load_split(root, s)
+            by_id = data.by_id()
+            for iid, objs in menus.items():
+                img = by_id[int(iid)]
+                md = (
+                    "\n".join(
+                        f"- **{o['object']}** ({o['score']:.2f})"
+                        + "".join(
+                            f"\n  - {t}: {', '.join(g['grasp'] + ' ' + format(g['score'], '.2f') for g in opts) or 'none'}"
+                            for t, opts in o["menu"].items()
+                        )
+                        for o in objs
+                    )
+                    or "no object detected"
+                )
+                log_image(rec, n, s, data, img, "\n### Grasp menus\n" + md)
+                log_instances(rec, gt_path(obj), obj, img.of(obj))
+                inst = [
+                    Instance(class_id=CLASSES[obj].index(o["object"]), bbox_xywh=tuple(o["bbox_xywh"]))
+                    for o in objs
+                ]
+                log_instances(rec, pred_path(obj), obj, inst, labels=[menu_label(o) for o in objs])
+                n += 1
+                if progress:
+                    progress(1)
+
+    bp = rrb.Blueprint(
+        rrb.Tabs(
+            rrb.Horizontal(
+                rrb.Spatial2DView(
+                    name="grasp menus", origin="/", contents=["/image", f"/{obj.value}/pred/**"]
+                ),
+                rrb.TextDocumentView(origin=f"/{INFO}", name="menus"),
+                column_shares=[3, 1],
+                name="Grasp menus",
+            ),
+            rrb.TextDocumentView(origin=f"/{TABLES}", name="Report"),
+        ),
+        *_PANELS,
+    )
+    _save(Path(out), rec, bp, fill)
+    return n

@@ -1,0 +1,179 @@
+"""Terminal and markdown summaries: a results document's AP tables, ``check``'s report and
+``analyze``'s report. Display only: every function takes computed data and returns text."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ..analyze import ERROR_TYPES
+from ..protocol import IOU_TYPES
+from ..results import ResultsDoc
+from ..taxonomy import CATEGORIES, CLASSES, Category, Split
+
+IOU_LABEL = {"bbox": "box", "segm": "mask"}
+Row = tuple[str, list[float | None] | None]  # (set label, values per class + "all", or None)
+
+
+def _f3(v: float | None) -> str:
+    return "n/a" if v is None else f"{v:.3f}"
+
+
+def results_rows(doc: ResultsDoc, c: Category, iou_type: str) -> list[Row]:
+    """One row per split that has ``c`` (values ``None`` when this IoU type was not evaluated),
+    then the "Average mAP" row when all four sets were evaluated."""
+    names = CLASSES[c]
+    rows: list[Row] = []
+    for s, sr in doc.splits.items():
+        cr = sr.of(c)
+        if cr is None:
+            continue
+        r = cr.get(iou_type)
+        rows.append((Split(s).display, None if r is None else [r.ap[n] for n in names] + [r.all]))
+    avg = doc.summary_of(c, iou_type).average
+    if avg:
+        rows.append(("Average mAP", [avg[n] for n in (*names, "all")]))
+    return rows
+
+
+def results_text(doc: ResultsDoc) -> str:
+    """Compact terminal tables: per category, rows = splits, columns = classes + all (box | mask)."""
+    lines = [f"model {doc.model.name}  (protocol {doc.protocol.name}, AP at IoU 0.5)"]
+    for c in CATEGORIES:
+        names = (*CLASSES[c], "all")
+        if not any(sr.of(c) for sr in doc.splits.values()):
+            continue
+        head = " ".join(f"{n[:9]:>9}" for n in names)
+        for t in IOU_TYPES:
+            lines.append(f"\n{c.value} ({IOU_LABEL[t]})\n{'split':<13}{head}")
+            for label, vals in results_rows(doc, c, t):
+                cells = vals if vals is not None else [None] * len(names)
+                text = [("-" if vals is None else _f3(v)) for v in cells]
+                lines.append(f"{label:<13}" + " ".join(f"{x:>9}" for x in text))
+    for ne in doc.not_evaluated:
+        lines.append(
+            f"not evaluated: {Split(ne.split).display} {ne.category}"
+            f"{' ' + ne.iou_type if ne.iou_type else ''} ({ne.reason})"
+        )
+    return "\n".join(lines)
+
+
+def results_markdown(doc: ResultsDoc) -> str:
+    """Per-split AP tables of one results document (box and mask), as markdown."""
+    lines = [f"# {doc.model.name}: AP at IoU 0.5 ({doc.protocol.name} protocol)"]
+    for c in CATEGORIES:
+        names = CLASSES[c]
+        for t in IOU_TYPES:
+            lines += [
+                f"\n## {c.value} ({IOU_LABEL[t]})\n",
+                "| split | " + " | ".join(names) + " | all |",
+                "|---" * (len(names) + 2) + "|",
+            ]
+            for label, vals in results_rows(doc, c, t):
+                if vals is not None:
+                    lines.append(f"| {label} | " + " | ".join(_f3(v) for v in vals) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def check_text(report: Any) -> str:
+    """``momaviz check``'s report: counts per split and category, then each finding."""
+    lines = [f"dataset {report.root}"]
+    for s in report.splits:
+        c = s.counts
+        lines.append(f"\n{s.split.display}: {c['images']} images")
+        for cat in CATEGORIES:
+            per = c[cat.value]
+            lines.append(
+                f"  {cat.value:<13} {sum(per.values()):>6}  " + "  ".join(f"{k} {v}" for k, v in per.items())
+            )
+        if s.findings:
+            lines.append(f"  problems: {len(s.findings)}")
+            for f in s.findings:
+                lines.append(f"  - [{f.kind.value}] {f.file}: {f.message}")
+    n = len(report.findings)
+    lines.append("\nclean: no problems found" if n == 0 else f"\n{n} problem(s) found")
+    return "\n".join(lines)
+
+
+def training_text(meta: dict, checkpoint: object) -> str:
+    """``momaviz train``'s summary: loss per epoch, then where the checkpoint went."""
+    lines = []
+    for h in meta["loss_history"]:
+        val = f"  Val-S1 loss {h['val_s1_loss']:.4f}" if "val_s1_loss" in h else ""
+        lines.append(
+            f"epoch {h['epoch']}: {h['iterations']} iterations, train loss {h['train_loss']:.4f}{val}"
+        )
+    lines.append(
+        f"checkpoint written to {checkpoint} ({meta['iterations']} iterations, {meta['train_seconds']:.0f} s)"
+    )
+    return "\n".join(lines)
+
+
+def demo_text(r: dict) -> str:
+    """``momaviz demo``'s summary: each model's AP tables, then every output and the stage times."""
+    o = r["outputs"]
+    parts = [results_text(doc) + "\n" for doc in r["results"].values()]
+    parts += [
+        f"dataset:     {o['dataset']}  (momaviz check {o['dataset']})",
+        "checkpoints: " + ", ".join(str(p) for p in o["checkpoints"]),
+        "results:     " + ", ".join(str(p) for p in o["results"]),
+        f"tables:      {o['tables']}",
+        f"recording:   {o['recording']}  (open it with: .venv/bin/rerun {o['recording']})",
+        "time:        " + ", ".join(f"{k} {v:.0f} s" for k, v in r["seconds"].items()),
+    ]
+    return "\n".join(parts)
+
+
+def analysis_markdown(doc: dict, name: str) -> str:
+    """``momaviz analyze``'s report: error breakdown, confusion, twins and grasp menu per split."""
+    lines = [f"# Analysis: {name}\n"]
+    for s, sb in doc["splits"].items():
+        lines.append(f"## {Split(s).display}\n")
+        for c in CATEGORIES:
+            b = sb.get(c.value)
+            if not b:
+                continue
+            e = b["errors"]["segm"]
+            lines += [
+                f"### {c.value}\n",
+                "Errors (masks, IoU 0.5): AP {:.3f}\n".format(e["ap"]),
+                "| error | count | AP gained if fixed |",
+                "|---|---:|---:|",
+            ]
+            lines += [f"| {k} | {e['counts'][k]} | {e['delta_ap'][k]:.3f} |" for k in ERROR_TYPES]
+            cm = b["confusion"]
+            lines += [
+                "",
+                "Confusion (rows ground truth, columns predicted, boxes at IoU 0.5):",
+                "",
+                "| | " + " | ".join(cm["labels"]) + " |",
+                "|---" * (len(cm["labels"]) + 1) + "|",
+            ]
+            lines += [
+                f"| {cm['labels'][i]} | " + " | ".join(str(v) for v in row) + " |"
+                for i, row in enumerate(cm["matrix"])
+            ]
+            tw = b.get("twins")
+            if tw:
+                lines += [
+                    "",
+                    f"Twin instances (mask IoU >= {doc['twin_iou']}): {tw['pairs']} pairs. {tw['verdict']}.",
+                    "",
+                    "| score >= | recall on twins | recall on the rest | pairs: none / one / both |",
+                    "|---|---:|---:|---|",
+                ]
+                for t, r in tw["per_threshold"].items():
+                    f = r["pairs_found"]
+                    fmt = lambda v: "n/a" if v is None else f"{v:.3f}"  # noqa: E731
+                    lines.append(
+                        f"| {t} | {fmt(r['twin']['all'])} | {fmt(r['rest']['all'])} | {f['none']} / {f['one']} / {f['both']} |"
+                    )
+            lines.append("")
+        m = sb.get("grasp_menu")
+        if m:
+            fmt = lambda v: "n/a" if v is None else f"{v:.3f}"  # noqa: E731
+            lines.append(
+                f"Grasp menu (at most {m['max_grasps']} grasps per object), against the ground-truth menu over "
+                f"{m['objects_gt']} objects: precision {fmt(m['precision'])}, recall {fmt(m['recall'])} of "
+                "(task, grasp type) pairs.\n"
+            )
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,236 @@
+"""The results document (``momaviz eval``'s output, ``schema_version`` 1) as typed structs.
+
+``evaluate`` builds a ``ResultsDoc``; ``report``, ``record`` and the CLI read it. On disk it is the
+JSON the README's "Results file" section describes; fields that are ``UNSET`` are left out of the
+file, so optional blocks (the COCO protocol's AP@[.5:.95], warnings, timing) appear only when filled.
+Wall times and memory sit in ``model.training`` and ``timing``, apart from the scores: the same
+command writes the same scores, and a comparison of two runs masks those two blocks only.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import msgspec
+from msgspec import UNSET, UnsetType
+
+from .errors import ResultsError, UsageError
+from .io import write_json_atomic
+from .taxonomy import CATEGORIES, CLASSES, EVAL_SPLITS, TEST_SPLITS, VALIDATION_SPLITS, Category, Split
+from .taxonomy import parse_split as _parse_split
+
+SCHEMA_VERSION = 1
+PerClass = dict[str, float | None]
+
+
+class IouResult(msgspec.Struct):
+    """One split x category x IoU type. Per-class dicts are keyed by class name in taxonomy order;
+    AP values are at IoU 0.5 (``None``: the class has no ground truth). ``precision``/``scores`` are
+    the 101-point PR curve at IoU 0.5 and the score at each recall point. tp/fp/fn are counted at the
+    operating point (the protocol's score threshold, IoU 0.5)."""
+
+    ap: PerClass
+    all: float | None
+    n_gt: dict[str, int]
+    n_det: dict[str, int]
+    tp: dict[str, int]
+    fp: dict[str, int]
+    fn: dict[str, int]
+    precision: dict[str, list[float] | None]
+    scores: dict[str, list[float] | None]
+    ap_50_95: PerClass | UnsetType = UNSET  # protocol coco only
+    ap_50_95_all: float | None | UnsetType = UNSET
+    ap75: PerClass | UnsetType = UNSET
+    ap75_all: float | None | UnsetType = UNSET
+
+
+class CategoryResult(msgspec.Struct):
+    bbox: IouResult | UnsetType = UNSET
+    segm: IouResult | UnsetType = UNSET
+
+    def get(self, iou_type: str) -> IouResult | None:
+        v = getattr(self, iou_type)
+        return None if v is UNSET else v
+
+
+class SplitResult(msgspec.Struct):
+    images: int
+    objects: CategoryResult | UnsetType = UNSET
+    grasp_types: CategoryResult | UnsetType = UNSET
+    task_regions: CategoryResult | UnsetType = UNSET
+
+    def of(self, category: Category) -> CategoryResult | None:
+        v = getattr(self, category.value)
+        return None if v is UNSET else v
+
+
+class SummaryEntry(msgspec.Struct):
+    """Means over sets of splits: ``average`` (the four), ``validation`` (Val-S1, Val-S2), ``test``
+    (Test-S, Test-I); ``None`` unless every split of the set was evaluated."""
+
+    average: PerClass | None
+    validation: PerClass | None
+    test: PerClass | None
+
+
+class ModelInfo(msgspec.Struct):
+    name: str
+    kind: str | UnsetType = UNSET  # madnet | maskrcnn | foreign
+    backbone: str | UnsetType = UNSET
+    categories: list[str] | UnsetType = UNSET
+    checkpoint: str | UnsetType = UNSET
+    config: dict[str, Any] | UnsetType = UNSET
+    training: dict[str, Any] | UnsetType = UNSET  # the checkpoint's metadata (epochs, batch size, ...)
+
+    def training_info(self) -> dict[str, Any]:
+        return {} if self.training is UNSET else self.training
+
+
+class ProtocolInfo(msgspec.Struct):
+    name: str
+    score_threshold: float
+    iou_thresholds: list[float]
+    max_detections: int
+    recall_thresholds: list[float]
+
+
+class FileRef(msgspec.Struct):
+    path: str
+    sha256: str
+
+
+class DatasetRef(msgspec.Struct):
+    root: str
+    manifest_sha256: str | None
+
+
+class Provenance(msgspec.Struct):
+    momaviz_version: str
+    engine: str
+    dataset: DatasetRef
+    predictions: dict[str, dict[str, FileRef]]  # split -> category -> file
+
+
+class NotEvaluated(msgspec.Struct):
+    split: str
+    category: str
+    iou_type: str | None
+    reason: str
+
+
+class InputWarning(msgspec.Struct):
+    """Something about the input that was scored anyway (e.g. crowd regions): once per kind and file."""
+
+    file: str
+    kind: str
+    count: int
+    message: str
+
+
+class ResultsDoc(msgspec.Struct):
+    schema_version: int
+    model: ModelInfo
+    protocol: ProtocolInfo
+    provenance: Provenance
+    splits: dict[str, SplitResult]
+    not_evaluated: list[NotEvaluated]
+    summary: dict[str, dict[str, SummaryEntry]] = msgspec.field(default_factory=dict)
+    warnings: list[InputWarning] | UnsetType = UNSET
+    timing: dict[str, Any] | UnsetType = UNSET  # wall times and memory of this run (not scores)
+
+    def block(self, split: Split, category: Category, iou_type: str) -> IouResult | None:
+        """The result of one split x category x IoU type, or ``None`` when not evaluated."""
+        sr = self.splits.get(split.value)
+        cr = sr.of(category) if sr is not None else None
+        return cr.get(iou_type) if cr is not None else None
+
+    def evaluated(self) -> list[tuple[Split, Category]]:
+        """(split, category) pairs with results, in document order."""
+        return [(Split(s), c) for s, sr in self.splits.items() for c in CATEGORIES if sr.of(c) is not None]
+
+    def summary_of(self, category: Category, iou_type: str) -> SummaryEntry:
+        return self.summary[category.value][iou_type]
+
+
+# ------------------------------------------------------------------------------------ summaries
+
+
+def _r(v: float | None) -> float | None:
+    return None if v is None else round(float(v), 12)
+
+
+def _mean(vals: list[float]) -> float:
+    import numpy as np
+
+    return float(np.mean(vals))
+
+
+def _average(blocks: list[IouResult | None], names: tuple[str, ...]) -> PerClass | None:
+    if not blocks or any(b is None for b in blocks):
+        return None
+    out: PerClass = {}
+    for n in names:
+        vals = [b.ap[n] for b in blocks]  # type: ignore[union-attr]
+        out[n] = None if any(v is None for v in vals) else _r(_mean(vals))  # type: ignore[arg-type]
+    alls = [b.all for b in blocks]  # type: ignore[union-attr]
+    out["all"] = None if any(v is None for v in alls) else _r(_mean(alls))  # type: ignore[arg-type]
+    return out
+
+
+def summarize(doc: ResultsDoc) -> dict[str, dict[str, SummaryEntry]]:
+    """Average (four sets), validation and test means per category x IoU type."""
+    out: dict[str, dict[str, SummaryEntry]] = {}
+    for c in CATEGORIES:
+        out[c.value] = {}
+        for t in ("bbox", "segm"):
+
+            def get(s: Split, c: Category = c, t: str = t) -> IouResult | None:
+                return doc.block(s, c, t)
+
+            out[c.value][t] = SummaryEntry(
+                average=_average([get(s) for s in EVAL_SPLITS], CLASSES[c]),
+                validation=_average([get(s) for s in VALIDATION_SPLITS], CLASSES[c]),
+                test=_average([get(s) for s in TEST_SPLITS], CLASSES[c]),
+            )
+    return out
+
+
+# ------------------------------------------------------------------------------------ files
+
+_DECODER = msgspec.json.Decoder(ResultsDoc)
+
+
+def write_results_file(path: str | Path, doc: ResultsDoc) -> None:
+    write_json_atomic(path, doc, indent=1)
+
+
+def load_results_file(path: str | Path) -> ResultsDoc:
+    """Read a results file, checking its schema version and shape; errors name the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise ResultsError(f"{path}: results file not found")
+    raw = path.read_bytes()
+    try:
+        head = msgspec.json.decode(raw)
+    except msgspec.DecodeError as e:
+        raise ResultsError(f"{path}: malformed JSON ({e})") from None
+    if not isinstance(head, dict) or "splits" not in head or "model" not in head:
+        raise ResultsError(f"{path}: not a momaviz results file (no 'model'/'splits')")
+    if head.get("schema_version") != SCHEMA_VERSION:
+        raise ResultsError(
+            f"{path}: schema_version {head.get('schema_version')!r}, this momaviz reads {SCHEMA_VERSION}"
+        )
+    for s in head["splits"]:
+        try:
+            _parse_split(s)
+        except UsageError:
+            raise ResultsError(f"{path}: unknown split {s!r} in 'splits'") from None
+    try:
+        doc = _DECODER.decode(raw)
+    except msgspec.ValidationError as e:
+        raise ResultsError(f"{path}: not a valid results file: {e}") from None
+    doc.splits = {_parse_split(k).value: v for k, v in doc.splits.items()}
+    if not doc.summary:
+        doc.summary = summarize(doc)
+    return doc
