@@ -43,6 +43,12 @@ def splits_option(
     return click.option("--split", "--splits", "splits", multiple=True, help=help)
 
 
+def rrd_limit_option() -> Any:
+    return click.option(
+        "--rrd-limit", type=int, default=20, show_default=True, help="Images per split shown."
+    )
+
+
 def match_by_option() -> Any:
     return click.option("--match-by", type=choice(MatchBy), default="image_id", show_default=True)
 
@@ -80,15 +86,11 @@ def check(root: Path, splits: tuple[str, ...], json_out: Path | None, no_images:
 @click.option("--scale", type=float, default=1.0, show_default=True, help="Multiply image counts.")
 @click.option("--split", "splits", multiple=True, help="Only these splits (default: all five).")
 @click.option("--seed", type=int, default=0, show_default=True)
-@click.option(
-    "--workers", type=int, default=1, show_default=True, help="Parallel processes (same bytes as 1)."
-)
+@click.option("--workers", type=int, default=1, show_default=True, help="Parallel processes (same bytes).")
 @click.option("--min-visible", type=float, default=0.25, show_default=True,
               help="Drop annotations keeping less than this share of their area visible.")  # fmt: skip
 @click.option("--jpeg-quality", type=int, default=90, show_default=True)
-@click.option(
-    "--resolution", type=float, help="Override the preset's resolution factor (1.0 = thesis sizes)."
-)
+@click.option("--resolution", type=float, help="Resolution factor (1.0 = thesis sizes).")
 @click.option("--foregrounds", type=PathType, help="Folder of RGBA PNG + LabelMe foregrounds.")
 @click.option("--backgrounds", type=PathType, help="Folder of background images.")
 @click.option("--overwrite", is_flag=True, help="Replace OUT if it exists.")
@@ -148,12 +150,10 @@ def foregrounds(out: Path, seed: int, resolution: float) -> None:
 @match_by_option()
 @click.option("-o", "--output", type=PathType, help="Results file (default: results/NAME.json).")
 @click.option("--rrd", type=PathType, help="Also write an evaluation recording (.rrd).")
-@click.option(
-    "--rrd-limit", type=int, default=20, show_default=True, help="Images per split in the recording."
-)
+@rrd_limit_option()
 @click.option("--device", default="cpu", show_default=True, help="With --checkpoint: cpu or cuda.")
 @click.option(
-    "--batch-size", type=int, default=4, show_default=True, help="With --checkpoint: images per forward."
+    "--batch-size", type=int, default=4, show_default=True, help="With --checkpoint: images/forward."
 )
 @handle_errors
 def eval_cmd(root: Path, splits: tuple[str, ...], categories: tuple[str, ...], **kw: Any) -> None:
@@ -177,9 +177,7 @@ def eval_cmd(root: Path, splits: tuple[str, ...], categories: tuple[str, ...], *
 
 @main.command()
 @click.argument("results", nargs=-1, type=PathType)
-@click.option(
-    "--reference", type=click.Choice(["thesis"]), help="Add the thesis's published numbers as rows."
-)
+@click.option("--reference", type=click.Choice(["thesis"]), help="Add the thesis's rows.")
 @click.option("--format", "fmt", type=click.Choice(["md", "csv", "json"]), default="md", show_default=True)
 @click.option("-o", "--output", type=PathType, help="Write here (default: print).")
 @handle_errors
@@ -349,16 +347,12 @@ def predict_cmd(root: Path, checkpoint: Path, splits: tuple[str, ...], output: P
 @click.option("--checkpoint", type=PathType, help="Predict with this checkpoint first.")
 @click.option("--name", help="Model name in the report.")
 @splits_option()
-@click.option(
-    "--max-grasps", type=int, default=8, show_default=True, help="Pre-programmed grasps a hand holds."
-)
+@click.option("--max-grasps", type=int, default=8, show_default=True, help="Grasps a hand holds.")
 @match_by_option()
 @click.option("--device", default="cpu", show_default=True)
 @click.option("-o", "--output", type=PathType, required=True, help="Analysis JSON (a .md goes beside).")
 @click.option("--rrd", type=PathType, help="Also write a recording: grasp menus, report.")
-@click.option(
-    "--rrd-limit", type=int, default=20, show_default=True, help="Images per split in the recording."
-)
+@rrd_limit_option()
 @handle_errors
 def analyze_cmd(root: Path, splits: tuple[str, ...], **kw: Any) -> None:
     """Why a model fails, and its grasp menu.
@@ -381,12 +375,8 @@ def analyze_cmd(root: Path, splits: tuple[str, ...], **kw: Any) -> None:
 
 @main.command()
 @click.option("--minutes", type=float, default=7.5, show_default=True, help="MAD-Net training time.")
-@click.option(
-    "--baselines", is_flag=True, help="Also train three per-category Mask R-CNNs (same iterations)."
-)
-@click.option(
-    "--out", type=PathType, default=Path("demo-out"), show_default=True, help="Dataset and checkpoints."
-)
+@click.option("--baselines", is_flag=True, help="Also train three Mask R-CNNs.")
+@click.option("--out", type=PathType, default=Path("demo-out"), show_default=True, help="Data, checkpoints.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @handle_errors
 def demo(minutes: float, baselines: bool, out: Path, seed: int) -> None:

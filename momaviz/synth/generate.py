@@ -21,11 +21,10 @@ from ..dataset import (
     ImageRecord,
     Instance,
     counts,
-    write_split_annotations,
-    write_yolo_labels,
 )
 from ..errors import UsageError
 from ..io import write_json_atomic
+from ..labels import write_split_annotations, write_yolo_labels
 from ..taxonomy import CATEGORIES, CLASSES, Category, Split
 from .backgrounds import POOL_SIZE, Pool, folder_pools, load_background, procedural
 from .compose import Placement, composite, scaled_size

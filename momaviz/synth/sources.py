@@ -24,10 +24,10 @@ from typing import Protocol
 import cv2
 import numpy as np
 
-from ..dataset import labelme_dict, read_labelme
 from ..errors import DatasetError
 from ..geometry import mask_to_polygons, rasterize
 from ..io import read_json, write_bytes_atomic, write_json_atomic
+from ..labels import labelme_dict, read_labelme
 from ..taxonomy import CATEGORIES, CLASSES, Category, Split
 from .foreground import Foreground
 from .library import build_library, render
