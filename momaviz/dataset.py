@@ -10,7 +10,6 @@ On-disk layout of a dataset ROOT::
 
 from __future__ import annotations
 
-import logging
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,8 +23,6 @@ from .errors import DatasetError
 from .geometry import polygon_area, polygons_bbox_xywh
 from .io import read_json
 from .taxonomy import CATEGORIES, CLASSES, Category, Split
-
-log = logging.getLogger(__name__)
 
 MANIFEST = "dataset.json"
 FORMAT_VERSION = 1
@@ -286,14 +283,6 @@ def to_coco(images: Iterable[ImageRecord], category: Category) -> dict:
 
 
 # --------------------------------------------------------------------------------------------- YOLO
-
-
-def read_manifest(root: str | Path) -> dict:
-    path = Path(root) / MANIFEST
-    data = read_json(path, DatasetError, "dataset manifest")
-    if not isinstance(data, dict) or "splits" not in data:
-        raise DatasetError(f"{path}: not a momaviz dataset manifest (no 'splits')")
-    return data
 
 
 def counts(images: Iterable[ImageRecord]) -> dict[str, Any]:

@@ -119,6 +119,7 @@ def run_demo(cfg: DemoConfig, stage: Stage = silent) -> dict:
     record_eval(data, doc, preds, EVAL_SPLITS, cfg.recording, cfg.rrd_limit, "\n" + table_md, stage)
     secs["tables and recording"] = time.perf_counter() - t
     secs["total"] = time.perf_counter() - t0
+    log.info("demo stages: %s", ", ".join(f"{k} {v:.0f} s" for k, v in secs.items()))
     return {
         "outputs": {
             "dataset": data,

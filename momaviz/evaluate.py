@@ -367,6 +367,9 @@ def evaluate(
                     dets = prepare_dets(entries, t, req.protocol)
                 n_det = np.bincount([d.category_id - 1 for d in dets], minlength=len(CLASSES[c])).tolist()
                 curves = run_engine(head.path, dets, c, t, req.protocol, req.engine, head=head)
+                log.info(
+                    "%s %s %s: %d detections scored (%s)", split.display, c.value, t, len(dets), req.engine
+                )
                 setattr(cblock, t, category_result(curves, c, n_det, req.protocol))
             setattr(sblock, c.value, cblock)
         if sblock is not None:

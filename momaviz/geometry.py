@@ -34,13 +34,6 @@ def polygons_to_rle(polys: Sequence[np.ndarray], height: int, width: int) -> dic
     return mask_utils.merge(mask_utils.frPyObjects(flat, height, width))
 
 
-def mask_to_rle(mask: np.ndarray) -> dict:
-    """COCO RLE of a (H, W) mask; ``counts`` decoded to str so it serialises as JSON."""
-    rle = mask_utils.encode(np.asfortranarray(mask.astype(np.uint8)))
-    rle["counts"] = rle["counts"].decode("ascii")
-    return rle
-
-
 def rasterize(
     polys: Sequence[np.ndarray], height: int, width: int, offset: tuple[int, int] = (0, 0)
 ) -> np.ndarray:

@@ -128,6 +128,14 @@ def predict_splits(
     """Predict every split; returns (the predictions, the model block for the results file)."""
     ck = load_checkpoint(checkpoint)
     model = ck.model(device)
+    log.info(
+        "%s: %s (%s) on %s, score >= %g",
+        checkpoint,
+        ck.config.kind,
+        ck.config.backbone,
+        device,
+        score_threshold,
+    )
     datas = [load_split(root, s) for s in splits]
     if total:
         total(sum(len(d.images) for d in datas))

@@ -291,6 +291,11 @@ def run_epochs(
         if loaders.val is not None:
             entry["val_s1_loss"] = _val_loss(model, loaders.val, cfg.kind, where.device)
         state.history.append(entry)
+        log.info(
+            "epoch %d: %s",
+            entry["epoch"],
+            ", ".join(f"{k} {v:.4g}" for k, v in entry.items() if k != "epoch"),
+        )
         state.epoch += 1 if not stop else 0
         state.seconds = time.perf_counter() - t_start
         if where.rank == 0:

@@ -6,18 +6,21 @@ import shutil
 from pathlib import Path
 
 import pytest
+import torch
 from click.testing import CliRunner
 
 from momaviz.cli import main
 from momaviz.synth.generate import SynthConfig, synthesize
 
-TINY = SynthConfig(scale=0.25, seed=3)  # Train-S 40 images, each val/test split 10
+TINY_DATA = SynthConfig(scale=0.25, seed=3)  # Train-S 40 images, each val/test split 10
+TINY = dict(backbone="resnet18", min_size=64, max_size=128)  # a tiny model config
+TINY_TRAIN = ["--backbone", "resnet18", "--min-size", "64", "--max-size", "128", "--workers", "0"]
 
 
 @pytest.fixture(scope="session")
 def tiny_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
     root = tmp_path_factory.mktemp("tiny") / "ds"
-    synthesize(root, TINY)
+    synthesize(root, TINY_DATA)
     return root
 
 
@@ -42,3 +45,43 @@ def assert_one_line_error(code: int, err: str, expected_code: int, *needles: str
     assert "Traceback" not in err
     for n in needles:
         assert n in lines[0], (n, lines[0])
+
+
+def targets(h: int, w: int) -> dict:
+    """MAD-Net training targets of one image: one box/mask per category, the last class."""
+    t = {}
+    from momaviz.taxonomy import CATEGORIES, CLASSES
+
+    for c in CATEGORIES:
+        m = torch.zeros(1, h, w, dtype=torch.uint8)
+        m[0, 10:40, 12:50] = 1
+        t[c.value] = {
+            "boxes": torch.tensor([[12.0, 10, 50, 40]]),
+            "labels": torch.tensor([len(CLASSES[c])]),
+            "masks": m,
+        }
+    return t
+
+
+@pytest.fixture(scope="session")
+def trained(tiny_root, tmp_path_factory):
+    """A tiny MAD-Net trained 3 iterations through the CLI (AdamW, cosine, zoom and colour)."""
+    ck = tmp_path_factory.mktemp("trained") / "m.pt"
+    code, _, err = run_cli(
+        "train", tiny_root, *TINY_TRAIN, "--max-iters", "3", "--optimizer", "adamw", "--schedule", "cosine",
+        "--weight-decay", "0.05", "--zoom", "0.3", "--color", "0.2", "-o", ck,
+    )  # fmt: skip
+    assert code == 0, err
+    return ck
+
+
+@pytest.fixture(scope="session")
+def oracle_dir(tiny_root, tmp_path_factory):
+    """Noisy-oracle predictions of the tiny dataset's four evaluation splits (PRED_DIR layout)."""
+    from momaviz.dataset import load_split
+    from momaviz.oracle import write_oracle_predictions
+    from momaviz.taxonomy import EVAL_SPLITS
+
+    d = tmp_path_factory.mktemp("pred")
+    write_oracle_predictions(d, {s: load_split(tiny_root, s) for s in EVAL_SPLITS})
+    return d

@@ -5,8 +5,6 @@ from rerun.chunk import RrdReader
 from momaviz.demo import DemoConfig, run_demo
 from momaviz.results import load_results_file
 
-from .conftest import run_cli
-
 
 def test_shrunken_demo_end_to_end(tmp_path):
     cfg = DemoConfig(
@@ -46,21 +44,3 @@ def test_shrunken_demo_end_to_end(tmp_path):
     assert len(RrdReader(cfg.recording).blueprints()) == 1
     assert r["seconds"]["total"] > 0
     json.dumps({k: str(v) for k, v in r["outputs"].items()})
-
-
-def test_help_lists_every_command():
-    code, out, _ = run_cli("--help")
-    assert code == 0
-    for cmd in (
-        "synth",
-        "check",
-        "view",
-        "train",
-        "predict",
-        "eval",
-        "tables",
-        "analyze",
-        "demo",
-        "foregrounds",
-    ):
-        assert f"  {cmd} " in out

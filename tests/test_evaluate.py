@@ -180,13 +180,6 @@ def test_hand_computed_case():
     assert c.ap50[1:] == [None] * (K - 1)
 
 
-@pytest.fixture(scope="module")
-def oracle_dir(tiny_root, tmp_path_factory):
-    d = tmp_path_factory.mktemp("pred")
-    write_oracle_predictions(d, {s: load_split(tiny_root, s) for s in EVAL_SPLITS})
-    return d
-
-
 def test_perfect_predictions_score_one(tiny_root, tmp_path):
     pred = tmp_path / "perfect"
     write_oracle_predictions(

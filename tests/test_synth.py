@@ -13,7 +13,7 @@ from momaviz.synth.library import PART_TABLE, build_library
 from momaviz.synth.sources import export_builtin
 from momaviz.taxonomy import CATEGORIES, Category, Split
 
-from .conftest import TINY, assert_one_line_error, run_cli
+from .conftest import TINY_DATA, assert_one_line_error, run_cli
 
 
 def _sources(root, split):
@@ -25,7 +25,7 @@ def _sources(root, split):
 
 
 def test_splits_use_the_foregrounds_and_backgrounds_table_3_4_assigns(tiny_root):
-    lib = {e.spec.object_id: e for e in build_library(TINY.seed)}
+    lib = {e.spec.object_id: e for e in build_library(TINY_DATA.seed)}
     used = {s: _sources(tiny_root, s) for s in Split}
 
     def objects(s):

@@ -100,4 +100,5 @@ def load_checkpoint(path: str | Path, expect: ModelConfig | None = None) -> Chec
                 raise CheckpointError(
                     f"{path}: checkpoint is a {key} {getattr(cfg, key)!s}, expected {getattr(expect, key)!s}"
                 )
+    log.info("%s: %s checkpoint (%s), %s iterations", path, cfg.kind, cfg.backbone, meta.get("iterations"))
     return Checkpoint(cfg, meta, data["state_dict"], data.get("optimizer"))

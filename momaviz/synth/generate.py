@@ -281,6 +281,7 @@ def synthesize(
         if out.exists():
             shutil.rmtree(out)
         os.replace(tmp, out)
+        log.info("%s: %s", out, ", ".join(f"{k} {v['images']} images" for k, v in manifest["splits"].items()))
         return manifest
     finally:
         if tmp.exists():

@@ -1,0 +1,60 @@
+import json
+
+import pytest
+
+from momaviz.errors import ResultsError
+from momaviz.pipelines import evaluate_dir
+from momaviz.results import load_results_file, summarize, write_results_file
+from momaviz.taxonomy import Category, Split
+
+
+@pytest.fixture(scope="module")
+def doc(tiny_root, oracle_dir):
+    return evaluate_dir(tiny_root, "oracle", oracle_dir)
+
+
+def test_a_results_file_reads_back_to_the_same_document_and_bytes(doc, tmp_path):
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    write_results_file(a, doc)
+    back = load_results_file(a)
+    assert back == doc
+    write_results_file(b, back)
+    assert a.read_bytes() == b.read_bytes()
+
+
+def test_optional_blocks_are_left_out_of_the_file(doc, tmp_path):
+    write_results_file(tmp_path / "a.json", doc)
+    raw = json.loads((tmp_path / "a.json").read_text())
+    assert "warnings" not in raw and "timing" not in raw
+    assert "ap_50_95" not in raw["splits"]["val-s1"]["objects"]["bbox"]  # thesis protocol
+
+
+def test_block_and_summary_accessors_agree_with_the_file(doc):
+    b = doc.block(Split.TEST_S, Category.GRASP_TYPES, "segm")
+    assert b is not None and set(b.ap) >= {"hook", "cylindrical"}
+    assert summarize(doc) == doc.summary
+
+
+def test_another_schema_version_is_refused_naming_the_file(doc, tmp_path):
+    p = tmp_path / "old.json"
+    write_results_file(p, doc)
+    raw = json.loads(p.read_text())
+    raw["schema_version"] = 7
+    p.write_text(json.dumps(raw))
+    with pytest.raises(ResultsError, match="old.json: schema_version 7"):
+        load_results_file(p)
+
+
+@pytest.mark.parametrize(
+    ("text", "needle"),
+    [
+        ("{", "malformed JSON"),
+        ("[]", "not a momaviz results file"),
+        ('{"model": {}, "splits": {"val-s9": {}}, "schema_version": 1}', "unknown split"),
+    ],
+)
+def test_bad_results_files_name_the_file(tmp_path, text, needle):
+    p = tmp_path / "r.json"
+    p.write_text(text)
+    with pytest.raises(ResultsError, match=needle):
+        load_results_file(p)

@@ -1,0 +1,123 @@
+import os
+import shutil
+
+import pytest
+
+from momaviz.models.checkpoint import load_checkpoint
+from momaviz.models.config import ModelConfig
+
+from .conftest import TINY, TINY_TRAIN, assert_one_line_error, run_cli
+
+
+def test_train_records_iterations_budget_and_options(trained):
+    meta = load_checkpoint(trained).meta
+    assert meta["iterations"] == 3 and meta["batch_size"] == 2 and meta["stopped_by"] == "max_iters"
+    opts = meta["options"]
+    assert opts["optimizer"] == "adamw" and opts["schedule"] == "cosine" and opts["weight_decay"] == 0.05
+    assert opts["zoom"] == 0.3 and opts["color"] == 0.2
+
+
+def test_train_records_the_val_s1_loss_per_epoch(trained):
+    history = load_checkpoint(trained).meta["loss_history"]
+    assert history and "val_s1_loss" in history[0] and history[0]["train_loss"] > 0
+
+
+def test_bad_zoom_is_a_one_line_error_and_writes_nothing(tiny_root, tmp_path):
+    code, _, err = run_cli("train", tiny_root, *TINY_TRAIN, "--zoom", "1.5", "-o", tmp_path / "z.pt")
+    assert_one_line_error(code, err, 2, "--zoom", "[0, 1)")
+    assert not (tmp_path / "z.pt").exists()
+
+
+def test_resume_needs_the_same_optimizer(tiny_root, trained, tmp_path):
+    ck = tmp_path / "m.pt"
+    shutil.copy(trained, ck)
+    code, _, err = run_cli("train", tiny_root, *TINY_TRAIN, "--max-iters", "5", "--resume", "-o", ck)
+    assert_one_line_error(code, err, 2, "m.pt", "--optimizer adamw")
+
+
+def test_resume_continues_the_iteration_count(tiny_root, trained, tmp_path):
+    ck = tmp_path / "m.pt"
+    shutil.copy(trained, ck)
+    args = ("--max-iters", "5", "--optimizer", "adamw", "--resume", "-o", ck)
+    code, _, err = run_cli("train", tiny_root, *TINY_TRAIN, *args)
+    assert code == 0, err
+    assert load_checkpoint(ck).meta["iterations"] == 5
+
+
+def test_train_says_when_the_epoch_budget_ends_a_timed_run(tiny_root, tmp_path):
+    args = ("train", tiny_root, *TINY_TRAIN, "--epochs", "1", "--batch-size", "8", "--minutes", "30")
+    code, out, err = run_cli(*args, "-o", tmp_path / "e.pt")
+    assert code == 0, err
+    assert "--epochs 1 ended the run before --minutes 30" in err
+    meta = load_checkpoint(tmp_path / "e.pt").meta
+    assert meta["epochs"] == 1 and meta["stopped_by"] == "epochs"
+
+
+def test_maskrcnn_per_category_trains(tiny_root, tmp_path):
+    ck = tmp_path / "g.pt"
+    code, _, err = run_cli(
+        "train",
+        tiny_root,
+        "--model",
+        "maskrcnn",
+        "--category",
+        "grasp_types",
+        "--backbone",
+        "mobilenet_v3_large",
+        "--min-size",
+        "64",
+        "--max-size",
+        "128",
+        "--max-iters",
+        "2",
+        "--workers",
+        "0",
+        "-o",
+        ck,
+    )
+    assert code == 0, err
+    c = load_checkpoint(ck)
+    assert c.config.kind.value == "maskrcnn" and c.config.category.value == "grasp_types"
+    code, _, err = run_cli("train", tiny_root, "--model", "maskrcnn", "-o", tmp_path / "x.pt")
+    assert_one_line_error(code, err, 2, "--category")
+
+
+def _ddp_worker(rank: int, root: str, out_dir: str, port: int) -> None:
+    os.environ.update(
+        RANK=str(rank), WORLD_SIZE="2", LOCAL_RANK=str(rank), MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port)
+    )
+    from momaviz.train import TrainOptions, train
+
+    meta = train(
+        root, ModelConfig(**TINY), TrainOptions(max_iters=2, workers=0, val_loss=False), f"{out_dir}/ddp.pt"
+    )
+    with open(f"{out_dir}/rank{rank}.txt", "w") as f:
+        f.write(meta["weights_sha256"])
+
+
+def test_ddp_two_cpu_ranks_agree_on_weights(tiny_root, tmp_path):
+    import random
+
+    import torch.multiprocessing as tmp
+
+    port = random.randint(29500, 29900)
+    tmp.spawn(_ddp_worker, args=(str(tiny_root), str(tmp_path), port), nprocs=2, join=True)
+    a, b = (tmp_path / "rank0.txt").read_text(), (tmp_path / "rank1.txt").read_text()
+    assert a == b and len(a) == 64
+    meta = load_checkpoint(tmp_path / "ddp.pt").meta
+    assert meta["world_size"] == 2 and meta["batch_size"] == 4
+
+
+def test_learning_rate_warms_up_then_follows_the_schedule():
+    from momaviz.train import TrainOptions, learning_rate
+
+    const = TrainOptions(lr=0.1, warmup_iters=10)
+    assert learning_rate(const, 0, 100, 0.0) == pytest.approx(0.01)
+    assert learning_rate(const, 50, 100, 0.0) == pytest.approx(0.1)
+    cos = TrainOptions(lr=0.1, warmup_iters=10, schedule="cosine")
+    assert learning_rate(cos, 50, 100, 0.0) == pytest.approx(0.05)
+    assert learning_rate(cos, 100, 100, 0.0) == pytest.approx(0.0, abs=1e-12)
+    timed = TrainOptions(lr=0.1, warmup_iters=1, schedule="cosine", minutes=1.0)
+    assert learning_rate(timed, 5, 10**6, 30.0) == pytest.approx(0.05)  # half the minutes gone
+    with pytest.raises(Exception, match="optimizer"):
+        TrainOptions(optimizer="adam")
