@@ -49,8 +49,12 @@ def rrd_limit_option() -> Any:
     )
 
 
-def match_by_option() -> Any:
-    return click.option("--match-by", type=choice(MatchBy), default="image_id", show_default=True)
+def match_by_options(f: Any) -> Any:
+    """--match-by and --category-ids: how a foreign results file's entries find images and classes."""
+    f = click.option("--category-ids", type=click.Choice(["0", "1"]), default="1", show_default=True,
+                     help="The file's first class id: 0 for YOLOv5's 0-based files.")(f)  # fmt: skip
+    return click.option("--match-by", type=choice(MatchBy), default="auto", show_default=True,
+                        help="How entries find their image (see the README).")(f)  # fmt: skip
 
 
 # ------------------------------------------------------------------------------------ check, synth
@@ -147,7 +151,7 @@ def foregrounds(out: Path, seed: int, resolution: float) -> None:
 @click.option("--category", "categories", multiple=True, help="Categories (default: all three).")
 @click.option("--protocol", type=choice(Protocol), default="thesis", show_default=True)
 @click.option("--engine", type=choice(Engine), default="hotcoco", show_default=True)
-@match_by_option()
+@match_by_options
 @click.option("-o", "--output", type=PathType, help="Results file (default: results/NAME.json).")
 @click.option("--rrd", type=PathType, help="Also write an evaluation recording (.rrd).")
 @rrd_limit_option()
@@ -348,7 +352,7 @@ def predict_cmd(root: Path, checkpoint: Path, splits: tuple[str, ...], output: P
 @click.option("--name", help="Model name in the report.")
 @splits_option()
 @click.option("--max-grasps", type=int, default=8, show_default=True, help="Grasps a hand holds.")
-@match_by_option()
+@match_by_options
 @click.option("--device", default="cpu", show_default=True)
 @click.option("-o", "--output", type=PathType, required=True, help="Analysis JSON (a .md goes beside).")
 @click.option("--rrd", type=PathType, help="Also write a recording: grasp menus, report.")

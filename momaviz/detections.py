@@ -12,7 +12,7 @@ import gc
 import json
 import re
 from collections.abc import Iterator
-from enum import StrEnum
+from enum import IntEnum, StrEnum
 from pathlib import Path
 
 import msgspec
@@ -24,8 +24,24 @@ from .taxonomy import CLASSES, Category, Split
 
 
 class MatchBy(StrEnum):
+    """How results entries find their image. ``auto``: by ``file_name`` when every entry has one (as
+    Ultralytics 8.4 writes), else by integer ``image_id``, refused where that is ambiguous (the ground
+    truth's file names are numbers that differ from its ids: a YOLO tool's ``int(stem)`` would then
+    land on the wrong images); string ids are stems. ``stem``: ``image_id`` is the file's stem (an int
+    for a numeric stem, as YOLO tools write it). ``file_name``: ``file_name`` (or a string ``image_id``)."""
+
+    AUTO = "auto"
     IMAGE_ID = "image_id"
+    STEM = "stem"
     FILE_NAME = "file_name"
+
+
+class CategoryIds(IntEnum):
+    """The id of a file's first class: 1 (COCO, Ultralytics, YOLACT, Detectron2, MMDetection) or 0
+    (YOLOv5's ``segment/val.py``)."""
+
+    ONE_BASED = 1
+    ZERO_BASED = 0
 
 
 class Rle(msgspec.Struct, gc=False):
@@ -113,46 +129,100 @@ def _first(bad: np.ndarray) -> int | None:
     return int(idx[0]) if idx.size else None
 
 
+def _numeric_stem_trap(gt: GroundTruthHead) -> str | None:
+    """An example when the ground truth's file names are all numbers and some differs from its id."""
+    if not all(Path(name).stem.isdigit() for name in gt.file_names):
+        return None
+    for iid, name in zip(gt.image_ids, gt.file_names, strict=True):
+        if int(Path(name).stem) != int(iid):
+            return f"{name} has id {int(iid)}"
+    return None
+
+
+def _resolve_rows(
+    path: Path, items: list[Result], gt: GroundTruthHead, split: Split, match_by: MatchBy
+) -> tuple[np.ndarray, list[tuple[int, str]], MatchBy]:
+    """Each entry's row in the ground truth's image table (-1: unknown), problems, the rule used."""
+    problems: list[tuple[int, str]] = []
+    if match_by is MatchBy.AUTO:
+        if all(it.file_name is not None for it in items):
+            match_by = MatchBy.FILE_NAME
+        elif any(type(it.image_id) is str for it in items):
+            match_by = MatchBy.STEM
+        else:
+            example = _numeric_stem_trap(gt)
+            if example is not None:
+                raise PredictionsError(
+                    f"{path}: integer image ids are ambiguous: the ground truth's file names are numbers "
+                    f"that differ from its ids ({example}); say --match-by image_id or --match-by stem"
+                )
+            match_by = MatchBy.IMAGE_ID
+    if match_by is MatchBy.IMAGE_ID:
+        pos = {int(i): j for j, i in enumerate(gt.image_ids)}
+        ids = [it.image_id for it in items]
+        rows = np.array([pos.get(i, -1) if type(i) is int else -2 for i in ids], dtype=np.int64)
+        b = _first(rows == -2)
+        if b is not None:
+            problems.append((b, "'image_id' is not an integer (use --match-by stem or file_name for names)"))
+        b = _first(rows == -1)
+        if b is not None:
+            problems.append((b, f"unknown image id {ids[b]} (not in {split.display})"))
+        return rows, problems, match_by
+    by_name: dict[str | int, int] = {}
+    for j, name in enumerate(gt.file_names):
+        stem = Path(name).stem
+        if match_by is MatchBy.FILE_NAME:
+            by_name[name] = j
+        by_name.setdefault(stem, j)
+        if stem.isdigit():
+            by_name.setdefault(int(stem), j)
+    if match_by is MatchBy.FILE_NAME:
+        keys: list = [it.file_name if it.file_name is not None else it.image_id for it in items]
+        what = "file name"
+    else:
+        keys = [it.image_id for it in items]
+        what = "image stem"
+    rows = np.array([by_name.get(k, -1) for k in keys], dtype=np.int64)
+    b = _first(rows < 0)
+    if b is not None:
+        problems.append((b, f"{what} {keys[b]!r} is not an image of {split.display}"))
+    return rows, problems, match_by
+
+
 def check_results(
     path: Path,
     items: list[Result],
     gt: GroundTruthHead,
     split: Split,
     category: Category,
-    match_by: MatchBy = MatchBy.IMAGE_ID,
+    match_by: MatchBy = MatchBy.AUTO,
+    category_ids: CategoryIds = CategoryIds.ONE_BASED,
 ) -> list[Result]:
     """Check decoded entries against the split's images and the taxonomy (vectorised); the entry
-    reported is the first offending one. With ``match_by`` file_name, ids are resolved in place."""
+    reported is the first offending one. Ids are resolved in place: ``image_id`` becomes the ground
+    truth's id and ``category_id`` 1-based."""
     n = len(items)
     if n == 0:
         return items
-    problems: list[tuple[int, str]] = []
-    pos = {int(i): j for j, i in enumerate(gt.image_ids)}
-    if match_by is MatchBy.FILE_NAME:
-        by_name: dict[str, int] = {}
-        for j, name in enumerate(gt.file_names):
-            by_name[name] = j
-            by_name.setdefault(Path(name).stem, j)
-        keys = [it.file_name if it.file_name is not None else it.image_id for it in items]
-        rows = np.array([by_name.get(k, -1) if isinstance(k, str) else -1 for k in keys], dtype=np.int64)
-        b = _first(rows < 0)
-        if b is not None:
-            problems.append((b, f"file name {keys[b]!r} is not an image of {split.display}"))
-    else:
-        ids = [it.image_id for it in items]
-        rows = np.array([pos.get(i, -1) if type(i) is int else -2 for i in ids], dtype=np.int64)
-        b = _first(rows == -2)
-        if b is not None:
-            problems.append((b, "'image_id' is not an integer (use --match-by file_name for names)"))
-        b = _first(rows == -1)
-        if b is not None:
-            problems.append((b, f"unknown image id {ids[b]} (not in {split.display})"))
+    rows, problems, rule = _resolve_rows(path, items, gt, split, MatchBy(match_by))
     k = len(CLASSES[category])
+    base = int(category_ids)
     cids = np.fromiter((it.category_id for it in items), np.int64, n)
-    b = _first((cids < 1) | (cids > k))
+    b = _first((cids < base) | (cids > k - 1 + base))
     if b is not None:
+        hint = (
+            "; a 0-based file (YOLOv5) needs --category-ids 0"
+            if base == 1 and cids.min() == 0 and cids.max() <= k - 1
+            else "; this file is 1-based: drop --category-ids 0"
+            if base == 0 and cids.min() >= 1 and cids.max() == k
+            else ""
+        )
         problems.append(
-            (b, f"category id {int(cids[b])} is not in the taxonomy (expected 1..{k} for {category.value})")
+            (
+                b,
+                f"category id {int(cids[b])} is not in the taxonomy (expected {base}..{k - 1 + base} "
+                f"for {category.value} with --category-ids {base}){hint}",
+            )
         )
     scores = np.fromiter((it.score for it in items), np.float64, n)
     b = _first(~np.isfinite(scores))
@@ -204,10 +274,13 @@ def check_results(
     if problems:
         i, msg = min(problems)
         raise PredictionsError(f"{path}: entry {i}: {msg}")
-    if match_by is MatchBy.FILE_NAME:
+    if rule is not MatchBy.IMAGE_ID:
         for it, r in zip(items, rows, strict=True):
             it.image_id = int(gt.image_ids[r])
             it.file_name = None
+    if base != 1:
+        for it in items:
+            it.category_id += 1 - base
     return items
 
 
@@ -216,7 +289,8 @@ def read_results(
     gt: GroundTruthHead,
     split: Split,
     category: Category,
-    match_by: MatchBy = MatchBy.IMAGE_ID,
+    match_by: MatchBy = MatchBy.AUTO,
+    category_ids: CategoryIds = CategoryIds.ONE_BASED,
 ) -> list[Result]:
     """Read and check one COCO results file; raises ``PredictionsError`` naming file and entry."""
     path = Path(path)
@@ -224,7 +298,7 @@ def read_results(
         raw = path.read_bytes()
     except FileNotFoundError:
         raise PredictionsError(f"{path}: COCO results file not found") from None
-    return check_results(path, decode_results(path, raw), gt, split, category, match_by)
+    return check_results(path, decode_results(path, raw), gt, split, category, match_by, category_ids)
 
 
 def rle_for_pycocotools(seg: Rle | dict) -> dict:

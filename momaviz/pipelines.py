@@ -8,7 +8,7 @@ from pathlib import Path
 
 from .check import check_dataset
 from .dataset import available_splits, load_split
-from .detections import MatchBy
+from .detections import CategoryIds, MatchBy
 from .errors import DatasetError, UsageError
 from .evaluate import Engine, EvalRequest, evaluate
 from .io import write_bytes_atomic, write_json_atomic
@@ -89,7 +89,8 @@ class EvalJob:
     categories: tuple[Category, ...] = CATEGORIES
     protocol: Protocol = Protocol.THESIS
     engine: Engine = Engine.HOTCOCO
-    match_by: MatchBy = MatchBy.IMAGE_ID
+    match_by: MatchBy = MatchBy.AUTO
+    category_ids: CategoryIds = CategoryIds.ONE_BASED
     output: Path | None = None  # default: results/NAME.json
     rrd: Path | None = None
     rrd_limit: int = 20
@@ -105,6 +106,7 @@ class EvalJob:
             Engine(self.engine),
             MatchBy(self.match_by),
         )
+        self.category_ids = CategoryIds(int(self.category_ids))
         src = self.predictions if self.predictions is not None else self.checkpoint
         self.name = self.name or (src.name if self.predictions is not None else src.stem)  # type: ignore[union-attr]
         self.output = self.output or Path("results") / f"{self.name}.json"
@@ -126,11 +128,12 @@ def evaluate_dir(
     categories: tuple[Category, ...] = CATEGORIES,
     protocol: Protocol = Protocol.THESIS,
     engine: Engine = Engine.HOTCOCO,
-    match_by: MatchBy = MatchBy.IMAGE_ID,
+    match_by: MatchBy = MatchBy.AUTO,
+    category_ids: CategoryIds = CategoryIds.ONE_BASED,
 ) -> ResultsDoc:
     """Load ``pred_dir``'s predictions and evaluate them (no file is written)."""
     heads = GroundTruthHeads(root)
-    preds = load_predictions(root, pred_dir, splits, categories, match_by, heads)
+    preds = load_predictions(root, pred_dir, splits, categories, match_by, heads, category_ids)
     return evaluate(EvalRequest(root, name, splits, categories, protocol, engine), preds, heads=heads)
 
 
@@ -171,7 +174,15 @@ def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
             stage,
         )
     else:
-        preds = load_predictions(root, job.predictions, job.splits, job.categories, job.match_by, heads)  # type: ignore[arg-type]
+        preds = load_predictions(
+            root,
+            job.predictions,
+            job.splits,
+            job.categories,
+            job.match_by,
+            heads,
+            job.category_ids,  # type: ignore[arg-type]
+        )
     req = EvalRequest(root, job.name, job.splits, job.categories, job.protocol, job.engine, model)  # type: ignore[arg-type]
     bar = stage("eval", len(job.splits) * len(job.categories) * 2)
     doc = evaluate(req, preds, progress=lambda _msg: bar.update(1), heads=heads)
@@ -196,13 +207,15 @@ class AnalysisJob:
     name: str | None = None
     splits: tuple[Split, ...] = EVAL_SPLITS
     max_grasps: int = 8
-    match_by: MatchBy = MatchBy.IMAGE_ID
+    match_by: MatchBy = MatchBy.AUTO
+    category_ids: CategoryIds = CategoryIds.ONE_BASED
     device: str = "cpu"
     rrd: Path | None = None
     rrd_limit: int = 20
 
     def __post_init__(self) -> None:
         _one_source(self.predictions, self.checkpoint)
+        self.category_ids = CategoryIds(int(self.category_ids))
         if self.max_grasps < 1:
             raise UsageError("--max-grasps must be at least 1")
         if self.rrd is not None:
@@ -228,7 +241,14 @@ def run_analysis(job: AnalysisJob, stage: Stage = silent) -> AnalysisOutcome:
             root, job.checkpoint, job.splits, ANALYSIS_PREDICT_THRESHOLD, job.device, stage=stage
         )
     else:
-        preds = load_predictions(root, job.predictions, job.splits, CATEGORIES, job.match_by)  # type: ignore[arg-type]
+        preds = load_predictions(
+            root,
+            job.predictions,
+            job.splits,
+            CATEGORIES,
+            job.match_by,
+            category_ids=job.category_ids,  # type: ignore[arg-type]
+        )
     from .analyze import analyze
 
     bar = stage("analyze", len(job.splits) * 3)

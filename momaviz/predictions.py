@@ -14,7 +14,7 @@ from pathlib import Path
 import msgspec
 
 from .dataset import GroundTruthHead, annotation_path, read_ground_truth_head
-from .detections import MatchBy, Result, gc_paused, read_results
+from .detections import CategoryIds, MatchBy, Result, gc_paused, read_results
 from .errors import PredictionsError
 from .io import sha256_file, write_json_atomic
 from .taxonomy import Category, Split
@@ -44,6 +44,8 @@ class Predictions:
     entries: dict[Key, list[Result]] = field(default_factory=dict)
     files: dict[Key, Path] = field(default_factory=dict)
     from_files: bool = False
+    match_by: MatchBy = MatchBy.AUTO  # how the files' entries were matched to images
+    category_ids: CategoryIds = CategoryIds.ONE_BASED  # the files' first class id
 
     def get(self, split: Split, category: Category) -> list[Result] | None:
         return self.entries.get((split, category))
@@ -73,15 +75,17 @@ def load_predictions(
     pred_dir: str | Path,
     splits: Iterable[Split],
     categories: Iterable[Category],
-    match_by: MatchBy = MatchBy.IMAGE_ID,
+    match_by: MatchBy = MatchBy.AUTO,
     heads: GroundTruthHeads | None = None,
+    category_ids: CategoryIds = CategoryIds.ONE_BASED,
 ) -> Predictions:
-    """Read and check the predictions files of ``pred_dir`` that exist for ``splits`` x ``categories``."""
+    """Read and check the predictions files of ``pred_dir`` that exist for ``splits`` x ``categories``
+    (``match_by``: how entries find their image; ``category_ids``: 0 for 0-based files)."""
     pred_dir = Path(pred_dir)
     if not pred_dir.is_dir():
         raise PredictionsError(f"{pred_dir}: predictions folder not found")
     heads = heads or GroundTruthHeads(root)
-    out = Predictions(from_files=True)
+    out = Predictions(from_files=True, match_by=MatchBy(match_by), category_ids=CategoryIds(category_ids))
     cats = tuple(categories)
     for s in splits:
         for c in cats:
@@ -89,16 +93,22 @@ def load_predictions(
             if f is None:
                 continue
             with gc_paused():
-                out.entries[(s, c)] = read_results(f, heads.get(s, c), s, c, MatchBy(match_by))
+                out.entries[(s, c)] = read_results(f, heads.get(s, c), s, c, out.match_by, out.category_ids)
             out.files[(s, c)] = f
     return out
 
 
-def file_refs(preds: Predictions) -> dict[str, dict[str, dict[str, str]]]:
-    """split -> category -> {path, sha256} of the files the predictions came from."""
-    out: dict[str, dict[str, dict[str, str]]] = {}
+def file_refs(preds: Predictions) -> dict[str, dict[str, dict[str, object]]]:
+    """split -> category -> {path, sha256 (and match_by / category_ids where not the default)} of the
+    files the predictions came from."""
+    out: dict[str, dict[str, dict[str, object]]] = {}
+    extra: dict[str, object] = {}
+    if preds.match_by is not MatchBy.AUTO:
+        extra["match_by"] = preds.match_by.value
+    if preds.category_ids is not CategoryIds.ONE_BASED:
+        extra["category_ids"] = int(preds.category_ids)
     for (s, c), f in preds.files.items():
-        out.setdefault(s.value, {})[c.value] = {"path": str(f), "sha256": sha256_file(f)}
+        out.setdefault(s.value, {})[c.value] = {"path": str(f), "sha256": sha256_file(f), **extra}
     return out
 
 

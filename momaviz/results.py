@@ -98,6 +98,8 @@ class ProtocolInfo(msgspec.Struct):
 class FileRef(msgspec.Struct):
     path: str
     sha256: str
+    match_by: str | UnsetType = UNSET  # how entries were matched to images, where not "auto"
+    category_ids: int | UnsetType = UNSET  # 0 for a 0-based file
 
 
 class DatasetRef(msgspec.Struct):
