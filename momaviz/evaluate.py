@@ -358,6 +358,7 @@ def evaluate(
             for t in IOU_TYPES:
                 if progress:
                     progress(f"{split.display} {c.value} {t}")
+                entries = predictions.for_iou(split, c, t) or []
                 if t == "segm" and any(e.segmentation is None for e in entries):
                     doc.not_evaluated.append(
                         NotEvaluated(split.value, c.value, t, "predictions have no masks")

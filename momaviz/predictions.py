@@ -43,12 +43,23 @@ class Predictions:
 
     entries: dict[Key, list[Result]] = field(default_factory=dict)
     files: dict[Key, Path] = field(default_factory=dict)
+    # a box file and a mask file (YOLACT, MMDetection): box AP from the boxes, mask AP from the masks
+    masks: dict[Key, list[Result]] = field(default_factory=dict)
+    mask_files: dict[Key, Path] = field(default_factory=dict)
     from_files: bool = False
     match_by: MatchBy = MatchBy.AUTO  # how the files' entries were matched to images
     category_ids: CategoryIds = CategoryIds.ONE_BASED  # the files' first class id
 
     def get(self, split: Split, category: Category) -> list[Result] | None:
+        """The entries (for a box + mask pair: box entries, with their masks where the two files
+        pair one to one, as YOLACT and MMDetection write them)."""
         return self.entries.get((split, category))
+
+    def for_iou(self, split: Split, category: Category, iou_type: str) -> list[Result] | None:
+        """The entries that score ``iou_type``: a pair's mask file for masks, else ``get``."""
+        if iou_type == "segm" and (split, category) in self.masks:
+            return self.masks[(split, category)]
+        return self.get(split, category)
 
     def __contains__(self, key: Key) -> bool:
         return key in self.entries
@@ -68,6 +79,32 @@ def predictions_file(pred_dir: Path, split: Split, category: Category) -> Path |
         if p.is_file():
             return p
     return None
+
+
+PAIR_SUFFIXES = (".bbox.json", ".segm.json")  # PRED_DIR/<split>/<category>.bbox.json + .segm.json
+
+
+def paired_files(pred_dir: Path, split: Split, category: Category) -> tuple[Path, Path] | None:
+    """``<category>.bbox.json`` and ``<category>.segm.json`` (both, or ``None``)."""
+    for name in (split.value, split.display):
+        b, m = (Path(pred_dir) / name / f"{category.value}{sfx}" for sfx in PAIR_SUFFIXES)
+        if b.is_file() and m.is_file():
+            return b, m
+    return None
+
+
+def _pair(boxes: list[Result], masks: list[Result]) -> list[Result]:
+    """Box entries with the masks of a mask file written one per detection in the same order; the
+    box entries alone where the two files do not pair so."""
+    same = len(boxes) == len(masks) and all(
+        (b.image_id, b.category_id) == (m.image_id, m.category_id) and abs(b.score - m.score) < 1e-6
+        for b, m in zip(boxes, masks, strict=True)
+    )
+    if not same:
+        return boxes
+    for b, m in zip(boxes, masks, strict=True):
+        b.segmentation = m.segmentation
+    return boxes
 
 
 def load_predictions(
@@ -90,11 +127,22 @@ def load_predictions(
     for s in splits:
         for c in cats:
             f = predictions_file(pred_dir, s, c)
-            if f is None:
+            pair = None if f is not None else paired_files(pred_dir, s, c)
+            if f is None and pair is None:
                 continue
+            read = [f] if f is not None else list(pair)  # type: ignore[arg-type]
             with gc_paused():
-                out.entries[(s, c)] = read_results(f, heads.get(s, c), s, c, out.match_by, out.category_ids)
-            out.files[(s, c)] = f
+                loaded = [
+                    read_results(p, heads.get(s, c), s, c, out.match_by, out.category_ids) for p in read
+                ]
+            out.files[(s, c)] = read[0]
+            if pair is None:
+                out.entries[(s, c)] = loaded[0]
+                continue
+            if any(e.segmentation is None for e in loaded[1]):
+                raise PredictionsError(f"{pair[1]}: a mask file's entries need a 'segmentation'")
+            out.masks[(s, c)], out.mask_files[(s, c)] = list(loaded[1]), pair[1]
+            out.entries[(s, c)] = _pair([msgspec.structs.replace(e) for e in loaded[0]], loaded[1])
     return out
 
 
@@ -108,7 +156,11 @@ def file_refs(preds: Predictions) -> dict[str, dict[str, dict[str, object]]]:
     if preds.category_ids is not CategoryIds.ONE_BASED:
         extra["category_ids"] = int(preds.category_ids)
     for (s, c), f in preds.files.items():
-        out.setdefault(s.value, {})[c.value] = {"path": str(f), "sha256": sha256_file(f), **extra}
+        ref: dict[str, object] = {"path": str(f), "sha256": sha256_file(f), **extra}
+        if (s, c) in preds.mask_files:
+            m = preds.mask_files[(s, c)]
+            ref |= {"masks_path": str(m), "masks_sha256": sha256_file(m)}
+        out.setdefault(s.value, {})[c.value] = ref
     return out
 
 

@@ -100,6 +100,8 @@ class FileRef(msgspec.Struct):
     sha256: str
     match_by: str | UnsetType = UNSET  # how entries were matched to images, where not "auto"
     category_ids: int | UnsetType = UNSET  # 0 for a 0-based file
+    masks_path: str | UnsetType = UNSET  # a box + mask pair: the mask file (``path`` is the box file)
+    masks_sha256: str | UnsetType = UNSET
 
 
 class DatasetRef(msgspec.Struct):

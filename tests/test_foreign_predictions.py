@@ -168,3 +168,64 @@ def test_string_stems_as_ultralytics_writes_for_non_numeric_names(tmp_path):
     code, doc, err = _eval(root, pred, tmp_path / "r.json", *COCO_PROTOCOL)
     assert code == 0, err
     assert _ap(doc, "bbox") == pytest.approx(_nonzero(pycocotools_ap50(gt, preds, "bbox")), abs=1e-9)
+
+
+def _yolact_pair(preds: list[dict]) -> tuple[list[dict], list[dict]]:
+    """YOLACT's ``--output_coco_json``: bbox_detections.json (xywh to 0.1 px, no mask) and
+    mask_detections.json (RLE, no box), one entry of each per detection, in the same order."""
+    boxes = [
+        {
+            "image_id": d["image_id"],
+            "category_id": d["category_id"],
+            "bbox": [round(v, 1) for v in d["bbox"]],
+            "score": d["score"],
+        }
+        for d in preds
+    ]
+    masks = [
+        {
+            "image_id": d["image_id"],
+            "category_id": d["category_id"],
+            "segmentation": d["segmentation"],
+            "score": d["score"],
+        }
+        for d in preds
+    ]
+    return boxes, masks
+
+
+def test_a_yolact_or_mmdetection_box_and_mask_pair_scores_each_file_for_its_own_iou_type(tmp_path):
+    gt, preds = _fixture()
+    boxes, masks = _yolact_pair(preds)
+    root, pred = _layout(tmp_path, gt, boxes, name="objects.bbox.json")
+    (pred / "val-s1" / "objects.segm.json").write_text(json.dumps(masks))
+    code, doc, err = _eval(root, pred, tmp_path / "r.json", *COCO_PROTOCOL)
+    assert code == 0, err
+    assert _ap(doc, "bbox") == pytest.approx(_nonzero(pycocotools_ap50(gt, boxes, "bbox")), abs=1e-9)
+    assert _ap(doc, "segm") == pytest.approx(_nonzero(pycocotools_ap50(gt, masks, "segm")), abs=1e-9)
+    ref = doc["provenance"]["predictions"]["val-s1"]["objects"]
+    assert ref["path"].endswith("objects.bbox.json") and ref["masks_path"].endswith("objects.segm.json")
+
+
+def test_a_pair_written_one_to_one_gives_later_stages_boxes_with_their_masks(tmp_path):
+    from momaviz.predictions import load_predictions
+    from momaviz.taxonomy import Split
+
+    gt, preds = _fixture()
+    boxes, masks = _yolact_pair(preds)
+    root, pred = _layout(tmp_path, gt, boxes, name="objects.bbox.json")
+    (pred / "val-s1" / "objects.segm.json").write_text(json.dumps(masks))
+    loaded = load_predictions(root, pred, (Split.VAL_S1,), (Category.OBJECTS,))
+    merged = loaded.get(Split.VAL_S1, Category.OBJECTS)
+    assert all(e.bbox is not None and e.segmentation is not None for e in merged)
+    assert loaded.for_iou(Split.VAL_S1, Category.OBJECTS, "segm")[0].bbox is None
+
+
+def test_a_detectron2_file_with_both_in_each_entry_scores_as_pycocotools(tmp_path):
+    gt, preds = _fixture()
+    d2 = [{k: v for k, v in d.items() if k != "file_name"} for d in preds]  # COCOEvaluator's entries
+    root, pred = _layout(tmp_path, gt, d2)
+    code, doc, err = _eval(root, pred, tmp_path / "r.json", *COCO_PROTOCOL)
+    assert code == 0, err
+    for t in ("bbox", "segm"):
+        assert _ap(doc, t) == pytest.approx(_nonzero(pycocotools_ap50(gt, d2, t)), abs=1e-9)
