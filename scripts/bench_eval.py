@@ -26,7 +26,7 @@ from pycocotools.coco import COCO
 from pycocotools.cocoeval import COCOeval
 
 from momaviz.pipelines import evaluate_dir
-from momaviz.taxonomy import CATEGORIES, CLASSES, Split
+from momaviz.taxonomy import CATEGORIES, CLASSES, Category, Split
 
 W, H = 960, 540
 
@@ -142,10 +142,7 @@ def main() -> None:
             print(f"  momaviz {ta[-1]:.2f} s   pycocotools {tb[-1]:.2f} s   ratio {tb[-1] / ta[-1]:.1f}x")
         worst = 0.0
         for (c, t), aps in ref.items():
-            got = [
-                doc["splits"]["test-s"][c][t]["ap"][n]
-                for n in CLASSES[next(x for x in CATEGORIES if x.value == c)]
-            ]
+            got = list(doc.block(Split.TEST_S, Category(c), t).ap.values())
             worst = max(worst, max(abs(x - y) for x, y in zip(got, aps, strict=True)))
         ma, mb = statistics.median(ta), statistics.median(tb)
         print(f"momaviz eval (median of {a.repeats}): {ma:.2f} s")

@@ -187,7 +187,7 @@ def main() -> None:
         preds, block = predict_splits(eroot, ck, (Split.VAL_S1,), device=a.device, workers=0)
         evaluate(EvalRequest(eroot, "light", splits=(Split.VAL_S1,), model=block), preds)
         dt = time.perf_counter() - t0
-        ndet = sum(len(v) for v in preds.values())
+        ndet = sum(len(v) for v in preds.entries.values())
         print(
             f"eval --checkpoint, light backbone ({'trained ' + str(ck) if a.light_checkpoint else 'random weights'}): "
             f"{n / dt:.1f} images/s over {n} Val-S1 images of {eroot}, {ndet} detections kept"
