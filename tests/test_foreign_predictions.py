@@ -20,13 +20,11 @@ from momaviz.taxonomy import CLASSES, Category
 
 from .conftest import assert_one_line_error, run_cli
 
-FIXTURE = Path(__file__).resolve().parents[2] / "shared" / "fixtures" / "ultralytics-8.4"
+FIXTURE = Path(__file__).parent / "fixtures" / "ultralytics-8.4"  # a copy of shared/fixtures/ultralytics-8.4
 NAMES = CLASSES[Category.OBJECTS]
 
 
 def _fixture() -> tuple[dict, list[dict]]:
-    if not FIXTURE.is_dir():
-        pytest.skip(f"{FIXTURE} not present")
     return json.loads((FIXTURE / "objects.json").read_text()), json.loads(
         (FIXTURE / "predictions.json").read_text()
     )
