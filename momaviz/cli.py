@@ -57,9 +57,6 @@ def match_by_options(f: Any) -> Any:
                         help="How entries find their image (see the README).")(f)  # fmt: skip
 
 
-# ------------------------------------------------------------------------------------ check, synth
-
-
 @main.command()
 @click.argument("root", type=PathType)
 @splits_option("Split to check (repeat or comma-separate; default: all present).")
@@ -139,9 +136,6 @@ def foregrounds(out: Path, seed: int, resolution: float) -> None:
     click.echo(f"wrote {n} foreground images and manifest.json to {out}")
 
 
-# ------------------------------------------------------------------------------------ eval, tables
-
-
 @main.command("eval")
 @click.argument("root", type=PathType)
 @click.option("--predictions", type=PathType, help="PRED_DIR/<split>/<category>.json (COCO results).")
@@ -198,9 +192,6 @@ def tables(results: tuple[Path, ...], reference: str | None, fmt: str, output: P
         click.echo(text, nl=False)
 
 
-# ------------------------------------------------------------------------------------------- view
-
-
 @main.command()
 @click.argument("root", type=PathType)
 @click.option("--split", "splits", multiple=True, help="Splits to show (default: all present).")
@@ -222,8 +213,6 @@ def view(root: Path, splits: tuple[str, ...], limit: int | None, with_check: boo
     click.echo(f"logged {n} images to {output} in {time.perf_counter() - t0:.1f} s{found}")
     click.echo(f"open it with: rerun {output}")
 
-
-# ------------------------------------------------------------------------------------ train, predict
 
 _MODEL_KEYS = ("kind", "backbone", "min_size", "max_size", "task_head", "roi_sampling")
 
@@ -342,9 +331,6 @@ def predict_cmd(root: Path, checkpoint: Path, splits: tuple[str, ...], output: P
     click.echo(f"wrote {n} detections in {len(paths)} files under {output}")
 
 
-# ---------------------------------------------------------------------------------------- analyze
-
-
 @main.command("analyze")
 @click.argument("root", type=PathType)
 @click.option("--predictions", type=PathType, help="PRED_DIR/<split>/<category>.json.")
@@ -372,9 +358,6 @@ def analyze_cmd(root: Path, splits: tuple[str, ...], **kw: Any) -> None:
     click.echo(f"analysis written to {job.output} and {job.output.with_suffix('.md')}")
     if job.rrd is not None:
         click.echo(f"recording written to {job.rrd}  (open it with: rerun {job.rrd})")
-
-
-# ------------------------------------------------------------------------------------------- demo
 
 
 @main.command()
