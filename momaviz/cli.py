@@ -49,6 +49,14 @@ def rrd_limit_option() -> Any:
     )
 
 
+def checkpoint_options(f: Any) -> Any:
+    """--checkpoint (repeatable: one per category) and the input sizes that replace a checkpoint's."""
+    f = click.option("--max-size", type=int, help="Input max size (a torchvision checkpoint: 1344).")(f)
+    f = click.option("--min-size", type=int, help="Input min size (a torchvision checkpoint: 800).")(f)
+    return click.option("--checkpoint", type=PathType, multiple=True,
+                        help="momaviz or torchvision Mask R-CNN checkpoint; repeat for one per category.")(f)  # fmt: skip
+
+
 def match_by_options(f: Any) -> Any:
     """--match-by and --category-ids: how a foreign results file's entries find images and classes."""
     f = click.option("--category-ids", type=click.Choice(["0", "1"]), default="1", show_default=True,
@@ -139,7 +147,7 @@ def foregrounds(out: Path, seed: int, resolution: float) -> None:
 @main.command("eval")
 @click.argument("root", type=PathType)
 @click.option("--predictions", type=PathType, help="PRED_DIR/<split>/<category>.json (COCO results).")
-@click.option("--checkpoint", type=PathType, help="Predict with this checkpoint, then evaluate.")
+@checkpoint_options
 @click.option("--name", help="Model name in the results file and tables (default: folder / checkpoint name).")
 @splits_option()
 @click.option("--category", "categories", multiple=True, help="Categories (default: all three).")
@@ -163,12 +171,14 @@ def eval_cmd(root: Path, splits: tuple[str, ...], categories: tuple[str, ...], *
     from .report import results_text
 
     job = EvalJob(
-        root, splits=parse_splits(splits, EVAL_SPLITS), categories=parse_categories(categories), **kw
+        root, splits=parse_splits(splits, EVAL_SPLITS), categories=parse_categories(categories, None), **kw
     )
     with Bars() as bars:
         r = run_eval(job, bars)
     click.echo(results_text(r.doc))
     click.echo(f"\nresults written to {r.output}")
+    if r.predictions_dir is not None:
+        click.echo(f"predictions kept in {r.predictions_dir}  (for analyze --predictions)")
     if r.recording is not None:
         click.echo(f"recording written to {r.recording}  (open it with: rerun {r.recording})")
 
@@ -308,7 +318,9 @@ def train_cmd(
 
 @main.command("predict")
 @click.argument("root", type=PathType)
-@click.option("--checkpoint", type=PathType, required=True)
+@checkpoint_options
+@click.option("--category", "categories", multiple=True,
+              help="Only these categories (a torchvision checkpoint's, where its class count is not enough).")  # fmt: skip
 @splits_option()
 @click.option("--device", default="cpu", show_default=True)
 @click.option("--batch-size", type=int, default=4, show_default=True)
@@ -316,17 +328,29 @@ def train_cmd(
 @click.option("--workers", type=int, default=1, show_default=True)
 @click.option("-o", "--output", type=PathType, required=True, help="PRED_DIR to write.")
 @handle_errors
-def predict_cmd(root: Path, checkpoint: Path, splits: tuple[str, ...], output: Path, **kw: Any) -> None:
-    """Predict with a checkpoint; write COCO results.
+def predict_cmd(
+    root: Path,
+    checkpoint: tuple[Path, ...],
+    categories: tuple[str, ...],
+    splits: tuple[str, ...],
+    output: Path,
+    min_size: int | None,
+    max_size: int | None,
+    device: str,
+    batch_size: int,
+    **kw: Any,
+) -> None:
+    """Predict with checkpoints; write COCO results.
 
     Layout: PRED_DIR/<split>/<category>.json.
     """
-    from .pipelines import run_predict
+    from .pipelines import ModelSource, run_predict
 
+    source = ModelSource(
+        checkpoint, parse_categories(categories, None), min_size, max_size, device, batch_size
+    )
     with Bars() as bars:
-        preds, paths = run_predict(
-            root, checkpoint, parse_splits(splits, EVAL_SPLITS), output, stage=bars, **kw
-        )  # type: ignore[arg-type]
+        preds, paths = run_predict(root, source, parse_splits(splits, EVAL_SPLITS), output, stage=bars, **kw)
     n = sum(len(v) for v in preds.entries.values())
     click.echo(f"wrote {n} detections in {len(paths)} files under {output}")
 
@@ -334,7 +358,7 @@ def predict_cmd(root: Path, checkpoint: Path, splits: tuple[str, ...], output: P
 @main.command("analyze")
 @click.argument("root", type=PathType)
 @click.option("--predictions", type=PathType, help="PRED_DIR/<split>/<category>.json.")
-@click.option("--checkpoint", type=PathType, help="Predict with this checkpoint first.")
+@checkpoint_options
 @click.option("--name", help="Model name in the report.")
 @splits_option()
 @click.option("--max-grasps", type=int, default=8, show_default=True, help="Grasps a hand holds.")

@@ -12,7 +12,7 @@ from .dataset import MANIFEST
 from .evaluate import EvalRequest, evaluate
 from .io import write_bytes_atomic
 from .models.config import ModelConfig
-from .pipelines import predict, record_eval
+from .pipelines import ModelSource, predict, record_eval
 from .progress import Stage, silent
 from .protocol import THESIS_SCORE
 from .report import build_tables
@@ -102,7 +102,11 @@ def run_demo(cfg: DemoConfig, stage: Stage = silent) -> dict:
     for name, ckp in models:
         t = time.perf_counter()
         preds, block = predict(
-            data, ckp, EVAL_SPLITS, THESIS_SCORE, stage=lambda n, k, c=ckp: stage(f"{n} {c.stem}", k)
+            data,
+            ModelSource((ckp,)),
+            EVAL_SPLITS,
+            THESIS_SCORE,
+            stage=lambda n, k, c=ckp: stage(f"{n} {c.stem}", k),
         )
         doc = evaluate(EvalRequest(data, name, EVAL_SPLITS, preds.categories(), model=block), preds)
         out = cfg.results_dir / f"{ckp.stem}.json"

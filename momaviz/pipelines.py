@@ -21,9 +21,21 @@ from .results import ResultsDoc, write_results_file
 from .taxonomy import CATEGORIES, EVAL_SPLITS, Category, Split
 
 
-def _one_source(predictions: Path | None, checkpoint: Path | None) -> None:
-    if (predictions is None) == (checkpoint is None):
-        raise UsageError("give exactly one of --predictions PRED_DIR or --checkpoint CKPT")
+def _one_source(predictions: Path | None, checkpoints: tuple[Path, ...]) -> None:
+    if (predictions is None) == (not checkpoints):
+        raise UsageError("give exactly one of --predictions PRED_DIR or --checkpoint CKPT (repeatable)")
+
+
+def _checkpoints(value: Path | tuple[Path, ...] | list[Path] | None) -> tuple[Path, ...]:
+    if value is None:
+        return ()
+    return (Path(value),) if isinstance(value, str | Path) else tuple(Path(v) for v in value)
+
+
+def _default_name(predictions: Path | None, checkpoints: tuple[Path, ...]) -> str:
+    if predictions is not None:
+        return predictions.name
+    return "+".join(c.stem for c in checkpoints)
 
 
 def _limit(value: int, option: str) -> None:
@@ -31,46 +43,58 @@ def _limit(value: int, option: str) -> None:
         raise UsageError(f"{option} must be >= 0, got {value}")
 
 
+@dataclass(frozen=True)
+class ModelSource:
+    """Checkpoints to predict with: momaviz's or torchvision's, one per category or a MAD-Net.
+    ``min_size``/``max_size`` replace the checkpoints' input sizes (torchvision's: 800/1344)."""
+
+    checkpoints: tuple[Path, ...]
+    categories: tuple[Category, ...] | None = None  # predict only these (and a torchvision one's)
+    min_size: int | None = None
+    max_size: int | None = None
+    device: str = "cpu"
+    batch_size: int = 4
+
+
 def predict(
     root: Path,
-    checkpoint: Path,
+    source: ModelSource,
     splits: tuple[Split, ...],
     score_threshold: float,
-    device: str = "cpu",
-    batch_size: int = 4,
     workers: int = 0,
     stage: Stage = silent,
 ) -> tuple[Predictions, dict]:
-    """A checkpoint's predictions on ``splits`` and its model block (see ``predict.predict_splits``)."""
+    """The checkpoints' predictions on ``splits`` and the model block (see ``predict.predict_splits``)."""
     from .predict import predict_splits
 
     bar = stage("predict", 0)
     return predict_splits(
         root,
-        checkpoint,
+        source.checkpoints,
         splits,
-        device=device,
-        batch_size=batch_size,
+        device=source.device,
+        batch_size=source.batch_size,
         score_threshold=score_threshold,
         workers=workers,
         progress=bar.update,
         total=lambda n: setattr(bar, "total", n),
+        categories=source.categories,
+        min_size=source.min_size,
+        max_size=source.max_size,
     )
 
 
 def run_predict(
     root: Path,
-    checkpoint: Path,
+    source: ModelSource,
     splits: tuple[Split, ...],
     output: Path,
     score_threshold: float,
-    device: str = "cpu",
-    batch_size: int = 4,
     workers: int = 1,
     stage: Stage = silent,
 ) -> tuple[Predictions, list[Path]]:
     """Predict and write ``output/<split>/<category>.json``; returns the predictions and the files."""
-    preds, _ = predict(root, checkpoint, splits, score_threshold, device, batch_size, workers, stage)
+    preds, _ = predict(root, source, splits, score_threshold, workers, stage)
     return preds, write_predictions(output, preds)
 
 
@@ -83,10 +107,10 @@ class EvalJob:
 
     root: Path
     predictions: Path | None = None
-    checkpoint: Path | None = None
-    name: str | None = None  # default: the folder's / checkpoint's name
+    checkpoint: tuple[Path, ...] = ()  # one or more (one per category); a single Path is taken too
+    name: str | None = None  # default: the folder's / checkpoints' names
     splits: tuple[Split, ...] = EVAL_SPLITS
-    categories: tuple[Category, ...] = CATEGORIES
+    categories: tuple[Category, ...] | None = None  # default: all three, or what the checkpoints cover
     protocol: Protocol = Protocol.THESIS
     engine: Engine = Engine.HOTCOCO
     match_by: MatchBy = MatchBy.AUTO
@@ -96,8 +120,12 @@ class EvalJob:
     rrd_limit: int = 20
     device: str = "cpu"
     batch_size: int = 4
+    min_size: int | None = None
+    max_size: int | None = None
+    keep_predictions: bool = True  # with checkpoints: write them to OUTPUT's .predictions folder
 
     def __post_init__(self) -> None:
+        self.checkpoint = _checkpoints(self.checkpoint)
         _one_source(self.predictions, self.checkpoint)
         if self.rrd is not None:
             _limit(self.rrd_limit, "--rrd-limit")
@@ -107,9 +135,18 @@ class EvalJob:
             MatchBy(self.match_by),
         )
         self.category_ids = CategoryIds(int(self.category_ids))
-        src = self.predictions if self.predictions is not None else self.checkpoint
-        self.name = self.name or (src.name if self.predictions is not None else src.stem)  # type: ignore[union-attr]
-        self.output = self.output or Path("results") / f"{self.name}.json"
+        self.name = self.name or _default_name(self.predictions, self.checkpoint)
+        self.output = Path(self.output or Path("results") / f"{self.name}.json")
+
+    def source(self) -> ModelSource:
+        return ModelSource(
+            self.checkpoint, self.categories, self.min_size, self.max_size, self.device, self.batch_size
+        )
+
+    @property
+    def predictions_dir(self) -> Path:
+        """Where the predictions a checkpoint made are kept: ``OUTPUT`` with ``.predictions``."""
+        return self.output.with_suffix(".predictions")  # type: ignore[union-attr]
 
 
 @dataclass
@@ -118,6 +155,7 @@ class EvalOutcome:
     output: Path
     predictions: Predictions
     recording: Path | None = None
+    predictions_dir: Path | None = None  # the kept predictions of a checkpoint run
 
 
 def evaluate_dir(
@@ -162,32 +200,28 @@ def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
     root = Path(job.root)
     heads = GroundTruthHeads(root)
     model: dict = {}
-    if job.checkpoint is not None:
-        preds, model = predict(
-            root,
-            job.checkpoint,
-            job.splits,
-            job.protocol.predict_threshold,
-            job.device,
-            job.batch_size,
-            0,
-            stage,
-        )
+    if job.checkpoint:
+        preds, model = predict(root, job.source(), job.splits, job.protocol.predict_threshold, 0, stage)
+        categories = job.categories or preds.categories() or CATEGORIES
     else:
+        categories = job.categories or CATEGORIES
         preds = load_predictions(
             root,
             job.predictions,
             job.splits,
-            job.categories,
+            categories,
             job.match_by,
             heads,
             job.category_ids,  # type: ignore[arg-type]
         )
-    req = EvalRequest(root, job.name, job.splits, job.categories, job.protocol, job.engine, model)  # type: ignore[arg-type]
-    bar = stage("eval", len(job.splits) * len(job.categories) * 2)
+    req = EvalRequest(root, job.name, job.splits, categories, job.protocol, job.engine, model)  # type: ignore[arg-type]
+    bar = stage("eval", len(job.splits) * len(categories) * 2)
     doc = evaluate(req, preds, progress=lambda _msg: bar.update(1), heads=heads)
     write_results_file(job.output, doc)  # type: ignore[arg-type]
     out = EvalOutcome(doc, job.output, preds)  # type: ignore[arg-type]
+    if job.checkpoint and job.keep_predictions:
+        write_predictions(job.predictions_dir, preds)
+        out.predictions_dir = job.predictions_dir
     if job.rrd is not None:
         thesis_md = "\n" + build_tables([job.output], reference="thesis")  # type: ignore[list-item]
         record_eval(root, doc, preds, job.splits, job.rrd, job.rrd_limit, thesis_md, stage)
@@ -203,7 +237,7 @@ class AnalysisJob:
     root: Path
     output: Path  # the analysis JSON; the markdown report goes beside it (.md)
     predictions: Path | None = None
-    checkpoint: Path | None = None
+    checkpoint: tuple[Path, ...] = ()  # one or more (one per category)
     name: str | None = None
     splits: tuple[Split, ...] = EVAL_SPLITS
     max_grasps: int = 8
@@ -212,16 +246,18 @@ class AnalysisJob:
     device: str = "cpu"
     rrd: Path | None = None
     rrd_limit: int = 20
+    min_size: int | None = None
+    max_size: int | None = None
 
     def __post_init__(self) -> None:
+        self.checkpoint = _checkpoints(self.checkpoint)
         _one_source(self.predictions, self.checkpoint)
         self.category_ids = CategoryIds(int(self.category_ids))
         if self.max_grasps < 1:
             raise UsageError("--max-grasps must be at least 1")
         if self.rrd is not None:
             _limit(self.rrd_limit, "--rrd-limit")
-        src = self.predictions if self.predictions is not None else self.checkpoint
-        self.name = self.name or (src.name if self.predictions is not None else src.stem)  # type: ignore[union-attr]
+        self.name = self.name or _default_name(self.predictions, self.checkpoint)
 
 
 @dataclass
@@ -236,10 +272,9 @@ def run_analysis(job: AnalysisJob, stage: Stage = silent) -> AnalysisOutcome:
     ``job.rrd``, a recording of the grasp menus. A checkpoint predicts down to half the lowest
     analysis threshold (the twin analysis looks below the thesis's 0.5 too)."""
     root = Path(job.root)
-    if job.checkpoint is not None:
-        preds, _ = predict(
-            root, job.checkpoint, job.splits, ANALYSIS_PREDICT_THRESHOLD, job.device, stage=stage
-        )
+    if job.checkpoint:
+        source = ModelSource(job.checkpoint, None, job.min_size, job.max_size, job.device)
+        preds, _ = predict(root, source, job.splits, ANALYSIS_PREDICT_THRESHOLD, stage=stage)
     else:
         preds = load_predictions(
             root,

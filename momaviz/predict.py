@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +13,7 @@ from torch.utils.data import DataLoader, Dataset
 
 from .dataset import SplitData, load_split
 from .detections import Result, Rle
-from .errors import DatasetError
+from .errors import CheckpointError, DatasetError, UsageError
 from .models.checkpoint import Checkpoint, load_checkpoint
 from .models.config import ModelKind
 from .predictions import Predictions
@@ -114,9 +114,56 @@ def predict_split(
     return out
 
 
+def model_block(ck: Checkpoint, path: str | Path) -> dict:
+    """What the results file says about one checkpoint (``ModelInfo``'s fields)."""
+    return {
+        "kind": ck.config.kind.value,
+        "backbone": ck.config.backbone,
+        "categories": [c.value for c in ck.config.categories],
+        "checkpoint": str(path),
+        "config": ck.config.to_json(),
+        "training": {k: v for k, v in ck.meta.items() if k != "train_state"},
+    }
+
+
+def load_checkpoints(
+    checkpoints: Sequence[str | Path],
+    categories: tuple[Category, ...] | None = None,
+    min_size: int | None = None,
+    max_size: int | None = None,
+) -> list[tuple[Path, Checkpoint, tuple[Category, ...]]]:
+    """Each checkpoint with the categories it predicts here: those it covers, cut to ``categories``.
+
+    One category per category: two checkpoints that would both predict one are refused, as is one
+    that covers none of ``categories``. A single checkpoint with a single category asked for is
+    loaded as that category (the ``--category`` of a torchvision checkpoint)."""
+    if not checkpoints:
+        raise UsageError("no checkpoint given")
+    hint = categories[0] if categories and len(categories) == 1 and len(checkpoints) == 1 else None
+    out: list[tuple[Path, Checkpoint, tuple[Category, ...]]] = []
+    owner: dict[Category, Path] = {}
+    for p in map(Path, checkpoints):
+        ck = load_checkpoint(p, category=hint, min_size=min_size, max_size=max_size)
+        cats = tuple(c for c in ck.config.categories if categories is None or c in categories)
+        if not cats:
+            raise CheckpointError(
+                f"{p}: a {ck.describe()} checkpoint predicts "
+                f"{', '.join(c.value for c in ck.config.categories)}, none of "
+                f"{', '.join(c.value for c in categories or ())}"
+            )
+        for c in cats:
+            if c in owner:
+                raise CheckpointError(
+                    f"{p}: {c.value} is predicted by {owner[c]} already (one checkpoint per category)"
+                )
+            owner[c] = p
+        out.append((p, ck, cats))
+    return out
+
+
 def predict_splits(
     root: str | Path,
-    checkpoint: str | Path,
+    checkpoints: Sequence[str | Path],
     splits: tuple[Split, ...],
     device: str = "cpu",
     batch_size: int = 4,
@@ -124,33 +171,38 @@ def predict_splits(
     workers: int = 1,
     progress: Callable[[int], None] | None = None,
     total: Callable[[int], None] | None = None,
+    categories: tuple[Category, ...] | None = None,
+    min_size: int | None = None,
+    max_size: int | None = None,
 ) -> tuple[Predictions, dict]:
-    """Predict every split; returns (the predictions, the model block for the results file)."""
-    ck = load_checkpoint(checkpoint)
-    model = ck.model(device)
-    log.info(
-        "%s: %s (%s) on %s, score >= %g",
-        checkpoint,
-        ck.config.kind,
-        ck.config.backbone,
-        device,
-        score_threshold,
-    )
+    """Predict every split with every checkpoint (momaviz's or torchvision's; one per category, or
+    a MAD-Net for all three); returns (the predictions, the model block for the results file: one
+    checkpoint's, or for several their union with each one's block under ``parts``)."""
+    loaded = load_checkpoints(checkpoints, categories, min_size, max_size)
     datas = [load_split(root, s) for s in splits]
     if total:
-        total(sum(len(d.images) for d in datas))
+        total(len(loaded) * sum(len(d.images) for d in datas))
     preds = Predictions()
-    for s, d in zip(splits, datas, strict=True):
-        for c, res in predict_split(
-            model, ck, d, device, batch_size, score_threshold, workers, progress
-        ).items():
-            preds.entries[(s, c)] = res
-    model_block = {
-        "kind": ck.config.kind.value,
-        "backbone": ck.config.backbone,
-        "categories": [c.value for c in ck.config.categories],
-        "checkpoint": str(checkpoint),
-        "config": ck.config.to_json(),
-        "training": {k: v for k, v in ck.meta.items() if k != "train_state"},
+    blocks = []
+    for path, ck, cats in loaded:
+        model = ck.model(device)
+        log.info("%s: %s on %s, score >= %g", path, ck.describe(), device, score_threshold)
+        for s, d in zip(splits, datas, strict=True):
+            for c, res in predict_split(
+                model, ck, d, device, batch_size, score_threshold, workers, progress
+            ).items():
+                if c in cats:
+                    preds.entries[(s, c)] = res
+        blocks.append(model_block(ck, path))
+        del model
+    if len(blocks) == 1:
+        return preds, blocks[0]
+    kinds = {b["kind"] for b in blocks}
+    backbones = {b["backbone"] for b in blocks}
+    covered = {c for _, _, cats in loaded for c in cats}
+    return preds, {
+        "kind": kinds.pop() if len(kinds) == 1 else "mixed",
+        "backbone": backbones.pop() if len(backbones) == 1 else "mixed",
+        "categories": [c.value for c in Category if c in covered],
+        "parts": blocks,
     }
-    return preds, model_block

@@ -74,17 +74,42 @@ class SummaryEntry(msgspec.Struct):
     test: PerClass | None
 
 
+class ModelPart(msgspec.Struct):
+    """One checkpoint of a model made of several (one Mask R-CNN per category, as the thesis's)."""
+
+    kind: str
+    backbone: str
+    categories: list[str]
+    checkpoint: str
+    config: dict[str, Any] | UnsetType = UNSET
+    training: dict[str, Any] | UnsetType = UNSET
+
+
 class ModelInfo(msgspec.Struct):
     name: str
-    kind: str | UnsetType = UNSET  # madnet | maskrcnn | foreign
+    kind: str | UnsetType = UNSET  # madnet | maskrcnn | mixed (parts of both kinds)
     backbone: str | UnsetType = UNSET
     categories: list[str] | UnsetType = UNSET
     checkpoint: str | UnsetType = UNSET
     config: dict[str, Any] | UnsetType = UNSET
     training: dict[str, Any] | UnsetType = UNSET  # the checkpoint's metadata (epochs, batch size, ...)
+    parts: list[ModelPart] | UnsetType = UNSET  # several checkpoints: each one's block
 
-    def training_info(self) -> dict[str, Any]:
-        return {} if self.training is UNSET else self.training
+    def _part(self, category: Category) -> ModelPart | None:
+        if self.parts is UNSET:
+            return None
+        return next((p for p in self.parts if category.value in p.categories), None)
+
+    def training_info(self, category: Category | None = None) -> dict[str, Any]:
+        """The training metadata (of the checkpoint that predicted ``category``, for several)."""
+        part = self._part(category) if category is not None else None
+        training = part.training if part is not None else self.training
+        return {} if training is UNSET else training
+
+    def kind_of(self, category: Category) -> str | None:
+        part = self._part(category)
+        kind = part.kind if part is not None else self.kind
+        return None if kind is UNSET else kind
 
 
 class ProtocolInfo(msgspec.Struct):

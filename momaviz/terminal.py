@@ -52,8 +52,10 @@ def parse_splits(values: tuple[str, ...], default: tuple[Split, ...] | None) -> 
     return tuple(out) if out else default
 
 
-def parse_categories(values: tuple[str, ...]) -> tuple[Category, ...]:
-    return tuple(parse_category(c) for c in values) or CATEGORIES
+def parse_categories(
+    values: tuple[str, ...], default: tuple[Category, ...] | None = CATEGORIES
+) -> tuple[Category, ...] | None:
+    return tuple(parse_category(c) for c in values) or default
 
 
 class Bars:

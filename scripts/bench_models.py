@@ -184,7 +184,7 @@ def main() -> None:
             save_checkpoint(ck, build_model(light), light, {"epochs": 0, "batch_size": 4})
         n = len(load_split(eroot, Split.VAL_S1).images)
         t0 = time.perf_counter()
-        preds, block = predict_splits(eroot, ck, (Split.VAL_S1,), device=a.device, workers=0)
+        preds, block = predict_splits(eroot, [ck], (Split.VAL_S1,), device=a.device, workers=0)
         evaluate(EvalRequest(eroot, "light", splits=(Split.VAL_S1,), model=block), preds)
         dt = time.perf_counter() - t0
         ndet = sum(len(v) for v in preds.entries.values())

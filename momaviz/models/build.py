@@ -12,7 +12,19 @@ from .parts import make_backbone, make_roi_heads, make_rpn_kwargs
 
 
 def build_model(cfg: ModelConfig) -> nn.Module:
-    """MAD-Net (``MADNet``) or a torchvision ``MaskRCNN`` for one category, randomly initialised."""
+    """MAD-Net (``MADNet``) or a torchvision ``MaskRCNN`` for one category, randomly initialised;
+    with ``cfg.builder``, the model that torchvision builder makes (BatchNorm, nothing downloaded)."""
+    if cfg.builder is not None:  # a torchvision checkpoint: torchvision's own architecture
+        from torchvision.models.detection import mask_rcnn
+
+        return getattr(mask_rcnn, cfg.builder)(
+            weights=None,
+            weights_backbone=None,
+            num_classes=len(CLASSES[cfg.category]) + 1,  # type: ignore[index]
+            min_size=cfg.min_size,
+            max_size=cfg.max_size,
+            box_score_thresh=cfg.box_score_thresh,
+        )
     backbone = make_backbone(cfg.backbone, cfg.norm, cfg.arch["fpn_channels"])
     if cfg.kind is ModelKind.MASKRCNN:
         n = len(CLASSES[cfg.category]) + 1  # type: ignore[index]

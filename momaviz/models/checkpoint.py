@@ -1,11 +1,12 @@
 """Checkpoints: weights + a metadata block; loaded with ``torch.load(weights_only=True)`` so a
 stranger's file cannot run code. Layout: {"format", "format_version", "config", "meta", "state_dict",
-"optimizer" (optional, for --resume)}."""
+"optimizer" (optional, for --resume)}. ``load_checkpoint`` also reads torchvision Mask R-CNN state
+dicts (see ``foreign``)."""
 
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -15,8 +16,10 @@ from torch import nn
 from .. import __version__, taxonomy
 from ..errors import CheckpointError
 from ..io import atomic_path
+from ..taxonomy import Category
+from . import foreign
 from .build import build_model
-from .config import ModelConfig
+from .config import ModelConfig, ModelKind
 
 log = logging.getLogger(__name__)
 FORMAT = "momaviz-checkpoint"
@@ -26,25 +29,39 @@ FORMAT_VERSION = 1
 @dataclass
 class Checkpoint:
     """A loaded checkpoint. ``meta``: training metadata (epochs, batch size, iterations, wall time s,
-    peak GPU memory bytes or None, loss history, momaviz version, taxonomy)."""
+    peak GPU memory bytes or None, loss history, momaviz version, taxonomy); for a torchvision
+    checkpoint, where it came from (``source``, ``builder``) and the numbers saved beside it."""
 
     config: ModelConfig
     meta: dict[str, Any]
     state_dict: dict[str, torch.Tensor]
     optimizer: dict | None = None
     extra: dict = field(default_factory=dict)
+    path: str = "checkpoint"
+
+    def describe(self) -> str:
+        if self.config.builder is not None:
+            return f"torchvision {self.config.builder} ({self.config.category})"
+        return f"{self.config.kind.value} ({self.config.backbone})"
 
     def model(self, device: str | torch.device = "cpu") -> nn.Module:
         """The model with these weights, in eval mode on ``device``."""
         m = build_model(self.config)
-        try:
-            m.load_state_dict(self.state_dict)
-        except RuntimeError as e:
-            first = str(e).splitlines()[0] if str(e) else "state dict does not fit"
+        own = m.state_dict()
+        where = f"{self.path}: checkpoint weights do not fit a {self.describe()} model"
+        for k, v in self.state_dict.items():
+            if k in own and tuple(own[k].shape) != tuple(v.shape):
+                raise CheckpointError(
+                    f"{where}: tensor {k} has shape {tuple(v.shape)}, the model needs {tuple(own[k].shape)}"
+                )
+        missing, unexpected = m.load_state_dict(self.state_dict, strict=False)
+        # FrozenBatchNorm2d (fine-tuned from COCO weights) keeps no batch counter; eval ignores it
+        missing = [k for k in missing if not k.endswith("num_batches_tracked")]
+        if missing or unexpected:
             raise CheckpointError(
-                f"checkpoint weights do not fit a {self.config.kind.value} "
-                f"({self.config.backbone}) model: {first}"
-            ) from None
+                f"{where}: {len(missing)} tensor(s) missing{f' (e.g. {missing[0]})' if missing else ''}, "
+                f"{len(unexpected)} unexpected{f' (e.g. {unexpected[0]})' if unexpected else ''}"
+            )
         return m.to(device).eval()
 
 
@@ -70,19 +87,18 @@ def save_checkpoint(
         torch.save(payload, tmp)
 
 
-def load_checkpoint(path: str | Path, expect: ModelConfig | None = None) -> Checkpoint:
-    """Read a checkpoint (no code runs); with ``expect``, its kind/category/backbone must match."""
-    path = Path(path)
+def _read(path: Path) -> Any:
     if not path.is_file():
         raise CheckpointError(f"{path}: checkpoint not found")
     try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
+        return torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # pickle errors, truncated files, foreign objects refused by weights_only
         raise CheckpointError(
             f"{path}: not a readable checkpoint ({type(e).__name__}: {str(e).splitlines()[0][:120]})"
         ) from None
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise CheckpointError(f"{path}: not a momaviz checkpoint (no format '{FORMAT}')")
+
+
+def _momaviz(path: Path, data: dict) -> Checkpoint:
     if data.get("format_version") != FORMAT_VERSION:
         raise CheckpointError(
             f"{path}: checkpoint format version {data.get('format_version')}, expected {FORMAT_VERSION}"
@@ -94,11 +110,73 @@ def load_checkpoint(path: str | Path, expect: ModelConfig | None = None) -> Chec
     meta = data.get("meta", {})
     if meta.get("taxonomy") not in (None, taxonomy.as_dict()):
         raise CheckpointError(f"{path}: checkpoint was trained for other classes ({meta.get('taxonomy')})")
+    return Checkpoint(cfg, meta, data["state_dict"], data.get("optimizer"), path=str(path))
+
+
+def _torchvision(path: Path, data: Any, category: Category | None) -> Checkpoint:
+    where = str(path)
+    try:
+        state, key = foreign.find_state_dict(data, where)
+    except CheckpointError as e:
+        raise CheckpointError(f"{path}: not a momaviz checkpoint nor a torchvision state dict: "
+                              f"{str(e).removeprefix(where + ': ')}") from None  # fmt: skip
+    if not foreign.is_torchvision_maskrcnn(state):
+        raise CheckpointError(
+            f"{path}: not a momaviz checkpoint (no format '{FORMAT}') nor a torchvision Mask R-CNN "
+            f"state dict (no {foreign.CLS_SCORE}; found {len(state)} tensors, e.g. {next(iter(state))})"
+        )
+    builder = foreign.torchvision_variant(state, where)
+    cat = foreign.category_of(state, where, category)
+    cfg = ModelConfig(
+        kind=ModelKind.MASKRCNN,
+        backbone="resnet50",
+        category=cat,
+        min_size=foreign.THESIS_MIN_SIZE,
+        max_size=foreign.THESIS_MAX_SIZE,
+        norm="batch",
+        builder=builder,
+    )
+    meta = {
+        "source": "torchvision",
+        "builder": builder,
+        "state_dict_key": key,
+        **foreign.training_state(data, key),
+    }
+    return Checkpoint(cfg, meta, state, path=str(path))
+
+
+def load_checkpoint(
+    path: str | Path,
+    expect: ModelConfig | None = None,
+    category: Category | None = None,
+    min_size: int | None = None,
+    max_size: int | None = None,
+) -> Checkpoint:
+    """Read a momaviz checkpoint or a torchvision Mask R-CNN state dict (no code runs).
+
+    With ``expect``, its kind/category/backbone must match; ``category`` names (or confirms) the
+    category a torchvision checkpoint was trained for and must be one the checkpoint covers;
+    ``min_size``/``max_size`` replace the input sizes it was made with (a torchvision checkpoint's
+    default: the thesis's 800/1344)."""
+    path = Path(path)
+    data = _read(path)
+    if isinstance(data, dict) and data.get("format") == FORMAT:
+        ck = _momaviz(path, data)
+        if category is not None and category not in ck.config.categories:
+            raise CheckpointError(
+                f"{path}: a {ck.describe()} checkpoint for {', '.join(c.value for c in ck.config.categories)}, "
+                f"not {category.value}"
+            )
+    else:
+        ck = _torchvision(path, data, category)
     if expect is not None:
         for key in ("kind", "category", "backbone"):
-            if getattr(expect, key) != getattr(cfg, key):
+            if getattr(expect, key) != getattr(ck.config, key):
                 raise CheckpointError(
-                    f"{path}: checkpoint is a {key} {getattr(cfg, key)!s}, expected {getattr(expect, key)!s}"
+                    f"{path}: checkpoint is a {key} {getattr(ck.config, key)!s}, expected {getattr(expect, key)!s}"
                 )
-    log.info("%s: %s checkpoint (%s), %s iterations", path, cfg.kind, cfg.backbone, meta.get("iterations"))
-    return Checkpoint(cfg, meta, data["state_dict"], data.get("optimizer"))
+    sizes = {k: v for k, v in (("min_size", min_size), ("max_size", max_size)) if v is not None}
+    if sizes:
+        ck.config = replace(ck.config, **sizes)
+    log.info("%s: %s checkpoint, %s iterations", path, ck.describe(), ck.meta.get("iterations"))
+    return ck

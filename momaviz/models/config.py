@@ -59,6 +59,8 @@ PROFILES: dict[str, dict[str, Any]] = {
         mask_rois=16,  # per head and image (the quota at 25 % positives): keeps the mask cost down
     ),
 }
+# torchvision's own Mask R-CNN builders, for checkpoints momaviz did not train (see ``foreign``)
+TORCHVISION_BUILDERS = ("maskrcnn_resnet50_fpn", "maskrcnn_resnet50_fpn_v2")
 DEFAULT_PROFILE = {"resnet50": "standard", "resnet18": "light", "mobilenet_v3_large": "light"}
 
 
@@ -79,6 +81,8 @@ class ModelConfig:
     box_score_thresh: float = 0.05
     profile: str | None = None  # None: the backbone's default profile
     arch: dict = field(default_factory=dict)  # resolved profile values (filled in)
+    # a torchvision builder (``maskrcnn_resnet50_fpn``, ``_v2``): a checkpoint momaviz did not train
+    builder: str | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "kind", ModelKind(self.kind))
@@ -94,6 +98,12 @@ class ModelConfig:
             raise UsageError("MAD-Net covers all three categories: drop --category")
         if self.norm not in ("group", "batch", "frozen"):
             raise UsageError(f"norm must be group, batch or frozen, got {self.norm!r}")
+        if self.builder is not None:
+            if self.builder not in TORCHVISION_BUILDERS:
+                raise UsageError(f"unknown torchvision builder {self.builder!r}: expected one of "
+                                 f"{', '.join(TORCHVISION_BUILDERS)}")  # fmt: skip
+            if self.kind is not ModelKind.MASKRCNN or self.backbone != "resnet50":
+                raise UsageError("a torchvision builder makes a resnet50 Mask R-CNN for one category")
         profile = self.profile or DEFAULT_PROFILE[self.backbone]
         if profile not in PROFILES:
             raise UsageError(f"unknown profile {profile!r}: expected one of {', '.join(PROFILES)}")
@@ -112,6 +122,8 @@ class ModelConfig:
         d["task_head"] = self.task_head.value
         d["roi_sampling"] = self.roi_sampling.value
         d["arch"] = {k: list(v) if isinstance(v, tuple) else v for k, v in self.arch.items()}
+        if self.builder is None:  # momaviz's own models: the config as before builders existed
+            del d["builder"]
         return d
 
     @classmethod

@@ -10,6 +10,7 @@ from torch import nn
 
 from ..errors import CheckpointError
 from .config import ModelConfig, ModelKind
+from .foreign import find_state_dict
 
 log = logging.getLogger(__name__)
 # class-specific layers that never transfer between taxonomies
@@ -18,7 +19,7 @@ _SKIP = ("roi_heads.box_predictor.", "roi_heads.mask_predictor.mask_fcn_logits."
 
 def load_pretrained(model: nn.Module, cfg: ModelConfig, path: str | Path) -> int:
     """Copy backbone, FPN, RPN and the class-agnostic head layers from a Mask R-CNN state dict file
-    (a torchvision ``.pth``, or a dict with ``model``/``state_dict``); returns the tensors copied."""
+    (a torchvision ``.pth``, bare or under ``model``/``state_dict``/...); returns the tensors copied."""
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"{path}: weights file not found")
@@ -26,10 +27,7 @@ def load_pretrained(model: nn.Module, cfg: ModelConfig, path: str | Path) -> int
         data = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:
         raise CheckpointError(f"{path}: not a readable weights file ({type(e).__name__})") from None
-    if isinstance(data, dict):
-        data = data.get("model", data.get("state_dict", data))
-    if not isinstance(data, dict):
-        raise CheckpointError(f"{path}: no state dict found")
+    data, _ = find_state_dict(data, str(path))
     own = model.state_dict()
     mapped: dict[str, torch.Tensor] = {}
     for k, v in data.items():

@@ -79,12 +79,12 @@ def rows_from_results(paths: list[Path]) -> list[ModelRow]:
         doc = load_results_file(p)
         name = doc.model.name
         row = rows.setdefault(name, ModelRow(name))
-        training = doc.model.training_info()
-        joint = doc.model.kind == "madnet"
-        row.joint = row.joint or joint
         for c in CATEGORIES:
             if not any(c is cat for _, cat in doc.evaluated()):
                 continue
+            training = doc.model.training_info(c)
+            joint = doc.model.kind_of(c) == "madnet"
+            row.joint = row.joint or joint
             if any((t, c) in row.per_class for t in ("bbox", "segm")):
                 raise ResultsError(f"{p}: model {name!r} has {c.value} results in two files")
             for t in ("bbox", "segm"):
