@@ -384,6 +384,39 @@ def analyze_cmd(root: Path, splits: tuple[str, ...], **kw: Any) -> None:
         click.echo(f"recording written to {job.rrd}  (open it with: rerun {job.rrd})")
 
 
+@main.group()
+def export() -> None:
+    """Write a dataset in another tool's layout."""
+
+
+@export.command("yolo")
+@click.argument("root", type=PathType)
+@click.argument("out", type=PathType)
+@click.option("--category", required=True, help="objects, grasp_types or task_regions.")
+@click.option("--split", "splits", multiple=True, help="Splits (default: all present).")
+@click.option("--link", type=click.Choice(["auto", "hardlink", "symlink", "copy"]), default="auto",
+              show_default=True, help="How images are placed: auto tries a hard link, a symlink, a copy.")  # fmt: skip
+@click.option("--overwrite", is_flag=True, help="Replace OUT if it exists.")
+@handle_errors
+def export_yolo_cmd(
+    root: Path, out: Path, category: str, splits: tuple[str, ...], link: str, overwrite: bool
+) -> None:
+    """A YOLO-seg dataset (images/, labels/, data.yaml) for Ultralytics and YOLOv5.
+
+    Train with: yolo segment train data=OUT/data.yaml; validate a split with data=OUT/<split>.yaml.
+    """
+    from .export import export_yolo
+
+    sp = parse_splits(splits, None)
+    with Bars() as bars:
+        r = export_yolo(root, out, parse_category(category), sp, link, overwrite, bars("export", 0).update)  # type: ignore[arg-type]
+    for s, n in r.images.items():
+        click.echo(f"  {s.display:<7} {n:>6} images  {r.instances[s]:>7} instances")
+    how = ", ".join(f"{n} {k}" for k, n in r.links.items())
+    click.echo(f"wrote a YOLO dataset of {r.category.value} to {out} (images: {how})")
+    click.echo(f"train: yolo segment train data={out / 'data.yaml'}")
+
+
 @main.command()
 @click.option("--minutes", type=float, default=7.5, show_default=True, help="MAD-Net training time.")
 @click.option("--baselines", is_flag=True, help="Also train three Mask R-CNNs.")

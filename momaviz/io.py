@@ -37,6 +37,36 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
             tmp_path.unlink()
 
 
+@contextlib.contextmanager
+def atomic_dir(out: str | os.PathLike, overwrite: bool = False) -> Iterator[Path]:
+    """Yield a temporary folder beside ``out`` to fill; it replaces ``out`` only if the block
+    succeeds (a failed run leaves nothing half-written). ``out`` must not exist or be empty unless
+    ``overwrite``."""
+    import shutil
+
+    from .errors import UsageError
+
+    out = Path(out)
+    if out.exists() and not overwrite:
+        if not out.is_dir():
+            raise UsageError(f"{out}: exists and is a file (use --overwrite)")
+        if any(out.iterdir()):
+            raise UsageError(f"{out}: folder exists and is not empty (use --overwrite)")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+    os.chmod(tmp, 0o777 & ~_UMASK)
+    try:
+        yield tmp
+        if out.is_dir():
+            shutil.rmtree(out)
+        elif out.exists():
+            out.unlink()
+        os.replace(tmp, out)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
 def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
     with atomic_path(path) as tmp:
         tmp.write_bytes(data)

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import logging
 import multiprocessing as mp
-import os
-import shutil
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
 from enum import StrEnum
@@ -23,7 +21,7 @@ from ..dataset import (
     counts,
 )
 from ..errors import UsageError
-from ..io import write_json_atomic
+from ..io import atomic_dir, write_json_atomic
 from ..labels import write_split_annotations, write_yolo_labels
 from ..taxonomy import CATEGORIES, CLASSES, Category, Split
 from .backgrounds import POOL_SIZE, Pool, folder_pools, load_background, procedural
@@ -232,16 +230,13 @@ def synthesize(
     """Generate the dataset at ``out``; returns the manifest. Built in a temporary sibling folder
     and renamed into place at the end, so a failed run leaves nothing half-written."""
     out = Path(out)
-    if out.exists() and any(out.iterdir()) and not overwrite:
+    if out.exists() and out.is_dir() and any(out.iterdir()) and not overwrite:
         raise UsageError(f"{out}: folder exists and is not empty (use --overwrite)")
     if cfg.foregrounds:
         FolderSource(Path(cfg.foregrounds))  # validate the manifest before any work
     if cfg.backgrounds:
         folder_pools(Path(cfg.backgrounds))
-    tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    try:
+    with atomic_dir(out, overwrite) as tmp:
         split_counts = {}
         jobs = [j for split in cfg.splits for j in _jobs(cfg, split)]
         for split in cfg.splits:
@@ -278,14 +273,8 @@ def synthesize(
             "part_table": PART_TABLE if not cfg.foregrounds else None,
         }
         write_json_atomic(tmp / MANIFEST, manifest, indent=1)
-        if out.exists():
-            shutil.rmtree(out)
-        os.replace(tmp, out)
-        log.info("%s: %s", out, ", ".join(f"{k} {v['images']} images" for k, v in manifest["splits"].items()))
-        return manifest
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
+    log.info("%s: %s", out, ", ".join(f"{k} {v['images']} images" for k, v in manifest["splits"].items()))
+    return manifest
 
 
 def total_images(cfg: SynthConfig) -> int:
