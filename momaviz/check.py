@@ -1,10 +1,11 @@
-"""Dataset validation: ``check_dataset`` returns findings (data); the CLI prints them."""
+"""Dataset validation: ``check_dataset`` returns findings (data); the CLI prints them.
+
+The per-file rules are ``validate``'s (the ones ``eval`` refuses by); on top of them ``check`` opens
+the images (existence, size) and checks MOMA's own consistency (regions inside objects)."""
 
 from __future__ import annotations
 
-from collections import Counter
-from dataclasses import asdict, dataclass
-from enum import StrEnum
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -18,50 +19,16 @@ from .dataset import (
     available_splits,
     counts,
     load_split,
-    read_coco_file,
 )
 from .errors import DatasetError
-from .geometry import polygon_area, rasterize
-from .taxonomy import CATEGORIES, CLASSES, Category, Split
+from .geometry import rasterize
+from .taxonomy import CATEGORIES, Category, Split
+from .validate import CocoFile, Finding, FindingKind, Severity, cross_file_findings, validate_coco_file
+
+__all__ = ["CheckReport", "Finding", "FindingKind", "Severity", "SplitReport", "check_dataset", "check_split"]
 
 # A grasp-type or task region counts as "on an object" when at least this share of it lies inside one.
 INSIDE_SHARE = 0.5
-
-
-class FindingKind(StrEnum):
-    MISSING_IMAGE = "missing_image"
-    UNREADABLE_IMAGE = "unreadable_image"
-    SIZE_MISMATCH = "size_mismatch"
-    DUPLICATE_IMAGE_ID = "duplicate_image_id"
-    DUPLICATE_ANNOTATION_ID = "duplicate_annotation_id"
-    IMAGE_LIST_MISMATCH = "image_list_mismatch"
-    UNKNOWN_IMAGE_ID = "unknown_image_id"
-    DEGENERATE_POLYGON = "degenerate_polygon"
-    OUT_OF_BOUNDS = "out_of_bounds"
-    UNKNOWN_CATEGORY = "unknown_category"
-    REGION_OUTSIDE_OBJECTS = "region_outside_objects"
-    OBJECT_WITHOUT_GRASP_TYPES = "object_without_grasp_types"
-    UNANNOTATED_IMAGE = "unannotated_image"
-
-
-@dataclass(frozen=True)
-class Finding:
-    """One problem: what, where (split, file, image, annotation) and a human sentence."""
-
-    kind: FindingKind
-    split: Split
-    file: str
-    message: str
-    image_id: int | None = None
-    annotation_id: int | None = None
-    category: Category | None = None
-
-    def to_json(self) -> dict:
-        d = asdict(self)
-        d["kind"] = self.kind.value
-        d["split"] = self.split.value
-        d["category"] = self.category.value if self.category else None
-        return d
 
 
 @dataclass(frozen=True)
@@ -81,13 +48,24 @@ class CheckReport:
         return [f for s in self.splits for f in s.findings]
 
     @property
+    def errors(self) -> list[Finding]:
+        return [f for f in self.findings if f.severity is Severity.ERROR]
+
+    @property
+    def warnings(self) -> list[Finding]:
+        return [f for f in self.findings if f.severity is Severity.WARNING]
+
+    @property
     def clean(self) -> bool:
-        return not self.findings
+        """No errors (warnings may remain: they do not change a number)."""
+        return not self.errors
 
     def to_json(self) -> dict:
         return {
             "root": str(self.root),
             "clean": self.clean,
+            "errors": len(self.errors),
+            "warnings": len(self.warnings),
             "splits": [
                 {"split": s.split.value, "counts": s.counts, "findings": [f.to_json() for f in s.findings]}
                 for s in self.splits
@@ -95,80 +73,13 @@ class CheckReport:
         }
 
 
-def _raw_checks(root: Path, split: Split) -> list[Finding]:
-    """Checks that need the raw COCO files (duplicates, unknown ids, image-list agreement)."""
-    out: list[Finding] = []
-    ref_ids: set[int] | None = None
+def _file_checks(root: Path, split: Split) -> list[Finding]:
+    """The validator's findings on the split's files (the rules eval refuses by) and their agreement."""
+    files: dict[Category, CocoFile] = {}
     for c in CATEGORIES:
         path = annotation_path(root, split, c)
-        data = read_coco_file(path)
-        rel = str(path.relative_to(root))
-        img_ids = Counter(im["id"] for im in data["images"])
-        for i, n in sorted(img_ids.items()):
-            if n > 1:
-                out.append(
-                    Finding(
-                        FindingKind.DUPLICATE_IMAGE_ID,
-                        split,
-                        rel,
-                        f"image id {i} appears {n} times",
-                        image_id=i,
-                        category=c,
-                    )
-                )
-        ids = set(img_ids)
-        if ref_ids is None:
-            ref_ids = ids
-        elif ids != ref_ids:
-            diff = sorted(ids ^ ref_ids)[:5]
-            out.append(
-                Finding(
-                    FindingKind.IMAGE_LIST_MISMATCH,
-                    split,
-                    rel,
-                    f"image list differs from {CATEGORIES[0].value}.json (e.g. ids {diff})",
-                    category=c,
-                )
-            )
-        ann_ids = Counter(a["id"] for a in data["annotations"])
-        for i, n in sorted(ann_ids.items()):
-            if n > 1:
-                out.append(
-                    Finding(
-                        FindingKind.DUPLICATE_ANNOTATION_ID,
-                        split,
-                        rel,
-                        f"annotation id {i} appears {n} times",
-                        annotation_id=i,
-                        category=c,
-                    )
-                )
-        ncls = len(CLASSES[c])
-        for idx, a in enumerate(data["annotations"]):
-            if a["image_id"] not in ids:
-                out.append(
-                    Finding(
-                        FindingKind.UNKNOWN_IMAGE_ID,
-                        split,
-                        rel,
-                        f"annotations[{idx}] refers to image id {a['image_id']}, which is not in the file",
-                        annotation_id=a["id"],
-                        category=c,
-                    )
-                )
-            if not 1 <= a["category_id"] <= ncls:
-                out.append(
-                    Finding(
-                        FindingKind.UNKNOWN_CATEGORY,
-                        split,
-                        rel,
-                        f"annotations[{idx}] has category id {a['category_id']}, expected 1..{ncls}",
-                        image_id=a["image_id"],
-                        annotation_id=a["id"],
-                        category=c,
-                    )
-                )
-    return out
+        files[c] = validate_coco_file(path, c, split, str(path.relative_to(root)))
+    return [f for cf in files.values() for f in cf.findings] + cross_file_findings(root, split, files)
 
 
 def _share_inside(region: Instance, objects: list[Instance]) -> list[float]:
@@ -224,37 +135,6 @@ def _record_checks(data: SplitData, rec: ImageRecord, sizes_checked: bool) -> li
                             image_id=rec.id,
                         )
                     )
-    for c in CATEGORIES:
-        rel = str(annotation_path(data.root, split, c).relative_to(data.root))
-        for inst in rec.of(c):
-            for p in inst.polygons:
-                if len(p) < 3 or polygon_area(p) <= 0.0:
-                    out.append(
-                        Finding(
-                            FindingKind.DEGENERATE_POLYGON,
-                            split,
-                            rel,
-                            f"annotation {inst.id} on {rec.file_name}: polygon with {len(p)} points and area "
-                            f"{polygon_area(p) if len(p) >= 3 else 0.0:g}",
-                            rec.id,
-                            inst.id,
-                            c,
-                        )
-                    )
-                    break
-            pts = np.concatenate(inst.polygons) if inst.polygons else np.zeros((0, 2))
-            if len(pts) and (pts.min() < 0 or pts[:, 0].max() > rec.width or pts[:, 1].max() > rec.height):
-                out.append(
-                    Finding(
-                        FindingKind.OUT_OF_BOUNDS,
-                        split,
-                        rel,
-                        f"annotation {inst.id} on {rec.file_name}: coordinates outside the {rec.width}x{rec.height} image",
-                        rec.id,
-                        inst.id,
-                        c,
-                    )
-                )
     objects = [o for o in rec.of(Category.OBJECTS) if o.polygons]
     if not any(rec.of(c) for c in CATEGORIES):
         out.append(
@@ -307,7 +187,7 @@ def _record_checks(data: SplitData, rec: ImageRecord, sizes_checked: bool) -> li
 
 
 def check_split(root: Path, split: Split, check_images: bool = True) -> SplitReport:
-    findings = _raw_checks(root, split)
+    findings = _file_checks(root, split)
     data = load_split(root, split, strict=False)
     for rec in data.images:
         findings.extend(_record_checks(data, rec, check_images))

@@ -74,7 +74,7 @@ def match_by_options(f: Any) -> Any:
 def check(root: Path, splits: tuple[str, ...], json_out: Path | None, no_images: bool) -> None:
     """Validate a MOMA dataset and report problems.
 
-    Exit 0 when clean, 1 when problems were found, 2 for usage errors.
+    Exit 0 when clean (warnings may be printed), 1 when errors were found, 2 for usage errors.
     """
     from .check import check_dataset
     from .io import write_json_atomic
@@ -212,16 +212,19 @@ def tables(results: tuple[Path, ...], reference: str | None, fmt: str, output: P
 def view(root: Path, splits: tuple[str, ...], limit: int | None, with_check: bool, output: Path) -> None:
     """Write a spot-check recording of a dataset.
 
-    Open it with: rerun FILE.rrd
+    Open it with: rerun FILE.rrd. With --check, exit 1 when check finds errors (the recording is
+    written all the same).
     """
     from .pipelines import run_view
 
     t0 = time.perf_counter()
     with Bars() as bars:
-        n, n_findings = run_view(root, parse_splits(splits, None), output, limit, with_check, bars)
-    found = f", {n_findings} finding(s)" if n_findings is not None else ""
-    click.echo(f"logged {n} images to {output} in {time.perf_counter() - t0:.1f} s{found}")
+        r = run_view(root, parse_splits(splits, None), output, limit, with_check, bars)
+    found = f", {r.errors} error(s) and {r.warnings} warning(s) found" if r.errors is not None else ""
+    click.echo(f"logged {r.images} images to {output} in {time.perf_counter() - t0:.1f} s{found}")
     click.echo(f"open it with: rerun {output}")
+    if r.errors:
+        sys.exit(1)  # as check: problems found
 
 
 _MODEL_KEYS = ("kind", "backbone", "min_size", "max_size", "task_head", "roi_sampling")

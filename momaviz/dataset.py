@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import msgspec
 import numpy as np
 
 from . import taxonomy
@@ -122,8 +121,10 @@ def _need(cond: bool, path: Path, msg: str) -> None:
         raise DatasetError(f"{path}: {msg}")
 
 
-def read_coco_file(path: Path) -> dict:
-    """Read a COCO instances file and check its structure (not its semantics: see ``check``)."""
+def read_coco_file(path: Path, strict: bool = True) -> dict:
+    """Read a COCO instances file and check its structure (not its semantics: see ``validate``).
+    Without ``strict`` an annotation's geometry (segmentation, bbox) is not checked here: ``check``
+    reads files with defects to show them, and ``validate`` has already named those."""
     data = read_json(path, DatasetError, "COCO annotation file")
     _need(isinstance(data, dict), path, "not a COCO instances file (top level is not an object)")
     for key in ("images", "annotations", "categories"):
@@ -140,6 +141,8 @@ def read_coco_file(path: Path) -> dict:
         _need(isinstance(a, dict), path, f"annotations[{i}] is not an object")
         for k in ("id", "image_id", "category_id"):
             _need(isinstance(a.get(k), int), path, f"annotations[{i}]: '{k}' missing or not an integer")
+        if not strict:
+            continue
         seg = a.get("segmentation")
         ok = (isinstance(seg, list) and all(isinstance(p, list) for p in seg)) or (
             isinstance(seg, dict) and "counts" in seg and "size" in seg
@@ -165,21 +168,32 @@ def read_coco_file(path: Path) -> dict:
 
 
 def _instance_from_coco(a: dict) -> Instance:
-    seg = a["segmentation"]
+    """One annotation as an ``Instance``; geometry that cannot be read (a file loaded without
+    ``strict``) gives an instance without polygons or RLE."""
+    seg = a.get("segmentation")
     polys: tuple[np.ndarray, ...] = ()
     rle = None
     if isinstance(seg, list):
-        polys = tuple(np.asarray(p, dtype=np.float64).reshape(-1, 2) for p in seg)
-    else:
+        try:
+            polys = tuple(
+                np.asarray(p, dtype=np.float64).reshape(-1, 2)
+                for p in seg
+                if isinstance(p, list) and len(p) % 2 == 0
+            )
+        except (TypeError, ValueError):
+            polys = ()
+    elif isinstance(seg, dict) and "counts" in seg and "size" in seg:
         rle = seg
+    bbox = a.get("bbox")
+    ok_box = isinstance(bbox, list) and len(bbox) == 4 and all(isinstance(v, int | float) for v in bbox)
     return Instance(
         class_id=int(a["category_id"]) - 1,
         polygons=polys,
         id=int(a["id"]),
         iscrowd=bool(a.get("iscrowd", 0)),
         rle=rle,
-        bbox_xywh=tuple(a["bbox"]) if a.get("bbox") is not None else None,
-        area=float(a["area"]) if a.get("area") is not None else None,
+        bbox_xywh=tuple(bbox) if ok_box else None,  # type: ignore[arg-type]
+        area=float(a["area"]) if isinstance(a.get("area"), int | float) else None,
         source=a.get("foreground") if isinstance(a.get("foreground"), str) else None,
     )
 
@@ -194,7 +208,7 @@ def load_split(root: str | Path, split: Split, strict: bool = True) -> SplitData
     d = split_dir(root, split)
     if not d.is_dir():
         raise DatasetError(f"{d}: split folder not found (dataset root {root})")
-    files = {c: read_coco_file(annotation_path(root, split, c)) for c in CATEGORIES}
+    files = {c: read_coco_file(annotation_path(root, split, c), strict) for c in CATEGORIES}
     first = files[CATEGORIES[0]]
     images: dict[int, dict] = {}
     for im in first["images"]:
@@ -305,33 +319,6 @@ def counts(images: Iterable[ImageRecord]) -> dict[str, Any]:
 # ------------------------------------------------------------------ fast partial reads (evaluation)
 
 
-class _Img(msgspec.Struct):
-    id: int
-    file_name: str
-    width: int
-    height: int
-
-
-class _Cat(msgspec.Struct):
-    id: int
-    name: str | None = None
-
-
-class _Ann(msgspec.Struct):
-    image_id: int
-    category_id: int
-    iscrowd: int = 0
-
-
-class _CocoHead(msgspec.Struct):
-    images: list[_Img]
-    annotations: list[_Ann]
-    categories: list[_Cat]
-
-
-_HEAD = msgspec.json.Decoder(_CocoHead)
-
-
 @dataclass(frozen=True, eq=False)
 class GroundTruthHead:
     """What evaluation needs of one COCO file without building polygons: the image table and, per
@@ -345,36 +332,3 @@ class GroundTruthHead:
     n_gt: tuple[int, ...]
     has_crowd: bool
     named: bool
-
-
-def read_ground_truth_head(path: Path, category: Category) -> GroundTruthHead:
-    """Fast structural read of a COCO instances file (typed decode; polygons are skipped)."""
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise DatasetError(f"{path}: COCO annotation file not found") from None
-    try:
-        head = _HEAD.decode(raw)
-    except msgspec.ValidationError as e:
-        raise DatasetError(f"{path}: not a COCO instances file ({e})") from None
-    except msgspec.DecodeError:
-        read_coco_file(path)  # raises the precise malformed-JSON message
-        raise DatasetError(f"{path}: malformed JSON") from None
-    k = len(CLASSES[category])
-    n_gt = [0] * k
-    crowd = False
-    for a in head.annotations:
-        if a.iscrowd:
-            crowd = True
-        elif 1 <= a.category_id <= k:
-            n_gt[a.category_id - 1] += 1
-    return GroundTruthHead(
-        path=path,
-        image_ids=np.array([i.id for i in head.images], dtype=np.int64),
-        widths=np.array([i.width for i in head.images], dtype=np.int64),
-        heights=np.array([i.height for i in head.images], dtype=np.int64),
-        file_names=tuple(i.file_name for i in head.images),
-        n_gt=tuple(n_gt),
-        has_crowd=crowd,
-        named=all(c.name for c in head.categories),
-    )

@@ -189,6 +189,29 @@ def _resolve_rows(
     return rows, problems, match_by
 
 
+MIXED_MASKS = "no 'segmentation' where other entries have one (mask AP needs a mask on every entry)"
+
+
+def _first_bad_rle(items: list[Result], idx: np.ndarray, hw: np.ndarray) -> int | None:
+    """The first of ``idx`` whose RLE counts do not decode to its size's h * w pixels."""
+    from .validate import bad_rle_counts
+
+    if not idx.size:
+        return None
+    counts = [items[i].segmentation.counts for i in idx]  # type: ignore[union-attr]
+    is_str = np.fromiter((type(c) is str for c in counts), bool, idx.size)
+    area = hw[:, 0] * hw[:, 1]
+    bad = np.zeros(idx.size, bool)
+    s = np.flatnonzero(is_str)
+    if s.size:
+        bad[s] = bad_rle_counts([counts[i] for i in s], area[s])
+    for i in np.flatnonzero(~is_str):
+        c = counts[i]
+        bad[i] = min(c, default=0) < 0 or sum(c) != area[i]  # type: ignore[arg-type]
+    j = _first(bad)
+    return None if j is None else int(idx[j])
+
+
 def check_results(
     path: Path,
     items: list[Result],
@@ -197,10 +220,14 @@ def check_results(
     category: Category,
     match_by: MatchBy = MatchBy.AUTO,
     category_ids: CategoryIds = CategoryIds.ONE_BASED,
+    decode_from: float = 0.0,
 ) -> list[Result]:
     """Check decoded entries against the split's images and the taxonomy (vectorised); the entry
     reported is the first offending one. Ids are resolved in place: ``image_id`` becomes the ground
-    truth's id and ``category_id`` 1-based."""
+    truth's id and ``category_id`` 1-based.
+
+    Every entry's structure is checked (types, ids, bbox, RLE size); the RLE ``counts`` are decoded
+    (``validate.bad_rle_counts``) on the entries with score >= ``decode_from``, the ones scored."""
     n = len(items)
     if n == 0:
         return items
@@ -271,6 +298,13 @@ def check_results(
                         f"([h, w] = [{gt.heights[j]}, {gt.widths[j]}])",
                     )
                 )
+            else:
+                deep = si[scores[si] >= decode_from]
+                b = _first_bad_rle(items, deep, hw[scores[si] >= decode_from])
+                if b is not None:
+                    problems.append((b, "RLE 'counts' is not a valid RLE of the image's h * w pixels"))
+    if not problems and has_seg.any() and not has_seg.all():  # the least telling problem: last
+        problems.append((int(_first(~has_seg)), MIXED_MASKS))  # type: ignore[arg-type]
     if problems:
         i, msg = min(problems)
         raise PredictionsError(f"{path}: entry {i}: {msg}")
@@ -291,14 +325,18 @@ def read_results(
     category: Category,
     match_by: MatchBy = MatchBy.AUTO,
     category_ids: CategoryIds = CategoryIds.ONE_BASED,
+    decode_from: float = 0.0,
 ) -> list[Result]:
-    """Read and check one COCO results file; raises ``PredictionsError`` naming file and entry."""
+    """Read and check one COCO results file; raises ``PredictionsError`` naming file and entry
+    (``decode_from``: see ``check_results``)."""
     path = Path(path)
     try:
         raw = path.read_bytes()
     except FileNotFoundError:
         raise PredictionsError(f"{path}: COCO results file not found") from None
-    return check_results(path, decode_results(path, raw), gt, split, category, match_by, category_ids)
+    return check_results(
+        path, decode_results(path, raw), gt, split, category, match_by, category_ids, decode_from
+    )
 
 
 def rle_for_pycocotools(seg: Rle | dict) -> dict:

@@ -36,6 +36,7 @@ from .results import (
     CategoryResult,
     DatasetRef,
     FileRef,
+    InputWarning,
     IouResult,
     ModelInfo,
     NotEvaluated,
@@ -157,10 +158,14 @@ def run_engine(
     if engine is Engine.HOTCOCO:
         import hotcoco as lib
 
-        if isinstance(gt, Path) and head is not None and head.named:
-            coco_gt = lib.COCO(str(gt))  # hotcoco parses the file itself (much faster than Python)
-        else:
-            coco_gt = lib.COCO(_gt_dict(gt, category))
+        try:
+            if isinstance(gt, Path) and head is not None and head.named:
+                coco_gt = lib.COCO(str(gt))  # hotcoco parses the file itself (much faster than Python)
+            else:
+                coco_gt = lib.COCO(_gt_dict(gt, category))
+        except ValueError as e:  # what the validator let through and hotcoco's parser does not take
+            where = gt if isinstance(gt, Path) else "ground truth"
+            raise DatasetError(f"{where}: the COCO engine cannot read it ({e}); run: momaviz check") from None
         with tempfile.NamedTemporaryFile(suffix=".json") as f:
             f.write(msgspec.json.encode(list(dets)))
             f.flush()
@@ -173,7 +178,7 @@ def run_engine(
 
         gd = _gt_dict(gt, category)
         # pycocotools writes into what it is given (result boxes/areas, GT segmentations): copy first
-        gd = {**gd, "annotations": [dict(a) for a in gd["annotations"]]}
+        gd = {**gd, "annotations": [{"iscrowd": 0, **a} for a in gd["annotations"]]}
         if not dets:  # pycocotools cannot load an empty result list
             return _no_detections(gd, category)
         with _quiet():
@@ -375,5 +380,8 @@ def evaluate(
             setattr(sblock, c.value, cblock)
         if sblock is not None:
             doc.splits[split.value] = sblock
+    warned = [f for f in heads.warnings if f.split in req.splits]
+    if warned:
+        doc.warnings = [InputWarning(f.file, f.kind.value, f.count, f.message) for f in warned]
     doc.summary = summarize(doc)
     return doc

@@ -171,7 +171,9 @@ def evaluate_dir(
 ) -> ResultsDoc:
     """Load ``pred_dir``'s predictions and evaluate them (no file is written)."""
     heads = GroundTruthHeads(root)
-    preds = load_predictions(root, pred_dir, splits, categories, match_by, heads, category_ids)
+    preds = load_predictions(
+        root, pred_dir, splits, categories, match_by, heads, category_ids, Protocol(protocol).score_threshold
+    )
     return evaluate(EvalRequest(root, name, splits, categories, protocol, engine), preds, heads=heads)
 
 
@@ -199,6 +201,8 @@ def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
     ``job.rrd``, the recording (its Tables tab holds the thesis's tables with this row)."""
     root = Path(job.root)
     heads = GroundTruthHeads(root)
+    for s in job.splits:  # the ground truth first: a refused file costs no prediction time
+        heads.validate(s)
     model: dict = {}
     if job.checkpoint:
         preds, model = predict(root, job.source(), job.splits, job.protocol.predict_threshold, 0, stage)
@@ -213,6 +217,7 @@ def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
             job.match_by,
             heads,
             job.category_ids,  # type: ignore[arg-type]
+            job.protocol.score_threshold,  # RLE counts decoded on the entries the protocol scores
         )
     req = EvalRequest(root, job.name, job.splits, categories, job.protocol, job.engine, model)  # type: ignore[arg-type]
     bar = stage("eval", len(job.splits) * len(categories) * 2)
@@ -272,6 +277,9 @@ def run_analysis(job: AnalysisJob, stage: Stage = silent) -> AnalysisOutcome:
     ``job.rrd``, a recording of the grasp menus. A checkpoint predicts down to half the lowest
     analysis threshold (the twin analysis looks below the thesis's 0.5 too)."""
     root = Path(job.root)
+    heads = GroundTruthHeads(root)
+    for s in job.splits:  # eval's rules: a file eval refuses is not analysed either
+        heads.validate(s)
     if job.checkpoint:
         source = ModelSource(job.checkpoint, None, job.min_size, job.max_size, job.device)
         preds, _ = predict(root, source, job.splits, ANALYSIS_PREDICT_THRESHOLD, stage=stage)
@@ -282,7 +290,8 @@ def run_analysis(job: AnalysisJob, stage: Stage = silent) -> AnalysisOutcome:
             job.splits,
             CATEGORIES,
             job.match_by,
-            category_ids=job.category_ids,  # type: ignore[arg-type]
+            heads,
+            job.category_ids,  # type: ignore[arg-type]
         )
     from .analyze import analyze
 
@@ -309,6 +318,13 @@ def run_analysis(job: AnalysisJob, stage: Stage = silent) -> AnalysisOutcome:
 # ------------------------------------------------------------------------------------------- view
 
 
+@dataclass
+class ViewOutcome:
+    images: int
+    errors: int | None = None  # with the check: its errors and warnings
+    warnings: int | None = None
+
+
 def run_view(
     root: Path,
     splits: tuple[Split, ...] | None,
@@ -316,8 +332,10 @@ def run_view(
     limit: int | None = None,
     with_check: bool = False,
     stage: Stage = silent,
-) -> tuple[int, int | None]:
-    """The spot-check recording; returns (images logged, findings or ``None`` without ``with_check``)."""
+) -> ViewOutcome:
+    """The spot-check recording. With ``with_check`` the findings of ``check`` are drawn (a split
+    with defects is still recorded); without it a split ``load_split`` refuses is a one-line error
+    that says to add ``--check``."""
     from .record import record_view
 
     if limit is not None and limit < 1:
@@ -327,6 +345,14 @@ def run_view(
     sp = splits or tuple(available_splits(root))
     if not sp:
         raise DatasetError(f"{root}: no MOMA split found")
-    findings = check_dataset(root, list(sp)).findings if with_check else None
-    n = record_view(output, root, sp, limit, findings, progress=stage("view", 0).update)
-    return n, None if findings is None else len(findings)
+    report = check_dataset(root, list(sp)) if with_check else None
+    findings = report.findings if report is not None else None
+    try:
+        n = record_view(output, root, sp, limit, findings, progress=stage("view", 0).update)
+    except DatasetError as e:
+        if with_check:
+            raise
+        raise DatasetError(f"{e}; add --check to record the split with its findings") from None
+    if report is None:
+        return ViewOutcome(n)
+    return ViewOutcome(n, len(report.errors), len(report.warnings))

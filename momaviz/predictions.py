@@ -13,27 +13,54 @@ from pathlib import Path
 
 import msgspec
 
-from .dataset import GroundTruthHead, annotation_path, read_ground_truth_head
+from .dataset import GroundTruthHead, annotation_path
 from .detections import CategoryIds, MatchBy, Result, gc_paused, read_results
-from .errors import PredictionsError
+from .errors import DatasetError, PredictionsError
 from .io import sha256_file, write_json_atomic
-from .taxonomy import Category, Split
+from .taxonomy import CATEGORIES, Category, Split
+from .validate import CocoFile, Finding, Severity, cross_file_findings, refusal, validate_coco_file
 
 Key = tuple[Split, Category]
 
 
 class GroundTruthHeads:
-    """The ground-truth heads of one dataset, each file read once per run."""
+    """The ground-truth heads of one dataset, each split's files read and validated once per run
+    (``validate``: the rules ``check`` uses). A split with an error is refused with one line naming
+    the file, the entry and ``momaviz check``; its warnings are kept in ``warnings``."""
 
     def __init__(self, root: str | Path) -> None:
         self.root = Path(root)
-        self._heads: dict[Key, GroundTruthHead] = {}
+        self._files: dict[Key, CocoFile] = {}
+        self._done: set[Split] = set()
+        self.warnings: list[Finding] = []
+
+    def validate(self, split: Split) -> None:
+        """Validate every annotation file of ``split`` that exists (and their agreement)."""
+        if split in self._done:
+            return
+        files: dict[Category, CocoFile] = {}
+        for c in CATEGORIES:
+            p = annotation_path(self.root, split, c)
+            if p.is_file():
+                files[c] = validate_coco_file(p, c, split, str(p.relative_to(self.root)))
+        findings = [f for cf in files.values() for f in cf.findings]
+        findings += cross_file_findings(self.root, split, files)
+        err = refusal(findings, self.root)
+        if err is not None:
+            raise err
+        self.warnings.extend(f for f in findings if f.severity is Severity.WARNING)
+        for c, cf in files.items():
+            self._files[(split, c)] = cf
+        self._done.add(split)
 
     def get(self, split: Split, category: Category) -> GroundTruthHead:
+        self.validate(split)
         key = (split, category)
-        if key not in self._heads:
-            self._heads[key] = read_ground_truth_head(annotation_path(self.root, split, category), category)
-        return self._heads[key]
+        if key not in self._files:
+            raise DatasetError(
+                f"{annotation_path(self.root, split, category)}: COCO annotation file not found"
+            )
+        return self._files[key].head
 
 
 @dataclass
@@ -115,9 +142,11 @@ def load_predictions(
     match_by: MatchBy = MatchBy.AUTO,
     heads: GroundTruthHeads | None = None,
     category_ids: CategoryIds = CategoryIds.ONE_BASED,
+    decode_from: float = 0.0,
 ) -> Predictions:
     """Read and check the predictions files of ``pred_dir`` that exist for ``splits`` x ``categories``
-    (``match_by``: how entries find their image; ``category_ids``: 0 for 0-based files)."""
+    (``match_by``: how entries find their image; ``category_ids``: 0 for 0-based files;
+    ``decode_from``: the lowest score whose RLE counts are decoded, i.e. the lowest scored)."""
     pred_dir = Path(pred_dir)
     if not pred_dir.is_dir():
         raise PredictionsError(f"{pred_dir}: predictions folder not found")
@@ -133,7 +162,8 @@ def load_predictions(
             read = [f] if f is not None else list(pair)  # type: ignore[arg-type]
             with gc_paused():
                 loaded = [
-                    read_results(p, heads.get(s, c), s, c, out.match_by, out.category_ids) for p in read
+                    read_results(p, heads.get(s, c), s, c, out.match_by, out.category_ids, decode_from)
+                    for p in read
                 ]
             out.files[(s, c)] = read[0]
             if pair is None:

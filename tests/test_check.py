@@ -102,7 +102,7 @@ def test_check_finds_every_planted_problem(tiny_copy, tmp_path):
     out_json = tmp_path / "findings.json"
     code, out, _ = run_cli("check", tiny_copy, "--split", "Val-S1", "--json", out_json)
     assert code == 1
-    assert "problem(s) found" in out
+    assert "error(s) found" in out
     data = json.loads(out_json.read_text())
     assert data["clean"] is False
     assert {f["kind"] for f in data["splits"][0]["findings"]} >= {k.value for k in planted}

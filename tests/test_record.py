@@ -69,8 +69,9 @@ def test_view_recording_content_is_deterministic(tiny_root, tmp_path):
 def test_view_check_logs_findings(tiny_copy, tmp_path):
     (tiny_copy / "val-s1" / "images" / "000001.jpg").unlink()
     out = tmp_path / "c.rrd"
-    code, _, err = run_cli("view", tiny_copy, "--split", "val-s1", "--limit", "2", "--check", "-o", out)
-    assert code == 0, err
+    code, stdout, err = run_cli("view", tiny_copy, "--split", "val-s1", "--limit", "2", "--check", "-o", out)
+    assert code == 1, err  # as check: an error found; the recording is written all the same
+    assert "1 error(s)" in stdout and out.is_file()
     text = _column(out, "/findings", "TextDocument:text")
     assert "missing_image" in repr(text)
 

@@ -24,6 +24,13 @@ FINDINGS = "findings"
 PR_ROOT = "pr"
 FN_COLOR = (255, 40, 40)
 FP_COLOR = (255, 160, 0)
+PROBLEM_COLOR = (255, 0, 255)  # an annotation with a ``check`` finding (no class colour is magenta)
+
+
+def class_name(category: Category, class_id: int) -> str:
+    """The class's name, or what it is when the id is not in the taxonomy (a dataset with defects)."""
+    names = CLASSES[category]
+    return names[class_id] if 0 <= class_id < len(names) else f"unknown class id {class_id + 1}"
 
 
 def gt_path(c: Category) -> str:
@@ -96,7 +103,9 @@ def log_instances(
             array=boxes,
             array_format=rr.Box2DFormat.XYXY,
             class_ids=[i.class_id + 1 for i in instances],
-            labels=list(labels) if labels is not None else [CLASSES[category][i.class_id] for i in instances],
+            labels=list(labels)
+            if labels is not None
+            else [class_name(category, i.class_id) for i in instances],
             colors=list(colors) if colors is not None else None,
             show_labels=labels is not None,
         ),

@@ -5,17 +5,17 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from ..dataset import load_split
-from ..taxonomy import CATEGORIES, Split
+from ..dataset import Instance, load_split
+from ..taxonomy import CATEGORIES, Category, Split
+from ..validate import Finding
 from .common import (
     _PANELS,
     FINDINGS,
-    FN_COLOR,
     INFO,
+    PROBLEM_COLOR,
     _save,
     gt_path,
     log_contexts,
@@ -23,6 +23,26 @@ from .common import (
     log_instances,
     new_recording,
 )
+
+
+def _short(message: str) -> str:
+    """A finding's text without the entry prefix ("annotations[3] (id 4, image 2): ")."""
+    return message.split("): ", 1)[-1]
+
+
+def log_problems(
+    rec: rr.RecordingStream, c: Category, instances: Sequence[Instance], fs: Sequence[Finding]
+) -> None:
+    """The annotations of one image and category that have findings, in the problem style (magenta
+    outline and box, the finding as the label); ones without geometry are only listed in Findings."""
+    said: dict[int, str] = {}
+    for f in fs:
+        if f.category is c and f.annotation_id is not None:
+            said.setdefault(f.annotation_id, f"{f.kind.value}: {_short(f.message)}")
+    bad = [i for i in instances if i.id in said and (i.polygons or i.bbox_xywh != (0.0, 0.0, 0.0, 0.0))]
+    log_instances(
+        rec, f"{c.value}/check", c, bad, labels=[said[i.id] for i in bad], colors=[PROBLEM_COLOR] * len(bad)
+    )
 
 
 def view_blueprint(check: bool) -> rrb.Blueprint:
@@ -65,10 +85,13 @@ def record_view(
             by_img.setdefault((f.split.value, f.image_id), []).append(f)
         if findings is not None:
             rows = "\n".join(
-                f"| {f.split.display} | {f.kind.value} | `{f.file}` | {f.message} |" for f in findings
+                f"| {f.split.display} | {f.severity.value} | {f.kind.value} | `{f.file}` | {f.message} |"
+                for f in findings
             )
             md = "# Findings\n\n" + (
-                f"| split | kind | file | finding |\n|---|---|---|---|\n{rows}"
+                "Annotations with a finding are drawn in magenta on their image, with the finding as "
+                "their label; those that cannot be drawn (no geometry, an image not in the file) are "
+                f"only listed here.\n\n| split | severity | kind | file | finding |\n|---|---|---|---|---|\n{rows}"
                 if rows
                 else "No problems found."
             )
@@ -81,21 +104,7 @@ def record_view(
                 for c in CATEGORIES:
                     log_instances(rec, gt_path(c), c, img.of(c))
                     if findings is not None:
-                        flagged = {
-                            f.annotation_id for f in fs if f.category is c and f.annotation_id is not None
-                        }
-                        bad = [i for i in img.of(c) if i.id in flagged]
-                        rec.log(
-                            f"{c.value}/check",
-                            rr.Boxes2D(
-                                array=np.array([i.bbox_xyxy for i in bad], np.float32).reshape(-1, 4),
-                                array_format=rr.Box2DFormat.XYXY,
-                                colors=[FN_COLOR] * len(bad),
-                                labels=[
-                                    next(f.kind.value for f in fs if f.annotation_id == i.id) for i in bad
-                                ],
-                            ),
-                        )
+                        log_problems(rec, c, img.of(c), fs)
                 n += 1
                 if progress:
                     progress(1)

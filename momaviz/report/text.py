@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from msgspec import UNSET
+
 from ..analyze import ERROR_TYPES
 from ..protocol import IOU_TYPES
 from ..results import ResultsDoc
@@ -54,7 +56,15 @@ def results_text(doc: ResultsDoc) -> str:
             f"not evaluated: {Split(ne.split).display} {ne.category}"
             f"{' ' + ne.iou_type if ne.iou_type else ''} ({ne.reason})"
         )
+    lines += warnings_lines(doc)
     return "\n".join(lines)
+
+
+def warnings_lines(doc: ResultsDoc) -> list[str]:
+    """The input warnings (scored anyway), one line per kind and file, with a count."""
+    if doc.warnings is UNSET or not doc.warnings:
+        return []
+    return [f"warning: {w.file}: {w.message}" for w in doc.warnings]
 
 
 def results_markdown(doc: ResultsDoc) -> str:
@@ -85,12 +95,17 @@ def check_text(report: Any) -> str:
             lines.append(
                 f"  {cat.value:<13} {sum(per.values()):>6}  " + "  ".join(f"{k} {v}" for k, v in per.items())
             )
-        if s.findings:
-            lines.append(f"  problems: {len(s.findings)}")
-            for f in s.findings:
-                lines.append(f"  - [{f.kind.value}] {f.file}: {f.message}")
-    n = len(report.findings)
-    lines.append("\nclean: no problems found" if n == 0 else f"\n{n} problem(s) found")
+        errors = [f for f in s.findings if f.severity.value == "error"]
+        warnings = [f for f in s.findings if f.severity.value == "warning"]
+        if errors:
+            lines.append(f"  errors: {len(errors)} (eval refuses these files)")
+            lines += [f"  - [{f.kind.value}] {f.file}: {f.message}" for f in errors]
+        if warnings:
+            lines.append(f"  warnings: {sum(f.count for f in warnings)} (scored as COCO scores them)")
+            lines += [f"  - [{f.kind.value}] {f.file}: {f.message}" for f in warnings]
+    n, w = len(report.errors), sum(f.count for f in report.warnings)
+    tail = f", {w} warning(s)" if w else ""
+    lines.append(f"\nclean: no errors{tail}" if n == 0 else f"\n{n} error(s) found{tail}")
     return "\n".join(lines)
 
 

@@ -88,7 +88,9 @@ def test_a_wrapped_ddp_checkpoint_of_a_fine_tuned_model_evaluates(saved, tiny_ro
     counters (FrozenBatchNorm2d): what a fine-tuning script with DDP saves."""
     path, model = saved["v1_grasp"]
     sd = {
-        f"module.{k}": v for k, v in torch.load(path, weights_only=True).items() if "num_batches_tracked" not in k
+        f"module.{k}": v
+        for k, v in torch.load(path, weights_only=True).items()
+        if "num_batches_tracked" not in k
     }
     torch.save({"model": sd, "optimizer": {"state": {}, "param_groups": []}, "epoch": 7}, tmp_path / "ft.pth")
     code, out, err = run_cli(
@@ -107,7 +109,9 @@ def test_a_wrapped_ddp_checkpoint_of_a_fine_tuned_model_evaluates(saved, tiny_ro
     kept = tmp_path / "r.predictions"
     assert (kept / "val-s1" / "grasp_types.json").is_file()
     assert f"predictions kept in {kept}" in out
-    code, _, err = run_cli("eval", tiny_root, "--predictions", kept, "--split", "val-s1", "-o", tmp_path / "r2.json")
+    code, _, err = run_cli(
+        "eval", tiny_root, "--predictions", kept, "--split", "val-s1", "-o", tmp_path / "r2.json"
+    )
     assert code == 0, err
     again = json.loads((tmp_path / "r2.json").read_text())
     assert again["splits"] == doc["splits"]
@@ -117,7 +121,16 @@ def test_three_checkpoints_one_per_category_make_one_results_file(saved, tiny_ro
     ckpts = [saved[n][0] for n in ("v1_task", "v1_objects", "v1_grasp")]
     args = [a for p in ckpts for a in ("--checkpoint", p)]
     code, out, err = run_cli(
-        "eval", tiny_root, *args, "--split", "val-s1", *SIZE, "--name", "Mask R-CNN (tv)", "-o", tmp_path / "r.json"
+        "eval",
+        tiny_root,
+        *args,
+        "--split",
+        "val-s1",
+        *SIZE,
+        "--name",
+        "Mask R-CNN (tv)",
+        "-o",
+        tmp_path / "r.json",
     )
     assert code == 0, err
     doc = json.loads((tmp_path / "r.json").read_text())
@@ -125,7 +138,11 @@ def test_three_checkpoints_one_per_category_make_one_results_file(saved, tiny_ro
     assert doc["model"]["kind"] == "maskrcnn"
     assert doc["model"]["categories"] == ["objects", "grasp_types", "task_regions"]
     assert [p["checkpoint"] for p in doc["model"]["parts"]] == [str(p) for p in ckpts]
-    assert [p["categories"] for p in doc["model"]["parts"]] == [["task_regions"], ["objects"], ["grasp_types"]]
+    assert [p["categories"] for p in doc["model"]["parts"]] == [
+        ["task_regions"],
+        ["objects"],
+        ["grasp_types"],
+    ]
     code, tables, err = run_cli("tables", tmp_path / "r.json")
     assert code == 0, err
     assert tables.count("Mask R-CNN (tv)") >= 9  # a row in each of Tables 4.1-4.9
@@ -139,13 +156,17 @@ def _save(tmp_path: Path, obj: object, name: str = "x.pth") -> Path:
 def test_a_checkpoint_for_other_classes_is_one_line(tiny_root, tmp_path):
     p = _save(tmp_path, _torchvision("maskrcnn_resnet50_fpn", 91).state_dict())
     code, _, err = run_cli("predict", tiny_root, "--checkpoint", p, "-o", tmp_path / "pred")
-    assert_one_line_error(code, err, 2, str(p), "91 classes", "5 (objects), 8 (grasp_types), 4 (task_regions)")
+    assert_one_line_error(
+        code, err, 2, str(p), "91 classes", "5 (objects), 8 (grasp_types), 4 (task_regions)"
+    )
     assert not (tmp_path / "pred").exists()
 
 
 def test_a_category_that_does_not_fit_the_class_count_is_one_line(saved, tiny_root, tmp_path):
     p = saved["v1_objects"][0]
-    code, _, err = run_cli("eval", tiny_root, "--checkpoint", p, "--category", "grasp_types", "-o", tmp_path / "r.json")
+    code, _, err = run_cli(
+        "eval", tiny_root, "--checkpoint", p, "--category", "grasp_types", "-o", tmp_path / "r.json"
+    )
     assert_one_line_error(code, err, 2, "has 5 classes", "grasp_types needs 8")
     assert not (tmp_path / "r.json").exists()
 
@@ -163,7 +184,9 @@ def test_weights_of_the_wrong_shape_name_the_tensor(saved, tiny_root, tmp_path):
     sd["backbone.fpn.layer_blocks.0.0.weight"] = torch.zeros(128, 256, 3, 3)
     p = _save(tmp_path, sd)
     code, _, err = run_cli("eval", tiny_root, "--checkpoint", p, *SIZE, "-o", tmp_path / "r.json")
-    assert_one_line_error(code, err, 2, "backbone.fpn.layer_blocks.0.0.weight", "(128, 256, 3, 3)", "(256, 256, 3, 3)")
+    assert_one_line_error(
+        code, err, 2, "backbone.fpn.layer_blocks.0.0.weight", "(128, 256, 3, 3)", "(256, 256, 3, 3)"
+    )
     assert not (tmp_path / "r.json").exists()
 
 
@@ -189,6 +212,13 @@ def test_two_checkpoints_for_one_category_are_refused(saved, tiny_root, tmp_path
 
 def test_a_momaviz_checkpoint_and_a_category_it_lacks(trained, saved, tiny_root, tmp_path):
     code, _, err = run_cli(
-        "eval", tiny_root, "--checkpoint", trained, "--checkpoint", saved["v1_objects"][0], "-o", tmp_path / "r.json"
+        "eval",
+        tiny_root,
+        "--checkpoint",
+        trained,
+        "--checkpoint",
+        saved["v1_objects"][0],
+        "-o",
+        tmp_path / "r.json",
     )
     assert_one_line_error(code, err, 2, "objects is predicted by", "already")

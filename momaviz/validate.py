@@ -1,0 +1,489 @@
+"""The one set of rules for a ground-truth COCO file: ``check`` reports by them, ``eval`` and
+``analyze`` refuse by them, so the two never disagree about a file.
+
+``validate_coco_file`` decodes a file once (typed, msgspec), checks every entry with array
+operations and returns its findings and the ``GroundTruthHead`` evaluation needs. A *structural*
+defect (malformed JSON, a key of the wrong type) stops the read: ``DatasetError``, one line naming
+the file and the entry. The other defects are ``Finding``s: **errors** change a number or make it
+meaningless (eval refuses: missing or malformed ``segmentation`` / ``bbox`` / ``area``, annotations
+on images the file does not list, degenerate polygons, unknown class ids, duplicate ids, malformed
+RLE, image sizes or lists that differ between a split's three files); **warnings** are scored as
+COCO scores them and reported with a count (crowd regions, geometry spilling past the image border,
+no ``iscrowd`` key, and ``check``'s MOMA-specific findings such as regions outside every object).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import asdict, dataclass, field
+from enum import StrEnum
+from itertools import chain
+from pathlib import Path
+
+import msgspec
+import numpy as np
+from msgspec import UNSET, UnsetType
+
+from .dataset import GroundTruthHead, annotation_path, read_coco_file
+from .errors import DatasetError
+from .taxonomy import CATEGORIES, CLASSES, Category, Split
+
+
+class Severity(StrEnum):
+    ERROR = "error"  # eval refuses the file; check exits 1
+    WARNING = "warning"  # scored as COCO scores it; reported once per kind and file with a count
+
+
+class FindingKind(StrEnum):
+    MISSING_IMAGE = "missing_image"
+    UNREADABLE_IMAGE = "unreadable_image"
+    SIZE_MISMATCH = "size_mismatch"
+    BAD_IMAGE_SIZE = "bad_image_size"
+    DUPLICATE_IMAGE_ID = "duplicate_image_id"
+    DUPLICATE_ANNOTATION_ID = "duplicate_annotation_id"
+    BAD_ANNOTATION_ID = "bad_annotation_id"
+    IMAGE_LIST_MISMATCH = "image_list_mismatch"
+    IMAGE_SIZE_DIFFERS = "image_size_differs"
+    UNKNOWN_IMAGE_ID = "unknown_image_id"
+    MISSING_FIELD = "missing_field"
+    MALFORMED_FIELD = "malformed_field"
+    MALFORMED_BOX = "malformed_box"
+    MALFORMED_AREA = "malformed_area"
+    MALFORMED_RLE = "malformed_rle"
+    DEGENERATE_POLYGON = "degenerate_polygon"
+    UNKNOWN_CATEGORY = "unknown_category"
+    OUT_OF_BOUNDS = "out_of_bounds"
+    CROWD_REGION = "crowd_region"
+    NO_ISCROWD = "no_iscrowd"
+    REGION_OUTSIDE_OBJECTS = "region_outside_objects"
+    OBJECT_WITHOUT_GRASP_TYPES = "object_without_grasp_types"
+    UNANNOTATED_IMAGE = "unannotated_image"
+
+
+WARNING_KINDS = frozenset(
+    {
+        FindingKind.OUT_OF_BOUNDS,
+        FindingKind.CROWD_REGION,
+        FindingKind.NO_ISCROWD,
+        FindingKind.REGION_OUTSIDE_OBJECTS,
+        FindingKind.OBJECT_WITHOUT_GRASP_TYPES,
+        FindingKind.UNANNOTATED_IMAGE,
+    }
+)
+
+
+@dataclass(frozen=True)
+class Finding:
+    """One problem: what, where (split, file, image, annotation) and a human sentence. ``count``:
+    how many entries a grouped warning stands for (the message names the first)."""
+
+    kind: FindingKind
+    split: Split
+    file: str
+    message: str
+    image_id: int | None = None
+    annotation_id: int | None = None
+    category: Category | None = None
+    count: int = 1
+
+    @property
+    def severity(self) -> Severity:
+        return Severity.WARNING if self.kind in WARNING_KINDS else Severity.ERROR
+
+    def to_json(self) -> dict:
+        d = asdict(self)
+        d["kind"] = self.kind.value
+        d["severity"] = self.severity.value
+        d["split"] = self.split.value
+        d["category"] = self.category.value if self.category else None
+        return d
+
+
+# ------------------------------------------------------------------------------ typed decoding
+
+
+class _Image(msgspec.Struct):
+    id: int
+    file_name: str
+    width: int
+    height: int
+
+
+class _Rle(msgspec.Struct):
+    size: list[int]
+    counts: str | list[int]
+
+
+class _Ann(msgspec.Struct):
+    id: int
+    image_id: int
+    category_id: int
+    segmentation: list[list[float]] | _Rle | None = None
+    bbox: list[float] | None = None
+    area: float | None = None
+    iscrowd: int | UnsetType = UNSET
+
+
+class _Cat(msgspec.Struct):
+    id: int
+    name: str | None = None
+
+
+class _Coco(msgspec.Struct):
+    images: list[_Image]
+    annotations: list[_Ann]
+    categories: list[_Cat]
+
+
+_DECODER = msgspec.json.Decoder(_Coco)
+_AT = re.compile(r" - at `\$\.(\w+)\[(\d+)\](?:\.(\w+))?")
+
+
+def _decode(path: Path) -> _Coco:
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise DatasetError(f"{path}: COCO annotation file not found") from None
+    try:
+        return _DECODER.decode(raw)
+    except msgspec.ValidationError as e:
+        msg = str(e)
+        m = _AT.search(msg)
+        text = msg.split(" - at ")[0]
+        missing = re.match(r"Object missing required field `(\w+)`", text)
+        if missing:
+            text = f"'{missing.group(1)}' missing"
+        elif m and m.group(3):
+            text = f"'{m.group(3)}': {text[0].lower()}{text[1:]}"
+        where = f"{m.group(1)}[{m.group(2)}]: " if m else ""
+        raise DatasetError(f"{path}: not a COCO instances file: {where}{text}") from None
+    except msgspec.DecodeError:
+        read_coco_file(path)  # raises the precise malformed-JSON message (line, column)
+        raise DatasetError(f"{path}: malformed JSON") from None
+
+
+# ------------------------------------------------------------------------------------ RLE counts
+
+
+def _rle_chunk(counts: list[str], areas: np.ndarray) -> np.ndarray:
+    n = len(counts)
+    lens = np.fromiter(map(len, counts), np.int64, n)
+    bad = lens == 0
+    nz = ~bad
+    if not nz.any():
+        return bad
+    text = "".join(counts)
+    if not text.isascii():
+        bad |= np.fromiter((not s.isascii() for s in counts), bool, n)
+        text = text.encode("ascii", errors="replace").decode()  # '?' would be valid: marked above
+    c = np.frombuffer(text.encode("ascii"), np.uint8)
+    ends = np.cumsum(lens[nz]) - 1  # last char of each non-empty string
+    starts = ends - lens[nz] + 1
+    badch = (c < 48) | (c > 111)
+    c = c - np.uint8(48)
+    more = (c & 0x20) != 0  # a continuation bit: the number goes on in the next char
+    stop = ~more
+    stop[ends] = True
+    num_end = np.flatnonzero(stop)
+    num_start = np.empty_like(num_end)
+    num_start[0] = 0
+    num_start[1:] = num_end[:-1] + 1
+    nlen = num_end - num_start + 1
+    # 5 bits a char, little-endian: most numbers are one char, so add the further chars by position
+    v = (c & 0x1F).astype(np.int64)
+    x = v[num_start]
+    longer = np.flatnonzero(nlen > 1)
+    j = 1
+    while longer.size and j < 8:
+        x[longer] += v[num_start[longer] + j] << (5 * j)
+        j += 1
+        longer = longer[nlen[longer] > j]
+    x -= ((c[num_end] & 0x10) != 0).astype(np.int64) << (5 * np.minimum(nlen, 8))  # the sign bit
+    last = np.zeros(c.size, bool)
+    last[ends] = True
+    firstnum = np.empty(num_end.size, bool)
+    firstnum[0] = True
+    firstnum[1:] = last[num_end[:-1]]
+    first = np.flatnonzero(firstnum)  # each string's first number
+    per = np.diff(np.r_[first, num_end.size])
+    odd = ((np.arange(num_end.size) - np.repeat(first, per)) & 1).astype(bool)
+    # delta coding: cnts[m] = x[m] + cnts[m - 2] for m > 2, in two chains (even from 2, odd from 1)
+    od = np.where(odd, x, 0)
+    ev = x - od
+    ev[first] = 0
+    cse, cso = np.cumsum(ev), np.cumsum(od)
+    cse -= np.repeat(cse[first], per)  # the even chain from m = 2 (cse[first] is 0 + earlier strings)
+    cso -= np.repeat(cso[first] - od[first], per)
+    cnts = np.where(odd, cso, cse)
+    cnts[first] = x[first]
+    badnum = (cnts < 0) | (cnts >= 2**32) | (nlen > 7)
+    sub = np.logical_or.reduceat(badch, starts) | more[ends] | np.logical_or.reduceat(badnum, first)
+    sub |= np.add.reduceat(cnts, first) != areas[nz]
+    bad[nz] |= sub
+    return bad
+
+
+def bad_rle_counts(counts: list[str], areas: np.ndarray, chunk: int = 20_000) -> np.ndarray:
+    """(N,) bool: True where a compressed COCO RLE ``counts`` string is not a valid RLE of
+    ``areas[i]`` (= h * w) pixels: a character outside '0'..'o', a number cut off at the end, a
+    negative or oversized run, or runs that do not add up to h * w. Vectorised (numpy), in chunks."""
+    areas = np.asarray(areas, dtype=np.int64)
+    out = [_rle_chunk(counts[i : i + chunk], areas[i : i + chunk]) for i in range(0, len(counts), chunk)]
+    return np.concatenate(out) if out else np.zeros(0, bool)
+
+
+def _bad_rle_lists(counts: list[list[int]], areas: np.ndarray) -> np.ndarray:
+    """Uncompressed RLE (a list of runs, as crowd regions are written): runs >= 0 summing to h * w."""
+    return np.array([min(c, default=0) < 0 or sum(c) != a for c, a in zip(counts, areas, strict=True)], bool)
+
+
+# ------------------------------------------------------------------------------- the validator
+
+
+@dataclass
+class CocoFile:
+    """A validated ground-truth file: its findings and what evaluation needs."""
+
+    head: GroundTruthHead
+    findings: list[Finding] = field(default_factory=list)
+    sizes: dict[int, tuple[int, int]] = field(default_factory=dict)  # image id -> (w, h)
+
+    @property
+    def errors(self) -> list[Finding]:
+        return [f for f in self.findings if f.severity is Severity.ERROR]
+
+
+def _polygon_stats(segs: list[list[list[float]]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per annotation with polygons: fewest points of its polygons, smallest |area|, and the
+    coordinate extremes (N, 4) = (min x, min y, max x, max y); odd-length polygons get -1 points."""
+    n = len(segs)
+    npoly = np.fromiter(map(len, segs), np.int64, n)
+    polys = [p for s in segs for p in s]
+    plen = np.fromiter(map(len, polys), np.int64, len(polys))
+    owner = np.repeat(np.arange(n), npoly)
+    pts = np.where(plen % 2 == 0, plen // 2, -1)
+    fewest = np.full(n, np.iinfo(np.int64).max)
+    np.minimum.at(fewest, owner, pts)
+    fewest[npoly == 0] = 0
+    even = np.flatnonzero((plen >= 6) & (plen % 2 == 0))
+    areas = np.full(len(polys), 0.0)
+    ext = np.tile([np.inf, np.inf, -np.inf, -np.inf], (n, 1))
+    if even.size:
+        chosen = polys if even.size == len(polys) else [polys[i] for i in even]
+        flat = np.fromiter(chain.from_iterable(chosen), np.float64, int(plen[even].sum()))
+        xy = flat.reshape(-1, 2)
+        cnt = plen[even] // 2
+        start = np.cumsum(cnt) - cnt
+        nxt = np.arange(len(xy)) + 1
+        nxt[start + cnt - 1] = start  # wrap each ring
+        cross = xy[:, 0] * xy[nxt, 1] - xy[nxt, 0] * xy[:, 1]
+        areas[even] = np.abs(np.add.reduceat(cross, start)) / 2
+        pid = np.repeat(owner[even], cnt)
+        np.minimum.at(ext[:, 0], pid, xy[:, 0])
+        np.minimum.at(ext[:, 1], pid, xy[:, 1])
+        np.maximum.at(ext[:, 2], pid, xy[:, 0])
+        np.maximum.at(ext[:, 3], pid, xy[:, 1])
+    smallest = np.full(n, np.inf)
+    np.minimum.at(smallest, owner, areas)
+    return fewest, smallest, ext
+
+
+def validate_coco_file(path: Path, category: Category, split: Split, rel: str | None = None) -> CocoFile:
+    """Decode and check one ground-truth file; ``rel`` is the name findings give (default ``path``)."""
+    data = _decode(path)
+    rel = rel or str(path)
+    out: list[Finding] = []
+
+    def add(
+        kind: FindingKind, msg: str, image_id: int | None = None, ann_id: int | None = None, count: int = 1
+    ) -> None:
+        out.append(Finding(kind, split, rel, msg, image_id, ann_id, category, count))
+
+    ims, anns = data.images, data.annotations
+    k = len(CLASSES[category])
+    img_ids = np.fromiter((im.id for im in ims), np.int64, len(ims))
+    widths = np.fromiter((im.width for im in ims), np.int64, len(ims))
+    heights = np.fromiter((im.height for im in ims), np.int64, len(ims))
+    uniq, cnt = np.unique(img_ids, return_counts=True)
+    for i, c in zip(uniq[cnt > 1].tolist(), cnt[cnt > 1].tolist(), strict=True):
+        add(FindingKind.DUPLICATE_IMAGE_ID, f"image id {i} appears {c} times in 'images'", image_id=i)
+    for j in np.flatnonzero((widths < 1) | (heights < 1)):
+        add(FindingKind.BAD_IMAGE_SIZE, f"images[{j}] (id {ims[j].id}) is {ims[j].width}x{ims[j].height}",
+            image_id=ims[j].id)  # fmt: skip
+    n = len(anns)
+    crowd = np.zeros(n, bool)
+    n_gt = [0] * k
+    if n:
+        # one pass over the entries: ids, image, class, iscrowd (-1: no key)
+        cols = np.array([(a.id, a.image_id, a.category_id, -1 if a.iscrowd is UNSET else a.iscrowd) for a in anns],
+                        np.int64).reshape(-1, 4)  # fmt: skip
+        ids, iid, cid = cols[:, 0], cols[:, 1], cols[:, 2]
+        no_crowd_key = cols[:, 3] == -1
+        crowd = cols[:, 3] == 1
+        uniq, cnt = np.unique(ids, return_counts=True)
+        for i, c in zip(uniq[cnt > 1].tolist(), cnt[cnt > 1].tolist(), strict=True):
+            add(FindingKind.DUPLICATE_ANNOTATION_ID, f"annotation id {i} appears {c} times", ann_id=i)
+
+        def each(kind: FindingKind, bad: np.ndarray, text: object) -> None:
+            for j in np.flatnonzero(bad):
+                msg = text(int(j)) if callable(text) else text
+                add(kind, f"annotations[{j}] (id {anns[j].id}, image {anns[j].image_id}): {msg}",
+                    int(anns[j].image_id), int(anns[j].id))  # fmt: skip
+
+        order = np.argsort(img_ids, kind="stable")
+        pos = np.searchsorted(img_ids, iid, sorter=order) if len(ims) else np.zeros(n, np.int64)
+        pos = np.minimum(pos, max(len(ims) - 1, 0))
+        row = order[pos] if len(ims) else np.full(n, -1)
+        known = (img_ids[row] == iid) if len(ims) else np.zeros(n, bool)
+        row = np.where(known, row, -1)
+        each(FindingKind.MALFORMED_FIELD, ~no_crowd_key & (cols[:, 3] != 0) & ~crowd,
+             lambda j: f"'iscrowd' is {anns[j].iscrowd}, expected 0 or 1")  # fmt: skip
+        # COCO engines mark "no match" with id 0 (pycocotools' gtm/dtm): an id < 1 corrupts matching
+        each(FindingKind.BAD_ANNOTATION_ID, ids < 1, lambda j: f"annotation id {anns[j].id} is not >= 1 "
+             "(COCO engines read id 0 as 'unmatched')")  # fmt: skip
+        each(
+            FindingKind.UNKNOWN_IMAGE_ID, ~known, lambda j: f"image id {anns[j].image_id} is not in 'images'"
+        )
+        each(FindingKind.UNKNOWN_CATEGORY, (cid < 1) | (cid > k),
+             lambda j: f"category id {anns[j].category_id} is not a {category.value} class (expected 1..{k})")  # fmt: skip
+        W = np.where(known, widths[row], 0)
+        H = np.where(known, heights[row], 0)
+        # segmentation
+        seg_kind = np.fromiter((0 if a.segmentation is None else 1 if isinstance(a.segmentation, list) else 2
+                                for a in anns), np.int8, n)  # fmt: skip
+        each(FindingKind.MISSING_FIELD, seg_kind == 0, "no 'segmentation'")
+        poly = np.flatnonzero(seg_kind == 1)
+        ext = np.tile([np.inf, np.inf, -np.inf, -np.inf], (n, 1))
+        if poly.size:
+            fewest, smallest, pext = _polygon_stats([anns[j].segmentation for j in poly])  # type: ignore[misc]
+            ext[poly] = pext
+            odd = np.zeros(n, bool)
+            odd[poly] = fewest < 0
+            each(FindingKind.DEGENERATE_POLYGON, odd, "a polygon with an odd number of coordinates")
+            deg = np.zeros(n, bool)
+            deg[poly] = (fewest >= 0) & ((fewest < 3) | (smallest <= 0))
+            each(FindingKind.DEGENERATE_POLYGON, deg, lambda j: (
+                "a polygon with fewer than 3 points" if not anns[j].segmentation or
+                min(len(p) for p in anns[j].segmentation) < 6 else "a polygon of zero area"))  # type: ignore[union-attr]  # fmt: skip
+        rle = np.flatnonzero(seg_kind == 2)
+        if rle.size:
+            sizes = [anns[j].segmentation.size for j in rle]  # type: ignore[union-attr]
+            ok_len = np.fromiter((len(z) == 2 for z in sizes), bool, rle.size)
+            hw = np.array([z if len(z) == 2 else [-1, -1] for z in sizes], np.int64).reshape(-1, 2)
+            wrong = ~ok_len | (known[rle] & ((hw[:, 0] != H[rle]) | (hw[:, 1] != W[rle])))
+            bad = np.zeros(n, bool)
+            bad[rle] = wrong
+            each(FindingKind.MALFORMED_RLE, bad, lambda j: f"RLE size {anns[j].segmentation.size} is not the "  # type: ignore[union-attr]
+                 f"image's [h, w] = [{int(H[j])}, {int(W[j])}]")  # fmt: skip
+            fine = rle[~wrong]
+            strs = [j for j in fine if isinstance(anns[j].segmentation.counts, str)]  # type: ignore[union-attr]
+            lists = [j for j in fine if not isinstance(anns[j].segmentation.counts, str)]  # type: ignore[union-attr]
+            bad = np.zeros(n, bool)
+            if strs:
+                bad[strs] = bad_rle_counts([anns[j].segmentation.counts for j in strs], (H * W)[strs])  # type: ignore[union-attr]
+            if lists:
+                bad[lists] = _bad_rle_lists([anns[j].segmentation.counts for j in lists], (H * W)[lists])  # type: ignore[union-attr]
+            each(
+                FindingKind.MALFORMED_RLE, bad, "RLE 'counts' is not a valid RLE of the image's h * w pixels"
+            )
+        # bbox and area
+        blen = np.fromiter((-1 if a.bbox is None else len(a.bbox) for a in anns), np.int64, n)
+        has_box = blen >= 0
+        each(FindingKind.MISSING_FIELD, ~has_box, "no 'bbox'")
+        if (blen == 4).all():
+            boxes = np.array([a.bbox for a in anns], np.float64).reshape(-1, 4)
+        else:
+            boxes = np.array([a.bbox if a.bbox is not None and len(a.bbox) == 4 else [0.0, 0, 1, 1] for a in anns],
+                             np.float64).reshape(-1, 4)  # fmt: skip
+        malformed = has_box & (
+            (blen != 4) | ~np.isfinite(boxes).all(1) | (boxes[:, 2] <= 0) | (boxes[:, 3] <= 0)
+        )
+        each(
+            FindingKind.MALFORMED_BOX,
+            malformed,
+            lambda j: f"'bbox' {anns[j].bbox} is not [x, y, w, h] with w, h > 0",
+        )
+        area = np.fromiter((np.nan if a.area is None else a.area for a in anns), np.float64, n)
+        has_area = (
+            np.fromiter((a.area is not None for a in anns), bool, n)
+            if np.isnan(area).any()
+            else np.ones(n, bool)
+        )
+        each(FindingKind.MISSING_FIELD, ~has_area, "no 'area'")
+        each(FindingKind.MALFORMED_AREA, has_area & ~(np.isfinite(area) & (area >= 0)),
+             lambda j: f"'area' {anns[j].area} is not a number >= 0")  # fmt: skip
+        # warnings: scored as COCO scores them, reported once per kind with a count
+        ok_box = has_box & ~malformed
+        x0 = np.minimum(np.where(ok_box, boxes[:, 0], np.inf), ext[:, 0])
+        y0 = np.minimum(np.where(ok_box, boxes[:, 1], np.inf), ext[:, 1])
+        x1 = np.maximum(np.where(ok_box, boxes[:, 0] + boxes[:, 2], -np.inf), ext[:, 2])
+        y1 = np.maximum(np.where(ok_box, boxes[:, 1] + boxes[:, 3], -np.inf), ext[:, 3])
+        eps = 1e-6
+        spill = known & ((x0 < -eps) | (y0 < -eps) | (x1 > W + eps) | (y1 > H + eps))
+        for kind, mask, what in (
+            (FindingKind.OUT_OF_BOUNDS, spill, "box or polygon reaches past the image border"),
+            (
+                FindingKind.CROWD_REGION,
+                crowd,
+                "crowd region (iscrowd 1): detections on it are ignored, as COCO does",
+            ),
+            (FindingKind.NO_ISCROWD, no_crowd_key, "no 'iscrowd': taken as 0 (not a crowd region)"),
+        ):
+            idx = np.flatnonzero(mask)
+            if idx.size:
+                j = int(idx[0])
+                more = f" ({idx.size} annotations; the first)" if idx.size > 1 else ""
+                add(kind, f"annotations[{j}] (id {anns[j].id}, image {anns[j].image_id}): {what}{more}",
+                    int(anns[j].image_id), int(anns[j].id), count=int(idx.size))  # fmt: skip
+        good = ~crowd & (cid >= 1) & (cid <= k)
+        n_gt = np.bincount(cid[good] - 1, minlength=k).tolist()[:k]
+    head = GroundTruthHead(
+        path=path,
+        image_ids=img_ids,
+        widths=widths,
+        heights=heights,
+        file_names=tuple(im.file_name for im in ims),
+        n_gt=tuple(n_gt),
+        has_crowd=bool(crowd.any()),
+        named=all(c.name for c in data.categories),
+    )
+    sizes = {im.id: (im.width, im.height) for im in ims}
+    return CocoFile(head, out, sizes)
+
+
+def cross_file_findings(root: Path, split: Split, files: dict[Category, CocoFile]) -> list[Finding]:
+    """A split's files must list the same images with the same sizes (compared with the first)."""
+    out: list[Finding] = []
+    cats = [c for c in CATEGORIES if c in files]
+    if len(cats) < 2:
+        return out
+    ref_c = cats[0]
+    ref = files[ref_c].sizes
+    for c in cats[1:]:
+        rel = str(annotation_path(root, split, c).relative_to(root))
+        sizes = files[c].sizes
+        diff = sorted(set(sizes) ^ set(ref))
+        if diff:
+            out.append(Finding(FindingKind.IMAGE_LIST_MISMATCH, split, rel,
+                               f"image list differs from {ref_c.value}.json (e.g. ids {diff[:5]})", category=c))  # fmt: skip
+        for i in sorted(set(sizes) & set(ref)):
+            if sizes[i] != ref[i]:
+                out.append(Finding(
+                    FindingKind.IMAGE_SIZE_DIFFERS, split, rel,
+                    f"image {i} is {sizes[i][0]}x{sizes[i][1]} here and {ref[i][0]}x{ref[i][1]} in {ref_c.value}.json",
+                    image_id=i, category=c,
+                ))  # fmt: skip
+                break
+    return out
+
+
+def refusal(findings: list[Finding], root: Path) -> DatasetError | None:
+    """The one-line error ``eval`` raises for a file's errors (``None`` when there are none)."""
+    errors = [f for f in findings if f.severity is Severity.ERROR]
+    if not errors:
+        return None
+    f = errors[0]
+    more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
+    return DatasetError(
+        f"{root / f.file}: {f.message}{more}; run: momaviz check {root} --split {f.split.value}"
+    )
