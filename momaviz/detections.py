@@ -7,12 +7,11 @@ segmentation: RLE}``; ``category_id`` is 1-based, boxes are xywh in pixels.
 
 from __future__ import annotations
 
-import contextlib
-import gc
 import json
 import re
-from collections.abc import Iterator
 from enum import IntEnum, StrEnum
+from itertools import chain
+from operator import attrgetter
 from pathlib import Path
 
 import msgspec
@@ -20,6 +19,7 @@ import numpy as np
 
 from .dataset import GroundTruthHead
 from .errors import PredictionsError
+from .io import gc_paused
 from .taxonomy import CLASSES, Category, Split
 
 
@@ -63,19 +63,6 @@ class Result(msgspec.Struct, omit_defaults=True, gc=False):
 
 
 _DECODER = msgspec.json.Decoder(list[Result])
-
-
-@contextlib.contextmanager
-def gc_paused() -> Iterator[None]:
-    """Pause the cyclic garbage collector while allocating many small acyclic objects (a decode of
-    100K entries otherwise triggers dozens of full collections); restores the previous state."""
-    was = gc.isenabled()
-    gc.disable()
-    try:
-        yield
-    finally:
-        if was:
-            gc.enable()
 
 
 _AT = re.compile(r"at `\$\[(\d+)\](?:\.(\w+))?")
@@ -190,6 +177,7 @@ def _resolve_rows(
 
 
 MIXED_MASKS = "no 'segmentation' where other entries have one (mask AP needs a mask on every entry)"
+BAD_RLE = "RLE 'counts' is not a valid RLE of the image's h * w pixels"
 
 
 def _first_bad_rle(items: list[Result], idx: np.ndarray, hw: np.ndarray) -> int | None:
@@ -234,7 +222,7 @@ def check_results(
     rows, problems, rule = _resolve_rows(path, items, gt, split, MatchBy(match_by))
     k = len(CLASSES[category])
     base = int(category_ids)
-    cids = np.fromiter((it.category_id for it in items), np.int64, n)
+    cids = np.fromiter(map(attrgetter("category_id"), items), np.int64, n)
     b = _first((cids < base) | (cids > k - 1 + base))
     if b is not None:
         hint = (
@@ -251,23 +239,26 @@ def check_results(
                 f"for {category.value} with --category-ids {base}){hint}",
             )
         )
-    scores = np.fromiter((it.score for it in items), np.float64, n)
+    scores = np.fromiter(map(attrgetter("score"), items), np.float64, n)
     b = _first(~np.isfinite(scores))
     if b is not None:
         problems.append((b, f"'score' is not a finite number ({scores[b]})"))
-    has_box = np.fromiter((it.bbox is not None for it in items), bool, n)
-    has_seg = np.fromiter((it.segmentation is not None for it in items), bool, n)
+    bbs = list(map(attrgetter("bbox"), items))
+    segs = list(map(attrgetter("segmentation"), items))
+    has_box = np.ones(n, bool) if None not in bbs else np.fromiter((b is not None for b in bbs), bool, n)
+    has_seg = np.ones(n, bool) if None not in segs else np.fromiter((g is not None for g in segs), bool, n)
     b = _first(~has_box & ~has_seg)
     if b is not None:
         problems.append((b, "needs a 'bbox' or a 'segmentation'"))
     bi = np.flatnonzero(has_box)
     if bi.size:
-        lens = np.fromiter((len(items[i].bbox) for i in bi), np.int64, bi.size)  # type: ignore[arg-type]
+        chosen = bbs if bi.size == n else [bbs[i] for i in bi]
+        lens = np.fromiter(map(len, chosen), np.int64, bi.size)  # type: ignore[arg-type]
         b = _first(lens != 4)
         if b is not None:
             problems.append((int(bi[b]), f"'bbox' must be 4 numbers [x, y, w, h], got {items[bi[b]].bbox}"))
         else:
-            boxes = np.array([items[i].bbox for i in bi], dtype=np.float64)
+            boxes = np.fromiter(chain.from_iterable(chosen), np.float64, 4 * bi.size).reshape(-1, 4)  # type: ignore[arg-type]
             b = _first(~np.isfinite(boxes).all(1))
             if b is not None:
                 problems.append(
@@ -280,8 +271,8 @@ def check_results(
                 )
     si = np.flatnonzero(has_seg & (rows >= 0))
     if si.size:
-        sizes = [items[i].segmentation.size for i in si]  # type: ignore[union-attr]
-        ok = np.fromiter((len(z) == 2 for z in sizes), bool, si.size)
+        sizes = [segs[i].size for i in si]  # type: ignore[union-attr]
+        ok = np.fromiter(map(len, sizes), np.int64, si.size) == 2
         b = _first(~ok)
         if b is not None:
             problems.append((int(si[b]), "RLE 'size' must be [h, w]"))
@@ -299,10 +290,10 @@ def check_results(
                     )
                 )
             else:
-                deep = si[scores[si] >= decode_from]
-                b = _first_bad_rle(items, deep, hw[scores[si] >= decode_from])
+                keep = scores[si] >= decode_from
+                b = _first_bad_rle(items, si[keep], hw[keep])
                 if b is not None:
-                    problems.append((b, "RLE 'counts' is not a valid RLE of the image's h * w pixels"))
+                    problems.append((b, BAD_RLE))
     if not problems and has_seg.any() and not has_seg.all():  # the least telling problem: last
         problems.append((int(_first(~has_seg)), MIXED_MASKS))  # type: ignore[arg-type]
     if problems:

@@ -17,6 +17,7 @@ import logging
 import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from operator import attrgetter
 from pathlib import Path
 from typing import Any
 
@@ -128,7 +129,9 @@ def _considered(dets: Sequence[EngineDet], k: int, max_dets: int = 100) -> list[
     """Per class, detections an engine evaluates: at most ``max_dets`` per image and class."""
     if not dets:
         return [0] * k
-    key = np.fromiter((d.image_id * (k + 1) + d.category_id for d in dets), np.int64, len(dets))
+    n = len(dets)
+    key = np.fromiter(map(attrgetter("image_id"), dets), np.int64, n) * (k + 1)
+    key += np.fromiter(map(attrgetter("category_id"), dets), np.int64, n)
     uniq, cnt = np.unique(key, return_counts=True)
     return (
         np.bincount(uniq % (k + 1) - 1, weights=np.minimum(cnt, max_dets), minlength=k)

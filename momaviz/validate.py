@@ -14,18 +14,21 @@ no ``iscrowd`` key, and ``check``'s MOMA-specific findings such as regions outsi
 
 from __future__ import annotations
 
+import os
 import re
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from enum import StrEnum
 from itertools import chain
+from operator import attrgetter
 from pathlib import Path
 
 import msgspec
 import numpy as np
-from msgspec import UNSET, UnsetType
 
 from .dataset import GroundTruthHead, annotation_path, read_coco_file
 from .errors import DatasetError
+from .io import gc_paused
 from .taxonomy import CATEGORIES, CLASSES, Category, Split
 
 
@@ -102,34 +105,34 @@ class Finding:
 # ------------------------------------------------------------------------------ typed decoding
 
 
-class _Image(msgspec.Struct):
+class _Image(msgspec.Struct, gc=False):
     id: int
     file_name: str
     width: int
     height: int
 
 
-class _Rle(msgspec.Struct):
+class _Rle(msgspec.Struct, gc=False):
     size: list[int]
     counts: str | list[int]
 
 
-class _Ann(msgspec.Struct):
+class _Ann(msgspec.Struct, gc=False):
     id: int
     image_id: int
     category_id: int
     segmentation: list[list[float]] | _Rle | None = None
     bbox: list[float] | None = None
     area: float | None = None
-    iscrowd: int | UnsetType = UNSET
+    iscrowd: int = -1  # -1: no key (a null is a type error)
 
 
-class _Cat(msgspec.Struct):
+class _Cat(msgspec.Struct, gc=False):
     id: int
     name: str | None = None
 
 
-class _Coco(msgspec.Struct):
+class _Coco(msgspec.Struct, gc=False):
     images: list[_Image]
     annotations: list[_Ann]
     categories: list[_Cat]
@@ -145,7 +148,8 @@ def _decode(path: Path) -> _Coco:
     except FileNotFoundError:
         raise DatasetError(f"{path}: COCO annotation file not found") from None
     try:
-        return _DECODER.decode(raw)
+        with gc_paused():  # a million small acyclic objects: no collection passes meanwhile
+            return _DECODER.decode(raw)
     except msgspec.ValidationError as e:
         msg = str(e)
         m = _AT.search(msg)
@@ -223,12 +227,22 @@ def _rle_chunk(counts: list[str], areas: np.ndarray) -> np.ndarray:
     return bad
 
 
-def bad_rle_counts(counts: list[str], areas: np.ndarray, chunk: int = 20_000) -> np.ndarray:
+def bad_rle_counts(counts: list[str], areas: np.ndarray, chunk: int = 10_000) -> np.ndarray:
     """(N,) bool: True where a compressed COCO RLE ``counts`` string is not a valid RLE of
     ``areas[i]`` (= h * w) pixels: a character outside '0'..'o', a number cut off at the end, a
-    negative or oversized run, or runs that do not add up to h * w. Vectorised (numpy), in chunks."""
+    negative or oversized run, or runs that do not add up to h * w. Vectorised (numpy), in chunks
+    that stay in cache, on two threads (numpy releases the GIL)."""
     areas = np.asarray(areas, dtype=np.int64)
-    out = [_rle_chunk(counts[i : i + chunk], areas[i : i + chunk]) for i in range(0, len(counts), chunk)]
+    starts = range(0, len(counts), chunk)
+
+    def one(i: int) -> np.ndarray:
+        return _rle_chunk(counts[i : i + chunk], areas[i : i + chunk])
+
+    if len(starts) > 1 and (os.cpu_count() or 1) > 1:
+        with ThreadPoolExecutor(2) as pool:
+            out = list(pool.map(one, starts))
+    else:
+        out = [one(i) for i in starts]
     return np.concatenate(out) if out else np.zeros(0, bool)
 
 
@@ -258,7 +272,7 @@ def _polygon_stats(segs: list[list[list[float]]]) -> tuple[np.ndarray, np.ndarra
     coordinate extremes (N, 4) = (min x, min y, max x, max y); odd-length polygons get -1 points."""
     n = len(segs)
     npoly = np.fromiter(map(len, segs), np.int64, n)
-    polys = [p for s in segs for p in s]
+    polys = list(chain.from_iterable(segs))
     plen = np.fromiter(map(len, polys), np.int64, len(polys))
     owner = np.repeat(np.arange(n), npoly)
     pts = np.where(plen % 2 == 0, plen // 2, -1)
@@ -314,12 +328,10 @@ def validate_coco_file(path: Path, category: Category, split: Split, rel: str | 
     crowd = np.zeros(n, bool)
     n_gt = [0] * k
     if n:
-        # one pass over the entries: ids, image, class, iscrowd (-1: no key)
-        cols = np.array([(a.id, a.image_id, a.category_id, -1 if a.iscrowd is UNSET else a.iscrowd) for a in anns],
-                        np.int64).reshape(-1, 4)  # fmt: skip
-        ids, iid, cid = cols[:, 0], cols[:, 1], cols[:, 2]
-        no_crowd_key = cols[:, 3] == -1
-        crowd = cols[:, 3] == 1
+        ids, iid, cid, isc = (np.fromiter(map(attrgetter(f), anns), np.int64, n)
+                              for f in ("id", "image_id", "category_id", "iscrowd"))  # fmt: skip
+        no_crowd_key = isc == -1
+        crowd = isc == 1
         uniq, cnt = np.unique(ids, return_counts=True)
         for i, c in zip(uniq[cnt > 1].tolist(), cnt[cnt > 1].tolist(), strict=True):
             add(FindingKind.DUPLICATE_ANNOTATION_ID, f"annotation id {i} appears {c} times", ann_id=i)
@@ -336,7 +348,7 @@ def validate_coco_file(path: Path, category: Category, split: Split, rel: str | 
         row = order[pos] if len(ims) else np.full(n, -1)
         known = (img_ids[row] == iid) if len(ims) else np.zeros(n, bool)
         row = np.where(known, row, -1)
-        each(FindingKind.MALFORMED_FIELD, ~no_crowd_key & (cols[:, 3] != 0) & ~crowd,
+        each(FindingKind.MALFORMED_FIELD, ~no_crowd_key & (isc != 0) & ~crowd,
              lambda j: f"'iscrowd' is {anns[j].iscrowd}, expected 0 or 1")  # fmt: skip
         # COCO engines mark "no match" with id 0 (pycocotools' gtm/dtm): an id < 1 corrupts matching
         each(FindingKind.BAD_ANNOTATION_ID, ids < 1, lambda j: f"annotation id {anns[j].id} is not >= 1 "
@@ -349,8 +361,8 @@ def validate_coco_file(path: Path, category: Category, split: Split, rel: str | 
         W = np.where(known, widths[row], 0)
         H = np.where(known, heights[row], 0)
         # segmentation
-        seg_kind = np.fromiter((0 if a.segmentation is None else 1 if isinstance(a.segmentation, list) else 2
-                                for a in anns), np.int8, n)  # fmt: skip
+        seg_types = np.array(list(map(type, map(attrgetter("segmentation"), anns))), object)
+        seg_kind = np.where(seg_types == list, 1, np.where(seg_types == _Rle, 2, 0))  # noqa: E721 (elementwise)
         each(FindingKind.MISSING_FIELD, seg_kind == 0, "no 'segmentation'")
         poly = np.flatnonzero(seg_kind == 1)
         ext = np.tile([np.inf, np.inf, -np.inf, -np.inf], (n, 1))
@@ -387,11 +399,13 @@ def validate_coco_file(path: Path, category: Category, split: Split, rel: str | 
                 FindingKind.MALFORMED_RLE, bad, "RLE 'counts' is not a valid RLE of the image's h * w pixels"
             )
         # bbox and area
-        blen = np.fromiter((-1 if a.bbox is None else len(a.bbox) for a in anns), np.int64, n)
+        bbs = list(map(attrgetter("bbox"), anns))
+        blen = (np.fromiter(map(len, bbs), np.int64, n) if None not in bbs
+                else np.fromiter((-1 if b is None else len(b) for b in bbs), np.int64, n))  # fmt: skip
         has_box = blen >= 0
         each(FindingKind.MISSING_FIELD, ~has_box, "no 'bbox'")
         if (blen == 4).all():
-            boxes = np.array([a.bbox for a in anns], np.float64).reshape(-1, 4)
+            boxes = np.fromiter(chain.from_iterable(bbs), np.float64, 4 * n).reshape(-1, 4)
         else:
             boxes = np.array([a.bbox if a.bbox is not None and len(a.bbox) == 4 else [0.0, 0, 1, 1] for a in anns],
                              np.float64).reshape(-1, 4)  # fmt: skip
@@ -403,11 +417,10 @@ def validate_coco_file(path: Path, category: Category, split: Split, rel: str | 
             malformed,
             lambda j: f"'bbox' {anns[j].bbox} is not [x, y, w, h] with w, h > 0",
         )
-        area = np.fromiter((np.nan if a.area is None else a.area for a in anns), np.float64, n)
+        areas_ = list(map(attrgetter("area"), anns))
+        area = np.array(areas_, np.float64)  # None -> nan
         has_area = (
-            np.fromiter((a.area is not None for a in anns), bool, n)
-            if np.isnan(area).any()
-            else np.ones(n, bool)
+            np.fromiter((a is not None for a in areas_), bool, n) if None in areas_ else np.ones(n, bool)
         )
         each(FindingKind.MISSING_FIELD, ~has_area, "no 'area'")
         each(FindingKind.MALFORMED_AREA, has_area & ~(np.isfinite(area) & (area >= 0)),
