@@ -19,7 +19,7 @@ import re
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from enum import StrEnum
-from itertools import chain
+from itertools import chain, repeat
 from operator import attrgetter
 from pathlib import Path
 
@@ -361,13 +361,15 @@ def validate_coco_file(path: Path, category: Category, split: Split, rel: str | 
         W = np.where(known, widths[row], 0)
         H = np.where(known, heights[row], 0)
         # segmentation
-        seg_types = np.array(list(map(type, map(attrgetter("segmentation"), anns))), object)
-        seg_kind = np.where(seg_types == list, 1, np.where(seg_types == _Rle, 2, 0))  # noqa: E721 (elementwise)
+        segs = list(map(attrgetter("segmentation"), anns))
+        is_poly = np.fromiter(map(isinstance, segs, repeat(list)), bool, n)
+        is_rle = np.fromiter(map(isinstance, segs, repeat(_Rle)), bool, n) if not is_poly.all() else ~is_poly
+        seg_kind = np.where(is_poly, 1, np.where(is_rle, 2, 0))
         each(FindingKind.MISSING_FIELD, seg_kind == 0, "no 'segmentation'")
         poly = np.flatnonzero(seg_kind == 1)
         ext = np.tile([np.inf, np.inf, -np.inf, -np.inf], (n, 1))
         if poly.size:
-            fewest, smallest, pext = _polygon_stats([anns[j].segmentation for j in poly])  # type: ignore[misc]
+            fewest, smallest, pext = _polygon_stats(segs if poly.size == n else [segs[j] for j in poly])  # type: ignore[misc]
             ext[poly] = pext
             odd = np.zeros(n, bool)
             odd[poly] = fewest < 0
