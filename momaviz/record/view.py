@@ -25,20 +25,16 @@ from .common import (
 )
 
 
-def _short(message: str) -> str:
-    """A finding's text without the entry prefix ("annotations[3] (id 4, image 2): ")."""
-    return message.split("): ", 1)[-1]
-
-
 def log_problems(
     rec: rr.RecordingStream, c: Category, instances: Sequence[Instance], fs: Sequence[Finding]
 ) -> None:
     """The annotations of one image and category that have findings, in the problem style (magenta
-    outline and box, the finding as the label); ones without geometry are only listed in Findings."""
+    outline and box, the finding's kind as the label: a long sentence would wrap down a narrow box;
+    the image panel beside lists each finding's text); ones without geometry are only listed."""
     said: dict[int, str] = {}
     for f in fs:
         if f.category is c and f.annotation_id is not None:
-            said.setdefault(f.annotation_id, f"{f.kind.value}: {_short(f.message)}")
+            said.setdefault(f.annotation_id, f.kind.value)  # the text is in the image panel beside
     bad = [i for i in instances if i.id in said and (i.polygons or i.bbox_xywh != (0.0, 0.0, 0.0, 0.0))]
     log_instances(
         rec, f"{c.value}/check", c, bad, labels=[said[i.id] for i in bad], colors=[PROBLEM_COLOR] * len(bad)
