@@ -12,8 +12,6 @@ usage: python scripts/bench_eval.py [--images 2500] [--repeats 3]
 from __future__ import annotations
 
 import argparse
-import contextlib
-import io
 import json
 import statistics
 import tempfile
@@ -21,9 +19,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+from coco_reference import load_gt, per_class_ap, polygon_annotation
 from pycocotools import mask as mask_utils
-from pycocotools.coco import COCO
-from pycocotools.cocoeval import COCOeval
 
 from momaviz.pipelines import evaluate_dir
 from momaviz.taxonomy import CATEGORIES, CLASSES, Category, Split
@@ -52,22 +49,8 @@ def build(root: Path, pred: Path, n_images: int, seed: int = 0) -> None:
             for _ in range(10):
                 cx, cy, r = rng.uniform(40, W - 40), rng.uniform(40, H - 40), rng.uniform(10, 40)
                 p = _poly(rng, cx, cy, r)
-                x0, y0 = p.min(0)
-                x1, y1 = p.max(0)
                 cls = int(rng.integers(k)) + 1
-                anns.append(
-                    {
-                        "id": len(anns) + 1,
-                        "image_id": im["id"],
-                        "category_id": cls,
-                        "iscrowd": 0,
-                        "segmentation": [p.round(2).reshape(-1).tolist()],
-                        "bbox": [round(x0, 2), round(y0, 2), round(x1 - x0, 2), round(y1 - y0, 2)],
-                        "area": float(
-                            mask_utils.area(mask_utils.frPyObjects([p.reshape(-1).tolist()], H, W))[0]
-                        ),
-                    }
-                )
+                anns.append(polygon_annotation(len(anns) + 1, im["id"], cls, p, H, W))
                 for j in range(2):  # one near match, one loose / random detection
                     q = p + rng.normal(0, 2 if j == 0 else 15, 2)
                     q = np.clip(q, 0, [W - 1, H - 1])
@@ -100,24 +83,10 @@ def run_momaviz(root: Path, pred: Path) -> dict:
 def run_pycocotools(root: Path, pred: Path) -> dict:
     out = {}
     for c in CATEGORIES:
-        with contextlib.redirect_stdout(io.StringIO()):
-            gt = COCO(str(root / "test-s" / "annotations" / f"{c.value}.json"))
-            dets = [
-                d for d in json.loads((pred / "test-s" / f"{c.value}.json").read_text()) if d["score"] >= 0.5
-            ]
+        gt = load_gt(str(root / "test-s" / "annotations" / f"{c.value}.json"))
+        dets = [d for d in json.loads((pred / "test-s" / f"{c.value}.json").read_text()) if d["score"] >= 0.5]
         for t in ("bbox", "segm"):
-            with contextlib.redirect_stdout(io.StringIO()):
-                ds = [dict(d) for d in dets]
-                if t == "segm":
-                    for d in ds:
-                        d.pop("bbox")
-                dt = gt.loadRes(ds)
-                e = COCOeval(gt, dt, t)
-                e.params.iouThrs = np.array([0.5])
-                e.evaluate()
-                e.accumulate()
-            prec = e.eval["precision"][0, :, :, 0, -1]
-            out[(c.value, t)] = [float(prec[:, k][prec[:, k] > -1].mean()) for k in range(prec.shape[1])]
+            out[(c.value, t)] = per_class_ap(gt, dets, t)
     return out
 
 

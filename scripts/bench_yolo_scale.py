@@ -17,8 +17,6 @@ usage: python scripts/bench_yolo_scale.py [--images 2500] [--per-image 300] [--r
 from __future__ import annotations
 
 import argparse
-import contextlib
-import io
 import json
 import os
 import statistics
@@ -30,9 +28,8 @@ from pathlib import Path
 
 import msgspec
 import numpy as np
+from coco_reference import load_gt, per_class_ap, polygon_annotation
 from pycocotools import mask as mask_utils
-from pycocotools.coco import COCO
-from pycocotools.cocoeval import COCOeval
 
 from momaviz.taxonomy import CLASSES, Category, Split
 
@@ -82,20 +79,8 @@ def build(root: Path, pred: Path, n_images: int, per_image: int, seed: int = 0) 
         for _ in range(n_gt):
             r = rng.uniform(12, 60)
             p = _poly(rng, rng.uniform(r, W - r), rng.uniform(r, H - r), r)
-            x0, y0 = p.min(0)
-            x1, y1 = p.max(0)
             cls = int(rng.integers(k)) + 1
-            anns.append(
-                {
-                    "id": len(anns) + 1,
-                    "image_id": im["id"],
-                    "category_id": cls,
-                    "iscrowd": 0,
-                    "segmentation": [p.round(2).reshape(-1).tolist()],
-                    "bbox": [round(float(v), 2) for v in (x0, y0, x1 - x0, y1 - y0)],
-                    "area": float(mask_utils.area(mask_utils.frPyObjects([p.reshape(-1).tolist()], H, W))[0]),
-                }
-            )
+            anns.append(polygon_annotation(len(anns) + 1, im["id"], cls, p, H, W))
             # a confident near match (sometimes the wrong class) and a weaker duplicate
             q = np.clip(p + rng.normal(0, 2, 2), 0, [W - 1, H - 1])
             good = cls if rng.random() < 0.8 else int(rng.integers(k)) + 1
@@ -143,33 +128,10 @@ def run_cli(root: Path, pred: Path, protocol: str, out: Path) -> tuple[float, in
 
 def run_pycocotools(root: Path, pred: Path, min_score: float, iou_thrs: list[float] | None) -> dict:
     """Per-class AP at IoU 0.5 per IoU type; ``iou_thrs=None``: COCOeval's ten thresholds."""
-    out = {}
-    with contextlib.redirect_stdout(io.StringIO()):
-        gt = COCO(str(root / SPLIT.value / "annotations" / f"{CAT.value}.json"))
-        dets = [
-            d
-            for d in json.loads((pred / SPLIT.value / f"{CAT.value}.json").read_text())
-            if d["score"] >= min_score
-        ]
-        for d in dets:
-            d.pop("file_name")
-    for t in ("bbox", "segm"):
-        with contextlib.redirect_stdout(io.StringIO()):
-            ds = [dict(d) for d in dets]
-            if t == "segm":
-                for d in ds:
-                    d.pop("bbox")
-            e = COCOeval(gt, gt.loadRes(ds), t)
-            if iou_thrs is not None:
-                e.params.iouThrs = np.array(iou_thrs)
-            e.evaluate()
-            e.accumulate()
-        prec = e.eval["precision"][0, :, :, 0, -1]
-        out[t] = [
-            float(prec[:, j][prec[:, j] > -1].mean()) if (prec[:, j] > -1).any() else None
-            for j in range(prec.shape[1])
-        ]
-    return out
+    gt = load_gt(str(root / SPLIT.value / "annotations" / f"{CAT.value}.json"))
+    path = pred / SPLIT.value / f"{CAT.value}.json"
+    dets = [d for d in json.loads(path.read_text()) if d["score"] >= min_score]
+    return {t: per_class_ap(gt, dets, t, iou_thrs) for t in ("bbox", "segm")}
 
 
 def _aps(path: Path) -> dict[str, list[float | None]]:

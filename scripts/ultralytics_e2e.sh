@@ -52,38 +52,21 @@ mkdir -p "$WORK/results"
   --name yolo-coco -o "$WORK/yolo-coco.json" > /dev/null
 
 # pycocotools on the same Val-S1 file: AP at IoU 0.5 per class, every detection (COCO's protocol)
-"$MV/python" - "$WORK" <<'EOF'
-import contextlib, io, json, sys
+"$MV/python" scripts/coco_reference.py "$WORK/data/val-s1/annotations/$CAT.json" "$WORK/pred/val-s1/$CAT.json" \
+  > "$WORK/pycocotools-val-s1.json"
+"$MV/python" - "$WORK" "$CAT" <<'EOF2'
+import json, sys
 from pathlib import Path
-import numpy as np
-from pycocotools.coco import COCO
-from pycocotools.cocoeval import COCOeval
-w = Path(sys.argv[1])
-with contextlib.redirect_stdout(io.StringIO()):
-    gt = COCO(str(w / "data/val-s1/annotations/objects.json"))
-dets = json.loads((w / "pred/val-s1/objects.json").read_text())
-ids = {Path(im["file_name"]).name: im["id"] for im in gt.dataset["images"]}
-for d in dets:  # Ultralytics 8.4 keys its entries by file_name too
-    d["image_id"] = ids[d.pop("file_name")]
-out = {}
+w, cat = Path(sys.argv[1]), sys.argv[2]
+ref = json.loads((w / "pycocotools-val-s1.json").read_text())
+block = json.loads((w / "yolo-coco.json").read_text())["splits"]["val-s1"][cat]
 for t in ("bbox", "segm"):
-    with contextlib.redirect_stdout(io.StringIO()):
-        ds = [dict(d) for d in dets]
-        if t == "segm":
-            for d in ds:
-                d.pop("bbox")
-        e = COCOeval(gt, gt.loadRes(ds), t)
-        e.params.iouThrs = np.array([0.5])
-        e.evaluate(); e.accumulate()
-    p = e.eval["precision"][0, :, :, 0, -1]
-    out[t] = [float(p[:, k][p[:, k] > -1].mean()) for k in range(p.shape[1])]
-doc = json.loads((w / "yolo-coco.json").read_text())
-for t in ("bbox", "segm"):
-    mine = list(doc["splits"]["val-s1"]["objects"][t]["ap"].values())
-    print(f"Val-S1 {t} AP50 per class: momaviz {np.round(mine, 4).tolist()}  pycocotools {np.round(out[t], 4).tolist()}"
-          f"  largest difference {max(abs(a - b) for a, b in zip(mine, out[t])):.1e}")
-print(f"{len(dets)} Val-S1 detections in Ultralytics' predictions.json")
-EOF
+    mine = list(block[t]["ap"].values())
+    worst = max(abs(a - b) for a, b in zip(mine, ref[t]))
+    print(f"Val-S1 {t} AP50 per class: momaviz {[round(a, 4) for a in mine]}  "
+          f"pycocotools {[round(b, 4) for b in ref[t]]}  largest difference {worst:.1e}")
+print(f"{len(json.loads((w / 'pred/val-s1' / f'{cat}.json').read_text()))} Val-S1 detections in Ultralytics' predictions.json")
+EOF2
 
 # a MAD-Net on the same data, for the row beside it
 [ -f "$WORK/madnet.pt" ] || "$MV/momaviz" train "$WORK/data" --backbone mobilenet_v3_large --min-size 180 --max-size 320 \
