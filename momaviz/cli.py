@@ -420,6 +420,68 @@ def export_yolo_cmd(
     click.echo(f"train: yolo segment train data={out / 'data.yaml'}")
 
 
+@main.group("import")
+def import_group() -> None:
+    """Bring a dataset from elsewhere into the MOMA layout."""
+
+
+def _link_option(f: Any) -> Any:
+    return click.option("--link", type=click.Choice(["auto", "hardlink", "symlink", "copy"]), default="auto",
+                        show_default=True, help="How images are placed.")(f)  # fmt: skip
+
+
+@import_group.command("coco")
+@click.argument("out", type=PathType)
+@click.option("--split", "splits", nargs=3, multiple=True, required=True, metavar="SPLIT FILES DIR",
+              help="A split, its COCO file(s) (comma-separated: one per category, or one with all), its images.")  # fmt: skip
+@click.option("--class-map", type=PathType, help='JSON {"their name": "our name"}.')
+@_link_option
+@click.option("--overwrite", is_flag=True, help="Replace OUT if it exists.")
+@handle_errors
+def import_coco_cmd(out: Path, splits: tuple, class_map: Path | None, link: str, overwrite: bool) -> None:
+    """COCO instances files and image folders -> OUT (checked before it is written)."""
+    from .importer import SplitSource, import_coco, read_class_map
+
+    sources = [
+        SplitSource(parse_split(s), [Path(p) for p in files.split(",")], Path(d)) for s, files, d in splits
+    ]
+    with Bars() as bars:
+        r = import_coco(out, sources, read_class_map(class_map), link, overwrite, bars("import", 0).update)  # type: ignore[arg-type]
+    _import_summary(r)
+
+
+@import_group.command("yolo")
+@click.argument("out", type=PathType)
+@click.option("--data", "data_yaml", type=PathType, required=True, help="The dataset's data.yaml.")
+@click.option("--category", required=True, help="What its classes are: objects, grasp_types or task_regions.")
+@click.option("--split-map", multiple=True, metavar="KEY=SPLIT",
+              help="yaml folder -> split (default: train=train-s val=val-s1 test=test-s, where present).")  # fmt: skip
+@click.option("--class-map", type=PathType, help='JSON {"their name": "our name"}.')
+@_link_option
+@click.option("--overwrite", is_flag=True, help="Replace OUT if it exists.")
+@handle_errors
+def import_yolo_cmd(out: Path, data_yaml: Path, category: str, split_map: tuple[str, ...], class_map: Path | None,
+                    link: str, overwrite: bool) -> None:  # fmt: skip
+    """A YOLO segment dataset (data.yaml + TXT labels) -> OUT (checked before it is written)."""
+    from .importer import import_yolo, parse_split_map, read_class_map
+
+    sm = parse_split_map(split_map, None) if split_map else None  # type: ignore[arg-type]
+    with Bars() as bars:
+        r = import_yolo(out, data_yaml, parse_category(category), sm, read_class_map(class_map), link, overwrite,  # type: ignore[arg-type]
+                        bars("import", 0).update)  # fmt: skip
+    _import_summary(r)
+
+
+def _import_summary(r: Any) -> None:
+    for s, n in r.images.items():
+        inst = "  ".join(f"{k} {v}" for k, v in r.instances[s].items())
+        click.echo(f"  {s.display:<7} {n:>6} images  {inst}")
+    for theirs, ours in r.normalised.items():
+        click.echo(f"  class {theirs!r} read as {ours!r}")
+    warn = f", {r.warnings} warning(s) (see momaviz check)" if r.warnings else ""
+    click.echo(f"wrote a MOMA dataset to {r.out}{warn}")
+
+
 @main.command()
 @click.option("--minutes", type=float, default=7.5, show_default=True, help="MAD-Net training time.")
 @click.option("--baselines", is_flag=True, help="Also train three Mask R-CNNs.")
