@@ -274,9 +274,7 @@ def test_structure_is_checked_below_the_threshold_too(ds, tmp_path):
 # ---------------------------------------------------------------------------- view --check draws them
 
 
-@pytest.mark.parametrize(
-    "name", ["unknown category id", "two-point polygon", "no segmentation", "annotation on an unlisted image"]
-)
+@pytest.mark.parametrize("name", list(GT_DEFECTS))
 def test_view_check_records_a_split_with_defects(ds, tmp_path, name):
     from tests.test_record import _column, _summary
 
