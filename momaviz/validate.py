@@ -267,26 +267,18 @@ class CocoFile:
         return [f for f in self.findings if f.severity is Severity.ERROR]
 
 
-def _segment_reduce(ufunc: np.ufunc, values: np.ndarray, owner: np.ndarray, n: int, fill: float) -> np.ndarray:
-    """``ufunc`` over runs of equal, non-decreasing ``owner`` (contiguous segments); ``fill`` elsewhere."""
-    out = np.full(n, fill, dtype=np.result_type(values, np.asarray(fill)))
-    if values.size:
-        starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
-        out[owner[starts]] = ufunc.reduceat(values, starts)
-    return out
-
-
 def _polygon_stats(segs: list[list[list[float]]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per annotation with polygons: fewest points of its polygons, smallest |area|, and the
-    coordinate extremes (N, 4) = (min x, min y, max x, max y); odd-length polygons get -1 points.
-    Polygons and points are contiguous per annotation, so every reduction is a ``reduceat``."""
+    coordinate extremes (N, 4) = (min x, min y, max x, max y); odd-length polygons get -1 points."""
     n = len(segs)
     npoly = np.fromiter(map(len, segs), np.int64, n)
     polys = list(chain.from_iterable(segs))
     plen = np.fromiter(map(len, polys), np.int64, len(polys))
     owner = np.repeat(np.arange(n), npoly)
     pts = np.where(plen % 2 == 0, plen // 2, -1)
-    fewest = _segment_reduce(np.minimum, pts, owner, n, 0)
+    fewest = np.full(n, np.iinfo(np.int64).max)
+    np.minimum.at(fewest, owner, pts)
+    fewest[npoly == 0] = 0
     even = np.flatnonzero((plen >= 6) & (plen % 2 == 0))
     areas = np.full(len(polys), 0.0)
     ext = np.tile([np.inf, np.inf, -np.inf, -np.inf], (n, 1))
@@ -301,11 +293,12 @@ def _polygon_stats(segs: list[list[list[float]]]) -> tuple[np.ndarray, np.ndarra
         cross = xy[:, 0] * xy[nxt, 1] - xy[nxt, 0] * xy[:, 1]
         areas[even] = np.abs(np.add.reduceat(cross, start)) / 2
         pid = np.repeat(owner[even], cnt)
-        ext[:, 0] = _segment_reduce(np.minimum, xy[:, 0], pid, n, np.inf)
-        ext[:, 1] = _segment_reduce(np.minimum, xy[:, 1], pid, n, np.inf)
-        ext[:, 2] = _segment_reduce(np.maximum, xy[:, 0], pid, n, -np.inf)
-        ext[:, 3] = _segment_reduce(np.maximum, xy[:, 1], pid, n, -np.inf)
-    smallest = _segment_reduce(np.minimum, areas, owner, n, np.inf)
+        np.minimum.at(ext[:, 0], pid, xy[:, 0])
+        np.minimum.at(ext[:, 1], pid, xy[:, 1])
+        np.maximum.at(ext[:, 2], pid, xy[:, 0])
+        np.maximum.at(ext[:, 3], pid, xy[:, 1])
+    smallest = np.full(n, np.inf)
+    np.minimum.at(smallest, owner, areas)
     return fewest, smallest, ext
 
 
