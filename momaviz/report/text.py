@@ -102,7 +102,13 @@ def check_text(report: Any) -> str:
             lines += [f"  - [{f.kind.value}] {f.file}: {f.message}" for f in errors]
         if warnings:
             lines.append(f"  warnings: {sum(f.count for f in warnings)} (scored as COCO scores them)")
-            lines += [f"  - [{f.kind.value}] {f.file}: {f.message}" for f in warnings]
+            groups: dict[tuple[str, str], list] = {}
+            for f in warnings:  # once per kind and file, with a count (--json lists every one)
+                groups.setdefault((f.file, f.kind.value), []).append(f)
+            for (file, kind), fs in groups.items():
+                n = sum(f.count for f in fs)
+                more = f" ({n - 1} more like it)" if n > 1 and len(fs) > 1 else ""
+                lines.append(f"  - [{kind}] {file}: {fs[0].message}{more}")
     n, w = len(report.errors), sum(f.count for f in report.warnings)
     tail = f", {w} warning(s)" if w else ""
     lines.append(f"\nclean: no errors{tail}" if n == 0 else f"\n{n} error(s) found{tail}")
