@@ -1,6 +1,7 @@
 import os
 import shutil
 
+import numpy as np
 import pytest
 
 from momaviz.models.checkpoint import load_checkpoint
@@ -121,3 +122,22 @@ def test_learning_rate_warms_up_then_follows_the_schedule():
     assert learning_rate(timed, 5, 10**6, 30.0) == pytest.approx(0.05)  # half the minutes gone
     with pytest.raises(Exception, match="optimizer"):
         TrainOptions(optimizer="adam")
+
+
+def test_torchrun_two_cpu_processes_train_with_the_val_s1_loss(tiny_root, tmp_path):
+    """The command line a user runs, `torchrun --nproc_per_node 2 -m momaviz train ...`, on CPU (gloo)."""
+    import random
+    import subprocess
+    import sys
+
+    out = tmp_path / "tr.pt"
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2",
+           "--master_port", str(random.randint(29910, 29990)), "-m", "momaviz", "train", str(tiny_root),
+           *TINY_TRAIN, "--batch-size", "2", "--max-iters", "3", "-o", str(out)]  # fmt: skip
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.count("checkpoint written to") == 1  # rank 0 alone talks
+    meta = load_checkpoint(out).meta
+    assert meta["world_size"] == 2 and meta["batch_size"] == 4 and meta["iterations"] == 3
+    (entry,) = meta["loss_history"]
+    assert np.isfinite(entry["train_loss"]) and np.isfinite(entry["val_s1_loss"])
