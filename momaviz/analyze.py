@@ -21,8 +21,8 @@ from .matching import match_image
 from .predictions import Predictions
 from .protocol import ANALYSIS_THRESHOLDS, MATCH_IOU, THESIS_SCORE
 from .taxonomy import CATEGORIES, CLASSES, Category, Split
+from .twins import TWIN_IOU, twin_pairs
 
-TWIN_IOU = 0.9
 THRESHOLDS = ANALYSIS_THRESHOLDS
 ERROR_TYPES = ("Cls", "Loc", "Both", "Dupe", "Bkg", "Miss")
 
@@ -78,17 +78,7 @@ def _gt_rles(rec: ImageRecord, c: Category) -> list[dict]:
 
 def find_twins(rec: ImageRecord, c: Category, iou: float = TWIN_IOU) -> list[tuple[int, int]]:
     """Index pairs (i, j) of ground-truth instances of different classes whose masks nearly coincide."""
-    inst = rec.of(c)
-    if len(inst) < 2:
-        return []
-    rles = _gt_rles(rec, c)
-    m = np.asarray(mask_utils.iou(rles, rles, [0] * len(rles))).reshape(len(rles), len(rles))
-    return [
-        (i, j)
-        for i in range(len(inst))
-        for j in range(i + 1, len(inst))
-        if inst[i].class_id != inst[j].class_id and m[i, j] >= iou
-    ]
+    return twin_pairs(rec, c, iou)
 
 
 def twin_recall(

@@ -23,6 +23,7 @@ from .dataset import (
 from .errors import DatasetError
 from .geometry import rasterize
 from .taxonomy import CATEGORIES, Category, Split
+from .twins import twin_share
 from .validate import CocoFile, Finding, FindingKind, Severity, cross_file_findings, validate_coco_file
 
 __all__ = ["CheckReport", "Finding", "FindingKind", "Severity", "SplitReport", "check_dataset", "check_split"]
@@ -191,7 +192,8 @@ def check_split(root: Path, split: Split, check_images: bool = True) -> SplitRep
     data = load_split(root, split, strict=False)
     for rec in data.images:
         findings.extend(_record_checks(data, rec, check_images))
-    return SplitReport(split=split, counts=counts(data.images), findings=tuple(findings))
+    return SplitReport(split=split, counts={**counts(data.images), "twins": twin_share(data.images)},
+                       findings=tuple(findings))  # fmt: skip
 
 
 def check_dataset(

@@ -95,6 +95,10 @@ def check_text(report: Any) -> str:
             lines.append(
                 f"  {cat.value:<13} {sum(per.values()):>6}  " + "  ".join(f"{k} {v}" for k, v in per.items())
             )
+        tw = c.get("twins")
+        if tw and tw["carry"]:
+            lines.append(f"  twins: {tw['share']:.0%} of carry regions have a use twin (mask IoU >= {tw['iou']}: "
+                         f"{tw['carry_with_use_twin']} of {tw['carry']})")  # fmt: skip
         errors = [f for f in s.findings if f.severity.value == "error"]
         warnings = [f for f in s.findings if f.severity.value == "warning"]
         if errors:
