@@ -17,11 +17,14 @@ def _parse_md_tables(md: str) -> dict[str, list[list[str]]]:
     tables, current = {}, None
     for line in md.splitlines():
         m = re.match(r"## Table (4\.\d)", line)
+        if line.startswith("## ") and not m:
+            current = None  # e.g. the totals block
         if m:
             current = m.group(1)
             tables[current] = []
         elif current and line.startswith("| ") and not line.startswith("| Model"):
-            tables[current].append([c.strip().strip("*") for c in line.strip("|").split("|")])
+            cells = [re.sub(r" \[[a-z]\]$", "", c.strip().strip("*")) for c in line.strip("|").split("|")]
+            tables[current].append(cells)  # footnote markers ("Test-S [a]") dropped
     return tables
 
 
@@ -123,3 +126,37 @@ def test_summary_cells_format_epochs_and_memory():
     ]
     md = render(rows, Format.MD).split("## Table 4.7")[1]
     assert "| a | 13 | 4 | n/a | 2.00 |" in md and "| b | 2.50 | 2 | n/a | n/a |" in md
+
+
+def test_the_thesis_slips_are_footnoted_next_to_their_rows_and_totals_compare_runs():
+    from momaviz.report import build_tables
+
+    md = build_tables([], reference="thesis")
+    t43 = md.split("## Table 4.3")[1].split("## Table 4.4")[0]
+    assert "| Mask R-CNN (thesis) | Test-S [a] |" in t43
+    assert "the printed All 0.829 is not the mean of its classes (0.821)" in t43
+    assert "below Mask R-CNN's 0.804" in t43  # task-region boxes: MAD-Net 0.797 on average
+    assert "| YOLACT (thesis) | Test-I [" in t43 and "identical to Test-S in 5 of the six" in t43
+    assert "12:20:47 in Sec. 4.2.5 and 12:20:48 in Sec. 4.3" in md.split("## Table 4.7")[1]
+    totals = md.split("## Totals")[1]
+    assert "| MAD-Net (thesis) | 12:20:48 | 8.50 | 0.505 |" in totals
+    assert "| Mask R-CNN (thesis) | 24:26:10 |" in totals
+
+
+def test_totals_of_a_users_joint_and_per_category_runs_with_the_ratio():
+    from momaviz.report.errata import totals_rows
+    from momaviz.report.thesis import ModelRow
+    from momaviz.taxonomy import CATEGORIES
+
+    joint = ModelRow("MAD-Net (mine)", joint=True)
+    joint.summary = {
+        c: {"training_time": "00:20:00", "gpu_memory_gb": 3.0} for c in CATEGORIES
+    }  # a third each
+    three = ModelRow("Mask R-CNN (mine)")
+    three.summary = {c: {"training_time": t, "gpu_memory_gb": g}
+                     for c, t, g in zip(CATEGORIES, ("00:30:00", "00:40:00", "00:50:00"), (2.0, 2.5, 2.2), strict=True)}  # fmt: skip
+    rows = totals_rows([joint, three], {})
+    assert rows == [
+        ["MAD-Net (mine)", "01:00:00", "3.00", "0.500"],
+        ["Mask R-CNN (mine)", "02:00:00", "2.50", "n/a"],
+    ]

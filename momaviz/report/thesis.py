@@ -14,6 +14,7 @@ from typing import Any
 from ..errors import ResultsError, UsageError
 from ..results import load_results_file
 from ..taxonomy import CATEGORIES, CLASSES, EVAL_SPLITS, Category, parse_split
+from .errata import TOTALS_HEADER, thesis_notes, totals_rows
 
 SETS = (*(s.display for s in EVAL_SPLITS), "Average mAP")
 PER_CLASS_TABLES = {
@@ -250,16 +251,34 @@ def render(rows: list[ModelRow], fmt: Format = Format.MD) -> str:
         "AP at IoU 0.5 per class (thesis protocol); rows marked (thesis) are the "
         "published numbers as printed. Best value per column (per evaluation set) in bold.\n",
     ]
+    ref = thesis_reference()
+    notes = thesis_notes(rows, PER_CLASS_TABLES, SUMMARY_TABLES, ref.get("totals", {}))
     for n, ti, h, b in tables:
         if not b:
             continue
         is_summary = n in SUMMARY_TABLES.values()
         cells = _bold_best(h, b, first=5 if is_summary else 2, group_col=None if is_summary else 1)
+        mine = [x for x in notes if x.table == n]
+        for k, note in enumerate(mine):
+            for row, cell in zip(b, cells, strict=True):
+                if row[0] == note.model and (is_summary or row[1] == note.set):
+                    cell[0 if is_summary else 1] += f" [{chr(97 + k)}]"
         parts.append(f"## Table {n}: {ti}\n\n{_md(h, cells)}\n")
+        if mine:
+            parts.append("\n".join(f"[{chr(97 + k)}] {note.model}, {note.set or 'all sets'}: {note.text}."
+                                    for k, note in enumerate(mine)) + "\n")  # fmt: skip
         if is_summary and any(r.joint for r in rows if any(row[0] == r.name for row in b)):
             parts.append(
                 "† MAD-Net trains all three categories in one run; its time is that run divided by three.\n"
             )
+    tot = totals_rows(rows, ref.get("totals", {}))
+    if tot:
+        parts.append(
+            "## Totals: one joint run vs three per-category runs\n\n" + _md(TOTALS_HEADER, tot) + "\n"
+        )
+        parts.append("A joint run's time is its whole run; per-category models' times are summed and their "
+                     "GPU memory is the largest of the three runs. The thesis prints no totals table: its "
+                     "totals come from Sec. 4.3 (GPU memory per run is in Tables 4.7-4.9).\n")  # fmt: skip
     return "\n".join(parts)
 
 
