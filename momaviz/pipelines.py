@@ -3,6 +3,7 @@ stages in order and returns what it made. Nothing here prints; progress goes to 
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -204,8 +205,17 @@ def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
     for s in job.splits:  # the ground truth first: a refused file costs no prediction time
         heads.validate(s)
     model: dict = {}
+    timing: dict | None = None
     if job.checkpoint:
+        t0 = time.perf_counter()
         preds, model = predict(root, job.source(), job.splits, job.protocol.predict_threshold, 0, stage)
+        secs = time.perf_counter() - t0
+        n = sum(len(load_split(root, s).images) for s in job.splits)
+        cfg = (model.get("parts") or [model])[0].get("config", {})
+        timing = {"predict": {"images": n, "checkpoints": len(job.checkpoint), "seconds": round(secs, 3),
+                              "images_per_second": round(n / secs, 3) if secs > 0 else None,
+                              "device": job.device, "batch_size": job.batch_size,
+                              "min_size": cfg.get("min_size"), "max_size": cfg.get("max_size")}}  # fmt: skip
         categories = job.categories or preds.categories() or CATEGORIES
     else:
         categories = job.categories or CATEGORIES
@@ -222,6 +232,8 @@ def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
     req = EvalRequest(root, job.name, job.splits, categories, job.protocol, job.engine, model)  # type: ignore[arg-type]
     bar = stage("eval", len(job.splits) * len(categories) * 2)
     doc = evaluate(req, preds, progress=lambda _msg: bar.update(1), heads=heads)
+    if timing is not None:  # wall times apart from the scores: the same command writes the same scores
+        doc.timing = timing
     write_results_file(job.output, doc)  # type: ignore[arg-type]
     out = EvalOutcome(doc, job.output, preds)  # type: ignore[arg-type]
     if job.checkpoint and job.keep_predictions:

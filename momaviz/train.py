@@ -376,14 +376,17 @@ def weights_digest(model: torch.nn.Module) -> str:
 
 def _meta(opts: TrainOptions, state: TrainState, where: Placement, per_epoch: int) -> dict:
     device, world = where.device, where.world
-    peak = torch.cuda.max_memory_allocated(device) if device.type == "cuda" else None
+    cuda = device.type == "cuda"
+    peak = torch.cuda.max_memory_allocated(device) if cuda else None
+    reserved = torch.cuda.max_memory_reserved(device) if cuda else None  # what nvidia-smi shows, nearly
     return {
         "epochs": round(state.iteration / max(per_epoch, 1), 2),
         "epochs_planned": opts.epochs,
         "batch_size": opts.batch_size * world,
         "iterations": state.iteration,
         "train_seconds": round(state.seconds, 3),
-        "peak_gpu_memory_bytes": peak,
+        "peak_gpu_memory_bytes": peak,  # allocated by tensors (the tables' column)
+        "peak_gpu_memory_reserved_bytes": reserved,  # held by the caching allocator
         "device": str(device),
         "world_size": world,
         "options": asdict(opts),

@@ -48,7 +48,7 @@ def test_thesis_numbers_reproduce_tables_4_1_to_4_9():
             assert row[3].removesuffix(" †") == v["training_time"]
             assert row[3].endswith("†") == v["training_time_is_average_of_joint_run"]
             assert float(row[4]) == pytest.approx(v["gpu_memory_gb"])
-            assert [float(x) for x in row[5:]] == pytest.approx(
+            assert [float(x) for x in row[5:9]] == pytest.approx(
                 [v[k] for k in ("val_map_boxes", "val_map_masks", "test_map_boxes", "test_map_masks")],
                 abs=5e-4,
             )
@@ -160,3 +160,31 @@ def test_totals_of_a_users_joint_and_per_category_runs_with_the_ratio():
         ["MAD-Net (mine)", "01:00:00", "3.00", "0.500"],
         ["Mask R-CNN (mine)", "02:00:00", "2.50", "n/a"],
     ]
+
+
+def test_eval_checkpoint_records_speed_apart_from_the_scores_and_the_tables_show_it(
+    trained, tiny_root, tmp_path
+):
+    from tests.conftest import run_cli
+
+    docs = []
+    for name in ("a", "b"):
+        code, _, err = run_cli("eval", tiny_root, "--checkpoint", trained, "--split", "val-s1", "--name", "speed",
+                               "-o", tmp_path / f"{name}.json")  # fmt: skip
+        assert code == 0, err
+        docs.append(json.loads((tmp_path / f"{name}.json").read_text()))
+    t = docs[0]["timing"]["predict"]
+    assert t["images"] == len(load_split(tiny_root, EVAL_SPLITS[0]).images) and t["checkpoints"] == 1
+    assert t["images_per_second"] > 0 and t["device"] == "cpu" and t["batch_size"] == 4
+    assert (t["min_size"], t["max_size"]) == (64, 128)
+    assert docs[0]["splits"] == docs[1]["splits"]  # same command, same scores; only the timing moves
+    md = build_tables_for([tmp_path / "a.json"])
+    t47 = md.split("## Table 4.7")[1].split("## Table 4.8")[0]
+    assert "Inference (img/s)" in t47 and f"| {t['images_per_second']:.1f} |" in t47.replace("**", "")
+    assert "~5 (paper)" in t47 and ">30 (paper)" in t47
+
+
+def build_tables_for(paths):
+    from momaviz.report import build_tables
+
+    return build_tables(paths, reference="thesis")

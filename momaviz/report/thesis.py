@@ -35,6 +35,7 @@ SUMMARY_COLUMNS = (
     "val_map_masks",
     "test_map_boxes",
     "test_map_masks",
+    "inference_ips",
 )
 SUMMARY_HEADERS = (
     "Epochs",
@@ -45,7 +46,10 @@ SUMMARY_HEADERS = (
     "Val. mAP (mask)",
     "Test mAP (box)",
     "Test mAP (mask)",
+    "Inference (img/s)",
 )
+# Sec. 5.1 quotes these frame rates from the models' own papers (not measured on MOMA)
+PAPER_FPS = {"Mask R-CNN": "~5 (paper)", "YOLACT": ">30 (paper)", "YOLOv5s-Seg": ">30 (paper)"}
 
 
 class Format(StrEnum):
@@ -111,8 +115,18 @@ def rows_from_results(paths: list[Path]) -> list[ModelRow]:
                 "val_map_masks": (mask.validation or {}).get("all"),
                 "test_map_boxes": (box.test or {}).get("all"),
                 "test_map_masks": (mask.test or {}).get("all"),
+                "inference_ips": _inference_ips(doc),
             }
     return list(rows.values())
+
+
+def _inference_ips(doc: Any) -> float | None:
+    """Images/s of the run's ``eval --checkpoint`` (its timing block), if it predicted."""
+    from msgspec import UNSET
+
+    timing = {} if doc.timing is UNSET else doc.timing
+    ips = (timing.get("predict") or {}).get("images_per_second")
+    return round(float(ips), 1) if ips is not None else None
 
 
 def thesis_reference(path: Path | None = None) -> dict:
@@ -138,6 +152,7 @@ def rows_from_thesis(ref: dict | None = None, suffix: str = " (thesis)") -> list
         for model, v in t["models"].items():
             row = rows.setdefault(model, ModelRow(model + suffix, reference=True))
             row.summary[c] = {k: v.get(k) for k in SUMMARY_COLUMNS}
+            row.summary[c]["inference_ips"] = PAPER_FPS.get(model)
             row.joint = row.joint or bool(v.get("training_time_is_average_of_joint_run"))
     return list(rows.values())
 
@@ -182,6 +197,8 @@ def _cell(column: str, v: Any) -> str:
         return "n/a"
     if column == "GPU memory (GB)":
         return f"{v:.2f}"
+    if column == "Inference (img/s)" and isinstance(v, float):
+        return f"{v:.1f}"
     if column == "Epochs" and isinstance(v, float):
         return str(int(v)) if v == int(v) else f"{v:.2f}"
     return _fmt(v)
@@ -270,6 +287,14 @@ def render(rows: list[ModelRow], fmt: Format = Format.MD) -> str:
         if is_summary and any(r.joint for r in rows if any(row[0] == r.name for row in b)):
             parts.append(
                 "† MAD-Net trains all three categories in one run; its time is that run divided by three.\n"
+            )
+        if is_summary:
+            parts.append(
+                "GPU memory: peak allocated by tensors (`max_memory_allocated`; the checkpoint also keeps "
+                "the reserved peak). Inference: images/s of the results' `eval --checkpoint` run (all of "
+                "its checkpoints; device, batch and sizes in the results file's timing block); the "
+                "thesis's rows give the frame rates its Sec. 5.1 quotes from the models' papers, not "
+                "measured on MOMA.\n"
             )
     tot = totals_rows(rows, ref.get("totals", {}))
     if tot:
