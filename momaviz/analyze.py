@@ -76,11 +76,6 @@ def _gt_rles(rec: ImageRecord, c: Category) -> list[dict]:
     return [polygons_to_rle(i.polygons, rec.height, rec.width) for i in rec.of(c)]
 
 
-def find_twins(rec: ImageRecord, c: Category, iou: float = TWIN_IOU) -> list[tuple[int, int]]:
-    """Index pairs (i, j) of ground-truth instances of different classes whose masks nearly coincide."""
-    return twin_pairs(rec, c, iou)
-
-
 def twin_recall(
     data: SplitData,
     entries: Sequence[Result],
@@ -107,7 +102,7 @@ def twin_recall(
         inst = rec.of(c)
         if not inst:
             continue
-        twins = find_twins(rec, c, iou)
+        twins = twin_pairs(rec, c, iou)
         out["pairs"] += len(twins)
         in_twin = {i for p in twins for i in p}
         rles = _gt_rles(rec, c)

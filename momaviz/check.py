@@ -17,14 +17,13 @@ from .dataset import (
     SplitData,
     annotation_path,
     available_splits,
-    counts,
     load_split,
 )
 from .errors import DatasetError
 from .geometry import rasterize
 from .taxonomy import CATEGORIES, Category, Split
-from .twins import twin_share
-from .validate import CocoFile, Finding, FindingKind, Severity, cross_file_findings, validate_coco_file
+from .twins import split_statistics
+from .validate import Finding, FindingKind, Severity, validate_split
 
 __all__ = ["CheckReport", "Finding", "FindingKind", "Severity", "SplitReport", "check_dataset", "check_split"]
 
@@ -72,15 +71,6 @@ class CheckReport:
                 for s in self.splits
             ],
         }
-
-
-def _file_checks(root: Path, split: Split) -> list[Finding]:
-    """The validator's findings on the split's files (the rules eval refuses by) and their agreement."""
-    files: dict[Category, CocoFile] = {}
-    for c in CATEGORIES:
-        path = annotation_path(root, split, c)
-        files[c] = validate_coco_file(path, c, split, str(path.relative_to(root)))
-    return [f for cf in files.values() for f in cf.findings] + cross_file_findings(root, split, files)
 
 
 def _share_inside(region: Instance, objects: list[Instance]) -> list[float]:
@@ -188,12 +178,11 @@ def _record_checks(data: SplitData, rec: ImageRecord, sizes_checked: bool) -> li
 
 
 def check_split(root: Path, split: Split, check_images: bool = True) -> SplitReport:
-    findings = _file_checks(root, split)
+    findings = validate_split(root, split)[1]  # the rules eval refuses by
     data = load_split(root, split, strict=False)
     for rec in data.images:
         findings.extend(_record_checks(data, rec, check_images))
-    return SplitReport(split=split, counts={**counts(data.images), "twins": twin_share(data.images)},
-                       findings=tuple(findings))  # fmt: skip
+    return SplitReport(split=split, counts=split_statistics(data.images), findings=tuple(findings))
 
 
 def check_dataset(

@@ -387,6 +387,11 @@ def analyze_cmd(root: Path, splits: tuple[str, ...], **kw: Any) -> None:
         click.echo(f"recording written to {job.rrd}  (open it with: rerun {job.rrd})")
 
 
+def _link_option(f: Any) -> Any:
+    return click.option("--link", type=click.Choice(["auto", "hardlink", "symlink", "copy"]), default="auto",
+                        show_default=True, help="How images are placed: auto tries a hard link, a symlink, a copy.")(f)  # fmt: skip
+
+
 @main.group()
 def export() -> None:
     """Write a dataset in another tool's layout."""
@@ -397,8 +402,7 @@ def export() -> None:
 @click.argument("out", type=PathType)
 @click.option("--category", required=True, help="objects, grasp_types or task_regions.")
 @click.option("--split", "splits", multiple=True, help="Splits (default: all present).")
-@click.option("--link", type=click.Choice(["auto", "hardlink", "symlink", "copy"]), default="auto",
-              show_default=True, help="How images are placed: auto tries a hard link, a symlink, a copy.")  # fmt: skip
+@_link_option
 @click.option("--overwrite", is_flag=True, help="Replace OUT if it exists.")
 @handle_errors
 def export_yolo_cmd(
@@ -423,11 +427,6 @@ def export_yolo_cmd(
 @main.group("import")
 def import_group() -> None:
     """Bring a dataset from elsewhere into the MOMA layout."""
-
-
-def _link_option(f: Any) -> Any:
-    return click.option("--link", type=click.Choice(["auto", "hardlink", "symlink", "copy"]), default="auto",
-                        show_default=True, help="How images are placed.")(f)  # fmt: skip
 
 
 @import_group.command("coco")

@@ -21,6 +21,7 @@ from .dataset import GroundTruthHead
 from .errors import PredictionsError
 from .io import gc_paused
 from .taxonomy import CLASSES, Category, Split
+from .validate import bad_rle_counts
 
 
 class MatchBy(StrEnum):
@@ -182,8 +183,6 @@ BAD_RLE = "RLE 'counts' is not a valid RLE of the image's h * w pixels"
 
 def _first_bad_rle(items: list[Result], idx: np.ndarray, hw: np.ndarray) -> int | None:
     """The first of ``idx`` whose RLE counts do not decode to its size's h * w pixels."""
-    from .validate import bad_rle_counts
-
     if not idx.size:
         return None
     counts = [items[i].segmentation.counts for i in idx]  # type: ignore[union-attr]

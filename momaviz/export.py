@@ -27,7 +27,7 @@ from pathlib import Path
 import yaml
 
 from . import __version__
-from .dataset import available_splits, load_split
+from .dataset import MANIFEST, available_splits, load_split
 from .errors import DatasetError
 from .io import atomic_dir, sha256_file, write_bytes_atomic, write_json_atomic
 from .labels import yolo_lines
@@ -35,7 +35,6 @@ from .taxonomy import CLASSES, Category, Split
 
 log = logging.getLogger(__name__)
 EXPORT_FORMAT = "momaviz-yolo-export"
-MANIFEST = "dataset.json"
 
 
 class LinkMode(StrEnum):

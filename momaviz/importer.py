@@ -29,13 +29,14 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__, taxonomy
-from .dataset import FORMAT_VERSION, MANIFEST, annotation_path, counts, load_split
+from .dataset import FORMAT_VERSION, MANIFEST, annotation_path, load_split
 from .errors import DatasetError, UsageError
 from .export import LinkMode, place
 from .geometry import polygon_area, polygons_bbox_xywh
 from .io import atomic_dir, read_json, sha256_file, write_json_atomic
 from .taxonomy import CATEGORIES, CLASSES, Category, Split
-from .validate import Severity, cross_file_findings, refusal, validate_coco_file
+from .twins import split_statistics
+from .validate import Severity, validate_split
 
 log = logging.getLogger(__name__)
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
@@ -164,23 +165,24 @@ def _write_split(
 
 def _finish(tmp: Path, splits: list[Split], report: ImportReport, provenance: dict) -> None:
     """Validate what was written (``validate``'s rules), then write the manifest."""
+    stats = {}
     for s in splits:
-        files = {c: validate_coco_file(annotation_path(tmp, s, c), c, s, str(annotation_path(tmp, s, c).relative_to(tmp)))
-                 for c in CATEGORIES}  # fmt: skip
-        findings = [f for cf in files.values() for f in cf.findings] + cross_file_findings(tmp, s, files)
-        err = refusal(findings, tmp)
-        if err is not None:
-            first = next(f for f in findings if f.severity is Severity.ERROR)
-            raise DatasetError(f"imported {s.display} does not pass check: {first.file}: {first.message}")
+        findings = validate_split(tmp, s)[1]
+        errors = [f for f in findings if f.severity is Severity.ERROR]
+        if errors:
+            raise DatasetError(
+                f"imported {s.display} does not pass check: {errors[0].file}: {errors[0].message}"
+            )
         report.warnings += sum(f.count for f in findings if f.severity is Severity.WARNING)
         data = load_split(tmp, s)
         report.images[s] = len(data.images)
         report.instances[s] = {c.value: sum(len(r.of(c)) for r in data.images) for c in CATEGORIES}
+        stats[s.value] = split_statistics(data.images)
     manifest = {
         "format": "momaviz-moma",
         "format_version": FORMAT_VERSION,
         "taxonomy": taxonomy.as_dict(),
-        "splits": {s.value: counts(load_split(tmp, s).images) for s in splits},
+        "splits": stats,
         "import": {"momaviz_version": __version__, **provenance, "renamed_classes": report.normalised},
     }
     write_json_atomic(tmp / MANIFEST, manifest, indent=1)

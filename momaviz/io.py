@@ -7,6 +7,7 @@ import gc
 import hashlib
 import json
 import os
+import shutil
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -15,7 +16,7 @@ from typing import Any
 import msgspec
 import numpy as np
 
-from .errors import MomavizError
+from .errors import MomavizError, UsageError
 
 _UMASK = os.umask(0)
 os.umask(_UMASK)
@@ -43,10 +44,6 @@ def atomic_dir(out: str | os.PathLike, overwrite: bool = False) -> Iterator[Path
     """Yield a temporary folder beside ``out`` to fill; it replaces ``out`` only if the block
     succeeds (a failed run leaves nothing half-written). ``out`` must not exist or be empty unless
     ``overwrite``."""
-    import shutil
-
-    from .errors import UsageError
-
     out = Path(out)
     if out.exists() and not overwrite:
         if not out.is_dir():

@@ -210,7 +210,8 @@ def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
         t0 = time.perf_counter()
         preds, model = predict(root, job.source(), job.splits, job.protocol.predict_threshold, 0, stage)
         secs = time.perf_counter() - t0
-        n = sum(len(load_split(root, s).images) for s in job.splits)
+        first = preds.categories()[0] if preds.categories() else CATEGORIES[0]
+        n = sum(len(heads.get(s, first).image_ids) for s in job.splits)
         cfg = (model.get("parts") or [model])[0].get("config", {})
         timing = {"predict": {"images": n, "checkpoints": len(job.checkpoint), "seconds": round(secs, 3),
                               "images_per_second": round(n / secs, 3) if secs > 0 else None,

@@ -17,8 +17,8 @@ from .dataset import GroundTruthHead, annotation_path
 from .detections import CategoryIds, MatchBy, Result, gc_paused, read_results
 from .errors import DatasetError, PredictionsError
 from .io import sha256_file, write_json_atomic
-from .taxonomy import CATEGORIES, Category, Split
-from .validate import CocoFile, Finding, Severity, cross_file_findings, refusal, validate_coco_file
+from .taxonomy import Category, Split
+from .validate import CocoFile, Finding, Severity, refusal, validate_split
 
 Key = tuple[Split, Category]
 
@@ -38,13 +38,7 @@ class GroundTruthHeads:
         """Validate every annotation file of ``split`` that exists (and their agreement)."""
         if split in self._done:
             return
-        files: dict[Category, CocoFile] = {}
-        for c in CATEGORIES:
-            p = annotation_path(self.root, split, c)
-            if p.is_file():
-                files[c] = validate_coco_file(p, c, split, str(p.relative_to(self.root)))
-        findings = [f for cf in files.values() for f in cf.findings]
-        findings += cross_file_findings(self.root, split, files)
+        files, findings = validate_split(self.root, split, present_only=True)
         err = refusal(findings, self.root)
         if err is not None:
             raise err

@@ -10,7 +10,7 @@ from collections.abc import Iterable
 import numpy as np
 from pycocotools import mask as mask_utils
 
-from .dataset import ImageRecord
+from .dataset import ImageRecord, counts
 from .geometry import polygons_to_rle
 from .taxonomy import CLASSES, Category
 
@@ -20,7 +20,7 @@ CARRY, USE = CLASSES[Category.TASK_REGIONS].index("carry"), CLASSES[Category.TAS
 
 def twin_pairs(rec: ImageRecord, c: Category, iou: float = TWIN_IOU) -> list[tuple[int, int]]:
     """Index pairs (i, j), i < j, of instances of ``c`` of different classes with mask IoU >= ``iou``."""
-    inst = [i for i in rec.of(c)]
+    inst = rec.of(c)
     if len(inst) < 2:
         return []
     rles = [polygons_to_rle(i.polygons, rec.height, rec.width) for i in inst]
@@ -47,3 +47,9 @@ def twin_share(images: Iterable[ImageRecord], iou: float = TWIN_IOU) -> dict:
         twinned += len(hit)
     return {"iou": iou, "carry": carry, "carry_with_use_twin": twinned,
             "share": round(twinned / carry, 4) if carry else None}  # fmt: skip
+
+
+def split_statistics(images: Iterable[ImageRecord]) -> dict:
+    """What the manifest and ``check`` say of a split: image and instance counts, and the twin share."""
+    images = list(images)
+    return {**counts(images), "twins": twin_share(images)}

@@ -492,6 +492,20 @@ def cross_file_findings(root: Path, split: Split, files: dict[Category, CocoFile
     return out
 
 
+def validate_split(
+    root: Path, split: Split, present_only: bool = False
+) -> tuple[dict[Category, CocoFile], list[Finding]]:
+    """Validate a split's three files (``present_only``: those that exist) and their agreement;
+    returns the files and every finding (names relative to ``root``)."""
+    files: dict[Category, CocoFile] = {}
+    for c in CATEGORIES:
+        p = annotation_path(root, split, c)
+        if present_only and not p.is_file():
+            continue
+        files[c] = validate_coco_file(p, c, split, str(p.relative_to(root)))
+    return files, [f for cf in files.values() for f in cf.findings] + cross_file_findings(root, split, files)
+
+
 def refusal(findings: list[Finding], root: Path) -> DatasetError | None:
     """The one-line error ``eval`` raises for a file's errors (``None`` when there are none)."""
     errors = [f for f in findings if f.severity is Severity.ERROR]

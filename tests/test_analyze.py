@@ -5,11 +5,12 @@ import numpy as np
 import pytest
 from pycocotools import mask as mask_utils
 
-from momaviz.analyze import ERROR_TYPES, error_breakdown, find_twins, grasp_menu, menu_scores
+from momaviz.analyze import ERROR_TYPES, error_breakdown, grasp_menu, menu_scores
 from momaviz.dataset import ImageRecord, Instance, load_split
 from momaviz.detections import Result
 from momaviz.oracle import oracle_results, write_oracle_predictions
 from momaviz.taxonomy import CATEGORIES, EVAL_SPLITS, Category, Split
+from momaviz.twins import twin_pairs as find_twins
 
 from .conftest import assert_one_line_error, run_cli
 

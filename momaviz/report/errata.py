@@ -68,8 +68,11 @@ def _secs(hms: str | None) -> float | None:
     return h * 3600 + m * 60 + s
 
 
-def _hms(secs: float) -> str:
-    s = int(round(secs))
+def hms(seconds: float | None) -> str | None:
+    """Seconds as ``HH:MM:SS`` (the thesis's training-time format); ``None`` stays ``None``."""
+    if seconds is None:
+        return None
+    s = int(round(seconds))
     return f"{s // 3600:02d}:{s % 3600 // 60:02d}:{s % 60:02d}"
 
 
@@ -103,7 +106,7 @@ def totals_rows(rows: list[Any], totals: dict) -> list[list[str]]:
     sep = [m for m in mine if not m[3]]
     for name, secs, gpu, is_joint in mine:
         ratio = f"{secs / sep[0][1]:.3f}" if is_joint and len(sep) == 1 and sep[0][1] else "n/a"
-        out.append([name, _hms(secs), f"{gpu:.2f}" if gpu is not None else "n/a", ratio])
+        out.append([name, hms(secs), f"{gpu:.2f}" if gpu is not None else "n/a", ratio])
     return out
 
 

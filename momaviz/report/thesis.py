@@ -14,7 +14,7 @@ from typing import Any
 from ..errors import ResultsError, UsageError
 from ..results import load_results_file
 from ..taxonomy import CATEGORIES, CLASSES, EVAL_SPLITS, Category, parse_split
-from .errata import TOTALS_HEADER, thesis_notes, totals_rows
+from .errata import TOTALS_HEADER, hms, thesis_notes, totals_rows
 
 SETS = (*(s.display for s in EVAL_SPLITS), "Average mAP")
 PER_CLASS_TABLES = {
@@ -70,13 +70,6 @@ class ModelRow:
     joint: bool = False  # MAD-Net: one run for all categories
 
 
-def _hms(seconds: float | None) -> str | None:
-    if seconds is None:
-        return None
-    s = int(round(seconds))
-    return f"{s // 3600:02d}:{s % 3600 // 60:02d}:{s % 60:02d}"
-
-
 def rows_from_results(paths: list[Path]) -> list[ModelRow]:
     """One row per model name; per-category files of one model (three Mask R-CNNs) merge."""
     rows: dict[str, ModelRow] = {}
@@ -109,7 +102,7 @@ def rows_from_results(paths: list[Path]) -> list[ModelRow]:
             row.summary[c] = {
                 "epochs": training.get("epochs"),
                 "batch_size": training.get("batch_size"),
-                "training_time": _hms(secs / 3 if (secs is not None and joint) else secs),
+                "training_time": hms(secs / 3 if (secs is not None and joint) else secs),
                 "gpu_memory_gb": round(gpu / 1e9, 2) if gpu else None,
                 "val_map_boxes": (box.validation or {}).get("all"),
                 "val_map_masks": (mask.validation or {}).get("all"),

@@ -18,13 +18,12 @@ from ..dataset import (
     MANIFEST,
     ImageRecord,
     Instance,
-    counts,
 )
 from ..errors import UsageError
 from ..io import atomic_dir, write_json_atomic
 from ..labels import write_split_annotations, write_yolo_labels
 from ..taxonomy import CATEGORIES, CLASSES, Category, Split
-from ..twins import twin_share
+from ..twins import split_statistics
 from .backgrounds import POOL_SIZE, Pool, folder_pools, load_background, procedural
 from .compose import Placement, composite, scaled_size
 from .library import PART_TABLE, _stable_seed
@@ -250,7 +249,7 @@ def synthesize(
                 progress(1)
         for split in cfg.splits:
             write_split_annotations(tmp, split, recs[split], yolo=False)
-            split_counts[split.value] = {**counts(recs[split]), "twins": twin_share(recs[split])}
+            split_counts[split.value] = split_statistics(recs[split])
         manifest = {
             "format": "momaviz-moma",
             "format_version": FORMAT_VERSION,
