@@ -52,9 +52,6 @@ from .taxonomy import CATEGORIES, CLASSES, EVAL_SPLITS, Category, Split
 log = logging.getLogger(__name__)
 
 
-SCORE_THRESHOLD = {p: p.score_threshold for p in Protocol}
-
-
 @dataclass
 class ClassCurves:
     """Engine output for one category: arrays indexed [class] (and [recall point])."""
@@ -107,7 +104,7 @@ def _gt_dict(gt: dict | Path, category: Category) -> dict:
 def prepare_dets(entries: Sequence[Result | dict], iou_type: IouType, protocol: Protocol) -> list[EngineDet]:
     """Score-filter checked entries and shape them for one IoU type (bbox from the RLE if missing)."""
     items = [e if isinstance(e, Result) else msgspec.convert(e, Result) for e in entries]
-    thr = SCORE_THRESHOLD[protocol]
+    thr = Protocol(protocol).score_threshold
     if iou_type == "segm":
         return [
             SegResult(int(e.image_id), e.category_id, e.score, e.segmentation)  # type: ignore[arg-type]
@@ -317,7 +314,7 @@ class EvalRequest:
 def protocol_info(protocol: Protocol) -> ProtocolInfo:
     return ProtocolInfo(
         name=protocol.value,
-        score_threshold=SCORE_THRESHOLD[protocol],
+        score_threshold=Protocol(protocol).score_threshold,
         iou_thresholds=[round(float(v), 2) for v in protocol.iou_thresholds],
         max_detections=MAX_DETECTIONS,
         recall_thresholds=[round(v, 2) for v in RECALL_THRESHOLDS],
