@@ -14,7 +14,7 @@ import click
 from . import __version__
 from .detections import MatchBy
 from .models.config import BACKBONES, ModelKind, RoiSampling, TaskHead
-from .protocol import Engine, Protocol
+from .protocol import Engine, Order, Protocol
 from .taxonomy import CATEGORIES, EVAL_SPLITS, SPLITS, parse_category, parse_split
 from .terminal import (
     Bars,
@@ -157,12 +157,29 @@ def foregrounds(out: Path, seed: int, resolution: float) -> None:
 @click.option("-o", "--output", type=PathType, help="Results file (default: results/NAME.json).")
 @click.option("--rrd", type=PathType, help="Also write an evaluation recording (.rrd).")
 @rrd_limit_option()
+@click.option(
+    "--rrd-order",
+    type=choice(Order),
+    default="id",
+    show_default=True,
+    help="worst: the images with the most FP + FN (box IoU 0.5, operating point) first.",
+)
+@click.option(
+    "--rrd-worst-by",
+    "rrd_worst_by",
+    multiple=True,
+    help="Count the errors of these categories only (default: all three summed).",
+)
+@click.option("--rrd-errors-only", is_flag=True, help="Record only images with at least one such error.")
+@click.option("--open-tab", "rrd_tab", help="The recording's tab the viewer opens on (default: the first).")
 @click.option("--device", default="cpu", show_default=True, help="With --checkpoint: cpu or cuda.")
 @click.option(
     "--batch-size", type=int, default=4, show_default=True, help="With --checkpoint: images/forward."
 )
 @handle_errors
-def eval_cmd(root: Path, splits: tuple[str, ...], categories: tuple[str, ...], **kw: Any) -> None:
+def eval_cmd(
+    root: Path, splits: tuple[str, ...], categories: tuple[str, ...], rrd_worst_by: tuple[str, ...], **kw: Any
+) -> None:
     """Score predictions with the thesis protocol.
 
     From COCO results files (--predictions) or a checkpoint (--checkpoint); writes a results file.
@@ -171,7 +188,11 @@ def eval_cmd(root: Path, splits: tuple[str, ...], categories: tuple[str, ...], *
     from .report import results_text
 
     job = EvalJob(
-        root, splits=parse_splits(splits, EVAL_SPLITS), categories=parse_categories(categories, None), **kw
+        root,
+        splits=parse_splits(splits, EVAL_SPLITS),
+        categories=parse_categories(categories, None),
+        rrd_worst_by=parse_categories(rrd_worst_by, CATEGORIES),
+        **kw,
     )
     with Bars() as bars:
         r = run_eval(job, bars)
@@ -181,6 +202,112 @@ def eval_cmd(root: Path, splits: tuple[str, ...], categories: tuple[str, ...], *
         click.echo(f"predictions kept in {r.predictions_dir}  (for analyze --predictions)")
     if r.recording is not None:
         click.echo(f"recording written to {r.recording}  (open it with: rerun {r.recording})")
+
+
+@main.command()
+@click.argument("root", type=PathType)
+@click.option(
+    "--predictions",
+    multiple=True,
+    type=PathType,
+    required=True,
+    help="A model's PRED_DIR/<split>/<category>.json; repeat for each model (two or more).",
+)
+@click.option("--name", "names", multiple=True, help="Each model's name, in --predictions order.")
+@splits_option()
+@click.option("--protocol", type=choice(Protocol), default="thesis", show_default=True)
+@click.option("--engine", type=choice(Engine), default="hotcoco", show_default=True)
+@match_by_options
+@click.option("--limit", type=int, default=20, show_default=True, help="Images per split shown.")
+@click.option(
+    "--order",
+    type=choice(Order),
+    default="disagree",
+    show_default=True,
+    help="disagree: images where one model finds an instance another misses first; "
+    "worst: most FP + FN over all models first; id: file order.",
+)
+@click.option(
+    "--order-by", "order_by", multiple=True, help="Count these categories only (default: all three)."
+)
+@click.option(
+    "--only-differences",
+    "errors_only",
+    is_flag=True,
+    help="Record only images with a disagreement (or, with --order worst, an error).",
+)
+@click.option("--open-tab", "tab", help="The tab the viewer opens on (default: the first).")
+@click.option("-o", "--output", type=PathType, required=True, help="Recording (.rrd) to write.")
+@handle_errors
+def compare(root: Path, splits: tuple[str, ...], order_by: tuple[str, ...], **kw: Any) -> None:
+    """Show two or more models side by side on the same images.
+
+    Ground truth and each model's detections per category, PR curves of every model per class on
+    one plot, and the tables with every model's row. Open it with: rerun FILE.rrd.
+    """
+    from .pipelines import CompareJob, run_compare
+    from .report import results_text
+
+    job = CompareJob(
+        root, splits=parse_splits(splits, EVAL_SPLITS), order_by=parse_categories(order_by, CATEGORIES), **kw
+    )
+    with Bars() as bars:
+        r = run_compare(job, bars)
+    for doc in r.docs:
+        click.echo(results_text(doc))
+    click.echo(f"\nlogged {r.images} images to {r.recording}  (open it with: rerun {r.recording})")
+
+
+@main.command()
+@click.argument("files", nargs=-1, required=True, type=PathType)
+@click.option("-o", "--output", type=PathType, required=True, help="Recording (.rrd) to write.")
+@handle_errors
+def curves(files: tuple[Path, ...], output: Path) -> None:
+    """Loss curves (train and Val-S1 per epoch) of checkpoints or results files.
+
+    One line per training run, as in Figs. 4.1-4.3. Open it with: rerun FILE.rrd.
+    """
+    from .curves import curves_from_file
+    from .record import record_curves
+
+    runs = [c for f in files for c in curves_from_file(f)]
+    record_curves(output, runs)
+    for c in runs:
+        last_val = next((v for v in reversed(c.val) if v is not None), None)
+        click.echo(f"{c.name}: {len(c.epochs)} epochs, train loss {c.train[0]:.3f} -> {c.train[-1]:.3f}"
+                   + (f", Val-S1 {last_val:.3f}" if last_val is not None else ""))  # fmt: skip
+    click.echo(f"recording written to {output}  (open it with: rerun {output})")
+
+
+@main.command()
+@click.argument("sources", nargs=-1, required=True, type=PathType)
+@checkpoint_options
+@click.option(
+    "--score", type=float, default=0.5, show_default=True, help="Keep detections at or above this score."
+)
+@click.option("--every", type=int, default=1, show_default=True, help="Video: every N-th frame.")
+@click.option("--device", default="cpu", show_default=True, help="cpu or cuda.")
+@click.option("-o", "--output", type=PathType, required=True, help="Recording (.rrd) to write.")
+@handle_errors
+def detect(sources: tuple[Path, ...], checkpoint: tuple[Path, ...], output: Path, **kw: Any) -> None:
+    """Detect on your own images or videos and show each object's grasp menu.
+
+    SOURCES are image files, videos or folders of them; no ground truth is needed. Open the
+    recording with: rerun FILE.rrd.
+    """
+    from .detect import detect as run_detect
+    from .record import record_detections
+
+    if not checkpoint:
+        raise click.UsageError("give --checkpoint (a MAD-Net, or one per category)")
+    frames = run_detect(
+        sources, checkpoint, kw["score"], kw["device"], kw["every"], kw["min_size"], kw["max_size"]
+    )
+    key = "|".join(str(Path(s).resolve()) for s in sources) + "|" + "|".join(map(str, checkpoint))
+    with Bars() as bars:
+        bar = bars("detect", 0)
+        n = record_detections(output, frames, key, bar.update)
+    click.echo(f"logged {n} frames to {output}  (open it with: rerun {output})")
 
 
 @main.command()
@@ -207,9 +334,12 @@ def tables(results: tuple[Path, ...], reference: str | None, fmt: str, output: P
 @click.option("--split", "splits", multiple=True, help="Splits to show (default: all present).")
 @click.option("--limit", type=int, help="At most this many images per split.")
 @click.option("--check", "with_check", is_flag=True, help="Also log the findings of momaviz check.")
+@click.option("--open-tab", "tab", help="The tab the viewer opens on (default: the first).")
 @click.option("-o", "--output", type=PathType, required=True, help="Recording (.rrd) to write.")
 @handle_errors
-def view(root: Path, splits: tuple[str, ...], limit: int | None, with_check: bool, output: Path) -> None:
+def view(
+    root: Path, splits: tuple[str, ...], limit: int | None, with_check: bool, tab: str | None, output: Path
+) -> None:
     """Write a spot-check recording of a dataset.
 
     Open it with: rerun FILE.rrd. With --check, exit 1 when check finds errors (the recording is
@@ -219,7 +349,7 @@ def view(root: Path, splits: tuple[str, ...], limit: int | None, with_check: boo
 
     t0 = time.perf_counter()
     with Bars() as bars:
-        r = run_view(root, parse_splits(splits, None), output, limit, with_check, bars)
+        r = run_view(root, parse_splits(splits, None), output, limit, with_check, bars, tab)
     found = f", {r.errors} error(s) and {r.warnings} warning(s) found" if r.errors is not None else ""
     click.echo(f"logged {r.images} images to {output} in {time.perf_counter() - t0:.1f} s{found}")
     click.echo(f"open it with: rerun {output}")

@@ -14,7 +14,7 @@ from .io import write_bytes_atomic
 from .models.config import ModelConfig
 from .pipelines import ModelSource, predict, record_eval
 from .progress import Stage, silent
-from .protocol import THESIS_SCORE
+from .protocol import THESIS_SCORE, Order
 from .report import build_tables
 from .results import write_results_file
 from .synth.generate import SynthConfig, synthesize, total_images
@@ -120,7 +120,9 @@ def run_demo(cfg: DemoConfig, stage: Stage = silent) -> dict:
     table_md = build_tables(paths, reference="thesis")
     write_bytes_atomic(cfg.tables, table_md.encode())
     doc, preds = first_preds  # type: ignore[misc]
-    record_eval(data, doc, preds, EVAL_SPLITS, cfg.recording, cfg.rrd_limit, "\n" + table_md, stage)
+    record_eval(  # the worst images first: what a user opens the recording for
+        data, doc, preds, EVAL_SPLITS, cfg.recording, cfg.rrd_limit, "\n" + table_md, stage, Order.WORST
+    )
     secs["tables and recording"] = time.perf_counter() - t
     secs["total"] = time.perf_counter() - t0
     log.info("demo stages: %s", ", ".join(f"{k} {v:.0f} s" for k, v in secs.items()))

@@ -16,7 +16,7 @@ from .io import write_bytes_atomic, write_json_atomic
 from .matching import match_splits
 from .predictions import GroundTruthHeads, Predictions, load_predictions, write_predictions
 from .progress import Stage, silent
-from .protocol import ANALYSIS_PREDICT_THRESHOLD, Protocol
+from .protocol import ANALYSIS_PREDICT_THRESHOLD, Order, Protocol
 from .report import analysis_markdown, build_tables, results_markdown
 from .results import ResultsDoc, write_results_file
 from .taxonomy import CATEGORIES, EVAL_SPLITS, Category, Split
@@ -119,6 +119,10 @@ class EvalJob:
     output: Path | None = None  # default: results/NAME.json
     rrd: Path | None = None
     rrd_limit: int = 20
+    rrd_order: Order = Order.ID  # worst: most errors at the operating point first
+    rrd_worst_by: tuple[Category, ...] = CATEGORIES  # the categories whose FP + FN make "worst"
+    rrd_errors_only: bool = False  # only images with at least one such error
+    rrd_tab: str | None = None  # the tab the viewer opens on
     device: str = "cpu"
     batch_size: int = 4
     min_size: int | None = None
@@ -130,10 +134,11 @@ class EvalJob:
         _one_source(self.predictions, self.checkpoint)
         if self.rrd is not None:
             _limit(self.rrd_limit, "--rrd-limit")
-        self.protocol, self.engine, self.match_by = (
+        self.protocol, self.engine, self.match_by, self.rrd_order = (
             Protocol(self.protocol),
             Engine(self.engine),
             MatchBy(self.match_by),
+            Order(self.rrd_order),
         )
         self.category_ids = CategoryIds(int(self.category_ids))
         self.name = self.name or _default_name(self.predictions, self.checkpoint)
@@ -187,14 +192,20 @@ def record_eval(
     limit: int,
     tables_md: str,
     stage: Stage = silent,
+    order: Order = Order.ID,
+    worst_by: tuple[Category, ...] = CATEGORIES,
+    errors_only: bool = False,
+    tab: str | None = None,
 ) -> int:
-    """The evaluation recording of ``doc``: matches at the protocol's operating point, then logging."""
+    """The evaluation recording of ``doc``: matches at the protocol's operating point (images in
+    ``order``, see ``matching.match_splits``), then logging."""
     from .record import record_evaluation
 
     datas = [load_split(root, s) for s in splits]
-    matches = match_splits(datas, preds, Protocol(doc.protocol.name).operating_threshold, limit)
+    thr = Protocol(doc.protocol.name).operating_threshold
+    matches = match_splits(datas, preds, thr, limit, order, worst_by, errors_only)
     bar = stage("recording", sum(len(m.images) for m in matches))
-    return record_evaluation(out, doc, matches, results_markdown(doc) + tables_md, limit, bar.update)
+    return record_evaluation(out, doc, matches, results_markdown(doc) + tables_md, limit, bar.update, tab)
 
 
 def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
@@ -242,9 +253,100 @@ def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
         out.predictions_dir = job.predictions_dir
     if job.rrd is not None:
         thesis_md = "\n" + build_tables([job.output], reference="thesis")  # type: ignore[list-item]
-        record_eval(root, doc, preds, job.splits, job.rrd, job.rrd_limit, thesis_md, stage)
+        record_eval(
+            root, doc, preds, job.splits, job.rrd, job.rrd_limit, thesis_md, stage,
+            job.rrd_order, job.rrd_worst_by, job.rrd_errors_only, job.rrd_tab,
+        )  # fmt: skip
         out.recording = job.rrd
     return out
+
+
+# ---------------------------------------------------------------------------------------- compare
+
+
+@dataclass
+class CompareJob:
+    """``momaviz compare``: two or more models' predictions (``PRED_DIR``s, momaviz's or other
+    tools' files) on the same dataset, evaluated alike and recorded side by side."""
+
+    root: Path
+    predictions: tuple[Path, ...]
+    output: Path  # the recording (.rrd)
+    names: tuple[str, ...] = ()  # default: the folders' names
+    splits: tuple[Split, ...] = EVAL_SPLITS
+    protocol: Protocol = Protocol.THESIS
+    engine: Engine = Engine.HOTCOCO
+    match_by: MatchBy = MatchBy.AUTO
+    category_ids: CategoryIds = CategoryIds.ONE_BASED
+    limit: int = 20  # images per split
+    order: Order = Order.DISAGREE
+    order_by: tuple[Category, ...] = CATEGORIES
+    errors_only: bool = False  # with DISAGREE: only images where the models disagree
+    tab: str | None = None  # the tab the viewer opens on
+
+    def __post_init__(self) -> None:
+        self.predictions = tuple(Path(p) for p in self.predictions)
+        if len(self.predictions) < 2:
+            raise UsageError("compare needs two or more --predictions PRED_DIR")
+        _limit(self.limit, "--limit")
+        if self.names and len(self.names) != len(self.predictions):
+            raise UsageError(
+                f"give one --name per --predictions: {len(self.names)} names, {len(self.predictions)} models"
+            )
+        self.names = tuple(self.names) or tuple(p.name for p in self.predictions)
+        dup = sorted({n for n in self.names if self.names.count(n) > 1})
+        if dup:
+            raise UsageError(f"two models named {dup[0]!r}: give each a --name")
+        self.protocol, self.engine, self.match_by, self.order = (
+            Protocol(self.protocol),
+            Engine(self.engine),
+            MatchBy(self.match_by),
+            Order(self.order),
+        )
+        self.category_ids = CategoryIds(int(self.category_ids))
+
+
+@dataclass
+class CompareOutcome:
+    docs: list[ResultsDoc]
+    recording: Path
+    images: int
+
+
+def run_compare(job: CompareJob, stage: Stage = silent) -> CompareOutcome:
+    """Evaluate each model as ``eval`` does (nothing written but the recording), match them all at
+    the operating point on the same images, and record them side by side."""
+    from .matching import match_models
+    from .record import record_comparison
+
+    root = Path(job.root)
+    heads = GroundTruthHeads(root)
+    for s in job.splits:
+        heads.validate(s)
+    docs, preds = [], []
+    for name, d in zip(job.names, job.predictions, strict=True):
+        p = load_predictions(
+            root,
+            d,
+            job.splits,
+            CATEGORIES,
+            job.match_by,
+            heads,
+            job.category_ids,
+            job.protocol.score_threshold,  # type: ignore[arg-type]
+        )
+        bar = stage(f"eval {name}", len(job.splits) * len(CATEGORIES) * 2)
+        req = EvalRequest(root, name, job.splits, CATEGORIES, job.protocol, job.engine)
+        docs.append(evaluate(req, p, progress=lambda _msg, bar=bar: bar.update(1), heads=heads))
+        preds.append(p)
+    datas = [load_split(root, s) for s in job.splits]
+    compared = match_models(
+        datas, preds, job.protocol.operating_threshold, job.limit, job.order, job.order_by, job.errors_only
+    )
+    tables_md = build_tables([], "thesis", docs=docs)
+    bar = stage("recording", sum(len(cs.images) for cs in compared))
+    n = record_comparison(job.output, docs, compared, tables_md, bar.update, job.tab)
+    return CompareOutcome(docs, job.output, n)
 
 
 # ---------------------------------------------------------------------------------------- analyze
@@ -345,6 +447,7 @@ def run_view(
     limit: int | None = None,
     with_check: bool = False,
     stage: Stage = silent,
+    tab: str | None = None,
 ) -> ViewOutcome:
     """The spot-check recording. With ``with_check`` the findings of ``check`` are drawn (a split
     with defects is still recorded); without it a split ``load_split`` refuses is a one-line error
@@ -361,7 +464,7 @@ def run_view(
     report = check_dataset(root, list(sp)) if with_check else None
     findings = report.findings if report is not None else None
     try:
-        n = record_view(output, root, sp, limit, findings, progress=stage("view", 0).update)
+        n = record_view(output, root, sp, limit, findings, progress=stage("view", 0).update, tab=tab)
     except DatasetError as e:
         if with_check:
             raise

@@ -42,7 +42,7 @@ class ImageDataset(Dataset):
         )
 
 
-def _set_score_threshold(model: torch.nn.Module, thr: float) -> None:
+def set_score_threshold(model: torch.nn.Module, thr: float) -> None:
     """Detections below ``thr`` are dropped before the mask head, so only kept ones are pasted."""
     heads = model.heads.values() if hasattr(model, "heads") else [model.roi_heads]
     for h in heads:
@@ -81,6 +81,14 @@ def to_results(image_id: int, out: dict[str, torch.Tensor]) -> list[Result]:
     return res
 
 
+def results_of(ck: Checkpoint, image_id: int, output: dict) -> dict[Category, list[Result]]:
+    """One image's model output as COCO results per category (a MAD-Net's three heads, or the one
+    category of a per-category Mask R-CNN)."""
+    if ck.config.kind is ModelKind.MADNET:
+        return {c: to_results(image_id, output[c.value]) for c in ck.config.categories}
+    return {ck.config.categories[0]: to_results(image_id, output)}
+
+
 def predict_split(
     model: torch.nn.Module,
     ck: Checkpoint,
@@ -92,7 +100,7 @@ def predict_split(
     progress: Callable[[int], None] | None = None,
 ) -> dict[Category, list[Result]]:
     """Detections of every image of ``data`` per category (batched forward passes)."""
-    _set_score_threshold(model, score_threshold)
+    set_score_threshold(model, score_threshold)
     out: dict[Category, list[Result]] = {c: [] for c in ck.config.categories}
     loader = DataLoader(
         ImageDataset(data),
@@ -104,11 +112,8 @@ def predict_split(
         for ids, images in loader:
             preds = model([im.to(device) for im in images])
             for iid, p in zip(ids, preds, strict=True):
-                if ck.config.kind is ModelKind.MADNET:
-                    for c in ck.config.categories:
-                        out[c].extend(to_results(iid, p[c.value]))
-                else:
-                    out[ck.config.categories[0]].extend(to_results(iid, p))
+                for c, res in results_of(ck, iid, p).items():
+                    out[c].extend(res)
             if progress:
                 progress(len(ids))
     return out

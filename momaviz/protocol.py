@@ -56,3 +56,12 @@ class Protocol(StrEnum):
 
 # analyze predicts down to half the lowest analysis threshold
 ANALYSIS_PREDICT_THRESHOLD = min(ANALYSIS_THRESHOLDS) / 2
+
+
+class Order(StrEnum):
+    """The order a recording shows images in: file order, most errors first, or (comparing models)
+    most disagreement first."""
+
+    ID = "id"
+    WORST = "worst"
+    DISAGREE = "disagree"

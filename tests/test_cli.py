@@ -17,6 +17,11 @@ def test_help_lists_every_command():
         "analyze",
         "demo",
         "foregrounds",
+        "compare",
+        "curves",
+        "detect",
+        "export",
+        "import",
     ):
         assert f"  {cmd} " in out
 

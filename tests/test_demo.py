@@ -40,7 +40,9 @@ def test_shrunken_demo_end_to_end(tmp_path):
     )
     assert "† MAD-Net trains all three categories in one run" in md
     summary = RrdReader(cfg.recording).store().summary()
-    assert "/objects/pred/boxes" in summary and "/pr/segm/task_regions/test-i/curves" in summary
+    assert (
+        "/objects/pred/boxes" in summary and "/fill/objects/pred" in summary and "/pr/segm rows=1" in summary
+    )
     assert len(RrdReader(cfg.recording).blueprints()) == 1
     assert r["seconds"]["total"] > 0
     json.dumps({k: str(v) for k, v in r["outputs"].items()})

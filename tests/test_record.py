@@ -1,3 +1,5 @@
+import json
+
 import pyarrow as pa
 import pytest
 from rerun.chunk import RrdReader
@@ -29,9 +31,15 @@ def _summary(path):
 
 
 def _column(path, entity, column):
-    """One component column of ``entity``, one list entry per logged row."""
-    ch = RrdReader(path).store().stream().filter(content=entity).to_chunks()
-    return pa.Table.from_batches([c.to_record_batch() for c in ch]).column(column).to_pylist()
+    """One component column of ``entity``, one list entry per logged row in timeline order (an
+    empty list for a row that did not log the component)."""
+    rows = []
+    for ch in RrdReader(path).store().stream().filter(content=entity).to_chunks():
+        rb = ch.to_record_batch()
+        t = rb.column("image").to_pylist() if "image" in rb.schema.names else [None] * rb.num_rows
+        v = rb.column(column).to_pylist() if column in rb.schema.names else [[]] * rb.num_rows
+        rows += [(-1 if a is None else a, b or []) for a, b in zip(t, v, strict=True)]
+    return [b for _, b in sorted(rows, key=lambda r: r[0])]
 
 
 def _rows(path, entity):
@@ -48,8 +56,10 @@ def test_view_recording_has_images_layers_and_blueprint(tiny_root, tmp_path):
     summary = _summary(out)
     for c in CATEGORIES:
         assert f"/{c.value} rows=1 static=True" in summary  # annotation context
-        assert f"/{c.value}/gt/outlines" in summary and f"/{c.value}/gt/boxes" in summary
+        assert f"/{c.value}/gt/boxes" in summary and f"/fill/{c.value}/gt" in summary
+        assert f"/{c.value}/gt/errors" not in summary  # no labels without --check
     assert _rows(out, "/image") == 8  # 4 images of each of the two splits on one timeline
+    assert _rows(out, "/fill/objects/gt") == 8
     assert len(RrdReader(out).blueprints()) == 1
     # class ids of the object boxes are 1-based taxonomy ids
     data = load_split(tiny_root, Split.VAL_S1)
@@ -76,6 +86,84 @@ def test_view_check_logs_findings(tiny_copy, tmp_path):
     assert "missing_image" in repr(text)
 
 
+def _rgba(packed: int) -> tuple[int, int, int]:
+    return (packed >> 24) & 255, (packed >> 16) & 255, (packed >> 8) & 255
+
+
+def _png(path, entity, row=0):
+    import io
+
+    import numpy as np
+    from PIL import Image
+
+    blob = _column(path, entity, "EncodedImage:blob")[row][0]
+    return np.asarray(Image.open(io.BytesIO(bytes(blob))).convert("RGBA"))
+
+
+def test_view_fills_legend_and_instance_counts(tiny_root, tmp_path):
+    import json
+
+    import numpy as np
+
+    from momaviz.geometry import rasterize
+    from momaviz.record import fills
+    from momaviz.record.common import Code
+    from momaviz.taxonomy import CLASSES, COLORS
+
+    out = tmp_path / "v.rrd"
+    code, _, err = run_cli("view", tiny_root, "--split", "val-s1,test-i", "--limit", "3", "-o", out)
+    assert code == 0, err
+    # the fill of the first image covers its objects' polygons, in their class colours
+    img = load_split(tiny_root, Split.VAL_S1).images[0]
+    im = _png(out, "/fill/objects/gt")
+    w, h = fills.canvas_size(img.width, img.height)
+    assert im.shape == (h, w, 4)
+    ref = np.zeros((h, w), bool)
+    for inst in img.of(CATEGORIES[0]):
+        ref |= rasterize([p * fills.FILL_SCALE for p in inst.polygons], h, w).astype(bool)
+    drawn = im[..., 3] > 0
+    assert (drawn & ref).sum() / (drawn | ref).sum() > 0.9
+    palette = {tuple(c) for c in COLORS[CATEGORIES[0]]}
+    assert {tuple(v) for v in im[drawn][:, :3]} <= palette | {
+        tuple(np.round(np.mean([a, b], 0)).astype(int)) for a in palette for b in palette
+    }  # class colours, or the mean of two where instances overlap
+    # the legend names every class (and no TP/FP code without an evaluation)
+    legend = _column(out, "/legend", "Points2D:labels")[0]
+    for c in CATEGORIES:
+        assert set(CLASSES[c]) <= set(legend)
+    assert Code.FP.value not in legend
+    # bars: per split and category, one per class, labelled with the count in the COCO file
+    bars = _column(out, "/counts", "Boxes2D:labels")[0]
+    expect = []
+    for c in CATEGORIES:
+        for s in ("val-s1", "test-i"):
+            coco = json.loads((tiny_root / s / "annotations" / f"{c.value}.json").read_text())
+            n = [0] * len(CLASSES[c])
+            for a in coco["annotations"]:
+                if not a.get("iscrowd"):
+                    n[a["category_id"] - 1] += 1
+            expect += [str(v) for v in n]
+    assert bars == expect
+
+
+def test_view_check_draws_problems_in_the_problem_style(tiny_copy, tmp_path):
+    import json
+
+    from momaviz.record.common import Code
+
+    f = tiny_copy / "val-s1" / "annotations" / "objects.json"
+    coco = json.loads(f.read_text())
+    first = coco["annotations"][0]
+    first["bbox"] = [first["bbox"][0], first["bbox"][1], 10000.0, first["bbox"][3]]  # past the border
+    f.write_text(json.dumps(coco))
+    out = tmp_path / "c.rrd"
+    run_cli("view", tiny_copy, "--split", "val-s1", "--limit", "2", "--check", "-o", out)
+    labels = [v for row in _column(out, "/objects/gt/errors", "Boxes2D:labels") for v in row]
+    colors = [_rgba(v) for row in _column(out, "/objects/gt/errors", "Boxes2D:colors") for v in row]
+    assert labels and set(colors) == {Code.PROBLEM.color}
+    assert Code.PROBLEM.value in _column(out, "/legend", "Points2D:labels")[0]
+
+
 def test_eval_recording_has_gt_pred_pr_curves_and_tables(tiny_root, tmp_path):
     pred = tmp_path / "pred"
     write_oracle_predictions(pred, {s: load_split(tiny_root, s) for s in EVAL_SPLITS})
@@ -86,22 +174,122 @@ def test_eval_recording_has_gt_pred_pr_curves_and_tables(tiny_root, tmp_path):
     assert code == 0, err
     summary = _summary(out)
     for c in CATEGORIES:
-        for part in ("gt/boxes", "gt/missed/boxes", "pred/boxes", "pred/outlines"):
+        for part in ("gt/boxes", "gt/errors", "pred/boxes", "pred/errors"):
             assert f"/{c.value}/{part}" in summary, part
-        for s in EVAL_SPLITS:
-            for t in ("bbox", "segm"):
-                assert f"/pr/{t}/{c.value}/{s.value}/curves" in summary
+        assert f"/fill/{c.value}/pred" in summary
     assert _rows(out, "/image") == 8
     assert "/tables rows=1 static=True" in summary
     tables = repr(_column(out, "/tables", "TextDocument:text"))
     assert "Table 4.1" in tables and "MAD-Net (thesis)" in tables and "Average mAP" in tables
-    # one PR line per class with ground truth, 101 points each
-    strips = _column(out, "/pr/bbox/objects/val-s1/curves", "LineStrips2D:strips")[0]
-    assert len(strips) == 4 and all(len(s) == 101 for s in strips)
-    # predictions are labelled with class, score and TP/FP
-    labels = [v for row in _column(out, "/objects/pred/boxes", "Boxes2D:labels") for v in row]
-    assert labels and all(lab.endswith((" TP", " FP")) for lab in labels)
-    assert any(lab.endswith(" TP") for lab in labels)
+    # one PR line per (split, category, class with ground truth), 101 points each, labelled with the AP
+    doc = json.loads((tmp_path / "r.json").read_text())
+    lines = _column(out, "/pr/bbox", "LineStrips2D:strips")
+    labels = _column(out, "/pr/bbox", "LineStrips2D:labels")[0]
+    n = sum(
+        sum(v is not None for v in doc["splits"][s.value][c.value]["bbox"]["ap"].values())
+        for s in EVAL_SPLITS
+        for c in CATEGORIES
+    )
+    assert len(labels) == n and all(len(s) == 101 for s in lines[0])
+    ap = doc["splits"]["val-s1"]["objects"]["bbox"]["ap"]["bottle"]
+    assert f"bottle {ap:.3f}" in labels
+
+
+def _planted(tiny_root):
+    """Val-S1 objects predicted from the ground truth, with on the first image: the first instance
+    missed, the second found by its box but with a wrong mask, and one false positive."""
+    import numpy as np
+    from pycocotools import mask as mask_utils
+
+    from momaviz.detections import Result, Rle
+    from momaviz.geometry import polygons_to_rle
+    from momaviz.predictions import Predictions
+    from momaviz.taxonomy import Category
+
+    data = load_split(tiny_root, Split.VAL_S1)
+    out = []
+    for k, img in enumerate(data.images):
+        for j, g in enumerate(img.of(Category.OBJECTS)):
+            if k == 0 and j == 0:
+                continue
+            rle = polygons_to_rle(g.polygons, img.height, img.width)
+            if k == 0 and j == 1:
+                m = np.zeros((img.height, img.width), np.uint8, order="F")
+                x, y = int(g.bbox_xywh[0]), int(g.bbox_xywh[1])
+                m[y : y + 2, x : x + 2] = 1
+                rle = mask_utils.encode(m)
+            seg = Rle(size=[img.height, img.width], counts=rle["counts"].decode())
+            out.append(Result(img.id, g.class_id + 1, 0.9, list(g.bbox_xywh), seg))
+        if k == 0:
+            m = np.zeros((img.height, img.width), np.uint8, order="F")
+            m[0:6, 0:6] = 1
+            seg = Rle(size=[img.height, img.width], counts=mask_utils.encode(m)["counts"].decode())
+            out.append(Result(img.id, 1, 0.7, [0.0, 0.0, 6.0, 6.0], seg))
+    return data, Predictions(entries={(Split.VAL_S1, Category.OBJECTS): out})
+
+
+def test_match_counts_box_and_mask_errors_apart(tiny_root):
+    from momaviz.taxonomy import Category
+
+    data, preds = _planted(tiny_root)
+    sm = match_splits([data], preds, 0.5, None)[0]
+    img = data.images[0]
+    n = sum(not g.iscrowd for g in img.of(Category.OBJECTS))
+    m = sm.matches[(img.id, Category.OBJECTS)]
+    assert m.errors("bbox") == (n - 1, 1, 1)
+    assert m.errors("segm") == (n - 2, 2, 2)
+    assert sm.matches[(data.images[1].id, Category.OBJECTS)].errors("segm")[1:] == (0, 0)
+
+
+def test_worst_first_and_errors_only(tiny_root):
+    from momaviz.protocol import Order
+    from momaviz.taxonomy import Category
+
+    data, preds = _planted(tiny_root)
+    objs = (Category.OBJECTS,)
+    ids = [i.id for i in match_splits([data], preds, 0.5, 3, Order.WORST, objs)[0].images]
+    assert ids[0] == data.images[0].id and len(ids) == 3
+    only = match_splits([data], preds, 0.5, None, Order.ID, objs, errors_only=True)[0].images
+    assert [i.id for i in only] == [data.images[0].id]
+    # all three categories summed: the others have no predictions, so every image has errors;
+    # the order is by the count, most first, ties in file order
+    sm = match_splits([data], preds, 0.5, None, Order.WORST)[0]
+    from momaviz.matching import image_errors
+
+    errs = [image_errors(sm, i, CATEGORIES) for i in sm.images]
+    assert errs == sorted(errs, reverse=True)
+
+
+def test_eval_recording_codes_tp_fp_fn_by_box_and_by_mask(tiny_root, tmp_path):
+    from momaviz.protocol import Order
+    from momaviz.record.common import Code
+    from momaviz.taxonomy import Category
+
+    data, preds = _planted(tiny_root)
+    doc = evaluate_dir(tiny_root, "x", tmp_path, splits=(Split.VAL_S1,), categories=())  # scores unused here
+    matches = match_splits([data], preds, 0.5, 2, Order.WORST, (Category.OBJECTS,))
+    out = tmp_path / "e.rrd"
+    record_evaluation(out, doc, matches, "# tables", 2)
+    fn_labels = _column(out, "/objects/gt/errors", "Boxes2D:labels")[0]
+    fn_colors = {_rgba(v) for v in _column(out, "/objects/gt/errors", "Boxes2D:colors")[0]}
+    assert fn_labels == ["FN"] and fn_colors == {Code.FN.color}
+    fp_labels = _column(out, "/objects/pred/errors", "Boxes2D:labels")[0]
+    fp_colors = {_rgba(v) for v in _column(out, "/objects/pred/errors", "Boxes2D:colors")[0]}
+    assert fp_labels == ["FP 0.70"] and fp_colors == {Code.FP.color}
+    quiet = _column(out, "/objects/pred/boxes", "Boxes2D:labels")[0]
+    assert {_rgba(v) for v in _column(out, "/objects/pred/boxes", "Boxes2D:colors")[0]} == {Code.TP.color}
+    assert sum("(mask FP)" in q for q in quiet) == 1  # box TP, mask FP: said on hover
+    im = _png(out, "/fill/objects/pred")
+    opaque = {tuple(v) for v in im[im[..., 3] == 255][:, :3]}
+    assert Code.FP.color in opaque and Code.TP.color in opaque  # mask outlines by the mask match
+    gt = _png(out, "/fill/objects/gt")
+    assert Code.FN.color in {tuple(v) for v in gt[gt[..., 3] == 255][:, :3]}
+    info = _column(out, "/info", "TextDocument:text")[0][0]
+    n = sum(not g.iscrowd for g in data.images[0].of(Category.OBJECTS))
+    assert f"| objects | {n} | {n - 1}/1/1 | {n - 2}/2/2 |" in info
+    assert set(Code.__members__) >= {"TP", "FP", "FN"}
+    legend = _column(out, "/legend", "Points2D:labels")[0]
+    assert [Code.TP.value, Code.FP.value, Code.FN.value] == legend[:3]
 
 
 def test_eval_recording_library_entry_is_deterministic(tiny_root, tmp_path):

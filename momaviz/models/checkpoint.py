@@ -87,7 +87,8 @@ def save_checkpoint(
         torch.save(payload, tmp)
 
 
-def _read(path: Path) -> Any:
+def read_raw(path: Path) -> Any:
+    """The checkpoint file as stored (``weights_only``: a stranger's file cannot run code)."""
     if not path.is_file():
         raise CheckpointError(f"{path}: checkpoint not found")
     try:
@@ -159,7 +160,7 @@ def load_checkpoint(
     ``min_size``/``max_size`` replace the input sizes it was made with (a torchvision checkpoint's
     default: the thesis's 800/1344)."""
     path = Path(path)
-    data = _read(path)
+    data = read_raw(path)
     if isinstance(data, dict) and data.get("format") == FORMAT:
         ck = _momaviz(path, data)
         if category is not None and category not in ck.config.categories:

@@ -19,7 +19,19 @@ those ids only: the recording id, the timeline and every logged value are fixed.
 
 from .analysis import menu_label, record_analysis
 from .common import new_recording
+from .compare import record_comparison
+from .detections import record_detections
 from .evaluation import record_evaluation
+from .training import record_curves
 from .view import record_view
 
-__all__ = ["menu_label", "new_recording", "record_analysis", "record_evaluation", "record_view"]
+__all__ = [
+    "menu_label",
+    "new_recording",
+    "record_analysis",
+    "record_comparison",
+    "record_curves",
+    "record_detections",
+    "record_evaluation",
+    "record_view",
+]

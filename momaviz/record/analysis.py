@@ -8,17 +8,18 @@ from pathlib import Path
 import rerun as rr
 import rerun.blueprint as rrb
 
-from ..dataset import Instance, load_split
+from ..dataset import load_split
 from ..taxonomy import CLASSES, Category, Split
 from .common import (
     _PANELS,
     INFO,
     TABLES,
+    Drawn,
     _save,
-    gt_path,
     log_contexts,
     log_image,
-    log_instances,
+    log_layer,
+    make_layer,
     new_recording,
     pred_path,
 )
@@ -31,6 +32,14 @@ def menu_label(o: dict) -> str:
         " | ".join([f"{o['object']} {o['score']:.2f}", *parts])
         if parts
         else f"{o['object']} {o['score']:.2f} (no menu)"
+    )
+
+
+def menu_drawn(o: dict) -> Drawn:
+    """A detected object as a box labelled with its grasp menu (the label is the point here)."""
+    x, y, w, h = o["bbox_xywh"]
+    return Drawn(
+        CLASSES[Category.OBJECTS].index(o["object"]), (x, y, x + w, y + h), None, shown=menu_label(o)
     )
 
 
@@ -73,12 +82,9 @@ def record_analysis(
                     or "no object detected"
                 )
                 log_image(rec, n, s, data, img, "\n### Grasp menus\n" + md)
-                log_instances(rec, gt_path(obj), obj, img.of(obj))
-                inst = [
-                    Instance(class_id=CLASSES[obj].index(o["object"]), bbox_xywh=tuple(o["bbox_xywh"]))
-                    for o in objs
-                ]
-                log_instances(rec, pred_path(obj), obj, inst, labels=[menu_label(o) for o in objs])
+                log_layer(
+                    rec, make_layer(pred_path(obj), obj, img.width, img.height, [menu_drawn(o) for o in objs])
+                )
                 n += 1
                 if progress:
                     progress(1)

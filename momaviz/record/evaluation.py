@@ -6,76 +6,140 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
-from pycocotools import mask as mask_utils
 
-from ..dataset import Instance
-from ..detections import Result, rle_for_pycocotools
-from ..geometry import mask_to_polygons
-from ..matching import SplitMatches
+from ..curves import curves_from_doc
+from ..dataset import ImageRecord
+from ..detections import rle_for_pycocotools
+from ..matching import ImageMatch, SplitMatches, image_errors
+from ..protocol import IOU_TYPES
 from ..results import ResultsDoc
-from ..taxonomy import CATEGORIES, CLASSES, COLORS, Split
+from ..taxonomy import CATEGORIES, CLASSES, Category, Split
+from . import fills
 from .common import (
     _PANELS,
-    FN_COLOR,
-    FP_COLOR,
     INFO,
-    PR_ROOT,
     TABLES,
+    Code,
+    Drawn,
+    Layer,
     _save,
+    drawn_from_instance,
     gt_path,
+    layer_contents,
+    legend_view,
     log_contexts,
+    log_fill_transform,
     log_image,
-    log_instances,
+    log_layer,
+    log_legend,
+    make_layer,
     new_recording,
     pred_path,
+    prepared,
+    read_image,
 )
-from .plots import log_pr_curves, pr_views
+from .plots import LOSS_ROOT, MODEL_COLORS, grid_view, log_grid, log_pr_curves, loss_cells, pr_root
+
+LEGEND_ROWS = 3 + len(CATEGORIES) + sum(len(v) for v in CLASSES.values())
 
 
-def eval_blueprint(splits: Sequence[Split]) -> rrb.Blueprint:
+def eval_blueprint(splits: Sequence[Split], training: bool = False) -> rrb.Blueprint:
     rows = [
         rrb.Horizontal(
             rrb.Spatial2DView(
-                name=f"{c.value}: ground truth", origin="/", contents=["/image", f"/{c.value}/gt/**"]
+                name=f"{c.value}: ground truth", origin="/", contents=layer_contents(gt_path(c))
             ),
             rrb.Spatial2DView(
-                name=f"{c.value}: predictions", origin="/", contents=["/image", f"/{c.value}/pred/**"]
+                name=f"{c.value}: predictions", origin="/", contents=layer_contents(pred_path(c))
             ),
         )
         for c in CATEGORIES
     ]
     det = rrb.Horizontal(
         rrb.Vertical(*rows),
-        rrb.TextDocumentView(origin=f"/{INFO}", name="image"),
-        column_shares=[5, 1],
+        rrb.Vertical(
+            rrb.TextDocumentView(origin=f"/{INFO}", name="image"), legend_view(LEGEND_ROWS), row_shares=[1, 1]
+        ),
+        column_shares=[4, 1],
         name="Detections",
     )
     return rrb.Blueprint(
         rrb.Tabs(
             det,
-            rrb.Grid(*pr_views("bbox", splits), grid_columns=len(splits), name="PR curves (box)"),
-            rrb.Grid(*pr_views("segm", splits), grid_columns=len(splits), name="PR curves (mask)"),
+            grid_view(pr_root("bbox"), "PR curves (box)", len(CATEGORIES), len(splits)),
+            grid_view(pr_root("segm"), "PR curves (mask)", len(CATEGORIES), len(splits)),
             rrb.TextDocumentView(origin=f"/{TABLES}", name="Tables"),
+            *([grid_view(LOSS_ROOT, "Training: loss per epoch", 1, 2)] if training else []),
         ),
         *_PANELS,
     )
 
 
-def _instances_from_results(results: Sequence[Result], boxes_xywh: np.ndarray) -> list[Instance]:
-    """Results as drawable instances: mask outlines traced from the RLE, boxes (D, 4) xywh."""
+def _code(ok: bool, miss: Code) -> Code:
+    return Code.TP if ok else miss
+
+
+def drawn_ground_truth(img: ImageRecord, c: Category, m: ImageMatch) -> list[Drawn]:
+    """``img``'s ground truth of ``c`` coded by ``m``: matched white, missed black (crowd plain); the
+    mask outline follows the mask match (the box match when the predictions have no masks)."""
+    gm_mask = m.gt_matched_mask if m.gt_matched_mask is not None else m.gt_matched
     out = []
-    for r, box in zip(results, boxes_xywh, strict=True):
-        polys: tuple[np.ndarray, ...] = ()
-        if r.segmentation is not None:
-            m = mask_utils.decode(rle_for_pycocotools(r.segmentation))
-            polys = tuple(mask_to_polygons(m, epsilon=0.0, min_area=0.0))
+    for g, ok_box, ok_mask in zip(img.of(c), m.gt_matched, gm_mask, strict=True):
+        if g.iscrowd:
+            out.append(drawn_from_instance(c, g, img.width, img.height))
+            continue
+        shown = None if ok_box else "FN"  # a miss under mask IoU only: the black outline, no label
         out.append(
-            Instance(class_id=r.category_id - 1, polygons=polys, bbox_xywh=tuple(float(v) for v in box))
+            drawn_from_instance(
+                c,
+                g,
+                img.width,
+                img.height,
+                _code(bool(ok_box), Code.FN),
+                _code(bool(ok_mask), Code.FN),
+                shown,
+            )
         )
     return out
+
+
+def drawn_predictions(img: ImageRecord, c: Category, m: ImageMatch) -> list[Drawn]:
+    """The kept detections coded by ``m``: TP white, FP magenta, box and mask each by its own match;
+    the score is on hover for all and drawn only on false positives."""
+    tp_mask = m.det_tp_mask if m.det_tp_mask is not None else m.det_tp
+    out = []
+    for r, box, ok_box, ok_mask in zip(m.detections, m.det_boxes_xywh, m.det_tp, tp_mask, strict=True):
+        crop = None
+        if r.segmentation is not None:
+            crop = fills.rle_crop(rle_for_pycocotools(r.segmentation), img.width, img.height)
+        bc, mc = _code(bool(ok_box), Code.FP), _code(bool(ok_mask), Code.FP)
+        x, y, w, h = (float(v) for v in box)
+        hover = f"{r.score:.2f}" + ("" if ok_mask else " (mask FP)")  # the class: from the context
+        shown = None if ok_box else f"FP {r.score:.2f}"  # an FP under mask IoU only: the magenta outline
+        out.append(Drawn(r.category_id - 1, (x, y, x + w, y + h), crop, bc, mc, hover, shown))
+    return out
+
+
+def image_summary(sm: SplitMatches, img: ImageRecord) -> str:
+    """The per-image panel's table: what went wrong on this image, per category and IoU type."""
+    rows = []
+    for c in CATEGORIES:
+        m = sm.matches[(img.id, c)]
+        cells = [str(sum(not g.iscrowd for g in img.of(c)))]
+        for t in IOU_TYPES:
+            tp, fp, fn = m.errors(t)
+            cells.append(f"{tp}/{fp}/{fn}" if t == "bbox" or m.det_tp_mask is not None else "-")
+        rows.append(f"| {c.value} | " + " | ".join(cells) + " |")
+    errs = image_errors(sm, img, CATEGORIES)
+    return (
+        f"\n**{errs} error{'s' if errs != 1 else ''}** (FP + FN, box IoU 0.5, all categories)\n\n"
+        "| | GT | box | mask |\n|---|---|---|---|\n" + "\n".join(rows) + "\n\nbox, mask: TP/FP/FN"
+    )
+
+
+EVAL_CODES = (Code.TP, Code.FP, Code.FN)
 
 
 def record_evaluation(
@@ -85,52 +149,45 @@ def record_evaluation(
     tables_md: str,
     limit: int,
     progress: Callable[[int], None] | None = None,
+    tab: str | None = None,
 ) -> int:
-    """Evaluation recording: GT | predictions per category with the TP / FP / FN of ``matches``, the
-    PR curves of ``doc`` and ``tables_md``; returns the images logged."""
+    """Evaluation recording: GT | predictions per category coded by ``matches`` (the images in the
+    order given), the PR curves of ``doc`` and ``tables_md``; returns the images logged."""
     root = Path(matches[0].data.root) if matches else Path(".")
     splits = [m.split for m in matches]
     rec = new_recording("eval", f"{root.resolve()}|{doc.model.name}|{limit}")
+    curves = curves_from_doc(doc)
     n = 0
 
     def fill(rec: rr.RecordingStream) -> None:
         nonlocal n
-        log_contexts(rec, roots=[f"{PR_ROOT}/bbox", f"{PR_ROOT}/segm"])
+        log_contexts(rec)
+        log_fill_transform(rec)
+        log_legend(rec, EVAL_CODES)
         log_pr_curves(rec, doc, splits)
         rec.log(TABLES, rr.TextDocument(tables_md, media_type=rr.MediaType.MARKDOWN), static=True)
-        for sm in matches:
-            for img in sm.images:
-                log_image(rec, n, sm.split, sm.data, img)
-                for c in CATEGORIES:
-                    m = sm.matches[(img.id, c)]
-                    gts = list(img.of(c))
-                    dinst = _instances_from_results(m.detections, m.det_boxes_xywh)
-                    log_instances(
-                        rec,
-                        gt_path(c),
-                        c,
-                        [g for g, ok in zip(gts, m.gt_matched, strict=True) if ok or g.iscrowd],
-                    )
-                    missed = [g for g, ok in zip(gts, m.gt_matched, strict=True) if not ok and not g.iscrowd]
-                    log_instances(
-                        rec,
-                        f"{gt_path(c)}/missed",
-                        c,
-                        missed,
-                        labels=[f"FN {CLASSES[c][g.class_id]}" for g in missed],
-                        colors=[FN_COLOR] * len(missed),
-                    )
-                    labels = [
-                        f"{CLASSES[c][d.class_id]} {r.score:.2f} {'TP' if t else 'FP'}"
-                        for d, r, t in zip(dinst, m.detections, m.det_tp, strict=True)
-                    ]
-                    cols = [
-                        COLORS[c][d.class_id] if t else FP_COLOR for d, t in zip(dinst, m.det_tp, strict=True)
-                    ]
-                    log_instances(rec, pred_path(c), c, dinst, labels=labels, colors=cols)
-                n += 1
-                if progress:
-                    progress(1)
+        if curves:
+            log_grid(rec, LOSS_ROOT, loss_cells(curves, MODEL_COLORS))
+        jobs = [(sm, img) for sm in matches for img in sm.images]
 
-    _save(Path(out), rec, eval_blueprint(splits), fill)
+        def prepare(job: tuple[SplitMatches, ImageRecord]) -> tuple[bytes, list[Layer]]:
+            sm, img = job
+            layers = []
+            for c in CATEGORIES:
+                m = sm.matches[(img.id, c)]
+                layers.append(make_layer(gt_path(c), c, img.width, img.height, drawn_ground_truth(img, c, m)))
+                layers.append(
+                    make_layer(pred_path(c), c, img.width, img.height, drawn_predictions(img, c, m))
+                )
+            return read_image(sm.data, img), layers
+
+        for (sm, img), (contents, layers) in zip(jobs, prepared(prepare, jobs), strict=True):
+            log_image(rec, n, sm.split, sm.data, img, image_summary(sm, img), contents)
+            for layer in layers:
+                log_layer(rec, layer)
+            n += 1
+            if progress:
+                progress(1)
+
+    _save(Path(out), rec, eval_blueprint(splits, bool(curves)), fill, tab)
     return n

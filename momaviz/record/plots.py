@@ -1,88 +1,203 @@
-"""PR curves drawn as x-y line plots in a 2D view (Rerun 0.41 has no x-y plot view): recall to the
-right, precision up, on a 0..100 square with grid lines and tick labels."""
+"""Plots drawn in one 2D view each (Rerun 0.41 has no x-y plot view, and one view per plot makes the
+blueprint heavy: about 3.5 KiB each): a grid of cells, each a 0..100 square with a frame, grid
+lines, tick labels and a title, all cells of a grid in two static entities (``axes``: frames and grid
+lines; the grid's own path: titles, tick labels and the curves or bars). Used for PR curves (recall right, precision up), instance-count bars and loss curves (a
+``TimeSeriesView`` would plot against the recording's image timeline, not epochs)."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from ..curves import LossCurve
 from ..results import ResultsDoc
-from ..taxonomy import CATEGORIES, CLASSES, Split
-from .common import pr_path
+from ..taxonomy import CATEGORIES, CLASSES, COLORS, Category, Split
 
-PLOT = 100.0  # PR plots are drawn on a 0..100 square
+PLOT = 100.0  # each cell's plot is a 0..100 square
+CELL = 150.0  # cell pitch: the plot plus room for the tick labels and the title
+PR_ROOT = "pr"
+LOSS_ROOT = "loss"
+RGB = tuple[int, int, int]
+# Line colours of the models in the PR plots (matplotlib's tab10, in order)
+MODEL_COLORS: tuple[RGB, ...] = (
+    (31, 119, 180),
+    (255, 127, 14),
+    (44, 160, 44),
+    (214, 39, 40),
+    (148, 103, 189),
+    (140, 86, 75),
+    (227, 119, 194),
+    (127, 127, 127),
+)
 
 
-def pr_views(iou_type: str, splits: Sequence[Split]) -> list:
-    bounds = rrb.VisualBounds2D(x_range=[-22, 106], y_range=[-8, 114])
-    return [
-        rrb.Spatial2DView(
-            name=f"{c.value} {s.display}", origin=f"/{pr_path(iou_type, c, s)}", visual_bounds=bounds
+def pr_root(iou_type: str) -> str:
+    return f"{PR_ROOT}/{iou_type}"
+
+
+@dataclass
+class Cell:
+    """One plot at grid position (``row``, ``col``). ``lines``: (label, colour, x (N,), y (N,)) in
+    0..1 data units, y up; ``bars``: (label, colour, height 0..1); ``note`` replaces the data."""
+
+    row: int
+    col: int
+    title: str
+    lines: list[tuple[str, RGB, np.ndarray, np.ndarray]] = field(default_factory=list)
+    bars: list[tuple[str, RGB, float]] = field(default_factory=list)
+    note: str | None = None
+    x_ticks: tuple[str, str, str] = ("0", "0.5", "recall 1")
+    y_ticks: tuple[str, str, str] = ("0", "0.5", "precision 1")
+
+    @property
+    def origin(self) -> tuple[float, float]:
+        return self.col * CELL, self.row * CELL
+
+    def to_scene(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """(N, 2) scene points of data (x, y) in 0..1 (y up; the 2D view is y-down)."""
+        ox, oy = self.origin
+        return np.stack(
+            [ox + np.asarray(x) * PLOT, oy + PLOT - np.clip(np.asarray(y), 0, 1) * PLOT], 1
+        ).astype(np.float32)
+
+
+def grid_view(path: str, name: str, rows: int, cols: int) -> rrb.Spatial2DView:
+    return rrb.Spatial2DView(
+        name=name,
+        origin=f"/{path}",
+        visual_bounds=rrb.VisualBounds2D(x_range=[-25, cols * CELL], y_range=[-22, rows * CELL]),
+    )
+
+
+def log_grid(rec: rr.RecordingStream, path: str, cells: Sequence[Cell]) -> None:
+    """All ``cells`` as static ``path/axes`` (frames and grid lines) and ``path`` (titles, tick labels
+    and notes as Points2D; curves, labelled, as LineStrips2D; bars, labelled, as Boxes2D)."""
+    strips, scol, pts, labels = [], [], [], []
+    lines, lcol, llab = [], [], []
+    boxes, bcol, blab = [], [], []
+    for c in cells:
+        ox, oy = c.origin
+        strips.append(np.array([[0, 0], [PLOT, 0], [PLOT, PLOT], [0, PLOT], [0, 0]], np.float32) + (ox, oy))
+        scol.append((200, 200, 200))
+        for v in (25, 50, 75):
+            strips += [np.array([[ox + v, oy], [ox + v, oy + PLOT]], np.float32)]
+            strips += [np.array([[ox, oy + v], [ox + PLOT, oy + v]], np.float32)]
+            scol += [(90, 90, 90)] * 2
+        for v, t in zip((0, 0.5, 1), c.x_ticks, strict=True):
+            pts.append((ox + v * PLOT, oy + PLOT + 5))
+            labels.append(t)
+        for v, t in zip((0, 0.5, 1), c.y_ticks, strict=True):
+            pts.append((ox - 9, oy + PLOT - v * PLOT))
+            labels.append(t)
+        pts.append((ox + PLOT / 2, oy - 10))
+        labels.append(c.title)
+        if c.note is not None:
+            pts.append((ox + PLOT / 2, oy + PLOT / 2))
+            labels.append(c.note)
+            continue
+        for lab, col, x, y in c.lines:
+            lines.append(c.to_scene(x, y))
+            lcol.append(col)
+            llab.append(lab)
+        w = PLOT / max(1, len(c.bars))
+        for k, (lab, col, h) in enumerate(c.bars):
+            top = c.to_scene(np.array([0.0]), np.array([h]))[0, 1]
+            boxes.append((ox + k * w + 0.1 * w, top, 0.8 * w, oy + PLOT - top))
+            bcol.append(col)
+            blab.append(lab)
+    rec.log(f"{path}/axes", rr.LineStrips2D(strips, colors=scol, radii=rr.Radius.ui_points(0.6)), static=True)
+    parts: list = [
+        rr.Points2D(pts, labels=labels, radii=0.01, colors=[(200, 200, 200)] * len(pts), show_labels=True)
+    ]
+    if lines:
+        parts.append(
+            rr.LineStrips2D(lines, colors=lcol, labels=llab, show_labels=True, radii=rr.Radius.ui_points(2.0))
         )
-        for c in CATEGORIES
-        for s in splits
-    ]
+    if boxes:
+        parts.append(
+            rr.Boxes2D(
+                array=np.array(boxes, np.float32),
+                array_format=rr.Box2DFormat.XYWH,
+                colors=bcol,
+                labels=blab,
+                show_labels=True,
+                radii=rr.Radius.ui_points(3.0),
+            )
+        )
+    rec.log(path, *parts, static=True)  # one entity (one chunk): titles and ticks, curves or bars
 
 
-def log_pr_axes(rec: rr.RecordingStream, path: str) -> None:
-    """A square frame with ticks at 0, 0.5, 1 (the plot is y-up: precision 1 is drawn at the top)."""
-    frame = np.array([[0, 0], [PLOT, 0], [PLOT, PLOT], [0, PLOT], [0, 0]], np.float32)
-    grid = [np.array([[x, 0], [x, PLOT]], np.float32) for x in (25, 50, 75)] + [
-        np.array([[0, y], [PLOT, y]], np.float32) for y in (25, 50, 75)
-    ]
-    rec.log(
-        f"{path}/axes/frame",
-        rr.LineStrips2D([frame], colors=[(200, 200, 200)], radii=rr.Radius.ui_points(1.0)),
-        static=True,
-    )
-    rec.log(
-        f"{path}/axes/grid",
-        rr.LineStrips2D(grid, colors=[(90, 90, 90)], radii=rr.Radius.ui_points(0.5)),
-        static=True,
-    )
-    ticks = [(v * PLOT, PLOT + 4) for v in (0, 0.5, 1)] + [(-8, PLOT - v * PLOT) for v in (0, 0.5, 1)]
-    labels = ["0", "0.5", "recall 1"] + ["0", "0.5", "precision 1"]
-    rec.log(
-        f"{path}/axes/ticks",
-        rr.Points2D(ticks, labels=labels, radii=0.01, colors=[(200, 200, 200)]),
-        static=True,
-    )
-
-
-def log_pr_curves(rec: rr.RecordingStream, doc: ResultsDoc, splits: Sequence[Split]) -> None:
-    """Per split x category x IoU type: one line per class (the results file's 101-point curve)."""
-    recall = np.array(doc.protocol.recall_thresholds, np.float32)
-    for s in splits:
-        for c in CATEGORIES:
-            for t in ("bbox", "segm"):
-                path = pr_path(t, c, s)
-                log_pr_axes(rec, path)
-                block = doc.block(s, c, t)
-                if block is None:
-                    rec.log(
-                        f"{path}/note",
-                        rr.Points2D([(50, 50)], labels=["not evaluated"], radii=0.01),
-                        static=True,
-                    )
-                    continue
-                strips, ids, labels = [], [], []
-                for k, name in enumerate(CLASSES[c]):
+def pr_cells(doc: ResultsDoc, iou_type: str, splits: Sequence[Split]) -> list[Cell]:
+    """One cell per category (row) x split (column): a line per class (the 101-point curve),
+    labelled with the class's AP."""
+    recall = np.array(doc.protocol.recall_thresholds, np.float64)
+    cells = []
+    for r, c in enumerate(CATEGORIES):
+        for k, s in enumerate(splits):
+            cell = Cell(r, k, f"{c.value} {s.display}")
+            block = doc.block(s, c, iou_type)  # type: ignore[arg-type]
+            if block is None:
+                cell.note = "not evaluated"
+            else:
+                for i, name in enumerate(CLASSES[c]):
                     p = block.precision.get(name)
                     if p is None:
                         continue
-                    strips.append(
-                        np.stack([recall * PLOT, PLOT - np.clip(np.array(p, np.float32), 0, 1) * PLOT], 1)
-                    )
-                    ids.append(k + 1)
                     ap = block.ap[name]
-                    labels.append(f"{name} {ap:.3f}" if ap is not None else name)
-                rec.log(
-                    f"{path}/curves",
-                    rr.LineStrips2D(
-                        strips, class_ids=ids, labels=labels, show_labels=True, radii=rr.Radius.ui_points(2.0)
-                    ),
-                    static=True,
+                    label = f"{name} {ap:.3f}" if ap is not None else name
+                    cell.lines.append((label, COLORS[c][i], recall, np.array(p, np.float64)))
+            cells.append(cell)
+    return cells
+
+
+def log_pr_curves(rec: rr.RecordingStream, doc: ResultsDoc, splits: Sequence[Split]) -> None:
+    """PR curves of ``doc`` per IoU type at ``/pr/<bbox|segm>`` (see ``pr_cells``)."""
+    for t in ("bbox", "segm"):
+        log_grid(rec, pr_root(t), pr_cells(doc, t, splits))
+
+
+def count_cells(counts: dict[Split, dict[Category, list[int]]]) -> list[Cell]:
+    """Instance counts (Fig. 3.18): one cell per category (row) x split (column), a bar per class
+    in class colours and order, labelled with its count; bars share a scale along a row."""
+    cells = []
+    splits = list(counts)
+    for r, c in enumerate(CATEGORIES):
+        top = max([max(counts[s][c], default=0) for s in splits] + [1])
+        for k, s in enumerate(splits):
+            bars = [(str(n), COLORS[c][i], n / top) for i, n in enumerate(counts[s][c])]
+            cells.append(
+                Cell(
+                    r,
+                    k,
+                    f"{c.value} {s.display}",
+                    bars=bars,
+                    x_ticks=("", "", ""),
+                    y_ticks=("0", "", str(top)),
                 )
+            )
+    return cells
+
+
+def loss_cells(curves: Sequence[LossCurve], colors: Sequence[RGB]) -> list[Cell]:
+    """Two cells, train loss and Val-S1 loss per epoch (Figs. 4.1-4.3), one line per curve in
+    ``colors``, on one scale (0 to the largest loss) and one epoch axis (0 to the last epoch)."""
+    last = max([max(c.epochs, default=0) for c in curves] + [1])
+    top = max([v for c in curves for v in (*c.train, *c.val) if v is not None] + [1e-9])
+    ticks = dict(
+        x_ticks=("0", f"epoch {last / 2:g}", f"epoch {last}"), y_ticks=("0", f"{top / 2:.3g}", f"{top:.3g}")
+    )
+    train, val = Cell(0, 0, "train loss per epoch", **ticks), Cell(0, 1, "Val-S1 loss per epoch", **ticks)  # type: ignore[arg-type]
+    for c, col in zip(curves, colors, strict=False):
+        x = np.array(c.epochs, np.float64) / last
+        train.lines.append((c.name, col, x, np.array(c.train) / top))
+        keep = [i for i, v in enumerate(c.val) if v is not None]
+        if keep:
+            val.lines.append((c.name, col, x[keep], np.array([c.val[i] for i in keep]) / top))
+    for cell in (train, val):
+        if not cell.lines:
+            cell.note = "no loss recorded"
+    return [train, val]

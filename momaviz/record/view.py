@@ -5,50 +5,98 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from ..dataset import Instance, load_split
-from ..taxonomy import CATEGORIES, Category, Split
+from ..dataset import ImageRecord, SplitData, load_split
+from ..taxonomy import CATEGORIES, CLASSES, Category, Split
 from ..validate import Finding
 from .common import (
     _PANELS,
     FINDINGS,
     INFO,
-    PROBLEM_COLOR,
+    Code,
+    Drawn,
+    Layer,
     _save,
+    drawn_from_instance,
     gt_path,
+    layer_contents,
+    legend_view,
     log_contexts,
+    log_fill_transform,
     log_image,
-    log_instances,
+    log_layer,
+    log_legend,
+    make_layer,
     new_recording,
+    prepared,
+    read_image,
 )
+from .plots import count_cells, log_grid
+
+LEGEND_ROWS = 1 + len(CATEGORIES) + sum(len(v) for v in CLASSES.values())
 
 
-def log_problems(
-    rec: rr.RecordingStream, c: Category, instances: Sequence[Instance], fs: Sequence[Finding]
-) -> None:
-    """The annotations of one image and category that have findings, in the problem style (magenta
-    outline and box, the finding's kind as the label: a long sentence would wrap down a narrow box;
-    the image panel beside lists each finding's text); ones without geometry are only listed."""
+def drawn_annotations(c: Category, img: ImageRecord, fs: Sequence[Finding]) -> list[Drawn]:
+    """``img``'s annotations of ``c`` in class colours; those with a ``check`` finding in the problem
+    style (magenta, heavier), labelled with the finding's kind (a sentence would wrap down a narrow
+    box; the image panel beside lists each finding's text)."""
     said: dict[int, str] = {}
     for f in fs:
         if f.category is c and f.annotation_id is not None:
-            said.setdefault(f.annotation_id, f.kind.value)  # the text is in the image panel beside
-    bad = [i for i in instances if i.id in said and (i.polygons or i.bbox_xywh != (0.0, 0.0, 0.0, 0.0))]
-    log_instances(
-        rec, f"{c.value}/check", c, bad, labels=[said[i.id] for i in bad], colors=[PROBLEM_COLOR] * len(bad)
-    )
+            said.setdefault(f.annotation_id, f.kind.value)
+    out = []
+    for inst in img.of(c):
+        kind = said.get(inst.id)
+        code = Code.PLAIN if kind is None else Code.PROBLEM
+        out.append(drawn_from_instance(c, inst, img.width, img.height, code, code, kind))
+    return out
 
 
-def view_blueprint(check: bool) -> rrb.Blueprint:
+VIEW_CODES = (Code.PROBLEM,)
+COUNTS = "counts"
+
+
+def instance_counts(datas: Sequence[SplitData]) -> dict[Split, dict[Category, list[int]]]:
+    """Non-crowd instances per class, per split and category (class order of the taxonomy)."""
+    out: dict[Split, dict[Category, list[int]]] = {}
+    for d in datas:
+        out[d.split] = {}
+        for c in CATEGORIES:
+            n = np.zeros(len(CLASSES[c]), np.int64)
+            for img in d.images:
+                for i in img.of(c):
+                    if not i.iscrowd and 0 <= i.class_id < len(n):
+                        n[i.class_id] += 1
+            out[d.split][c] = n.tolist()
+    return out
+
+
+def view_blueprint(check: bool, splits: Sequence[Split]) -> rrb.Blueprint:
     views = [
-        rrb.Spatial2DView(name=c.value, origin="/", contents=["/image", f"/{c.value}/**"]) for c in CATEGORIES
+        rrb.Spatial2DView(name=c.value, origin="/", contents=layer_contents(gt_path(c))) for c in CATEGORIES
     ]
     tabs: list = [
         rrb.Grid(
-            *views, rrb.TextDocumentView(origin=f"/{INFO}", name="image"), grid_columns=2, name="Annotations"
-        )
+            *views,
+            rrb.Horizontal(rrb.TextDocumentView(origin=f"/{INFO}", name="image"), legend_view(LEGEND_ROWS)),
+            grid_columns=2,
+            name="Annotations",
+        ),
+        rrb.Grid(
+            *[
+                rrb.BarChartView(
+                    name=f"{c.value} {s.display}: " + ", ".join(CLASSES[c]),
+                    origin=f"/{COUNTS}/{c.value}/{s.value}",
+                )
+                for c in CATEGORIES
+                for s in splits
+            ],
+            grid_columns=len(splits),
+            name="Instances per class",
+        ),
     ]
     if check:
         tabs.append(rrb.TextDocumentView(origin=f"/{FINDINGS}", name="Findings"))
@@ -62,6 +110,7 @@ def record_view(
     limit: int | None = None,
     findings: Sequence | None = None,
     progress: Callable[[int], None] | None = None,
+    tab: str | None = None,
 ) -> int:
     """Spot-check recording of the splits' images with all three annotation layers; returns images logged.
 
@@ -76,6 +125,9 @@ def record_view(
     def fill(rec: rr.RecordingStream) -> None:
         nonlocal n
         log_contexts(rec)
+        log_fill_transform(rec)
+        log_legend(rec, VIEW_CODES if findings is not None else ())
+        log_grid(rec, COUNTS, count_cells(instance_counts(datas)))
         by_img: dict[tuple[str, int], list] = {}
         for f in findings or []:
             by_img.setdefault((f.split.value, f.image_id), []).append(f)
@@ -85,25 +137,35 @@ def record_view(
                 for f in findings
             )
             md = "# Findings\n\n" + (
-                "Annotations with a finding are drawn in magenta on their image, with the finding as "
+                "Annotations with a finding are drawn in magenta (heavier outline and box) on their image, with the finding as "
                 "their label; those that cannot be drawn (no geometry, an image not in the file) are "
                 f"only listed here.\n\n| split | severity | kind | file | finding |\n|---|---|---|---|---|\n{rows}"
                 if rows
                 else "No problems found."
             )
             rec.log(FINDINGS, rr.TextDocument(md, media_type=rr.MediaType.MARKDOWN), static=True)
-        for s, data in zip(splits, datas, strict=True):
-            for img in data.images[:limit]:
-                fs = by_img.get((s.value, img.id), [])
-                extra = "\n".join(f"- **{f.kind.value}**: {f.message}" for f in fs)
-                log_image(rec, n, s, data, img, extra)
-                for c in CATEGORIES:
-                    log_instances(rec, gt_path(c), c, img.of(c))
-                    if findings is not None:
-                        log_problems(rec, c, img.of(c), fs)
-                n += 1
-                if progress:
-                    progress(1)
+        jobs = [(s, data, img) for s, data in zip(splits, datas, strict=True) for img in data.images[:limit]]
 
-    _save(Path(out), rec, view_blueprint(findings is not None), fill)
+        def prepare(job: tuple[Split, SplitData, ImageRecord]) -> tuple[bytes, list[Layer]]:
+            s, data, img = job
+            fs = by_img.get((s.value, img.id), [])
+            layers = [
+                make_layer(
+                    gt_path(c), c, img.width, img.height, drawn_annotations(c, img, fs), findings is not None
+                )
+                for c in CATEGORIES
+            ]
+            return read_image(data, img), layers
+
+        for (s, data, img), (contents, layers) in zip(jobs, prepared(prepare, jobs), strict=True):
+            fs = by_img.get((s.value, img.id), [])
+            extra = "\n".join(f"- **{f.kind.value}**: {f.message}" for f in fs)
+            log_image(rec, n, s, data, img, extra, contents)
+            for layer in layers:
+                log_layer(rec, layer)
+            n += 1
+            if progress:
+                progress(1)
+
+    _save(Path(out), rec, view_blueprint(findings is not None, splits), fill, tab)
     return n

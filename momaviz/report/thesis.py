@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
 from importlib import resources
@@ -12,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ResultsError, UsageError
-from ..results import load_results_file
+from ..results import ResultsDoc, load_results_file
 from ..taxonomy import CATEGORIES, CLASSES, EVAL_SPLITS, Category, parse_split
 from .errata import TOTALS_HEADER, hms, thesis_notes, totals_rows
 
@@ -72,9 +73,13 @@ class ModelRow:
 
 def rows_from_results(paths: list[Path]) -> list[ModelRow]:
     """One row per model name; per-category files of one model (three Mask R-CNNs) merge."""
+    return rows_from_docs([(str(p), load_results_file(p)) for p in paths])
+
+
+def rows_from_docs(docs: list[tuple[str, ResultsDoc]]) -> list[ModelRow]:
+    """``rows_from_results`` for documents in memory, each with where it came from (for errors)."""
     rows: dict[str, ModelRow] = {}
-    for p in paths:
-        doc = load_results_file(p)
+    for p, doc in docs:
         name = doc.model.name
         row = rows.setdefault(name, ModelRow(name))
         for c in CATEGORIES:
@@ -300,11 +305,18 @@ def render(rows: list[ModelRow], fmt: Format = Format.MD) -> str:
     return "\n".join(parts)
 
 
-def build_tables(results: list[Path], reference: str | None = None, fmt: Format = Format.MD) -> str:
-    """Tables from results files (and ``reference='thesis'`` rows)."""
-    if not results and reference is None:
+def build_tables(
+    results: list[Path],
+    reference: str | None = None,
+    fmt: Format = Format.MD,
+    docs: Sequence[ResultsDoc] = (),
+) -> str:
+    """Tables from results files and documents in memory (and ``reference='thesis'`` rows)."""
+    if not results and not docs and reference is None:
         raise UsageError("give at least one results file (or --reference thesis)")
-    rows = rows_from_results(results)
+    rows = rows_from_docs(
+        [(str(p), load_results_file(p)) for p in results] + [(d.model.name, d) for d in docs]
+    )
     if reference == "thesis":
         rows += rows_from_thesis()
     elif reference is not None:

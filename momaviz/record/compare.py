@@ -1,0 +1,194 @@
+"""The comparison recording (``momaviz compare``): ground truth and two or more models side by side on
+the same images, each model's PR curves per class on one plot, and the tables with every model's
+row. Takes computed data only."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from ..curves import curves_from_doc
+from ..dataset import ImageRecord
+from ..matching import ComparedSplit, ImageMatch, disagreements
+from ..results import ResultsDoc
+from ..taxonomy import CATEGORIES, CLASSES, Category, Split
+from .common import (
+    _PANELS,
+    INFO,
+    TABLES,
+    Code,
+    Drawn,
+    Layer,
+    _save,
+    drawn_from_instance,
+    gt_path,
+    layer_contents,
+    legend_view,
+    log_contexts,
+    log_fill_transform,
+    log_image,
+    log_layer,
+    log_legend,
+    make_layer,
+    new_recording,
+    prepared,
+    read_image,
+)
+from .evaluation import EVAL_CODES, LEGEND_ROWS, drawn_predictions
+from .plots import LOSS_ROOT, MODEL_COLORS, Cell, grid_view, log_grid, loss_cells, pr_root
+
+
+def model_root(k: int) -> str:
+    return f"model{k}"
+
+
+def model_path(k: int, c: Category) -> str:
+    """Model ``k``'s layer of ``c``: ``model<k>/<category>/pred``."""
+    return f"{model_root(k)}/{c.value}/pred"
+
+
+def compare_blueprint(names: Sequence[str], splits: Sequence[Split], training: bool = False) -> rrb.Blueprint:
+    rows = [
+        rrb.Horizontal(
+            rrb.Spatial2DView(
+                name=f"{c.value}: ground truth", origin="/", contents=layer_contents(gt_path(c))
+            ),
+            *[
+                rrb.Spatial2DView(
+                    name=f"{c.value}: {n}", origin="/", contents=layer_contents(model_path(k, c))
+                )
+                for k, n in enumerate(names)
+            ],
+        )
+        for c in CATEGORIES
+    ]
+    det = rrb.Horizontal(
+        rrb.Vertical(*rows),
+        rrb.Vertical(rrb.TextDocumentView(origin=f"/{INFO}", name="image"), legend_view(LEGEND_ROWS)),
+        column_shares=[5, 1],
+        name="Models side by side",
+    )
+    n_rows = sum(len(v) for v in CLASSES.values())
+    return rrb.Blueprint(
+        rrb.Tabs(
+            det,
+            grid_view(pr_root("bbox"), "PR curves per class (box): one line per model", n_rows, len(splits)),
+            grid_view(pr_root("segm"), "PR curves per class (mask): one line per model", n_rows, len(splits)),
+            rrb.TextDocumentView(origin=f"/{TABLES}", name="Tables"),
+            *([grid_view(LOSS_ROOT, "Training: loss per epoch", 1, 2)] if training else []),
+        ),
+        *_PANELS,
+    )
+
+
+def compare_pr_cells(docs: Sequence[ResultsDoc], iou_type: str, splits: Sequence[Split]) -> list[Cell]:
+    """One cell per class (rows: the categories' classes in order) x split (columns); one line per
+    model, labelled with its name and AP; a class no model has ground truth for says so."""
+    cells = []
+    row = 0
+    for c in CATEGORIES:
+        for name in CLASSES[c]:
+            for col, s in enumerate(splits):
+                cell = Cell(row, col, f"{name} ({c.value}) {s.display}")
+                for k, doc in enumerate(docs):
+                    block = doc.block(s, c, iou_type)  # type: ignore[arg-type]
+                    p = None if block is None else block.precision.get(name)
+                    if p is None:
+                        continue
+                    recall = np.array(doc.protocol.recall_thresholds, np.float64)
+                    ap = block.ap[name]  # type: ignore[union-attr]
+                    label = f"{doc.model.name} {ap:.3f}" if ap is not None else doc.model.name
+                    cell.lines.append((label, MODEL_COLORS[k % len(MODEL_COLORS)], recall, np.array(p)))
+                if not cell.lines:
+                    cell.note = "no ground truth / not evaluated"
+                cells.append(cell)
+            row += 1
+    return cells
+
+
+def drawn_model(img: ImageRecord, c: Category, m: ImageMatch) -> list[Drawn]:
+    """A model's detections coded by its matches, and the ground truth it missed (black, "FN")."""
+    missed = [
+        drawn_from_instance(c, g, img.width, img.height, Code.FN, Code.FN, "FN")
+        for g, ok, crowd in zip(img.of(c), m.gt_matched, m.gt_crowd, strict=True)
+        if not ok and not crowd
+    ]
+    return drawn_predictions(img, c, m) + missed
+
+
+def compare_summary(cs: ComparedSplit, img: ImageRecord, names: Sequence[str]) -> str:
+    """The per-image panel: box TP / FP / FN per model and category, and the disagreements."""
+    head = "| | " + " | ".join(names) + " |\n" + "|---" * (len(names) + 1) + "|\n"
+    rows = []
+    for c in CATEGORIES:
+        cells = [
+            "/".join(str(v) for v in cs.models[k][(img.id, c)].errors("bbox")) for k in range(len(names))
+        ]
+        rows.append(f"| {c.value} | " + " | ".join(cells) + " |")
+    d = disagreements(cs.models, img, CATEGORIES)
+    return (
+        f"\n**{d} disagreement{'s' if d != 1 else ''}**: ground-truth instances one model finds and "
+        "another misses (box IoU 0.5, operating point)\n\n" + head + "\n".join(rows) + "\n\nbox TP/FP/FN"
+    )
+
+
+def record_comparison(
+    out: str | Path,
+    docs: Sequence[ResultsDoc],
+    compared: Sequence[ComparedSplit],
+    tables_md: str,
+    progress: Callable[[int], None] | None = None,
+    tab: str | None = None,
+) -> int:
+    """Comparison recording of ``docs`` (one per model, in the order of ``ComparedSplit.models``) on
+    the images of ``compared``, in the order given; returns the images logged."""
+    names = [d.model.name for d in docs]
+    root = Path(compared[0].data.root) if compared else Path(".")
+    splits = [cs.split for cs in compared]
+    rec = new_recording("compare", f"{root.resolve()}|{'|'.join(names)}")
+    curves, colors = [], []
+    for k, d in enumerate(docs):  # each model's loss history, in its line colour
+        for c in curves_from_doc(d):
+            curves.append(c)
+            colors.append(MODEL_COLORS[k % len(MODEL_COLORS)])
+    n = 0
+
+    def fill(rec: rr.RecordingStream) -> None:
+        nonlocal n
+        log_contexts(rec, roots=[model_root(k) for k in range(len(names))])
+        log_fill_transform(rec)
+        log_legend(rec, EVAL_CODES)
+        for t in ("bbox", "segm"):
+            log_grid(rec, pr_root(t), compare_pr_cells(docs, t, splits))
+        rec.log(TABLES, rr.TextDocument(tables_md, media_type=rr.MediaType.MARKDOWN), static=True)
+        if curves:
+            log_grid(rec, LOSS_ROOT, loss_cells(curves, colors))
+        jobs = [(cs, img) for cs in compared for img in cs.images]
+
+        def prepare(job: tuple[ComparedSplit, ImageRecord]) -> tuple[bytes, list[Layer]]:
+            cs, img = job
+            layers = []
+            for c in CATEGORIES:
+                gt = [drawn_from_instance(c, g, img.width, img.height) for g in img.of(c)]
+                layers.append(make_layer(gt_path(c), c, img.width, img.height, gt, labelled=False))
+                for k, m in enumerate(cs.models):
+                    mc = m[(img.id, c)]
+                    layers.append(
+                        make_layer(model_path(k, c), c, img.width, img.height, drawn_model(img, c, mc))
+                    )
+            return read_image(cs.data, img), layers
+
+        for (cs, img), (contents, layers) in zip(jobs, prepared(prepare, jobs), strict=True):
+            log_image(rec, n, cs.split, cs.data, img, compare_summary(cs, img, names), contents)
+            for layer in layers:
+                log_layer(rec, layer)
+            n += 1
+            if progress:
+                progress(1)
+
+    _save(Path(out), rec, compare_blueprint(names, splits, bool(curves)), fill, tab)
+    return n

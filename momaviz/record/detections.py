@@ -1,0 +1,111 @@
+"""The detection recording (``momaviz detect``): a user's own images or video, no ground truth, with
+the detections of every head and each object's grasp menu."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from pathlib import Path
+
+import rerun as rr
+import rerun.blueprint as rrb
+
+from ..detect import FrameDetections
+from ..detections import Result, rle_for_pycocotools
+from ..taxonomy import CATEGORIES, CLASSES, Category
+from . import fills
+from .analysis import menu_label
+from .common import (
+    _PANELS,
+    IMAGE,
+    INFO,
+    TIMELINE,
+    Drawn,
+    _save,
+    layer_contents,
+    legend_view,
+    log_contexts,
+    log_fill_transform,
+    log_layer,
+    log_legend,
+    make_layer,
+    new_recording,
+    pred_path,
+)
+
+LEGEND_ROWS = len(CATEGORIES) + sum(len(v) for v in CLASSES.values())
+
+
+def detect_blueprint() -> rrb.Blueprint:
+    views = [
+        rrb.Spatial2DView(
+            name="objects and grasp menus" if c is Category.OBJECTS else c.value,
+            origin="/",
+            contents=layer_contents(pred_path(c)),
+        )
+        for c in CATEGORIES
+    ]
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Grid(*views, grid_columns=2),
+            rrb.Vertical(
+                rrb.TextDocumentView(origin=f"/{INFO}", name="grasp menus"), legend_view(LEGEND_ROWS)
+            ),
+            column_shares=[4, 1],
+        ),
+        *_PANELS,
+    )
+
+
+def _drawn(c: Category, r: Result, w: int, h: int, shown: str | None) -> Drawn:
+    x, y, bw, bh = r.bbox or (0.0, 0.0, 0.0, 0.0)
+    crop = fills.rle_crop(rle_for_pycocotools(r.segmentation), w, h) if r.segmentation is not None else None
+    return Drawn(r.category_id - 1, (x, y, x + bw, y + bh), crop, hover=f"{r.score:.2f}", shown=shown)
+
+
+def menus_markdown(fd: FrameDetections) -> str:
+    counts = " | ".join(f"{c.value}: {len(fd.results.get(c, []))}" for c in CATEGORIES)
+    lines = [f"`{fd.frame.name}` ({fd.frame.rgb.shape[1]}x{fd.frame.rgb.shape[0]})", "", counts, ""]
+    for o in fd.menus:
+        lines.append(f"- **{o['object']}** ({o['score']:.2f})")
+        for t, opts in o["menu"].items():
+            lines.append(
+                f"  - {t}: {', '.join(g['grasp'] + ' ' + format(g['score'], '.2f') for g in opts) or 'none'}"
+            )
+    if not fd.menus:
+        lines.append("no object detected")
+    return "\n".join(lines)
+
+
+def record_detections(
+    out: str | Path,
+    frames: Iterable[FrameDetections],
+    key: str,
+    progress: Callable[[int], None] | None = None,
+) -> int:
+    """Recording of ``frames`` (consumed as they come: a video need not fit in memory); objects are
+    labelled with their grasp menus, grasp types and task regions shown with their scores on hover.
+    ``key`` fixes the recording id. Returns the frames logged."""
+    rec = new_recording("detect", key)
+    n = 0
+
+    def fill(rec: rr.RecordingStream) -> None:
+        nonlocal n
+        log_contexts(rec)
+        log_fill_transform(rec)
+        log_legend(rec, ())
+        for fd in frames:
+            h, w = fd.frame.rgb.shape[:2]
+            rec.set_time(TIMELINE, sequence=n)
+            rec.log(IMAGE, rr.EncodedImage(contents=fd.frame.encoded, media_type=fd.frame.media_type))
+            rec.log(INFO, rr.TextDocument(menus_markdown(fd), media_type=rr.MediaType.MARKDOWN))
+            objs = [r for r in fd.results.get(Category.OBJECTS, []) if r.segmentation is not None]
+            labels = {id(r): menu_label(m) for r, m in zip(objs, fd.menus, strict=True)}
+            for c in CATEGORIES:
+                items = [_drawn(c, r, w, h, labels.get(id(r))) for r in fd.results.get(c, [])]
+                log_layer(rec, make_layer(pred_path(c), c, w, h, items, labelled=c is Category.OBJECTS))
+            n += 1
+            if progress:
+                progress(1)
+
+    _save(Path(out), rec, detect_blueprint(), fill)
+    return n

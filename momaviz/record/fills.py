@@ -1,0 +1,150 @@
+"""Translucent mask fills as one small PNG per image, category and side (ground truth or predictions).
+
+Rerun 0.41 draws no filled polygons, and a ``SegmentationImage`` holds one class per pixel (task
+regions overlap on purpose; predictions overlap), so each instance is painted into an RGBA canvas at
+``FILL_SCALE`` of the image's resolution: its fill translucent (where instances overlap the pixel is darker and
+mixes their class colours) and its outline opaque on top (two instances of one class stay apart). The canvas has few distinct colours, so it is stored as a palette PNG with
+per-entry alpha (about 0.9 KiB at 240x135) and scaled back up in the viewer by a static
+``Transform3D`` on its entity.
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from PIL import Image
+from pycocotools import mask as mask_utils
+
+FILL_SCALE = 0.5  # fills are painted at half the image's resolution (measured: 2 KiB for 3 per image)
+FILL_ALPHA = 0.45  # opacity of one instance's fill
+RGB = tuple[int, int, int]
+
+
+@dataclass(frozen=True, eq=False)
+class Stamp:
+    """One instance at the fill scale: ``mask`` (h, w) bool is the crop whose top-left pixel is
+    (``x0``, ``y0``) on the canvas; ``edge`` is its outline colour and ``width`` (pixels at the fill
+    scale) its thickness."""
+
+    mask: np.ndarray
+    x0: int
+    y0: int
+    color: RGB
+    edge: RGB
+    width: int = 1
+
+
+def canvas_size(width: int, height: int) -> tuple[int, int]:
+    """(w, h) of the fill canvas of a ``width`` x ``height`` image."""
+    return max(1, round(width * FILL_SCALE)), max(1, round(height * FILL_SCALE))
+
+
+def polygon_crop(polys: Sequence[np.ndarray], width: int, height: int) -> tuple[np.ndarray, int, int] | None:
+    """The fill-scale crop (mask, x0, y0) of polygons given in image pixels (N, 2) xy; None if empty."""
+    pts = [np.asarray(p, np.float64) * FILL_SCALE for p in polys if len(p) >= 3]
+    if not pts:
+        return None
+    cw, ch = canvas_size(width, height)
+    allp = np.concatenate(pts)
+    x0, y0 = (max(0, int(np.floor(v))) for v in allp.min(0))
+    x1, y1 = min(cw, int(np.ceil(allp[:, 0].max())) + 1), min(ch, int(np.ceil(allp[:, 1].max())) + 1)
+    if x1 <= x0 or y1 <= y0:
+        return None
+    m = np.zeros((y1 - y0, x1 - x0), np.uint8)
+    cv2.fillPoly(m, [np.round(p - (x0, y0)).astype(np.int32) for p in pts], 1)
+    return m.astype(bool), x0, y0
+
+
+def rle_crop(rle: dict, width: int, height: int) -> tuple[np.ndarray, int, int] | None:
+    """The fill-scale crop of a pycocotools RLE (compressed counts); None if the mask is empty."""
+    x, y, w, h = mask_utils.toBbox(rle)
+    if w <= 0 or h <= 0:
+        return None
+    step = round(1 / FILL_SCALE)
+    x0, y0 = int(x) // step * step, int(y) // step * step
+    full = mask_utils.decode(rle)[y0 : int(np.ceil(y + h)), x0 : int(np.ceil(x + w))]
+    m = full[::step, ::step].astype(bool)
+    cw, ch = canvas_size(width, height)
+    m = m[: ch - y0 // step, : cw - x0 // step]
+    return (m, x0 // step, y0 // step) if m.any() else None
+
+
+def _edge(mask: np.ndarray, width: int) -> np.ndarray:
+    """Inner outline of ``mask`` (uint8 0/1), ``width`` pixels thick."""
+    k = np.ones((2 * width + 1, 2 * width + 1), np.uint8)
+    inner = cv2.erode(mask, k, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    return mask > inner
+
+
+MAX_COLORS = 13  # fill colours one canvas can mix (a category has at most 8 classes, + grey)
+_EDGE = 1 << 15  # keys at and above this are outlines; below: class bits << 2 | coverage count
+
+
+def paint(width: int, height: int, stamps: Sequence[Stamp]) -> bytes:
+    """The PNG of ``stamps`` on a transparent canvas of the image's fill size. A pixel covered by
+    instances of classes K, n times, is the mean colour of K at opacity 1 - (1 - FILL_ALPHA)^n (n
+    capped at 3); outlines are opaque on top, a later stamp's over an earlier one's."""
+    cw, ch = canvas_size(width, height)
+    colors: list[RGB] = []
+    edges: list[RGB] = []
+    bits = np.zeros((ch, cw), np.uint16)
+    count = np.zeros((ch, cw), np.uint8)
+    edge = np.zeros((ch, cw), np.uint8)
+    ux0, uy0, ux1, uy1 = cw, ch, 0, 0
+    for s in stamps:
+        if s.color not in colors:
+            if len(colors) == MAX_COLORS:
+                raise ValueError(f"fills.paint mixes at most {MAX_COLORS} fill colours")
+            colors.append(s.color)
+        if s.edge not in edges:
+            edges.append(s.edge)
+        m = s.mask[: ch - s.y0, : cw - s.x0].astype(np.uint8)
+        h, w = m.shape
+        sl = np.s_[s.y0 : s.y0 + h, s.x0 : s.x0 + w]
+        ux0, uy0, ux1, uy1 = min(ux0, s.x0), min(uy0, s.y0), max(ux1, s.x0 + w), max(uy1, s.y0 + h)
+        b = bits[sl]
+        np.bitwise_or(b, m.astype(np.uint16) << colors.index(s.color), out=b)
+        c = count[sl]
+        np.add(c, m, out=c)
+        edge[sl][_edge(m, s.width)] = edges.index(s.edge) + 1
+    index = np.zeros((ch, cw), np.uint8)
+    keys = np.zeros(1, np.int64)
+    if ux1 > ux0 and uy1 > uy0:
+        u = np.s_[uy0:uy1, ux0:ux1]
+        key = (bits[u] << 2) | np.minimum(count[u], 3)
+        e = edge[u]
+        key = np.where(e > 0, _EDGE + e.astype(np.uint16), key)
+        present = np.zeros(1 << 16, bool)
+        present[key] = True
+        present[0] = True  # index 0 is the transparent background
+        keys = np.flatnonzero(present)
+        lut = np.zeros(1 << 16, np.uint16)
+        lut[keys] = np.arange(len(keys))
+        index = index.astype(np.uint16) if len(keys) > 256 else index
+        index[u] = lut[key]
+    pal = np.zeros((len(keys), 4), np.float64)
+    cols = np.array(colors or [(0, 0, 0)], np.float64)
+    for j, k in enumerate(keys.tolist()):
+        if k >= _EDGE:
+            pal[j] = (*edges[k - _EDGE - 1], 255)
+        elif k & 3:
+            members = [i for i in range(len(colors)) if (k >> 2) >> i & 1]
+            pal[j, :3] = cols[members].mean(0)
+            pal[j, 3] = 255 * (1 - (1 - FILL_ALPHA) ** (k & 3))
+    return _png(index, np.round(pal).astype(np.uint8))
+
+
+def _png(index: np.ndarray, pal: np.ndarray) -> bytes:
+    """A palette PNG (per-entry alpha) of ``index`` (h, w) into ``pal`` (K, 4) RGBA; RGBA beyond 256."""
+    buf = io.BytesIO()
+    if len(pal) <= 256:
+        im = Image.fromarray(index.astype(np.uint8), "P")
+        im.putpalette(pal[:, :3].reshape(-1).tolist())
+        im.save(buf, "PNG", transparency=pal[:, 3].tobytes(), compress_level=6)
+    else:
+        Image.fromarray(pal[index], "RGBA").save(buf, "PNG", compress_level=6)
+    return buf.getvalue()

@@ -1,0 +1,73 @@
+"""Loss curves: read from checkpoints and results files, drawn with the right values."""
+
+import numpy as np
+import pytest
+import torch
+
+from momaviz.curves import LossCurve, curve_from_history, curves_from_file
+from momaviz.record.plots import PLOT, loss_cells
+
+from .conftest import assert_one_line_error, run_cli
+from .test_record import _column
+
+HISTORY = [
+    {"epoch": 1, "iterations": 10, "train_loss": 2.0, "val_s1_loss": 2.5},
+    {"epoch": 2, "iterations": 20, "train_loss": 1.5, "val_s1_loss": 2.0},
+    {"epoch": 3, "iterations": 30, "train_loss": 1.0},
+]
+
+
+def test_history_becomes_a_curve():
+    c = curve_from_history("m", HISTORY)
+    assert c.epochs == (1, 2, 3) and c.train == (2.0, 1.5, 1.0) and c.val == (2.5, 2.0, None)
+    with pytest.raises(ValueError, match="epochs"):
+        LossCurve("x", (1, 2), (1.0,), (None, None))
+
+
+def test_cells_scale_every_run_alike():
+    a = curve_from_history("a", HISTORY)
+    b = LossCurve("b", (1, 2, 3, 4), (4.0, 3.0, 2.0, 1.0), (None,) * 4)
+    train, val = loss_cells([a, b], [(1, 2, 3), (4, 5, 6)])
+    assert [lab for lab, *_ in train.lines] == ["a", "b"]
+    _, _, x, y = train.lines[0]
+    assert np.allclose(x, [0.25, 0.5, 0.75]) and np.allclose(y, [0.5, 0.375, 0.25])  # top = 4, last = 4
+    assert [lab for lab, *_ in val.lines] == ["a"]  # b has no validation loss
+    assert np.allclose(val.lines[0][3], [2.5 / 4, 2.0 / 4])
+    assert train.y_ticks[-1] == "4" and train.x_ticks[-1] == "epoch 4"
+
+
+def test_curves_command_reads_a_checkpoint_and_a_results_file(tiny_root, oracle_dir, tmp_path):
+    import json
+
+    ck = tmp_path / "m.pt"
+    torch.save({"format": "momaviz", "meta": {"loss_history": HISTORY}}, ck)
+    res = tmp_path / "r.json"
+    code, _, err = run_cli("eval", tiny_root, "--predictions", oracle_dir, "--name", "joint", "-o", res)
+    assert code == 0, err
+    doc = json.loads(res.read_text())
+    doc["model"]["training"] = {"loss_history": HISTORY[:2]}  # as a checkpoint's eval writes it
+    res.write_text(json.dumps(doc))
+    out = tmp_path / "c.rrd"
+    code, stdout, err = run_cli("curves", ck, res, "-o", out)
+    assert code == 0, err
+    assert "m: 3 epochs, train loss 2.000 -> 1.000" in stdout and "joint: 2 epochs" in stdout
+    strips = _column(out, "/loss", "LineStrips2D:strips")[0]
+    labels = _column(out, "/loss", "LineStrips2D:labels")[0]
+    assert labels == ["m", "joint", "m", "joint"]  # train cell, then the Val-S1 cell
+    top = 2.5
+    ys = [PLOT - p[1] for p in strips[0]]  # the plot is y-up on a 0..100 square
+    assert np.allclose(ys, [v / top * PLOT for v in (2.0, 1.5, 1.0)], atol=1e-3)
+
+
+def test_files_without_a_history_are_refused(tmp_path):
+    ck = tmp_path / "tv.pt"
+    torch.save({"model": {"w": torch.zeros(1)}}, ck)
+    code, _, err = run_cli("curves", ck, "-o", tmp_path / "c.rrd")
+    assert_one_line_error(code, err, 2, "tv.pt")
+    empty = tmp_path / "e.pt"
+    torch.save({"meta": {"loss_history": []}}, empty)
+    with pytest.raises(Exception, match="no loss history"):
+        curves_from_file(empty)
+    code, _, err = run_cli("curves", tmp_path / "missing.pt", "-o", tmp_path / "c.rrd")
+    assert_one_line_error(code, err, 2, "missing.pt")
+    assert not (tmp_path / "c.rrd").exists()
