@@ -121,6 +121,12 @@ def _need(cond: bool, path: Path, msg: str) -> None:
         raise DatasetError(f"{path}: {msg}")
 
 
+def _numbers(p: list) -> bool:
+    """Whether ``p`` is a flat list of numbers (one numpy conversion, not a Python loop per value)."""
+    a = np.array(p) if p else np.zeros(0)
+    return a.ndim == 1 and a.dtype.kind in "iuf"
+
+
 def read_coco_file(path: Path, strict: bool = True) -> dict:
     """Read a COCO instances file and check its structure (not its semantics: see ``validate``).
     Without ``strict`` an annotation's geometry (segmentation, bbox) is not checked here: ``check``
@@ -153,7 +159,7 @@ def read_coco_file(path: Path, strict: bool = True) -> dict:
         if isinstance(seg, list):
             for p in seg:
                 _need(
-                    len(p) % 2 == 0 and all(isinstance(v, int | float) for v in p),
+                    len(p) % 2 == 0 and _numbers(p),
                     path,
                     f"annotations[{i}] (id {a['id']}): a polygon must be an even-length list of numbers",
                 )

@@ -1,8 +1,13 @@
-"""Benchmark: recording size and logging speed (issue: size <= 1.3x the JPEGs, >= 150 images/s).
+"""Benchmark: recording size and logging speed of `view` and `eval --rrd` (issue: size <= 1.3x the
+JPEG bytes shown, >= 150 images/s on 2 cores).
 
-Synthesizes a 960x540 Val-S1 split (default 500 images, half-resolution objects), then writes a
-`momaviz view` recording of it several times and prints the recording's size divided by the total
-size of the split's JPEG files, and the images logged per second (median of the runs).
+Synthesizes a 960x540 Val-S1 split (default 500 images, half-resolution objects) and noisy-oracle
+predictions for it, then writes the `view` recording and the evaluation recording of every image
+several times: prints each recording's size divided by the total size of the JPEG files it shows,
+and the images logged per second (median of the runs; the logging only: splits and matches are
+loaded once before the clock starts). Then the same two ratios on the mini preset's 40-image
+Val-S1 (the demo's size), where a recording's fixed part (blueprint, static entities, the file's
+chunk manifest) weighs most.
 
 usage: python scripts/bench_rrd.py [--images 500] [--repeats 3]
 """
@@ -15,9 +20,44 @@ import tempfile
 import time
 from pathlib import Path
 
-from momaviz.record import record_view
+from momaviz.dataset import load_split
+from momaviz.matching import match_splits
+from momaviz.oracle import write_oracle_predictions
+from momaviz.pipelines import evaluate_dir
+from momaviz.predictions import load_predictions
+from momaviz.record import record_evaluation, record_view
 from momaviz.synth.generate import Preset, SynthConfig, synthesize
-from momaviz.taxonomy import Split
+from momaviz.taxonomy import CATEGORIES, Split
+
+S = Split.VAL_S1
+
+
+def measure(root: Path, d: Path, repeats: int, tag: str) -> None:
+    data = load_split(root, S)
+    jpeg = sum(data.image_path(i).stat().st_size for i in data.images)
+    write_oracle_predictions(d / f"pred-{tag}", {S: data})
+    doc = evaluate_dir(root, "oracle", d / f"pred-{tag}", splits=(S,))
+    preds = load_predictions(root, d / f"pred-{tag}", (S,), CATEGORIES)
+    matches = match_splits([data], preds, 0.5, None)
+    runs = {
+        "view": lambda out: record_view(out, root, [S]),
+        "eval --rrd": lambda out: record_evaluation(out, doc, matches, "# tables", len(data.images)),
+    }
+    w, h = data.images[0].width, data.images[0].height
+    print(f"{tag}: {len(data.images)} images {w}x{h}, JPEG total {jpeg / 2**20:.2f} MiB")
+    for name, fn in runs.items():
+        times, sizes = [], []
+        for i in range(repeats):
+            out = d / f"{tag}-{i}.rrd"
+            t0 = time.perf_counter()
+            n = fn(out)
+            times.append(time.perf_counter() - t0)
+            sizes.append(out.stat().st_size)
+        t = statistics.median(times)
+        print(
+            f"  {name:10s} size / JPEG {statistics.median(sizes) / jpeg:.3f} (target <= 1.3), "
+            f"{n / t:.0f} images/s (median of {repeats}; target >= 150)"
+        )
 
 
 def main() -> None:
@@ -26,30 +66,12 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     a = ap.parse_args()
     with tempfile.TemporaryDirectory() as d:
-        root = Path(d) / "ds"
-        cfg = SynthConfig(
-            preset=Preset.FULL,
-            resolution=0.5,
-            size=(960, 540),
-            scale=a.images / 2500,
-            splits=(Split.VAL_S1,),
-            workers=2,
-        )
-        synthesize(root, cfg)
-        jpgs = list((root / "val-s1" / "images").glob("*.jpg"))
-        jpeg_bytes = sum(p.stat().st_size for p in jpgs)
-        times, sizes = [], []
-        for i in range(a.repeats):
-            out = Path(d) / f"v{i}.rrd"
-            t0 = time.perf_counter()
-            n = record_view(out, root, [Split.VAL_S1])
-            times.append(time.perf_counter() - t0)
-            sizes.append(out.stat().st_size)
-            print(f"  run {i + 1}: {n / times[-1]:.0f} images/s, {sizes[-1] / 2**20:.1f} MiB")
-        t = statistics.median(times)
-        print(f"split: {len(jpgs)} images 960x540, JPEG total {jpeg_bytes / 2**20:.1f} MiB")
-        print(f"recording size / JPEG size: {statistics.median(sizes) / jpeg_bytes:.3f} (target <= 1.3)")
-        print(f"logging speed: {len(jpgs) / t:.0f} images/s (median of {a.repeats}; target >= 150)")
+        d = Path(d)
+        big = SynthConfig(preset=Preset.FULL, resolution=0.5, size=(960, 540), scale=a.images / 2500, splits=(S,), workers=2)
+        synthesize(d / "big", big)
+        measure(d / "big", d, a.repeats, "960x540")
+        synthesize(d / "mini", SynthConfig(splits=(S,), workers=2))
+        measure(d / "mini", d, a.repeats, "mini")
 
 
 if __name__ == "__main__":

@@ -83,3 +83,33 @@ def test_empty_and_degenerate_inputs():
     with pytest.raises(ValueError, match="at most"):
         many = [fills.Stamp(_square(0, 0, 2, 2), 0, 0, (i, 0, 0), WHITE) for i in range(fills.MAX_COLORS + 1)]
         fills.paint(80, 60, many)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_rle_decoding_matches_pycocotools(seed):
+    """``rle_counts`` and ``rle_crop`` against pycocotools' own decoder on random masks."""
+    from pycocotools import mask as mask_utils
+
+    rng = np.random.default_rng(seed)
+    for _ in range(50):
+        h, w = (int(v) for v in rng.integers(3, 120, 2))
+        m = np.zeros((h, w), np.uint8)
+        for _k in range(int(rng.integers(0, 5))):
+            y0, x0 = int(rng.integers(0, h)), int(rng.integers(0, w))
+            m[y0 : y0 + int(rng.integers(1, 50)), x0 : x0 + int(rng.integers(1, 50))] = 1
+        rle = mask_utils.encode(np.asfortranarray(m))
+        counts = fills.rle_counts(rle)
+        assert counts.sum() == h * w
+        flat = np.repeat(np.arange(len(counts)) % 2, counts).astype(np.uint8)
+        assert np.array_equal(flat.reshape(w, h).T, m)  # column-major runs, 0s first
+        cw, ch = fills.canvas_size(w, h)
+        ref = m[::2, ::2].astype(bool)[:ch, :cw]
+        got = fills.rle_crop(rle, w, h)
+        if got is None:
+            assert not ref.any()
+            continue
+        crop, x0, y0 = got
+        canvas = np.zeros_like(ref)
+        canvas[y0 : y0 + crop.shape[0], x0 : x0 + crop.shape[1]] = crop
+        assert np.array_equal(canvas, ref)
+    assert np.array_equal(fills.rle_counts({"size": [2, 2], "counts": [1, 2, 1]}), [1, 2, 1])  # uncompressed

@@ -287,11 +287,11 @@ def test_view_check_records_a_split_with_defects(ds, tmp_path, name):
     assert out.is_file() and "Traceback" not in err
     assert needle in repr(_column(out, "/findings", "TextDocument:text"))
     if name in ("unknown category id", "two-point polygon"):  # drawable: in the problem style, labelled
-        labels = repr(_column(out, "/objects/check/boxes", "Boxes2D:labels"))
+        labels = repr(_column(out, "/objects/gt/errors", "Boxes2D:labels"))
         kind = "unknown_category" if name == "unknown category id" else "degenerate_polygon"
         assert kind in labels
         assert needle in repr(_column(out, "/info", "TextDocument:text"))  # the text beside the image
-        assert "/objects/check/outlines" in _summary(out)
+        assert "/fill/objects/gt" in _summary(out)
     # without --check: it draws what it can, or says in one line to add --check; never a traceback
     code, _, err = run_cli("view", root, "--split", SPLIT, "-o", tmp_path / "w.rrd")
     assert "Traceback" not in err

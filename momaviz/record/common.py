@@ -4,12 +4,10 @@ image and instance loggers, and the atomic save."""
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Callable, Iterable, Iterator, Sequence
-from concurrent.futures import ThreadPoolExecutor
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
-from typing import TypeVar
 
 import numpy as np
 import rerun as rr
@@ -171,8 +169,8 @@ def layer_contents(path: str) -> list[str]:
 
 @dataclass(frozen=True, eq=False)
 class Layer:
-    """One layer ready to log (built off the logging thread): the fill PNG (None: nothing to fill)
-    and the box archetypes by entity path."""
+    """One layer ready to log: the fill PNG (None: nothing to fill) and the box archetypes by entity
+    path. (Preparing layers in worker threads was measured slower than in line: the GIL.)"""
 
     path: str
     png: bytes | None
@@ -221,17 +219,6 @@ def log_layer(rec: rr.RecordingStream, layer: Layer) -> None:
         rec.log(fill_path(layer.path), rr.Clear(recursive=False))
     for path, arch in layer.boxes:
         rec.log(path, arch)
-
-
-T = TypeVar("T")
-U = TypeVar("U")
-
-
-def prepared(fn: Callable[[T], U], xs: Iterable[T], workers: int = 2) -> Iterator[U]:
-    """``map(fn, xs)`` computed ahead in ``workers`` threads, in order (painting and PNG encoding
-    release the GIL; the caller logs while the next images are prepared)."""
-    with ThreadPoolExecutor(workers) as ex:
-        yield from ex.map(fn, xs)
 
 
 def log_legend(rec: rr.RecordingStream, codes: Sequence[Code]) -> None:

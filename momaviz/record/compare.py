@@ -35,7 +35,6 @@ from .common import (
     log_legend,
     make_layer,
     new_recording,
-    prepared,
     read_image,
 )
 from .evaluation import EVAL_CODES, LEGEND_ROWS, drawn_predictions
@@ -182,7 +181,7 @@ def record_comparison(
                     )
             return read_image(cs.data, img), layers
 
-        for (cs, img), (contents, layers) in zip(jobs, prepared(prepare, jobs), strict=True):
+        for (cs, img), (contents, layers) in zip(jobs, map(prepare, jobs), strict=True):
             log_image(rec, n, cs.split, cs.data, img, compare_summary(cs, img, names), contents)
             for layer in layers:
                 log_layer(rec, layer)

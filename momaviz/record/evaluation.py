@@ -37,7 +37,6 @@ from .common import (
     make_layer,
     new_recording,
     pred_path,
-    prepared,
     read_image,
 )
 from .plots import LOSS_ROOT, MODEL_COLORS, grid_view, log_grid, log_pr_curves, loss_cells, pr_root
@@ -181,7 +180,7 @@ def record_evaluation(
                 )
             return read_image(sm.data, img), layers
 
-        for (sm, img), (contents, layers) in zip(jobs, prepared(prepare, jobs), strict=True):
+        for (sm, img), (contents, layers) in zip(jobs, map(prepare, jobs), strict=True):
             log_image(rec, n, sm.split, sm.data, img, image_summary(sm, img), contents)
             for layer in layers:
                 log_layer(rec, layer)

@@ -11,13 +11,14 @@ per-entry alpha (about 0.9 KiB at 240x135) and scaled back up in the viewer by a
 from __future__ import annotations
 
 import io
+import struct
+import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 from PIL import Image
-from pycocotools import mask as mask_utils
 
 FILL_SCALE = 0.5  # fills are painted at half the image's resolution (measured: 2 KiB for 3 per image)
 FILL_ALPHA = 0.45  # opacity of one instance's fill
@@ -59,18 +60,57 @@ def polygon_crop(polys: Sequence[np.ndarray], width: int, height: int) -> tuple[
     return m.astype(bool), x0, y0
 
 
+def rle_counts(rle: dict) -> np.ndarray:
+    """Run lengths (int64) of an RLE: the list as given, or pycocotools' compressed string decoded
+    with numpy (its 6-bit chunks: 5 data bits, a continuation bit, the last chunk's top data bit the
+    sign; from the fourth count on, each is a difference to the count two places before)."""
+    counts = rle["counts"]
+    if isinstance(counts, list):
+        return np.asarray(counts, np.int64)
+    v = np.frombuffer(counts.encode() if isinstance(counts, str) else counts, np.uint8).astype(np.int64) - 48
+    if len(v) == 0:
+        return np.zeros(0, np.int64)
+    last = (v & 0x20) == 0  # a number's last chunk
+    num = np.concatenate([[0], np.cumsum(last[:-1])])  # which number each chunk belongs to
+    first = np.concatenate([[0], np.flatnonzero(last[:-1]) + 1])  # each number's first chunk
+    shift = 5 * (np.arange(len(v)) - first[num])
+    d = np.bincount(num, weights=(v & 0x1F) << shift).astype(np.int64)  # exact: counts < 2**53
+    ends = np.flatnonzero(last)
+    neg = (v[ends] & 0x10) != 0
+    d[neg] -= np.left_shift(1, shift[ends][neg] + 5)
+    out = d.copy()
+    if len(d) > 3:
+        out[2::2] = np.cumsum(d[2::2])
+        out[1::2] = np.cumsum(d[1::2])
+    return out
+
+
 def rle_crop(rle: dict, width: int, height: int) -> tuple[np.ndarray, int, int] | None:
-    """The fill-scale crop of a pycocotools RLE (compressed counts); None if the mask is empty."""
-    x, y, w, h = mask_utils.toBbox(rle)
-    if w <= 0 or h <= 0:
+    """The fill-scale crop of a COCO RLE (compressed or not; column-major runs starting with 0s),
+    decoded only inside the mask's box; None if the mask is empty."""
+    h, w = (int(v) for v in rle["size"])
+    counts = rle_counts(rle)
+    ends = np.cumsum(counts)
+    starts = ends - counts
+    on = np.arange(len(counts)) % 2 == 1
+    starts, ends = starts[on & (counts > 0)], ends[on & (counts > 0)]
+    if len(starts) == 0:
         return None
     step = round(1 / FILL_SCALE)
-    x0, y0 = int(x) // step * step, int(y) // step * step
-    full = mask_utils.decode(rle)[y0 : int(np.ceil(y + h)), x0 : int(np.ceil(x + w))]
-    m = full[::step, ::step].astype(bool)
+    c0, c1 = int(starts[0] // h), int((ends[-1] - 1) // h) + 1  # the columns the mask touches
+    if np.any((ends - 1) // h > starts // h):  # a run wraps into the next column: all rows
+        r0, r1 = 0, h
+    else:
+        r0, r1 = int((starts % h).min()), int(((ends - 1) % h).max()) + 1
+    c0, r0 = c0 - c0 % step, r0 - r0 % step
     cw, ch = canvas_size(width, height)
-    m = m[: ch - y0 // step, : cw - x0 // step]
-    return (m, x0 // step, y0 // step) if m.any() else None
+    x0, y0 = c0 // step, r0 // step
+    ys = np.arange(r0, r1, step)[: ch - y0]
+    xs = np.arange(c0, c1, step)[: cw - x0]
+    pos = xs[None, :] * h + ys[:, None]  # the fill pixels' positions in the column-major mask
+    k = np.searchsorted(ends, pos, side="right")  # the first 1-run ending after each position
+    m = (k < len(ends)) & (starts[np.minimum(k, len(ends) - 1)] <= pos)
+    return (m, x0, y0) if m.any() else None
 
 
 def _edge(mask: np.ndarray, width: int) -> np.ndarray:
@@ -138,13 +178,31 @@ def paint(width: int, height: int, stamps: Sequence[Stamp]) -> bytes:
     return _png(index, np.round(pal).astype(np.uint8))
 
 
+def _chunk(kind: bytes, data: bytes) -> bytes:
+    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+
 def _png(index: np.ndarray, pal: np.ndarray) -> bytes:
-    """A palette PNG (per-entry alpha) of ``index`` (h, w) into ``pal`` (K, 4) RGBA; RGBA beyond 256."""
-    buf = io.BytesIO()
-    if len(pal) <= 256:
-        im = Image.fromarray(index.astype(np.uint8), "P")
-        im.putpalette(pal[:, :3].reshape(-1).tolist())
-        im.save(buf, "PNG", transparency=pal[:, 3].tobytes(), compress_level=6)
-    else:
+    """A palette PNG (8-bit indices, per-entry alpha in tRNS) of ``index`` (h, w) into ``pal`` (K, 4)
+    RGBA, deflated with zlib's run-length strategy: the canvas is long runs of one index, and RLE
+    is about twice as fast as PIL's default level here for 15% more bytes (measured on 960x540
+    fills). Beyond 256 colours: an RGBA PNG through PIL."""
+    if len(pal) > 256:
+        buf = io.BytesIO()
         Image.fromarray(pal[index], "RGBA").save(buf, "PNG", compress_level=6)
-    return buf.getvalue()
+        return buf.getvalue()
+    h, w = index.shape
+    raw = np.zeros((h, w + 1), np.uint8)  # each scanline: filter byte 0 (none), then the indices
+    raw[:, 1:] = index
+    z = zlib.compressobj(6, zlib.DEFLATED, 15, 9, zlib.Z_RLE)
+    idat = z.compress(raw.tobytes()) + z.flush()
+    return b"".join(
+        [
+            b"\x89PNG\r\n\x1a\n",
+            _chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 3, 0, 0, 0)),
+            _chunk(b"PLTE", pal[:, :3].tobytes()),
+            _chunk(b"tRNS", pal[:, 3].tobytes()),
+            _chunk(b"IDAT", idat),
+            _chunk(b"IEND", b""),
+        ]
+    )

@@ -31,7 +31,6 @@ from .common import (
     log_legend,
     make_layer,
     new_recording,
-    prepared,
     read_image,
 )
 from .plots import count_cells, log_grid
@@ -157,7 +156,7 @@ def record_view(
             ]
             return read_image(data, img), layers
 
-        for (s, data, img), (contents, layers) in zip(jobs, prepared(prepare, jobs), strict=True):
+        for (s, data, img), (contents, layers) in zip(jobs, map(prepare, jobs), strict=True):
             fs = by_img.get((s.value, img.id), [])
             extra = "\n".join(f"- **{f.kind.value}**: {f.message}" for f in fs)
             log_image(rec, n, s, data, img, extra, contents)
