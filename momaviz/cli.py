@@ -154,6 +154,14 @@ def foregrounds(out: Path, seed: int, resolution: float) -> None:
 @click.option("--protocol", type=choice(Protocol), default="thesis", show_default=True)
 @click.option("--engine", type=choice(Engine), default="hotcoco", show_default=True)
 @match_by_options
+@click.option(
+    "--bootstrap",
+    type=int,
+    default=0,
+    show_default=True,
+    help="Resample the images N times for 95% intervals of each AP (1000 is usual).",
+)
+@click.option("--seed", type=int, default=0, show_default=True, help="The bootstrap's seed.")
 @click.option("-o", "--output", type=PathType, help="Results file (default: results/NAME.json).")
 @click.option("--rrd", type=PathType, help="Also write an evaluation recording (.rrd).")
 @rrd_limit_option()

@@ -108,7 +108,8 @@ def run_demo(cfg: DemoConfig, stage: Stage = silent) -> dict:
             THESIS_SCORE,
             stage=lambda n, k, c=ckp: stage(f"{n} {c.stem}", k),
         )
-        doc = evaluate(EvalRequest(data, name, EVAL_SPLITS, preds.categories(), model=block), preds)
+        req = EvalRequest(data, name, EVAL_SPLITS, preds.categories(), model=block, bootstrap=1000)
+        doc = evaluate(req, preds)  # with 95% intervals over images: the tables mark noise
         out = cfg.results_dir / f"{ckp.stem}.json"
         write_results_file(out, doc)
         paths.append(out)

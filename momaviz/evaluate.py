@@ -34,6 +34,7 @@ from .predictions import GroundTruthHeads, Predictions, file_refs
 from .protocol import IOU_TYPES, MAX_DETECTIONS, RECALL_THRESHOLDS, Engine, IouType, Protocol
 from .results import (
     SCHEMA_VERSION,
+    BootstrapInfo,
     CategoryResult,
     DatasetRef,
     FileRef,
@@ -64,6 +65,7 @@ class ClassCurves:
     tp: list[int]
     fp: list[int]
     n_gt: list[int]
+    records: Any = None  # bootstrap.Records when asked for
 
 
 class BoxResult(msgspec.Struct, gc=False):
@@ -146,12 +148,14 @@ def run_engine(
     engine: Engine = Engine.HOTCOCO,
     head: GroundTruthHead | None = None,
     exact_counts: bool = False,
+    records: bool = False,
 ) -> ClassCurves:
     """Evaluate prepared ``dets`` against ground truth (a COCO dict or file).
 
     TP/FP at IoU 0.5 come from the engine's recall and the per-image detection counts when the
     ground truth has no crowd regions (then no detection is ignored), else, or with
-    ``exact_counts``, from its per-image match records.
+    ``exact_counts``, from its per-image match records. With ``records`` the curves carry the
+    per-detection outcomes (``bootstrap.Records``) for intervals over images.
     """
     k = len(CLASSES[category])
     iou_thrs = protocol.iou_thresholds
@@ -215,9 +219,15 @@ def run_engine(
         recall = np.asarray(ev.eval["recall"], dtype=np.float64)[t50, :, 0, -1]
         tp = [int(round(recall[c] * ngt[c])) if ngt[c] else 0 for c in range(k)]
         fp = [n - t for n, t in zip(_considered(dets, k), tp, strict=True)]
-    return ClassCurves(
+    out = ClassCurves(
         ap, ap50, ap75, prec[t50, :, :, 0, -1].T.copy(), scores[t50, :, :, 0, -1].T.copy(), tp, fp, ngt
     )
+    if records:
+        from .bootstrap import records_from_evalimgs
+
+        ids = head.image_ids if head is not None else [im["id"] for im in _gt_dict(gt, category)["images"]]
+        out.records = records_from_evalimgs(ev.evalImgs, ids, k, len(iou_thrs), t50)
+    return out
 
 
 def _counts_from_records(
@@ -257,9 +267,15 @@ def _r(v: float | None) -> float | None:
 
 
 def category_result(
-    curves: ClassCurves, category: Category, n_det: list[int], protocol: Protocol
+    curves: ClassCurves,
+    category: Category,
+    n_det: list[int],
+    protocol: Protocol,
+    bootstrap: int = 0,
+    seed: int = 0,
 ) -> IouResult:
-    """The results-file block of one split x category x IoU type."""
+    """The results-file block of one split x category x IoU type; with ``bootstrap`` resamples of
+    the images, the 95% interval of each class's AP and of "All" (``curves`` must carry records)."""
     names = CLASSES[category]
     valid = [a for a in curves.ap50 if a is not None]
     out = IouResult(
@@ -281,6 +297,15 @@ def category_result(
             for i, n in enumerate(names)
         },
     )
+    if bootstrap and curves.records is not None:
+        from .bootstrap import bootstrap as resample
+        from .bootstrap import interval
+
+        ap, all_ = resample(curves.records, RECALL_THRESHOLDS, bootstrap, seed)
+        out.ap_ci95 = {
+            n: interval(ap[:, i]) if curves.ap50[i] is not None else None for i, n in enumerate(names)
+        }
+        out.all_ci95 = interval(all_) if out.all is not None else None
     if protocol is Protocol.COCO:
         for key, vals in (("ap_50_95", curves.ap), ("ap75", curves.ap75)):
             v = [a for a in vals if a is not None]
@@ -301,8 +326,12 @@ class EvalRequest:
     protocol: Protocol = Protocol.THESIS
     engine: Engine = Engine.HOTCOCO
     model: dict = field(default_factory=dict)  # model metadata (kind, training block) for the tables
+    bootstrap: int = 0  # resamples of the images for 95% intervals (0: none)
+    bootstrap_seed: int = 0
 
     def __post_init__(self) -> None:
+        if self.bootstrap < 0 or self.bootstrap == 1:
+            raise UsageError(f"--bootstrap must be 0 (off) or at least 2 resamples, got {self.bootstrap}")
         try:
             self.protocol = Protocol(self.protocol)
             self.engine = Engine(self.engine)
@@ -372,16 +401,26 @@ def evaluate(
                 with gc_paused():
                     dets = prepare_dets(entries, t, req.protocol)
                 n_det = np.bincount([d.category_id - 1 for d in dets], minlength=len(CLASSES[c])).tolist()
-                curves = run_engine(head.path, dets, c, t, req.protocol, req.engine, head=head)
+                curves = run_engine(
+                    head.path, dets, c, t, req.protocol, req.engine, head=head, records=req.bootstrap > 0
+                )
                 log.info(
                     "%s %s %s: %d detections scored (%s)", split.display, c.value, t, len(dets), req.engine
                 )
-                setattr(cblock, t, category_result(curves, c, n_det, req.protocol))
+                setattr(
+                    cblock,
+                    t,
+                    category_result(curves, c, n_det, req.protocol, req.bootstrap, req.bootstrap_seed),
+                )
             setattr(sblock, c.value, cblock)
         if sblock is not None:
             doc.splits[split.value] = sblock
     warned = [f for f in heads.warnings if f.split in req.splits]
     if warned:
         doc.warnings = [InputWarning(f.file, f.kind.value, f.count, f.message) for f in warned]
+    if req.bootstrap:
+        doc.bootstrap = BootstrapInfo(
+            req.bootstrap, req.bootstrap_seed, 0.95, "images of the split, with replacement"
+        )
     doc.summary = summarize(doc)
     return doc

@@ -128,6 +128,8 @@ class EvalJob:
     min_size: int | None = None
     max_size: int | None = None
     keep_predictions: bool = True  # with checkpoints: write them to OUTPUT's .predictions folder
+    bootstrap: int = 0  # resamples of the images for 95% AP intervals (0: none)
+    seed: int = 0  # the bootstrap's
 
     def __post_init__(self) -> None:
         self.checkpoint = _checkpoints(self.checkpoint)
@@ -241,7 +243,17 @@ def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
             job.category_ids,  # type: ignore[arg-type]
             job.protocol.score_threshold,  # RLE counts decoded on the entries the protocol scores
         )
-    req = EvalRequest(root, job.name, job.splits, categories, job.protocol, job.engine, model)  # type: ignore[arg-type]
+    req = EvalRequest(
+        root,
+        job.name,
+        job.splits,
+        categories,
+        job.protocol,
+        job.engine,
+        model,
+        job.bootstrap,
+        job.seed,  # type: ignore[arg-type]
+    )
     bar = stage("eval", len(job.splits) * len(categories) * 2)
     doc = evaluate(req, preds, progress=lambda _msg: bar.update(1), heads=heads)
     if timing is not None:  # wall times apart from the scores: the same command writes the same scores

@@ -43,6 +43,9 @@ class IouResult(msgspec.Struct):
     ap_50_95_all: float | None | UnsetType = UNSET
     ap75: PerClass | UnsetType = UNSET
     ap75_all: float | None | UnsetType = UNSET
+    # with eval --bootstrap N: 95% percentile intervals [lo, hi] over resampled images
+    ap_ci95: dict[str, list[float] | None] | UnsetType = UNSET
+    all_ci95: list[float] | None | UnsetType = UNSET
 
 
 class CategoryResult(msgspec.Struct):
@@ -157,6 +160,15 @@ class InputWarning(msgspec.Struct):
     message: str
 
 
+class BootstrapInfo(msgspec.Struct):
+    """How the intervals of ``IouResult.ap_ci95`` / ``all_ci95`` were drawn."""
+
+    resamples: int
+    seed: int
+    level: float
+    over: str
+
+
 class ResultsDoc(msgspec.Struct):
     schema_version: int
     model: ModelInfo
@@ -167,6 +179,7 @@ class ResultsDoc(msgspec.Struct):
     summary: dict[str, dict[str, SummaryEntry]] = msgspec.field(default_factory=dict)
     warnings: list[InputWarning] | UnsetType = UNSET
     timing: dict[str, Any] | UnsetType = UNSET  # wall times and memory of this run (not scores)
+    bootstrap: BootstrapInfo | UnsetType = UNSET
 
     def block(self, split: Split, category: Category, iou_type: str) -> IouResult | None:
         """The result of one split x category x IoU type, or ``None`` when not evaluated."""

@@ -95,7 +95,9 @@ def rows_from_docs(docs: list[tuple[str, ResultsDoc]]) -> list[ModelRow]:
                 for s in EVAL_SPLITS:
                     block = doc.block(s, c, t)
                     if block is not None:
-                        table[s.display] = {**block.ap, "all": block.all}
+                        ci = block.all_ci95 if isinstance(block.all_ci95, list) else None
+                        all_ = WithCI(block.all, *ci) if ci and block.all is not None else block.all
+                        table[s.display] = {**block.ap, "all": all_}
                 avg = doc.summary_of(c, t).average
                 if avg is not None:
                     table["Average mAP"] = avg
@@ -155,9 +157,32 @@ def rows_from_thesis(ref: dict | None = None, suffix: str = " (thesis)") -> list
     return list(rows.values())
 
 
+class WithCI(float):
+    """An AP with its 95% bootstrap interval (``lo``, ``hi``): a float everywhere a number is read."""
+
+    lo: float
+    hi: float
+
+    def __new__(cls, value: float, lo: float, hi: float) -> WithCI:
+        out = super().__new__(cls, value)
+        out.lo, out.hi = lo, hi
+        return out
+
+
+def within_noise(a: Any, best: Any) -> bool:
+    """Whether ``a`` lies inside ``best``'s interval or ``best`` inside ``a``'s (both with one)."""
+    return (
+        isinstance(a, WithCI)
+        and isinstance(best, WithCI)
+        and (best.lo <= a <= best.hi or a.lo <= best <= a.hi)
+    )
+
+
 def _fmt(v: Any) -> str:
     if v is None:
         return "n/a"
+    if isinstance(v, WithCI):
+        return f"{v:.3f} [{v.lo:.3f}, {v.hi:.3f}]"
     if isinstance(v, float):
         return f"{v:.3f}"
     return str(v)
@@ -216,9 +241,12 @@ def _bold_best(
             if len(vals) < 2:
                 continue
             best = max(vals)
+            top = next(body[i][j] for i in idx if isinstance(body[i][j], float) and body[i][j] == best)
             for i in idx:
                 if isinstance(body[i][j], float) and body[i][j] == best:
                     out[i][j] = f"**{out[i][j]}**"
+                elif within_noise(body[i][j], top):
+                    out[i][j] += " ≈"
     return out
 
 
@@ -279,6 +307,12 @@ def render(rows: list[ModelRow], fmt: Format = Format.MD) -> str:
                 if row[0] == note.model and (is_summary or row[1] == note.set):
                     cell[0 if is_summary else 1] += f" [{chr(97 + k)}]"
         parts.append(f"## Table {n}: {ti}\n\n{_md(h, cells)}\n")
+        if not is_summary and any(isinstance(row[-1], WithCI) for row in b):
+            parts.append(
+                "All: `value [lo, hi]`, the 95% bootstrap interval over the split's images (`eval "
+                "--bootstrap`); ≈: within the 95% bootstrap interval of the best row of that set (or "
+                "the best within its own): a difference the image sample cannot tell from noise.\n"
+            )
         if mine:
             parts.append("\n".join(f"[{chr(97 + k)}] {note.model}, {note.set or 'all sets'}: {note.text}."
                                     for k, note in enumerate(mine)) + "\n")  # fmt: skip
