@@ -30,6 +30,16 @@ def _summary(path):
     return RrdReader(path).store().summary()
 
 
+def _blueprint_text(path) -> str:
+    """Every value of the embedded blueprint (view names, origins, tab names) as one string."""
+    r = RrdReader(path)
+    out = []
+    for ch in r.stream(store=r.blueprints()[0]).to_chunks():
+        rb = ch.to_record_batch()
+        out += [repr(rb.column(n).to_pylist()) for n in rb.schema.names if ":" in n]  # components only
+    return "\n".join(out)
+
+
 def _column(path, entity, column):
     """One component column of ``entity``, one list entry per logged row in timeline order (an
     empty list for a row that did not log the component)."""
@@ -144,7 +154,9 @@ def test_view_fills_legend_and_instance_counts(tiny_root, tmp_path):
                     n[a["category_id"] - 1] += 1
             expect += [str(v) for v in n]
     assert bars == expect
-
+    bp = _blueprint_text(out)
+    assert "'/counts'" in bp and "Instances per class" in bp and "'/legend'" in bp  # the tab shows them
+    assert "BarChartView" not in bp
 
 def test_view_check_draws_problems_in_the_problem_style(tiny_copy, tmp_path):
     import json

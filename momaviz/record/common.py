@@ -30,7 +30,7 @@ LEGEND = "legend"
 FILL_ROOT = "fill"
 LEGEND_TEXT = (40, 40, 40)
 LEGEND_SWATCH_X = 26.0
-LEGEND_LABEL_DROP = 6.0  # about the label offset, in rows of 10, at a typical legend size
+LEGEND_LABEL_DROP = 3.5  # about the label offset, in rows of 10, at a typical legend size
 
 
 class Code(Enum):

@@ -21,6 +21,7 @@ PLOT = 100.0  # each cell's plot is a 0..100 square
 CELL = 150.0  # cell pitch: the plot plus room for the tick labels and the title
 PR_ROOT = "pr"
 LOSS_ROOT = "loss"
+TEXT = (60, 60, 60)  # titles and tick labels: dark on the viewer's light label backgrounds
 RGB = tuple[int, int, int]
 # Line colours of the models in the PR plots (matplotlib's tab10, in order)
 MODEL_COLORS: tuple[RGB, ...] = (
@@ -110,9 +111,7 @@ def log_grid(rec: rr.RecordingStream, path: str, cells: Sequence[Cell]) -> None:
             bcol.append(col)
             blab.append(lab)
     rec.log(f"{path}/axes", rr.LineStrips2D(strips, colors=scol, radii=rr.Radius.ui_points(0.6)), static=True)
-    parts: list = [
-        rr.Points2D(pts, labels=labels, radii=0.01, colors=[(200, 200, 200)] * len(pts), show_labels=True)
-    ]
+    parts: list = [rr.Points2D(pts, labels=labels, radii=0.01, colors=[TEXT] * len(pts), show_labels=True)]
     if lines:
         parts.append(
             rr.LineStrips2D(lines, colors=lcol, labels=llab, show_labels=True, radii=rr.Radius.ui_points(2.0))

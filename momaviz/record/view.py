@@ -33,7 +33,7 @@ from .common import (
     new_recording,
     read_image,
 )
-from .plots import count_cells, log_grid
+from .plots import count_cells, grid_view, log_grid
 
 LEGEND_ROWS = 1 + len(CATEGORIES) + sum(len(v) for v in CLASSES.values())
 
@@ -84,16 +84,10 @@ def view_blueprint(check: bool, splits: Sequence[Split]) -> rrb.Blueprint:
             grid_columns=2,
             name="Annotations",
         ),
-        rrb.Grid(
-            *[
-                rrb.BarChartView(
-                    name=f"{c.value} {s.display}: " + ", ".join(CLASSES[c]),
-                    origin=f"/{COUNTS}/{c.value}/{s.value}",
-                )
-                for c in CATEGORIES
-                for s in splits
-            ],
-            grid_columns=len(splits),
+        rrb.Horizontal(
+            grid_view(COUNTS, "instances per class (class colours: legend)", len(CATEGORIES), len(splits)),
+            legend_view(LEGEND_ROWS),
+            column_shares=[4, 1],
             name="Instances per class",
         ),
     ]
