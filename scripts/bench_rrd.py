@@ -67,7 +67,9 @@ def main() -> None:
     a = ap.parse_args()
     with tempfile.TemporaryDirectory() as d:
         d = Path(d)
-        big = SynthConfig(preset=Preset.FULL, resolution=0.5, size=(960, 540), scale=a.images / 2500, splits=(S,), workers=2)
+        big = SynthConfig(
+            preset=Preset.FULL, resolution=0.5, size=(960, 540), scale=a.images / 2500, splits=(S,), workers=2
+        )
         synthesize(d / "big", big)
         measure(d / "big", d, a.repeats, "960x540")
         synthesize(d / "mini", SynthConfig(splits=(S,), workers=2))
