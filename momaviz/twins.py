@@ -12,7 +12,7 @@ from pycocotools import mask as mask_utils
 
 from .dataset import ImageRecord, counts
 from .geometry import polygons_to_rle
-from .taxonomy import CLASSES, Category
+from .taxonomy import CATEGORIES, CLASSES, Category
 
 TWIN_IOU = 0.9
 CARRY, USE = CLASSES[Category.TASK_REGIONS].index("carry"), CLASSES[Category.TASK_REGIONS].index("use")
@@ -49,7 +49,39 @@ def twin_share(images: Iterable[ImageRecord], iou: float = TWIN_IOU) -> dict:
             "share": round(twinned / carry, 4) if carry else None}  # fmt: skip
 
 
-def split_statistics(images: Iterable[ImageRecord]) -> dict:
-    """What the manifest and ``check`` say of a split: image and instance counts, and the twin share."""
+SIZE_LIMITS = (64, 256, 1024)  # px²: the issue's two tiny sizes, and COCO's "small" (32²)
+
+
+def instance_sizes(images: Iterable[ImageRecord]) -> dict:
+    """Per category, the distribution of non-crowd instance areas (px², the annotation's area):
+    median, 10th percentile, the share under each of ``SIZE_LIMITS``, and each class's median."""
     images = list(images)
-    return {**counts(images), "twins": twin_share(images)}
+    out = {}
+    for c in CATEGORIES:
+        areas, cls = [], []
+        for rec in images:
+            for i in rec.of(c):
+                if not i.iscrowd and i.area is not None:
+                    areas.append(float(i.area))
+                    cls.append(i.class_id)
+        a, k = np.array(areas), np.array(cls, int)
+        if len(a) == 0:
+            out[c.value] = {"instances": 0}
+            continue
+        out[c.value] = {
+            "instances": len(a),
+            "median_px2": round(float(np.median(a)), 1),
+            "p10_px2": round(float(np.percentile(a, 10)), 1),
+            **{f"share_under_{t}_px2": round(float((a < t).mean()), 4) for t in SIZE_LIMITS},
+            "median_px2_per_class": {
+                n: round(float(np.median(a[k == j])), 1) for j, n in enumerate(CLASSES[c]) if (k == j).any()
+            },
+        }
+    return out
+
+
+def split_statistics(images: Iterable[ImageRecord]) -> dict:
+    """What the manifest and ``check`` say of a split: image and instance counts, the twin share and
+    the instance sizes."""
+    images = list(images)
+    return {**counts(images), "twins": twin_share(images), "sizes": instance_sizes(images)}

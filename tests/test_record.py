@@ -158,6 +158,7 @@ def test_view_fills_legend_and_instance_counts(tiny_root, tmp_path):
     assert "'/counts'" in bp and "Instances per class" in bp and "'/legend'" in bp  # the tab shows them
     assert "BarChartView" not in bp
 
+
 def test_view_check_draws_problems_in_the_problem_style(tiny_copy, tmp_path):
     import json
 
