@@ -108,6 +108,8 @@ def main() -> None:
                     *sorted((root / "test-i" / "images").glob("*.jpg"))[:5],
                     "--checkpoint",
                     a.checkpoint,
+                    "--score",
+                    "0.3",  # the demo's light model seldom scores an object 0.5
                 ],
                 None,
             )

@@ -152,6 +152,9 @@ def _color(category: Category, class_id: int) -> tuple[int, int, int]:
     return names[class_id] if 0 <= class_id < len(names) else (128, 128, 128)
 
 
+EMPTY_PNG = fills.paint(1, 1, [])  # a fully transparent pixel
+
+
 def fill_path(path: str) -> str:
     """Where the fills of layer ``path`` live: under ``/fill``, whose one static transform scales
     the fill canvas back to image pixels (``fill_path("objects/gt")`` is ``fill/objects/gt``)."""
