@@ -423,18 +423,31 @@ _TRAIN_OPTIONS: list[tuple[str, Any, Any, str | None]] = [
 @click.option("--flip", is_flag=True, help="Also flip images horizontally (p=0.5; not in the thesis).")
 @option_rows(_TRAIN_OPTIONS)
 @click.option("--weights", type=PathType, help="Local torchvision/COCO Mask R-CNN weights.")
+@click.option(
+    "--recipe",
+    type=click.Choice(["default", "thesis"]),
+    default="default",
+    show_default=True,
+    help="thesis: Sec. 3.4's settings (R50, 800-1344 px, per-head proposals, SGD 1e-3 / 0.9, "
+    "no warm-up, clipping or weight decay, 10 epochs, batch 2); options given still win.",
+)
 @click.option("--resume", is_flag=True, help="Continue from the checkpoint at -o.")
 @click.option("-o", "--output", type=PathType, required=True, help="Checkpoint to write.")
 @handle_errors
 def train_cmd(
-    root: Path, category: str | None, weights: Path | None, resume: bool, output: Path, **kw: Any
+    root: Path, category: str | None, weights: Path | None, recipe: str, resume: bool, output: Path, **kw: Any
 ) -> None:
     """Train MAD-Net or a per-category Mask R-CNN."""
     from .models.config import ModelConfig, default_norm
-    from .train import TrainOptions, train
+    from .train import RANDOM_INIT_NOTE, Recipe, TrainOptions, apply_recipe, train
 
+    ctx = click.get_current_context()
+    given = {k for k in ctx.params if ctx.get_parameter_source(k) is click.core.ParameterSource.COMMANDLINE}
     model = {k: kw.pop(k) for k in _MODEL_KEYS}
     model["roi_sampling"] = model["roi_sampling"].replace("-", "_")
+    model, kw = apply_recipe(Recipe(recipe), model, kw, given)
+    if recipe == "thesis" and weights is None and os.environ.get("RANK", "0") == "0":
+        click.echo(f"warning: {RANDOM_INIT_NOTE}", err=True)
     cat = parse_category(category) if category else None
     cfg = ModelConfig(category=cat, norm=default_norm(weights is not None), **model)
     rank0 = os.environ.get("RANK", "0") == "0"
@@ -447,7 +460,10 @@ def train_cmd(
                 bar.update(it - bar.n)
                 bar.set_postfix(loss=f"{losses['loss']:.3f}")
 
-        meta = train(root, cfg, TrainOptions(**kw), output, resume=resume, weights=weights, progress=progress)
+        meta = train(
+            root, cfg, TrainOptions(**kw), output, resume=resume, weights=weights, progress=progress,
+            recipe=Recipe(recipe),
+        )  # fmt: skip
     if rank0:
         from .report.text import training_text
 

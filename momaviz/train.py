@@ -8,8 +8,9 @@ import os
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+from enum import StrEnum
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -69,6 +70,42 @@ class TrainOptions:
             raise UsageError(f"--schedule must be constant or cosine, got {self.schedule!r}")
         if self.device.startswith("cuda") and not torch.cuda.is_available():
             raise UsageError("--device cuda asked for, but no CUDA device is available here")
+
+
+class Recipe(StrEnum):
+    """``default``: momaviz's (warm-up, clipping, weight decay: stable from random weights on a CPU);
+    ``thesis``: the thesis's Sec. 3.4 settings (README, "Training recipes")."""
+
+    DEFAULT = "default"
+    THESIS = "thesis"
+
+
+# What --recipe thesis sets (options given on the command line still win). Model keys, then
+# TrainOptions keys. Per-head ROI sampling: each head gets its own copy of the proposals (Fig. 3.27).
+THESIS_RECIPE: dict[str, dict[str, Any]] = {
+    "model": {"backbone": "resnet50", "min_size": 800, "max_size": 1344, "roi_sampling": "per_head"},
+    "options": {
+        "optimizer": "sgd", "lr": 1e-3, "momentum": 0.9, "weight_decay": 0.0, "warmup_iters": 0,
+        "clip_grad": None, "schedule": "constant", "epochs": 10, "batch_size": 2, "rotate": True,
+        "flip": False, "zoom": 0.0, "color": 0.0,
+    },
+}  # fmt: skip
+RANDOM_INIT_NOTE = (
+    "trained from random weights: the thesis fine-tunes COCO-pretrained Mask R-CNNs (Sec. 3.4); "
+    "give --weights for a local COCO checkpoint"
+)
+
+
+def apply_recipe(
+    recipe: Recipe, model: dict[str, Any], options: dict[str, Any], given: set[str]
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``model`` and ``options`` (keyword dicts for ``ModelConfig`` / ``TrainOptions``) with the
+    recipe's values, except for the keys in ``given`` (what the user set explicitly)."""
+    if Recipe(recipe) is Recipe.DEFAULT:
+        return model, options
+    m = {**model, **{k: v for k, v in THESIS_RECIPE["model"].items() if k not in given}}
+    o = {**options, **{k: v for k, v in THESIS_RECIPE["options"].items() if k not in given}}
+    return m, o
 
 
 def _to_device(targets: list[dict], kind: ModelKind, device: torch.device) -> list[dict]:
@@ -248,9 +285,10 @@ def run_epochs(
     where: Placement,
     out: Path,
     progress: Callable[[int, int, dict[str, float]], None] | None,
+    prov: dict[str, Any] | None = None,
 ) -> tuple[str, int]:
-    """The epoch loop (a checkpoint after every epoch); returns (which budget ended the run:
-    "epochs", "max_iters" or "minutes"; iterations per epoch)."""
+    """The epoch loop (a checkpoint after every epoch, ``prov`` in its metadata); returns (which
+    budget ended the run: "epochs", "max_iters" or "minutes"; iterations per epoch)."""
     per_epoch = math.ceil(len(loaders.sampler) / opts.batch_size)
     total = (
         opts.epochs * per_epoch if opts.max_iters is None else min(opts.max_iters, opts.epochs * per_epoch)
@@ -299,7 +337,7 @@ def run_epochs(
         state.epoch += 1 if not stop else 0
         state.seconds = time.perf_counter() - t_start
         if where.rank == 0:
-            save_checkpoint(out, model, cfg, _meta(opts, state, where, per_epoch), optimizer)
+            save_checkpoint(out, model, cfg, _meta(opts, state, where, per_epoch, prov), optimizer)
         if stop:
             break
     state.seconds = time.perf_counter() - t_start
@@ -314,23 +352,30 @@ def train(
     resume: bool = False,
     weights: str | Path | None = None,
     progress: Callable[[int, int, dict[str, float]], None] | None = None,
+    recipe: Recipe = Recipe.DEFAULT,
 ) -> dict:
     """Train on Train-S of ``root``; writes the checkpoint ``out`` (after every epoch and at the end)
     and returns its metadata. ``progress(iteration, total_iterations, losses)`` after each step."""
     root, out = Path(root), Path(out)
+    prov: dict[str, Any] = {"recipe": Recipe(recipe).value, "pretrained": str(weights) if weights else None}
+    if weights is None and Recipe(recipe) is Recipe.THESIS:
+        log.warning(RANDOM_INIT_NOTE)
+        prov["departures"] = [RANDOM_INIT_NOTE]  # the checkpoint and every results file say so
     where = setup_placement(opts)
     loaders = make_loaders(root, cfg, opts, where)
     model, optimizer, state = prepare_model(cfg, opts, out, resume, weights, where.device)
     model = wrap_distributed(model, cfg, where)
     if where.device.type == "cuda":
         torch.cuda.reset_peak_memory_stats(where.device)
-    stopped_by, per_epoch = run_epochs(model, optimizer, cfg, opts, loaders, state, where, out, progress)
+    stopped_by, per_epoch = run_epochs(
+        model, optimizer, cfg, opts, loaders, state, where, out, progress, prov
+    )
     if where.distributed:  # batch-norm statistics: rank 0's are authoritative (as DDP broadcasts them)
         import torch.distributed as dist
 
         for b in (model.module if hasattr(model, "module") else model).buffers():
             dist.broadcast(b, 0)
-    meta = _meta(opts, state, where, per_epoch)
+    meta = _meta(opts, state, where, per_epoch, prov)
     meta["weights_sha256"] = weights_digest(model)
     meta["stopped_by"] = stopped_by
     if where.rank == 0:
@@ -374,7 +419,10 @@ def weights_digest(model: torch.nn.Module) -> str:
     return h.hexdigest()
 
 
-def _meta(opts: TrainOptions, state: TrainState, where: Placement, per_epoch: int) -> dict:
+def _meta(
+    opts: TrainOptions, state: TrainState, where: Placement, per_epoch: int, provenance: dict | None = None
+) -> dict:
+    provenance = provenance or {}
     device, world = where.device, where.world
     cuda = device.type == "cuda"
     peak = torch.cuda.max_memory_allocated(device) if cuda else None
@@ -390,6 +438,7 @@ def _meta(opts: TrainOptions, state: TrainState, where: Placement, per_epoch: in
         "device": str(device),
         "world_size": world,
         "options": asdict(opts),
+        **provenance,
         "loss_history": state.history,
         "train_state": {
             "epoch": state.epoch,

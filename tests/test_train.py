@@ -141,3 +141,37 @@ def test_torchrun_two_cpu_processes_train_with_the_val_s1_loss(tiny_root, tmp_pa
     assert meta["world_size"] == 2 and meta["batch_size"] == 4 and meta["iterations"] == 3
     (entry,) = meta["loss_history"]
     assert np.isfinite(entry["train_loss"]) and np.isfinite(entry["val_s1_loss"])
+
+
+def test_thesis_recipe_reaches_the_optimizer_and_the_heads(tiny_root, tmp_path):
+    import json
+
+    from momaviz.models.checkpoint import read_raw
+
+    ck = tmp_path / "t.pt"
+    code, _, err = run_cli(
+        "train", tiny_root, "--recipe", "thesis", *TINY_TRAIN, "--max-iters", "2", "-o", ck
+    )  # the tiny sizes and backbone given on the command line win over the recipe's
+    assert code == 0, err
+    assert "random weights" in err and "COCO-pretrained" in err  # said, and the run goes on
+    raw = read_raw(ck)
+    opts, meta, cfg = raw["meta"]["options"], raw["meta"], raw["config"]
+    assert (opts["optimizer"], opts["lr"], opts["momentum"], opts["weight_decay"]) == ("sgd", 1e-3, 0.9, 0.0)
+    assert opts["warmup_iters"] == 0 and opts["clip_grad"] is None and opts["schedule"] == "constant"
+    assert (opts["epochs"], opts["batch_size"], opts["rotate"], opts["flip"]) == (10, 2, True, False)
+    assert cfg["roi_sampling"] == "per_head" and cfg["backbone"] == "resnet18" and cfg["min_size"] == 64
+    assert meta["recipe"] == "thesis" and meta["pretrained"] is None and "random weights" in meta["departures"][0]
+    groups = raw["optimizer"]["param_groups"]
+    assert all(g["momentum"] == 0.9 and g["weight_decay"] == 0.0 for g in groups)
+    # the results of an eval of it say so too
+    res = tmp_path / "r.json"
+    code, _, err = run_cli("eval", tiny_root, "--checkpoint", ck, "--split", "val-s1", "-o", res)
+    assert code == 0, err
+    training = json.loads(res.read_text())["model"]["training"]
+    assert training["recipe"] == "thesis" and training["departures"]
+    # the default recipe: warm-up, clipping and weight decay as before
+    ck2 = tmp_path / "d.pt"
+    code, _, err = run_cli("train", tiny_root, *TINY_TRAIN, "--max-iters", "1", "--epochs", "1", "-o", ck2)
+    assert code == 0 and "random weights" not in err
+    o2 = read_raw(ck2)["meta"]["options"]
+    assert o2["weight_decay"] == 1e-4 and o2["clip_grad"] == 10.0 and read_raw(ck2)["meta"]["recipe"] == "default"
