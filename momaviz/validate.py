@@ -56,6 +56,7 @@ class FindingKind(StrEnum):
     DEGENERATE_POLYGON = "degenerate_polygon"
     UNKNOWN_CATEGORY = "unknown_category"
     OUT_OF_BOUNDS = "out_of_bounds"
+    BOX_MISMATCH = "box_mismatch"
     CROWD_REGION = "crowd_region"
     NO_ISCROWD = "no_iscrowd"
     REGION_OUTSIDE_OBJECTS = "region_outside_objects"
@@ -63,9 +64,13 @@ class FindingKind(StrEnum):
     UNANNOTATED_IMAGE = "unannotated_image"
 
 
+BOX_MISMATCH_IOU = 0.9  # a box farther than this from its polygon's extent is reported
+
+
 WARNING_KINDS = frozenset(
     {
         FindingKind.OUT_OF_BOUNDS,
+        FindingKind.BOX_MISMATCH,
         FindingKind.CROWD_REGION,
         FindingKind.NO_ISCROWD,
         FindingKind.REGION_OUTSIDE_OBJECTS,
@@ -435,8 +440,25 @@ def validate_coco_file(path: Path, category: Category, split: Split, rel: str | 
         y1 = np.maximum(np.where(ok_box, boxes[:, 1] + boxes[:, 3], -np.inf), ext[:, 3])
         eps = 1e-6
         spill = known & ((x0 < -eps) | (y0 < -eps) | (x1 > W + eps) | (y1 > H + eps))
+        # the box against its polygon's extent: box AP scores the box, mask AP the polygon
+        has_ext = ok_box & np.isfinite(ext).all(1)
+        ix = np.clip(
+            np.minimum(boxes[:, 0] + boxes[:, 2], ext[:, 2]) - np.maximum(boxes[:, 0], ext[:, 0]), 0, None
+        )
+        iy = np.clip(
+            np.minimum(boxes[:, 1] + boxes[:, 3], ext[:, 3]) - np.maximum(boxes[:, 1], ext[:, 1]), 0, None
+        )
+        with np.errstate(invalid="ignore", divide="ignore"):
+            union = boxes[:, 2] * boxes[:, 3] + (ext[:, 2] - ext[:, 0]) * (ext[:, 3] - ext[:, 1]) - ix * iy
+            biou = np.where(has_ext & (union > 0), ix * iy / np.where(union > 0, union, 1), 1.0)
+        mismatch = has_ext & (biou < BOX_MISMATCH_IOU)
         for kind, mask, what in (
             (FindingKind.OUT_OF_BOUNDS, spill, "box or polygon reaches past the image border"),
+            (
+                FindingKind.BOX_MISMATCH,
+                mismatch,
+                f"'bbox' and the polygon's extent overlap at IoU < {BOX_MISMATCH_IOU}: box AP scores the box, mask AP the polygon",
+            ),
             (
                 FindingKind.CROWD_REGION,
                 crowd,

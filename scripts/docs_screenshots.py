@@ -58,12 +58,12 @@ def main() -> None:
         splits = {s: load_split(root, s) for s in EVAL_SPLITS}
         write_oracle_predictions(d / "oracle-a", splits, seed=0)
         write_oracle_predictions(d / "oracle-b", splits, seed=7)
-        # a planted defect for the check view: one box three times too wide, one unknown class id
+        # planted defects for the check view: a box reaching past the border, an unknown class id
         bad = d / "bad"
         shutil.copytree(root, bad)
         f = bad / "test-i" / "annotations" / "grasp_types.json"
         coco = json.loads(f.read_text())
-        coco["annotations"][0]["bbox"][2] *= 3
+        coco["annotations"][0]["bbox"][2] = 10000.0
         coco["annotations"][1]["category_id"] = 99
         f.write_text(json.dumps(coco))
         ev = [

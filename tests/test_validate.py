@@ -323,6 +323,7 @@ def test_unusual_but_valid_inputs_are_scored_as_pycocotools_scores_them(ds, tmp_
             a for a in d["annotations"] if a["category_id"] != 4 or a["id"] == 500
         ]  # a class without GT
         d["annotations"][1].pop("iscrowd")
+        d["annotations"][2]["bbox"][2] *= 3  # a box three times its polygon's width: scored, reported
 
     for c in CATEGORIES:
         _edit(_gt(root, c), unusual)
@@ -337,6 +338,7 @@ def test_unusual_but_valid_inputs_are_scored_as_pycocotools_scores_them(ds, tmp_
         ("objects.json", "crowd_region"),
         ("objects.json", "out_of_bounds"),
         ("objects.json", "no_iscrowd"),
+        ("objects.json", "box_mismatch"),
     } <= kinds
     assert "warning: val-s1/annotations/objects.json" in out
     assert doc["splits"][SPLIT]["objects"]["bbox"]["ap"]["knife"] is None  # no ground truth: not 0
