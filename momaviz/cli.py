@@ -162,6 +162,11 @@ def foregrounds(out: Path, seed: int, resolution: float) -> None:
     help="Resample the images N times for 95% intervals of each AP (1000 is usual).",
 )
 @click.option("--seed", type=int, default=0, show_default=True, help="The bootstrap's seed.")
+@click.option(
+    "--semantic",
+    is_flag=True,
+    help="Also per-image mIoU (Eq. 3.5) of the masks as per-class maps, with and without background.",
+)
 @click.option("-o", "--output", type=PathType, help="Results file (default: results/NAME.json).")
 @click.option("--rrd", type=PathType, help="Also write an evaluation recording (.rrd).")
 @rrd_limit_option()

@@ -130,6 +130,7 @@ class EvalJob:
     keep_predictions: bool = True  # with checkpoints: write them to OUTPUT's .predictions folder
     bootstrap: int = 0  # resamples of the images for 95% AP intervals (0: none)
     seed: int = 0  # the bootstrap's
+    semantic: bool = False  # also per-image mIoU of the masks turned into per-class maps (Eq. 3.5)
 
     def __post_init__(self) -> None:
         self.checkpoint = _checkpoints(self.checkpoint)
@@ -210,6 +211,27 @@ def record_eval(
     return record_evaluation(out, doc, matches, results_markdown(doc) + tables_md, limit, bar.update, tab)
 
 
+def semantic_section(
+    root: Path,
+    preds: Predictions,
+    splits: tuple[Split, ...],
+    categories: tuple[Category, ...],
+    threshold: float,
+) -> dict[str, dict[str, dict[str, float]]]:
+    """Per split and category with predictions: instance masks (score >= ``threshold``) as
+    per-class maps against the ground truth's, Eq. 3.5 and its variants averaged over images."""
+    from .semantic import split_scores
+
+    out: dict[str, dict[str, dict[str, float]]] = {}
+    for s in splits:
+        data = load_split(root, s)
+        for c in categories:
+            res = preds.get(s, c)
+            if res is not None and all(r.segmentation is not None for r in res):
+                out.setdefault(s.value, {})[c.value] = split_scores(data.images, c, res, threshold).to_json()
+    return out
+
+
 def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
     """Predict (with a checkpoint) or load predictions, evaluate, write the results file and, with
     ``job.rrd``, the recording (its Tables tab holds the thesis's tables with this row)."""
@@ -258,6 +280,8 @@ def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
     doc = evaluate(req, preds, progress=lambda _msg: bar.update(1), heads=heads)
     if timing is not None:  # wall times apart from the scores: the same command writes the same scores
         doc.timing = timing
+    if job.semantic:
+        doc.semantic = semantic_section(root, preds, job.splits, categories, job.protocol.operating_threshold)
     write_results_file(job.output, doc)  # type: ignore[arg-type]
     out = EvalOutcome(doc, job.output, preds)  # type: ignore[arg-type]
     if job.checkpoint and job.keep_predictions:

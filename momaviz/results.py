@@ -180,6 +180,8 @@ class ResultsDoc(msgspec.Struct):
     warnings: list[InputWarning] | UnsetType = UNSET
     timing: dict[str, Any] | UnsetType = UNSET  # wall times and memory of this run (not scores)
     bootstrap: BootstrapInfo | UnsetType = UNSET
+    # with eval --semantic: split -> category -> per-image mIoU variants and pixel accuracy (semantic.py)
+    semantic: dict[str, dict[str, dict[str, int | float]]] | UnsetType = UNSET
 
     def block(self, split: Split, category: Category, iou_type: str) -> IouResult | None:
         """The result of one split x category x IoU type, or ``None`` when not evaluated."""

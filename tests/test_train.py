@@ -160,7 +160,11 @@ def test_thesis_recipe_reaches_the_optimizer_and_the_heads(tiny_root, tmp_path):
     assert opts["warmup_iters"] == 0 and opts["clip_grad"] is None and opts["schedule"] == "constant"
     assert (opts["epochs"], opts["batch_size"], opts["rotate"], opts["flip"]) == (10, 2, True, False)
     assert cfg["roi_sampling"] == "per_head" and cfg["backbone"] == "resnet18" and cfg["min_size"] == 64
-    assert meta["recipe"] == "thesis" and meta["pretrained"] is None and "random weights" in meta["departures"][0]
+    assert (
+        meta["recipe"] == "thesis"
+        and meta["pretrained"] is None
+        and "random weights" in meta["departures"][0]
+    )
     groups = raw["optimizer"]["param_groups"]
     assert all(g["momentum"] == 0.9 and g["weight_decay"] == 0.0 for g in groups)
     # the results of an eval of it say so too
@@ -174,4 +178,8 @@ def test_thesis_recipe_reaches_the_optimizer_and_the_heads(tiny_root, tmp_path):
     code, _, err = run_cli("train", tiny_root, *TINY_TRAIN, "--max-iters", "1", "--epochs", "1", "-o", ck2)
     assert code == 0 and "random weights" not in err
     o2 = read_raw(ck2)["meta"]["options"]
-    assert o2["weight_decay"] == 1e-4 and o2["clip_grad"] == 10.0 and read_raw(ck2)["meta"]["recipe"] == "default"
+    assert (
+        o2["weight_decay"] == 1e-4
+        and o2["clip_grad"] == 10.0
+        and read_raw(ck2)["meta"]["recipe"] == "default"
+    )

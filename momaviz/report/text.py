@@ -56,8 +56,33 @@ def results_text(doc: ResultsDoc) -> str:
             f"not evaluated: {Split(ne.split).display} {ne.category}"
             f"{' ' + ne.iou_type if ne.iou_type else ''} ({ne.reason})"
         )
+    lines += semantic_lines(doc)
     lines += warnings_lines(doc)
     return "\n".join(lines)
+
+
+SEMANTIC_HEAD = ("mIoU 3.5", "+ bg", "present", "pres.+bg", "pixel acc")
+
+
+def semantic_rows(doc: ResultsDoc) -> list[tuple[str, str, list[float]]]:
+    """(split, category, [Eq. 3.5, with background, present classes, present + background, pixel
+    accuracy]) of ``doc``'s semantic section (``eval --semantic``)."""
+    if doc.semantic is UNSET or not doc.semantic:
+        return []
+    keys = ("eq35", "eq35_bg", "present", "present_bg", "pixel_accuracy")
+    return [
+        (Split(s).display, c, [v[k] for k in keys]) for s, per in doc.semantic.items() for c, v in per.items()
+    ]
+
+
+def semantic_lines(doc: ResultsDoc) -> list[str]:
+    rows = semantic_rows(doc)
+    if not rows:
+        return []
+    out = ["\nper-image maps (Eq. 3.5; masks at score >= the operating point; mean over images)",
+           f"{'split':<9}{'category':<14}" + " ".join(f"{h:>9}" for h in SEMANTIC_HEAD)]  # fmt: skip
+    out += [f"{s:<9}{c:<14}" + " ".join(f"{v:>9.3f}" for v in vals) for s, c, vals in rows]
+    return out
 
 
 def warnings_lines(doc: ResultsDoc) -> list[str]:
