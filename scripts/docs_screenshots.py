@@ -63,7 +63,9 @@ def main() -> None:
         shutil.copytree(root, bad)
         f = bad / "test-i" / "annotations" / "grasp_types.json"
         coco = json.loads(f.read_text())
-        coco["annotations"][0]["bbox"][2] = 10000.0
+        a0 = coco["annotations"][0]
+        width = next(im["width"] for im in coco["images"] if im["id"] == a0["image_id"])
+        a0["bbox"][0] = width - a0["bbox"][2] / 2  # half the box past the right border
         coco["annotations"][1]["category_id"] = 99
         f.write_text(json.dumps(coco))
         ev = [
