@@ -1,8 +1,6 @@
 """momaviz compare: two models side by side, PR curves per class with a line per model, the order by
 disagreement, and its refusals."""
 
-import json
-
 import pytest
 
 from momaviz.dataset import load_split
@@ -101,4 +99,3 @@ def test_eval_refuses_the_disagreement_order(tiny_root, two_models, tmp_path):
         "disagree",
     )
     assert code == 2 and "disagree" in err
-    json.dumps({})

@@ -300,7 +300,6 @@ def test_eval_recording_codes_tp_fp_fn_by_box_and_by_mask(tiny_root, tmp_path):
     info = _column(out, "/info", "TextDocument:text")[0][0]
     n = sum(not g.iscrowd for g in data.images[0].of(Category.OBJECTS))
     assert f"| objects | {n} | {n - 1}/1/1 | {n - 2}/2/2 |" in info
-    assert set(Code.__members__) >= {"TP", "FP", "FN"}
     legend = _column(out, "/legend", "Points2D:labels")[0]
     assert [Code.TP.value, Code.FP.value, Code.FN.value] == legend[:3]
 
