@@ -416,7 +416,17 @@ _TRAIN_OPTIONS: list[tuple[str, Any, Any, str | None]] = [
 
 @main.command("train")
 @click.argument("root", type=PathType)
-@click.option("--model", "kind", type=choice(ModelKind), default="madnet", show_default=True)
+@click.option(
+    "--model",
+    "kind",
+    type=click.Choice([*(k.value for k in ModelKind), "fcn"]),
+    default="madnet",
+    show_default=True,
+    help="fcn: the Sec. 3.1 ResNet-34 FCN semantic baseline (one category).",
+)
+@click.option(
+    "--fcn-size", type=int, default=200, show_default=True, help="With --model fcn: the square input side."
+)
 @click.option("--category", help="With --model maskrcnn: objects, grasp_types or task_regions.")
 @click.option("--backbone", type=choice(BACKBONES), default="resnet50", show_default=True,
               help="resnet50: the thesis's; the other two train in minutes on a CPU.")  # fmt: skip
@@ -448,6 +458,9 @@ def train_cmd(
 
     ctx = click.get_current_context()
     given = {k for k in ctx.params if ctx.get_parameter_source(k) is click.core.ParameterSource.COMMANDLINE}
+    fcn_size = kw.pop("fcn_size")
+    if kw["kind"] == "fcn":
+        return _train_fcn(root, category, weights, output, fcn_size, kw)
     model = {k: kw.pop(k) for k in _MODEL_KEYS}
     model["roi_sampling"] = model["roi_sampling"].replace("-", "_")
     model, kw = apply_recipe(Recipe(recipe), model, kw, given)
@@ -476,6 +489,35 @@ def train_cmd(
         if kw["minutes"] and meta["stopped_by"] == "epochs":
             click.echo(f"note: --epochs {kw['epochs']} ended the run before --minutes {kw['minutes']:g}; "
                        "raise --epochs to train for the whole time budget", err=True)  # fmt: skip
+
+
+def _train_fcn(
+    root: Path, category: str | None, weights: Path | None, output: Path, size: int, kw: dict
+) -> None:
+    from .models.fcn import FCNConfig
+    from .train_fcn import train_fcn
+
+    if category is None:
+        from .errors import UsageError
+
+        raise UsageError("--model fcn needs --category (objects, grasp_types or task_regions)")
+    cfg = FCNConfig(parse_category(category), size)
+    with Bars() as bars:
+        bar = bars("train fcn", 0)
+
+        def progress(it: int, total: int, losses: dict[str, float]) -> None:
+            bar.total = total
+            bar.update(it - bar.n)
+            bar.set_postfix(loss=f"{losses['loss']:.3f}")
+
+        meta = train_fcn(root, cfg, output, kw["epochs"], kw["batch_size"], kw["lr"], kw["seed"], kw["max_iters"],
+                         weights, kw["device"], progress)  # fmt: skip
+    last = meta["loss_history"][-1] if meta["loss_history"] else {}
+    click.echo(f"trained a ResNet-34 FCN ({cfg.category.value}, {cfg.size}x{cfg.size}): {meta['iterations']} "
+               f"iterations, {meta['epochs']} epochs, train loss {last.get('train_loss', float('nan')):.4f}")  # fmt: skip
+    for d in meta["departures"]:
+        click.echo(f"note: {d}", err=True)
+    click.echo(f"checkpoint written to {output}")
 
 
 @main.command("predict")

@@ -7,6 +7,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from .check import check_dataset
 from .dataset import available_splits, load_split
 from .detections import CategoryIds, MatchBy
@@ -232,13 +234,63 @@ def semantic_section(
     return out
 
 
+def fcn_checkpoint(paths: tuple[Path, ...]) -> dict | None:
+    """The loaded file when ``paths`` is one ResNet-34 FCN checkpoint (``train --model fcn``)."""
+    if len(paths) != 1 or not Path(paths[0]).is_file():
+        return None
+    from .models.checkpoint import read_raw
+    from .models.fcn import is_fcn_file
+
+    data = read_raw(Path(paths[0]))
+    return data if is_fcn_file(data) else None
+
+
+def run_fcn_eval(job: EvalJob, data: dict, stage: Stage = silent) -> EvalOutcome:
+    """A semantic model has no instances, so no AP: its results file holds the per-image mIoU of
+    its maps (Eq. 3.5 and the variants of ``semantic.py``) per split, beside an empty AP section."""
+    from .models.fcn import fcn_from
+    from .semantic import VARIANTS, image_scores, instance_maps
+    from .train_fcn import _image, fcn_maps
+
+    root = Path(job.root)
+    model, cfg, meta = fcn_from(data, job.checkpoint[0])
+    model.to(job.device)
+    info = {"kind": "fcn", "backbone": "resnet34", "categories": [cfg.category.value],
+            "checkpoint": str(job.checkpoint[0]), "config": {"category": cfg.category.value, "size": cfg.size},
+            "training": meta}  # fmt: skip
+    doc = evaluate(EvalRequest(root, job.name, job.splits, (), job.protocol, job.engine, info), Predictions())  # type: ignore[arg-type]
+    section: dict[str, dict[str, dict[str, float]]] = {}
+    for s in job.splits:
+        split = load_split(root, s)
+        bar = stage(f"maps {s.display}", len(split.images))
+        rows = []
+        for img in split.images:
+            pred = fcn_maps(model, cfg, _image(split, img), job.device)
+            rows.append(
+                image_scores(pred, instance_maps(img.of(cfg.category), cfg.category, img.height, img.width))
+            )
+            bar.update(1)
+        keys = (*VARIANTS, "pixel_accuracy")
+        section[s.value] = {cfg.category.value: {"images": len(rows),
+                            **{k: round(float(np.mean([r[k] for r in rows])), 6) for k in keys}}}  # fmt: skip
+    doc.semantic = section
+    write_results_file(job.output, doc)  # type: ignore[arg-type]
+    return EvalOutcome(doc, job.output, Predictions())  # type: ignore[arg-type]
+
+
 def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
     """Predict (with a checkpoint) or load predictions, evaluate, write the results file and, with
-    ``job.rrd``, the recording (its Tables tab holds the thesis's tables with this row)."""
+    ``job.rrd``, the recording (its Tables tab holds the thesis's tables with this row). A ResNet-34
+    FCN checkpoint is scored by its maps only (``run_fcn_eval``)."""
     root = Path(job.root)
     heads = GroundTruthHeads(root)
     for s in job.splits:  # the ground truth first: a refused file costs no prediction time
         heads.validate(s)
+    fcn = fcn_checkpoint(job.checkpoint)
+    if fcn is not None:
+        if job.rrd is not None:
+            raise UsageError("--rrd is for instance models; a semantic (FCN) checkpoint has no recording yet")
+        return run_fcn_eval(job, fcn, stage)
     model: dict = {}
     timing: dict | None = None
     if job.checkpoint:

@@ -79,7 +79,7 @@ def semantic_lines(doc: ResultsDoc) -> list[str]:
     rows = semantic_rows(doc)
     if not rows:
         return []
-    out = ["\nper-image maps (Eq. 3.5; masks at score >= the operating point; mean over images)",
+    out = ["\nper-image maps (Eq. 3.5, mean over images; instance masks at score >= the operating point)",
            f"{'split':<9}{'category':<14}" + " ".join(f"{h:>9}" for h in SEMANTIC_HEAD)]  # fmt: skip
     out += [f"{s:<9}{c:<14}" + " ".join(f"{v:>9.3f}" for v in vals) for s, c, vals in rows]
     return out

@@ -69,6 +69,7 @@ class ModelRow:
     per_class: dict[tuple[str, Category], dict[str, dict[str, float | None]]] = field(default_factory=dict)
     summary: dict[Category, dict[str, Any]] = field(default_factory=dict)
     joint: bool = False  # MAD-Net: one run for all categories
+    semantic: list[tuple[str, str, list[float]]] = field(default_factory=list)  # eval --semantic / FCN
 
 
 def rows_from_results(paths: list[Path]) -> list[ModelRow]:
@@ -78,9 +79,12 @@ def rows_from_results(paths: list[Path]) -> list[ModelRow]:
 
 def rows_from_docs(docs: list[tuple[str, ResultsDoc]]) -> list[ModelRow]:
     """``rows_from_results`` for documents in memory, each with where it came from (for errors)."""
+    from .text import semantic_rows
+
     rows: dict[str, ModelRow] = {}
     for p, doc in docs:
         name = doc.model.name
+        rows.setdefault(name, ModelRow(name)).semantic += semantic_rows(doc)
         row = rows.setdefault(name, ModelRow(name))
         for c in CATEGORIES:
             if not any(c is cat for _, cat in doc.evaluated()):
@@ -328,6 +332,18 @@ def render(rows: list[ModelRow], fmt: Format = Format.MD) -> str:
                 "thesis's rows give the frame rates its Sec. 5.1 quotes from the models' papers, not "
                 "measured on MOMA.\n"
             )
+    sem = [[r.name, s_, c, *vals] for r in rows for s_, c, vals in r.semantic]
+    if sem:
+        head = ["Model", "Set", "Category", "mIoU (Eq. 3.5)", "+ background", "present classes",
+                "present + background", "pixel accuracy"]  # fmt: skip
+        parts.append(
+            "## Per-pixel maps (in the style of Sec. 3.1.3; MOMA, not IIT-AFF)\n\n"
+            + _md(head, [[_fmt(v) for v in row] for row in sem])
+            + "\n\nPer-image mIoU averaged over the set's images: Eq. 3.5 over all C classes (a class absent "
+            "from both counted as 1), over the classes present in prediction or truth, each with and "
+            "without background; maps: one binary map per class (instance masks at score >= 0.5, or an "
+            "FCN's sigmoid >= 0.5).\n"
+        )
     tot = totals_rows(rows, ref.get("totals", {}))
     if tot:
         parts.append(

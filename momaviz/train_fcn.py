@@ -1,0 +1,138 @@
+"""Training and inference of the ResNet-34 FCN (``models/fcn.py``) on one category's maps.
+
+Sec. 3.1.2's setting: images resized to ``size`` x ``size`` (200), Adam at lr 1e-3; here from random
+weights unless ``weights`` names a local ResNet-34 file, and with per-class binary cross-entropy
+(``fcn.LOSS_NOTE``). The loss history per epoch has the detection models' layout, so ``momaviz
+curves`` draws it."""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from .dataset import ImageRecord, SplitData, available_splits, load_split
+from .errors import DatasetError
+from .models.fcn import LOSS_NOTE, FCNConfig, ResNet34FCN, load_encoder_weights, save_fcn
+from .semantic import instance_maps
+from .taxonomy import Split
+
+log = logging.getLogger(__name__)
+
+
+def _image(data: SplitData, img: ImageRecord) -> np.ndarray:
+    bgr = cv2.imread(str(data.image_path(img)), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise DatasetError(f"{data.image_path(img)}: image cannot be read")
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def batch_of(
+    data: SplitData, images: Sequence[ImageRecord], cfg: FCNConfig
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """(N, 3, S, S) float 0..1 and (N, C, S, S) float targets at the model's square size."""
+    xs, ys = [], []
+    for img in images:
+        xs.append(cv2.resize(_image(data, img), (cfg.size, cfg.size), interpolation=cv2.INTER_AREA))
+        maps = instance_maps(img.of(cfg.category), cfg.category, img.height, img.width).astype(np.uint8)
+        ys.append(
+            np.stack([cv2.resize(m, (cfg.size, cfg.size), interpolation=cv2.INTER_NEAREST) for m in maps])
+        )
+    x = torch.from_numpy(np.stack(xs)).permute(0, 3, 1, 2).float().div_(255)
+    return x, torch.from_numpy(np.stack(ys)).float()
+
+
+def _loss(model: ResNet34FCN, x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+    return F.binary_cross_entropy_with_logits(model(x), y)  # mean over pixels and classes
+
+
+def train_fcn(
+    root: str | Path,
+    cfg: FCNConfig,
+    out: str | Path,
+    epochs: int = 10,
+    batch_size: int = 8,
+    lr: float = 1e-3,
+    seed: int = 0,
+    max_iters: int | None = None,
+    weights: str | Path | None = None,
+    device: str = "cpu",
+    progress: Callable[[int, int, dict[str, float]], None] | None = None,
+) -> dict[str, Any]:
+    """Train on Train-S (Val-S1 loss after each epoch where present); writes ``out`` after every
+    epoch and returns its metadata."""
+    root = Path(root)
+    torch.manual_seed(seed)
+    train = load_split(root, Split.TRAIN_S)
+    val = load_split(root, Split.VAL_S1) if Split.VAL_S1 in available_splits(root) else None
+    model = ResNet34FCN(cfg.classes)
+    if weights is not None:
+        log.info("%s: %d encoder tensors", weights, load_encoder_weights(model, weights))
+    model.to(device)
+    opt = torch.optim.Adam(model.parameters(), lr=lr)
+    rng = np.random.default_rng(seed)
+    per_epoch = -(-len(train.images) // batch_size)
+    total = epochs * per_epoch if max_iters is None else min(max_iters, epochs * per_epoch)
+    history: list[dict[str, Any]] = []
+    it, t0 = 0, time.perf_counter()
+    for epoch in range(epochs):
+        order = rng.permutation(len(train.images))
+        run, n = 0.0, 0
+        for b in range(0, len(order), batch_size):
+            if it >= total:
+                break
+            x, y = batch_of(train, [train.images[i] for i in order[b : b + batch_size]], cfg)
+            model.train()
+            loss = _loss(model, x.to(device), y.to(device))
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            it += 1
+            run, n = run + float(loss.detach()), n + 1
+            if progress:
+                progress(it, total, {"loss": float(loss.detach())})
+        if n == 0:
+            break
+        entry: dict[str, Any] = {"epoch": epoch + 1, "iterations": it, "train_loss": run / n}
+        if val is not None:
+            model.eval()
+            with torch.no_grad():
+                vals = [float(_loss(model, *[t.to(device) for t in batch_of(val, val.images[i : i + batch_size], cfg)]))
+                        for i in range(0, len(val.images), batch_size)]  # fmt: skip
+            entry["val_s1_loss"] = float(np.mean(vals))
+        history.append(entry)
+        meta = _meta(cfg, epochs, batch_size, lr, seed, weights, it, time.perf_counter() - t0, history)
+        save_fcn(out, model, cfg, meta)
+        if it >= total:
+            break
+    meta = _meta(cfg, epochs, batch_size, lr, seed, weights, it, time.perf_counter() - t0, history)
+    save_fcn(out, model, cfg, meta)
+    return meta
+
+
+def _meta(cfg, epochs, batch_size, lr, seed, weights, it, secs, history) -> dict[str, Any]:  # noqa: ANN001
+    return {
+        "model": "resnet34_fcn", "category": cfg.category.value, "size": cfg.size, "epochs_planned": epochs,
+        "epochs": len(history), "batch_size": batch_size, "lr": lr, "optimizer": "adam", "seed": seed,
+        "iterations": it, "train_seconds": round(secs, 3), "pretrained": str(weights) if weights else None,
+        "departures": [LOSS_NOTE] + ([] if weights else ["encoder from random weights (the thesis's: ImageNet)"]),
+        "loss_history": history,
+    }  # fmt: skip
+
+
+def fcn_maps(model: ResNet34FCN, cfg: FCNConfig, rgb: np.ndarray, device: str = "cpu") -> np.ndarray:
+    """(C, H, W) bool maps of one image (H, W, 3) uint8: the model at its square size, its logits
+    resized back to the image bilinearly, each class where its sigmoid is >= 0.5."""
+    h, w = rgb.shape[:2]
+    x = cv2.resize(rgb, (cfg.size, cfg.size), interpolation=cv2.INTER_AREA)
+    t = torch.from_numpy(x).permute(2, 0, 1).float().div_(255)[None].to(device)
+    with torch.inference_mode():
+        logits = F.interpolate(model(t), size=(h, w), mode="bilinear", align_corners=False)[0]
+    return (logits >= 0).cpu().numpy()  # sigmoid(z) >= 0.5 <=> z >= 0
