@@ -260,22 +260,34 @@ def run_fcn_eval(job: EvalJob, data: dict, stage: Stage = silent) -> EvalOutcome
             "training": meta}  # fmt: skip
     doc = evaluate(EvalRequest(root, job.name, job.splits, (), job.protocol, job.engine, info), Predictions())  # type: ignore[arg-type]
     section: dict[str, dict[str, dict[str, float]]] = {}
+    frames = []  # the first --rrd-limit images of each split, for the recording
     for s in job.splits:
         split = load_split(root, s)
         bar = stage(f"maps {s.display}", len(split.images))
         rows = []
-        for img in split.images:
+        for k, img in enumerate(split.images):
             pred = fcn_maps(model, cfg, _image(split, img), job.device)
-            rows.append(
-                image_scores(pred, instance_maps(img.of(cfg.category), cfg.category, img.height, img.width))
-            )
+            gt = instance_maps(img.of(cfg.category), cfg.category, img.height, img.width)
+            rows.append(image_scores(pred, gt))
+            if job.rrd is not None and k < job.rrd_limit:
+                frames.append((s, split, img, gt, pred, rows[-1]))
             bar.update(1)
         keys = (*VARIANTS, "pixel_accuracy")
         section[s.value] = {cfg.category.value: {"images": len(rows),
                             **{k: round(float(np.mean([r[k] for r in rows])), 6) for k in keys}}}  # fmt: skip
     doc.semantic = section
     write_results_file(job.output, doc)  # type: ignore[arg-type]
-    return EvalOutcome(doc, job.output, Predictions())  # type: ignore[arg-type]
+    out = EvalOutcome(doc, job.output, Predictions())  # type: ignore[arg-type]
+    if job.rrd is not None:
+        from .record.semantic import MapFrame, record_semantic
+
+        bar = stage("recording", len(frames))
+        tables_md = build_tables([job.output])  # type: ignore[list-item]
+        record_semantic(
+            job.rrd, job.name, cfg.category, [MapFrame(*f) for f in frames], tables_md, bar.update
+        )  # type: ignore[arg-type]
+        out.recording = job.rrd
+    return out
 
 
 def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
@@ -288,8 +300,6 @@ def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
         heads.validate(s)
     fcn = fcn_checkpoint(job.checkpoint)
     if fcn is not None:
-        if job.rrd is not None:
-            raise UsageError("--rrd is for instance models; a semantic (FCN) checkpoint has no recording yet")
         return run_fcn_eval(job, fcn, stage)
     model: dict = {}
     timing: dict | None = None

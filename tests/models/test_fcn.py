@@ -40,8 +40,16 @@ def test_train_round_trip_and_eval_through_the_cli(tiny_root, tmp_path):
     with torch.no_grad():
         assert torch.equal(model(x), fresh(x))  # the checkpoint holds the trained weights
     res = tmp_path / "r.json"
-    code, out, err = run_cli("eval", tiny_root, "--checkpoint", ck, "--split", "val-s1", "-o", res)
+    rrd = tmp_path / "m.rrd"
+    code, out, err = run_cli("eval", tiny_root, "--checkpoint", ck, "--split", "val-s1", "-o", res,
+                             "--rrd", rrd, "--rrd-limit", "3")  # fmt: skip
     assert code == 0, err
+    from ..test_record import _rows, _summary
+
+    assert (
+        _rows(rrd, "/image") == 3 and _rows(rrd, "/fill/maps/gt") == 3 and _rows(rrd, "/fill/maps/pred") == 3
+    )
+    assert "/legend" in _summary(rrd) and "/tables rows=1 static=True" in _summary(rrd)
     doc = load_results_file(res)
     sec = doc.semantic["val-s1"]["task_regions"]
     assert doc.model.kind == "fcn" and doc.splits == {} and 0 <= sec["eq35"] <= 1
