@@ -30,7 +30,7 @@ def test_choices_come_from_the_enums():
     _, out, _ = run_cli("eval", "--help")
     assert "[thesis|coco]" in out and "[hotcoco|pycocotools]" in out
     _, out, _ = run_cli("train", "--help")
-    assert "[madnet|maskrcnn]" in out and "[shared|per-head]" in out
+    assert "[madnet|maskrcnn|fcn]" in out and "[shared|per-head]" in out
 
 
 def test_eval_needs_exactly_one_source(tiny_root):
