@@ -96,6 +96,16 @@ class SplitData:
     def image_path(self, rec: ImageRecord) -> Path:
         return self.dir / "images" / rec.file_name
 
+    def read_rgb(self, rec: ImageRecord) -> np.ndarray:
+        """The image as (H, W, 3) uint8 RGB; a ``DatasetError`` naming the file if it cannot be read."""
+        import cv2
+
+        path = self.image_path(rec)
+        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise DatasetError(f"{path}: image cannot be read")
+        return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
     def by_id(self) -> dict[int, ImageRecord]:
         return {r.id: r for r in self.images}
 

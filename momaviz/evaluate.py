@@ -233,17 +233,14 @@ def run_engine(
 def _counts_from_records(
     records: list, k: int, n_thr: int, t50: int
 ) -> tuple[list[int], list[int], list[int]]:
-    tp, fp, ngt = [0] * k, [0] * k, [0] * k
-    for e in records:
-        if not e:
-            continue
-        c = int(e["category_id"]) - 1
-        ign = np.asarray(e["dtIgnore"], dtype=bool).reshape(n_thr, -1)[t50]
-        matched = np.asarray(e["dtMatches"], dtype=np.float64).reshape(n_thr, -1)[t50] > 0
-        tp[c] += int((matched & ~ign).sum())
-        fp[c] += int((~matched & ~ign).sum())
-        ngt[c] += int((~np.asarray(e["gtIgnore"], dtype=bool)).sum())
-    return tp, fp, ngt
+    """TP, FP and ground truth per class at IoU 0.5 from the engine's per-image match records."""
+    from .bootstrap import records_from_evalimgs
+
+    ids = sorted({int(e["image_id"]) for e in records if e})
+    rec = records_from_evalimgs(records, ids, k, n_thr, t50)
+    tp = np.bincount(rec.cls[rec.tp], minlength=k)[:k]
+    fp = np.bincount(rec.cls[~rec.tp], minlength=k)[:k]
+    return tp.tolist(), fp.tolist(), rec.n_gt.sum(0).tolist()
 
 
 def _n_gt(gt: dict, k: int) -> list[int]:

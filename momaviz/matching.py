@@ -185,18 +185,8 @@ def match_splits(
     keeps only images with at least one error there."""
     if order is Order.DISAGREE:
         raise UsageError("--order disagree needs two or more models (momaviz compare)")
-    out = []
-    for data in datas:
-        pool = data.images if order is Order.WORST or errors_only else data.images[:limit]
-        matches = _match_all(pool, _kept(preds, data.split, score_threshold))
-        sm = SplitMatches(data.split, data, tuple(pool), matches)
-        errs = {img.id: image_errors(sm, img, order_categories) for img in pool}
-        chosen = _choose(pool, errs, order, limit, errors_only)
-        keep = {img.id for img in chosen}
-        out.append(
-            SplitMatches(data.split, data, tuple(chosen), {k: v for k, v in matches.items() if k[0] in keep})
-        )
-    return out
+    compared = match_models(datas, [preds], score_threshold, limit, order, order_categories, errors_only)
+    return [cs.of(0) for cs in compared]  # one model: its worst key is its own FP + FN
 
 
 @dataclass(frozen=True, eq=False)

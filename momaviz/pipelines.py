@@ -7,8 +7,6 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
 from .check import check_dataset
 from .dataset import available_splits, load_split
 from .detections import CategoryIds, MatchBy
@@ -249,8 +247,8 @@ def run_fcn_eval(job: EvalJob, data: dict, stage: Stage = silent) -> EvalOutcome
     """A semantic model has no instances, so no AP: its results file holds the per-image mIoU of
     its maps (Eq. 3.5 and the variants of ``semantic.py``) per split, beside an empty AP section."""
     from .models.fcn import fcn_from
-    from .semantic import VARIANTS, image_scores, instance_maps
-    from .train_fcn import _image, fcn_maps
+    from .semantic import SemanticScores, image_scores, instance_maps
+    from .train_fcn import fcn_maps
 
     root = Path(job.root)
     model, cfg, meta = fcn_from(data, job.checkpoint[0])
@@ -266,15 +264,13 @@ def run_fcn_eval(job: EvalJob, data: dict, stage: Stage = silent) -> EvalOutcome
         bar = stage(f"maps {s.display}", len(split.images))
         rows = []
         for k, img in enumerate(split.images):
-            pred = fcn_maps(model, cfg, _image(split, img), job.device)
+            pred = fcn_maps(model, cfg, split.read_rgb(img), job.device)
             gt = instance_maps(img.of(cfg.category), cfg.category, img.height, img.width)
             rows.append(image_scores(pred, gt))
             if job.rrd is not None and k < job.rrd_limit:
                 frames.append((s, split, img, gt, pred, rows[-1]))
             bar.update(1)
-        keys = (*VARIANTS, "pixel_accuracy")
-        section[s.value] = {cfg.category.value: {"images": len(rows),
-                            **{k: round(float(np.mean([r[k] for r in rows])), 6) for k in keys}}}  # fmt: skip
+        section[s.value] = {cfg.category.value: SemanticScores.of(rows).to_json()}
     doc.semantic = section
     write_results_file(job.output, doc)  # type: ignore[arg-type]
     out = EvalOutcome(doc, job.output, Predictions())  # type: ignore[arg-type]

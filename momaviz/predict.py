@@ -13,7 +13,7 @@ from torch.utils.data import DataLoader, Dataset
 
 from .dataset import SplitData, load_split
 from .detections import Result, Rle
-from .errors import CheckpointError, DatasetError, UsageError
+from .errors import CheckpointError, UsageError
 from .models.checkpoint import Checkpoint, load_checkpoint
 from .models.config import ModelKind
 from .predictions import Predictions
@@ -31,15 +31,8 @@ class ImageDataset(Dataset):
         return len(self.data.images)
 
     def __getitem__(self, i: int) -> tuple[int, torch.Tensor]:
-        import cv2
-
         rec = self.data.images[i]
-        img = cv2.imread(str(self.data.image_path(rec)), cv2.IMREAD_COLOR)
-        if img is None:
-            raise DatasetError(f"{self.data.image_path(rec)}: image cannot be read")
-        return rec.id, torch.from_numpy(cv2.cvtColor(img, cv2.COLOR_BGR2RGB)).permute(2, 0, 1).float().div_(
-            255
-        )
+        return rec.id, torch.from_numpy(self.data.read_rgb(rec)).permute(2, 0, 1).float().div_(255)
 
 
 def set_score_threshold(model: torch.nn.Module, thr: float) -> None:

@@ -83,6 +83,14 @@ class SemanticScores:
     images: int
     mean: dict[str, float]
 
+    @classmethod
+    def of(cls, rows: Sequence[dict[str, float]]) -> SemanticScores:
+        """The mean of per-image ``image_scores`` rows (NaN without images)."""
+        keys = (*VARIANTS, "pixel_accuracy")
+        return cls(
+            len(rows), {k: float(np.mean([r[k] for r in rows])) if rows else float("nan") for k in keys}
+        )
+
     def to_json(self) -> dict:
         return {"images": self.images, **{k: round(v, 6) for k, v in self.mean.items()}}
 
@@ -99,6 +107,4 @@ def split_scores(
         gt = instance_maps(img.of(category), category, img.height, img.width)
         pred = result_maps(per.get(img.id, []), category, img.height, img.width, score_threshold)
         rows.append(image_scores(pred, gt))
-    keys = (*VARIANTS, "pixel_accuracy")
-    mean = {k: float(np.mean([r[k] for r in rows])) if rows else float("nan") for k in keys}
-    return SemanticScores(len(rows), mean)
+    return SemanticScores.of(rows)

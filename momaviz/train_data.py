@@ -5,13 +5,11 @@ from __future__ import annotations
 
 import math
 
-import cv2
 import numpy as np
 import torch
 from torch.utils.data import Dataset, Sampler
 
 from .dataset import SplitData
-from .errors import DatasetError
 from .geometry import rasterize
 from .taxonomy import Category
 
@@ -52,11 +50,7 @@ class DetectionDataset(Dataset):
 
     def __getitem__(self, i: int) -> tuple[torch.Tensor, dict]:
         rec = self.records[i]
-        path = self.data.image_path(rec)
-        img = cv2.imread(str(path), cv2.IMREAD_COLOR)
-        if img is None:
-            raise DatasetError(f"{path}: image cannot be read")
-        img = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+        img = self.data.read_rgb(rec)
         k, flip = 0, False
         if self.augment or self.flip:
             u, v = np.random.default_rng([self.seed, self.epoch, i]).random(2)

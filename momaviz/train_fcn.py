@@ -19,19 +19,11 @@ import torch
 import torch.nn.functional as F
 
 from .dataset import ImageRecord, SplitData, available_splits, load_split
-from .errors import DatasetError
 from .models.fcn import LOSS_NOTE, FCNConfig, ResNet34FCN, load_encoder_weights, save_fcn
 from .semantic import instance_maps
 from .taxonomy import Split
 
 log = logging.getLogger(__name__)
-
-
-def _image(data: SplitData, img: ImageRecord) -> np.ndarray:
-    bgr = cv2.imread(str(data.image_path(img)), cv2.IMREAD_COLOR)
-    if bgr is None:
-        raise DatasetError(f"{data.image_path(img)}: image cannot be read")
-    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
 
 def batch_of(
@@ -40,7 +32,7 @@ def batch_of(
     """(N, 3, S, S) float 0..1 and (N, C, S, S) float targets at the model's square size."""
     xs, ys = [], []
     for img in images:
-        xs.append(cv2.resize(_image(data, img), (cfg.size, cfg.size), interpolation=cv2.INTER_AREA))
+        xs.append(cv2.resize(data.read_rgb(img), (cfg.size, cfg.size), interpolation=cv2.INTER_AREA))
         maps = instance_maps(img.of(cfg.category), cfg.category, img.height, img.width).astype(np.uint8)
         ys.append(
             np.stack([cv2.resize(m, (cfg.size, cfg.size), interpolation=cv2.INTER_NEAREST) for m in maps])

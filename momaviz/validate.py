@@ -174,22 +174,13 @@ def _decode(path: Path) -> _Coco:
 # ------------------------------------------------------------------------------------ RLE counts
 
 
-def _rle_chunk(counts: list[str], areas: np.ndarray) -> np.ndarray:
-    n = len(counts)
-    lens = np.fromiter(map(len, counts), np.int64, n)
-    bad = lens == 0
-    nz = ~bad
-    if not nz.any():
-        return bad
-    text = "".join(counts)
-    if not text.isascii():
-        bad |= np.fromiter((not s.isascii() for s in counts), bool, n)
-        text = text.encode("ascii", errors="replace").decode()  # '?' would be valid: marked above
-    c = np.frombuffer(text.encode("ascii"), np.uint8)
-    ends = np.cumsum(lens[nz]) - 1  # last char of each non-empty string
-    starts = ends - lens[nz] + 1
-    badch = (c < 48) | (c > 111)
-    c = c - np.uint8(48)
+def _decode_runs(
+    c: np.ndarray, lens: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Decode concatenated compressed RLE strings: ``c`` their characters minus 48 (uint8), ``lens``
+    (S,) their lengths (> 0). Returns (run lengths of all strings, each string's first number,
+    numbers per string, characters per number, the continuation bits, each string's last char)."""
+    ends = np.cumsum(lens) - 1  # last char of each string
     more = (c & 0x20) != 0  # a continuation bit: the number goes on in the next char
     stop = ~more
     stop[ends] = True
@@ -225,6 +216,32 @@ def _rle_chunk(counts: list[str], areas: np.ndarray) -> np.ndarray:
     cso -= np.repeat(cso[first] - od[first], per)
     cnts = np.where(odd, cso, cse)
     cnts[first] = x[first]
+    return cnts, first, per, nlen, more, ends
+
+
+def rle_runs(counts: str | bytes) -> np.ndarray:
+    """Run lengths (int64) of one compressed COCO RLE string, by the decoder ``bad_rle_counts`` uses."""
+    raw = counts.encode("ascii") if isinstance(counts, str) else bytes(counts)
+    if not raw:
+        return np.zeros(0, np.int64)
+    return _decode_runs(np.frombuffer(raw, np.uint8) - np.uint8(48), np.array([len(raw)]))[0]
+
+
+def _rle_chunk(counts: list[str], areas: np.ndarray) -> np.ndarray:
+    n = len(counts)
+    lens = np.fromiter(map(len, counts), np.int64, n)
+    bad = lens == 0
+    nz = ~bad
+    if not nz.any():
+        return bad
+    text = "".join(counts)
+    if not text.isascii():
+        bad |= np.fromiter((not s.isascii() for s in counts), bool, n)
+        text = text.encode("ascii", errors="replace").decode()  # '?' would be valid: marked above
+    c = np.frombuffer(text.encode("ascii"), np.uint8)
+    badch = (c < 48) | (c > 111)
+    cnts, first, per, nlen, more, ends = _decode_runs(c - np.uint8(48), lens[nz])
+    starts = ends - lens[nz] + 1
     badnum = (cnts < 0) | (cnts >= 2**32) | (nlen > 7)
     sub = np.logical_or.reduceat(badch, starts) | more[ends] | np.logical_or.reduceat(badnum, first)
     sub |= np.add.reduceat(cnts, first) != areas[nz]

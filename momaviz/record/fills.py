@@ -20,6 +20,8 @@ import cv2
 import numpy as np
 from PIL import Image
 
+from ..validate import rle_runs
+
 FILL_SCALE = 0.5  # fills are painted at half the image's resolution (measured: 2 KiB for 3 per image)
 FILL_ALPHA = 0.45  # opacity of one instance's fill
 RGB = tuple[int, int, int]
@@ -61,28 +63,12 @@ def polygon_crop(polys: Sequence[np.ndarray], width: int, height: int) -> tuple[
 
 
 def rle_counts(rle: dict) -> np.ndarray:
-    """Run lengths (int64) of an RLE: the list as given, or pycocotools' compressed string decoded
-    with numpy (its 6-bit chunks: 5 data bits, a continuation bit, the last chunk's top data bit the
-    sign; from the fourth count on, each is a difference to the count two places before)."""
+    """Run lengths (int64) of an RLE: the list as given, or the compressed string decoded by the
+    validator's numpy decoder (``validate.rle_runs``)."""
     counts = rle["counts"]
     if isinstance(counts, list):
         return np.asarray(counts, np.int64)
-    v = np.frombuffer(counts.encode() if isinstance(counts, str) else counts, np.uint8).astype(np.int64) - 48
-    if len(v) == 0:
-        return np.zeros(0, np.int64)
-    last = (v & 0x20) == 0  # a number's last chunk
-    num = np.concatenate([[0], np.cumsum(last[:-1])])  # which number each chunk belongs to
-    first = np.concatenate([[0], np.flatnonzero(last[:-1]) + 1])  # each number's first chunk
-    shift = 5 * (np.arange(len(v)) - first[num])
-    d = np.bincount(num, weights=(v & 0x1F) << shift).astype(np.int64)  # exact: counts < 2**53
-    ends = np.flatnonzero(last)
-    neg = (v[ends] & 0x10) != 0
-    d[neg] -= np.left_shift(1, shift[ends][neg] + 5)
-    out = d.copy()
-    if len(d) > 3:
-        out[2::2] = np.cumsum(d[2::2])
-        out[1::2] = np.cumsum(d[1::2])
-    return out
+    return rle_runs(counts)
 
 
 def rle_crop(rle: dict, width: int, height: int) -> tuple[np.ndarray, int, int] | None:
