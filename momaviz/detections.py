@@ -8,6 +8,7 @@ segmentation: RLE}``; ``category_id`` is 1-based, boxes are xywh in pixels.
 from __future__ import annotations
 
 import json
+import os
 import re
 from enum import IntEnum, StrEnum
 from itertools import chain
@@ -117,14 +118,30 @@ def _first(bad: np.ndarray) -> int | None:
     return int(idx[0]) if idx.size else None
 
 
+def _stem(name: str) -> str:
+    """``Path(name).stem`` at a tenth of the cost (called once per image)."""
+    return os.path.splitext(os.path.basename(name.rstrip("/")))[0]
+
+
 def _numeric_stem_trap(gt: GroundTruthHead) -> str | None:
     """An example when the ground truth's file names are all numbers and some differs from its id."""
-    if not all(Path(name).stem.isdigit() for name in gt.file_names):
+    stems = list(map(_stem, gt.file_names))
+    if not all(s.isdigit() for s in stems):
         return None
-    for iid, name in zip(gt.image_ids, gt.file_names, strict=True):
-        if int(Path(name).stem) != int(iid):
+    for iid, name, stem in zip(gt.image_ids, gt.file_names, stems, strict=True):
+        if int(stem) != int(iid):
             return f"{name} has id {int(iid)}"
     return None
+
+
+def _rows_of(ids: np.ndarray, image_ids: np.ndarray) -> np.ndarray:
+    """(N,) int64 row of each id in ``image_ids`` (ids unique), -1 where it is not there."""
+    order = np.argsort(image_ids, kind="stable")
+    srt = image_ids[order]
+    at = np.searchsorted(srt, ids).clip(0, max(srt.size - 1, 0))
+    if not srt.size:
+        return np.full(ids.size, -1, np.int64)
+    return np.where(srt[at] == ids, order[at], -1).astype(np.int64)
 
 
 def _resolve_rows(
@@ -146,9 +163,14 @@ def _resolve_rows(
                 )
             match_by = MatchBy.IMAGE_ID
     if match_by is MatchBy.IMAGE_ID:
-        pos = {int(i): j for j, i in enumerate(gt.image_ids)}
-        ids = [it.image_id for it in items]
-        rows = np.array([pos.get(i, -1) if type(i) is int else -2 for i in ids], dtype=np.int64)
+        ids = list(map(attrgetter("image_id"), items))
+        try:
+            if set(map(type, ids)) != {int}:
+                raise TypeError("not all integers")  # np.fromiter would read "5" as 5
+            rows = _rows_of(np.fromiter(ids, np.int64, len(ids)), np.asarray(gt.image_ids, np.int64))
+        except (TypeError, OverflowError):  # a name, or an id past int64: entry by entry
+            pos = {int(i): j for j, i in enumerate(gt.image_ids)}
+            rows = np.array([pos.get(i, -1) if type(i) is int else -2 for i in ids], dtype=np.int64)
         b = _first(rows == -2)
         if b is not None:
             problems.append((b, "'image_id' is not an integer (use --match-by stem or file_name for names)"))
@@ -158,7 +180,7 @@ def _resolve_rows(
         return rows, problems, match_by
     by_name: dict[str | int, int] = {}
     for j, name in enumerate(gt.file_names):
-        stem = Path(name).stem
+        stem = _stem(name)
         if match_by is MatchBy.FILE_NAME:
             by_name[name] = j
         by_name.setdefault(stem, j)

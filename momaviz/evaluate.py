@@ -14,8 +14,10 @@ from __future__ import annotations
 import contextlib
 import io
 import logging
+import os
 import tempfile
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from operator import attrgetter
 from pathlib import Path
@@ -84,7 +86,17 @@ class SegResult(msgspec.Struct, gc=False):
     segmentation: Rle
 
 
-EngineDet = BoxResult | SegResult
+EngineDet = BoxResult | SegResult | Result  # Result: box and mask, both IoU types in one load
+
+
+@dataclass
+class EngineCache:
+    """One category file's ground truth (and detections) loaded into hotcoco once for both IoU
+    types: ``run_engine`` reuses ``dt`` when it is given the same ``dets`` list again."""
+
+    gt: Any = None
+    dets: Any = None
+    dt: Any = None
 
 
 def _mean_valid(a: np.ndarray) -> float | None:
@@ -124,6 +136,18 @@ def prepare_dets(entries: Sequence[Result | dict], iou_type: IouType, protocol: 
     return out
 
 
+def prepare_full(entries: Sequence[Result], protocol: Protocol) -> list[Result] | None:
+    """Score-filtered checked entries, as they are, for both IoU types in one engine load; ``None``
+    when some entry lacks a box or a mask (then each type is prepared on its own, ``prepare_dets``).
+    The box's area then stands for the mask's, which only area ranges would read: the protocols
+    use one range, "all"."""
+    thr = Protocol(protocol).score_threshold
+    kept = [e for e in entries if e.score >= thr]
+    if any(e.bbox is None or e.segmentation is None or e.file_name is not None for e in kept):
+        return None
+    return kept
+
+
 def _considered(dets: Sequence[EngineDet], k: int, max_dets: int = 100) -> list[int]:
     """Per class, detections an engine evaluates: at most ``max_dets`` per image and class."""
     if not dets:
@@ -149,31 +173,40 @@ def run_engine(
     head: GroundTruthHead | None = None,
     exact_counts: bool = False,
     records: bool = False,
+    cache: EngineCache | None = None,
 ) -> ClassCurves:
     """Evaluate prepared ``dets`` against ground truth (a COCO dict or file).
 
     TP/FP at IoU 0.5 come from the engine's recall and the per-image detection counts when the
     ground truth has no crowd regions (then no detection is ignored), else, or with
     ``exact_counts``, from its per-image match records. With ``records`` the curves carry the
-    per-detection outcomes (``bootstrap.Records``) for intervals over images.
+    per-detection outcomes (``bootstrap.Records``) for intervals over images. ``cache`` keeps the
+    loaded ground truth (and ``dets``) for the next call on the same file (hotcoco only).
     """
     k = len(CLASSES[category])
     iou_thrs = protocol.iou_thresholds
     if engine is Engine.HOTCOCO:
         import hotcoco as lib
 
-        try:
-            if isinstance(gt, Path) and head is not None and head.named:
-                coco_gt = lib.COCO(str(gt))  # hotcoco parses the file itself (much faster than Python)
-            else:
-                coco_gt = lib.COCO(_gt_dict(gt, category))
-        except ValueError as e:  # what the validator let through and hotcoco's parser does not take
-            where = gt if isinstance(gt, Path) else "ground truth"
-            raise DatasetError(f"{where}: the COCO engine cannot read it ({e}); run: momaviz check") from None
-        with tempfile.NamedTemporaryFile(suffix=".json") as f:
-            f.write(msgspec.json.encode(list(dets)))
-            f.flush()
-            coco_dt = coco_gt.loadRes(f.name)
+        cache = cache if cache is not None else EngineCache()
+        if cache.gt is None:
+            try:
+                if isinstance(gt, Path) and head is not None and head.named:
+                    cache.gt = lib.COCO(str(gt))  # hotcoco parses the file itself (faster than Python)
+                else:
+                    cache.gt = lib.COCO(_gt_dict(gt, category))
+            except ValueError as e:  # what the validator let through and hotcoco's parser does not take
+                where = gt if isinstance(gt, Path) else "ground truth"
+                raise DatasetError(
+                    f"{where}: the COCO engine cannot read it ({e}); run: momaviz check"
+                ) from None
+        coco_gt = cache.gt
+        if cache.dets is not dets:
+            with tempfile.NamedTemporaryFile(suffix=".json") as f:
+                f.write(msgspec.json.encode(list(dets)))
+                f.flush()
+                cache.dets, cache.dt = dets, coco_gt.loadRes(f.name)
+        coco_dt = cache.dt
         ev = lib.COCOeval(coco_gt, coco_dt, iou_type)
         set_thr: Any = list(iou_thrs)
     else:
@@ -197,7 +230,9 @@ def run_engine(
     ev.params.maxDets = [1, 10, 100]
     ev.params.areaRng = [[0.0, 1e10]]
     ev.params.areaRngLbl = ["all"]
-    with _quiet():
+    # pycocotools prints its progress; hotcoco prints nothing (and redirecting sys.stdout is not
+    # thread-safe: evaluate runs hotcoco on two threads)
+    with _quiet() if engine is not Engine.HOTCOCO else contextlib.nullcontext():
         ev.evaluate()
         ev.accumulate()
     prec = np.asarray(ev.eval["precision"], dtype=np.float64)  # [T, R, K, A, M]
@@ -347,6 +382,17 @@ def protocol_info(protocol: Protocol) -> ProtocolInfo:
     )
 
 
+@dataclass
+class _Job:
+    """One (split, category) file to score: its prepared detections per IoU type."""
+
+    split: Split
+    category: Category
+    head: GroundTruthHead
+    block: CategoryResult
+    types: list[tuple[IouType, Sequence[EngineDet]]] = field(default_factory=list)
+
+
 def evaluate(
     req: EvalRequest,
     predictions: Predictions,
@@ -372,6 +418,7 @@ def evaluate(
         splits={},
         not_evaluated=[],
     )
+    jobs: list[_Job] = []
     for split in req.splits:
         if not split_dir(root, split).is_dir():
             raise DatasetError(f"{split_dir(root, split)}: split folder not found (dataset root {root})")
@@ -385,10 +432,13 @@ def evaluate(
                 reason = "no predictions file" if predictions.from_files else "no predictions"
                 doc.not_evaluated.append(NotEvaluated(split.value, c.value, None, reason))
                 continue
-            cblock = CategoryResult()
+            job = _Job(split, c, head, CategoryResult())
+            setattr(sblock, c.value, job.block)
+            full = None
+            if predictions.for_iou(split, c, "bbox") is predictions.for_iou(split, c, "segm"):
+                with gc_paused():
+                    full = prepare_full(entries, req.protocol)
             for t in IOU_TYPES:
-                if progress:
-                    progress(f"{split.display} {c.value} {t}")
                 entries = predictions.for_iou(split, c, t) or []
                 if t == "segm" and any(e.segmentation is None for e in entries):
                     doc.not_evaluated.append(
@@ -396,22 +446,50 @@ def evaluate(
                     )
                     continue
                 with gc_paused():
-                    dets = prepare_dets(entries, t, req.protocol)
-                n_det = np.bincount([d.category_id - 1 for d in dets], minlength=len(CLASSES[c])).tolist()
-                curves = run_engine(
-                    head.path, dets, c, t, req.protocol, req.engine, head=head, records=req.bootstrap > 0
-                )
-                log.info(
-                    "%s %s %s: %d detections scored (%s)", split.display, c.value, t, len(dets), req.engine
-                )
-                setattr(
-                    cblock,
-                    t,
-                    category_result(curves, c, n_det, req.protocol, req.bootstrap, req.bootstrap_seed),
-                )
-            setattr(sblock, c.value, cblock)
+                    dets = full if full is not None else prepare_dets(entries, t, req.protocol)
+                job.types.append((t, dets))
+            jobs.append(job)
         if sblock is not None:
             doc.splits[split.value] = sblock
+
+    def run(job: _Job) -> list[ClassCurves]:
+        cache = EngineCache()  # the file and the detections loaded once for both IoU types
+        return [
+            run_engine(
+                job.head.path,
+                dets,
+                job.category,
+                t,
+                req.protocol,
+                req.engine,
+                head=job.head,
+                records=req.bootstrap > 0,
+                cache=cache,
+            )
+            for t, dets in job.types
+        ]
+
+    # hotcoco releases the GIL: two (split, category) files at a time; results in input order
+    workers = 2 if req.engine is Engine.HOTCOCO and len(jobs) > 1 and (os.cpu_count() or 1) > 1 else 1
+    with ThreadPoolExecutor(workers) as pool:
+        for job, curves_list in zip(jobs, pool.map(run, jobs), strict=True):
+            k = len(CLASSES[job.category])
+            for (t, dets), curves in zip(job.types, curves_list, strict=True):
+                if progress:
+                    progress(f"{job.split.display} {job.category.value} {t}")
+                log.info(
+                    "%s %s %s: %d detections scored (%s)",
+                    job.split.display,
+                    job.category.value,
+                    t,
+                    len(dets),
+                    req.engine,
+                )
+                n_det = np.bincount([d.category_id - 1 for d in dets], minlength=k).tolist()
+                result = category_result(
+                    curves, job.category, n_det, req.protocol, req.bootstrap, req.bootstrap_seed
+                )
+                setattr(job.block, t, result)
     warned = [f for f in heads.warnings if f.split in req.splits]
     if warned:
         doc.warnings = [InputWarning(f.file, f.kind.value, f.count, f.message) for f in warned]

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import os
 import re
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from enum import StrEnum
@@ -227,6 +228,20 @@ def rle_runs(counts: str | bytes) -> np.ndarray:
     return _decode_runs(np.frombuffer(raw, np.uint8) - np.uint8(48), np.array([len(raw)]))[0]
 
 
+def rle_runs_many(counts: Sequence[str | bytes]) -> list[np.ndarray]:
+    """``rle_runs`` of each string, decoded in one vectorised pass (strings decode independently)."""
+    raws = [c.encode("ascii") if isinstance(c, str) else bytes(c) for c in counts]
+    lens = np.fromiter(map(len, raws), np.int64, len(raws))
+    out = [np.zeros(0, np.int64)] * len(raws)
+    nz = np.flatnonzero(lens)
+    if nz.size:
+        c = np.frombuffer(b"".join(raws), np.uint8) - np.uint8(48)
+        cnts, _first, per, *_ = _decode_runs(c, lens[nz])
+        for i, runs in zip(nz.tolist(), np.split(cnts, np.cumsum(per)[:-1]), strict=True):
+            out[i] = runs
+    return out
+
+
 def _rle_chunk(counts: list[str], areas: np.ndarray) -> np.ndarray:
     n = len(counts)
     lens = np.fromiter(map(len, counts), np.int64, n)
@@ -249,23 +264,31 @@ def _rle_chunk(counts: list[str], areas: np.ndarray) -> np.ndarray:
     return bad
 
 
-def bad_rle_counts(counts: list[str], areas: np.ndarray, chunk: int = 10_000) -> np.ndarray:
+def bad_rle_counts(counts: list[str], areas: np.ndarray, chunk_chars: int = 1 << 18) -> np.ndarray:
     """(N,) bool: True where a compressed COCO RLE ``counts`` string is not a valid RLE of
     ``areas[i]`` (= h * w) pixels: a character outside '0'..'o', a number cut off at the end, a
     negative or oversized run, or runs that do not add up to h * w. Vectorised (numpy), in chunks
-    that stay in cache, on two threads (numpy releases the GIL)."""
+    of about ``chunk_chars`` characters, whose arrays stay in cache (measured: 256K characters
+    decode 1.6x faster than 860K), on two threads (numpy releases the GIL)."""
     areas = np.asarray(areas, dtype=np.int64)
-    starts = range(0, len(counts), chunk)
+    n = len(counts)
+    if not n:
+        return np.zeros(0, bool)
+    chars = np.cumsum(np.fromiter(map(len, counts), np.int64, n))
+    cuts = np.searchsorted(chars, np.arange(chunk_chars, int(chars[-1]), chunk_chars), side="right")
+    bounds = np.unique(np.r_[0, cuts, n]).tolist()
+    spans = list(zip(bounds[:-1], bounds[1:], strict=True))
 
-    def one(i: int) -> np.ndarray:
-        return _rle_chunk(counts[i : i + chunk], areas[i : i + chunk])
+    def one(span: tuple[int, int]) -> np.ndarray:
+        a, b = span
+        return _rle_chunk(counts[a:b], areas[a:b])
 
-    if len(starts) > 1 and (os.cpu_count() or 1) > 1:
+    if len(spans) > 1 and (os.cpu_count() or 1) > 1:
         with ThreadPoolExecutor(2) as pool:
-            out = list(pool.map(one, starts))
+            out = list(pool.map(one, spans))
     else:
-        out = [one(i) for i in starts]
-    return np.concatenate(out) if out else np.zeros(0, bool)
+        out = [one(sp) for sp in spans]
+    return np.concatenate(out)
 
 
 def _bad_rle_lists(counts: list[list[int]], areas: np.ndarray) -> np.ndarray:

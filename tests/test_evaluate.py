@@ -298,3 +298,19 @@ def test_bad_predictions_give_one_line_error_and_no_results(tiny_root, oracle_di
         assert "entry 2" in err
     assert not out.exists()
     assert not list(tmp_path.glob(".r.json*"))
+
+
+def test_a_numeric_name_is_not_read_as_an_image_id(tiny_root, oracle_dir, tmp_path):
+    """Under --match-by image_id, "1" (a string) is refused, not read as image 1."""
+    import shutil
+
+    pred = tmp_path / "p"
+    shutil.copytree(oracle_dir, pred)
+    path = pred / "val-s1" / "objects.json"
+    valid = json.loads(path.read_text())
+    valid[1]["image_id"] = str(valid[1]["image_id"])
+    path.write_text(json.dumps(valid))
+    out = tmp_path / "r.json"
+    code, _, err = run_cli("eval", tiny_root, "--predictions", pred, "--match-by", "image_id", "-o", out)
+    assert_one_line_error(code, err, 1, "objects.json", "entry 1: 'image_id' is not an integer")
+    assert not out.exists()

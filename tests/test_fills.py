@@ -113,3 +113,28 @@ def test_rle_decoding_matches_pycocotools(seed):
         canvas[y0 : y0 + crop.shape[0], x0 : x0 + crop.shape[1]] = crop
         assert np.array_equal(canvas, ref)
     assert np.array_equal(fills.rle_counts({"size": [2, 2], "counts": [1, 2, 1]}), [1, 2, 1])  # uncompressed
+
+
+def test_batched_rle_crops_equal_one_by_one():
+    """``rle_crops`` (one decode for all masks) gives each mask's ``rle_crop``: empty masks, runs
+    as lists and compressed strings mixed."""
+    from pycocotools import mask as mask_utils
+
+    rng = np.random.default_rng(7)
+    rles = []
+    for i in range(40):
+        m = np.zeros((50, 70), np.uint8)
+        if i % 7:
+            y0, x0 = (int(v) for v in rng.integers(0, 45, 2))
+            m[y0 : y0 + int(rng.integers(1, 30)), x0 : x0 + int(rng.integers(1, 40))] = 1
+        rle = mask_utils.encode(np.asfortranarray(m))
+        if i % 5 == 0:
+            rle = {"size": rle["size"], "counts": fills.rle_counts(rle).tolist()}
+        rles.append(rle)
+    batch = fills.rle_crops(rles, 70, 50)
+    assert sum(b is None for b in batch) >= 5
+    for rle, got in zip(rles, batch, strict=True):
+        want = fills.rle_crop(rle, 70, 50)
+        assert (got is None) == (want is None)
+        if got is not None:
+            assert np.array_equal(got[0], want[0]) and got[1:] == want[1:]

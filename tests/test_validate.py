@@ -361,7 +361,7 @@ def test_rle_counts_checks_agree_with_a_plain_decoder():
         strs.append(s)
         areas.append(h * w)
         want.append(_plain_bad(s, h * w))
-    assert bad_rle_counts(strs, np.array(areas), chunk=37).tolist() == want
+    assert bad_rle_counts(strs, np.array(areas), chunk_chars=100).tolist() == want
     assert sum(want) > 100 and not all(want)
 
 

@@ -109,10 +109,10 @@ def drawn_predictions(img: ImageRecord, c: Category, m: ImageMatch) -> list[Draw
     the score is on hover for all and drawn only on false positives."""
     tp_mask = m.det_tp_mask if m.det_tp_mask is not None else m.det_tp
     out = []
+    segs = [rle_for_pycocotools(r.segmentation) for r in m.detections if r.segmentation is not None]
+    crops = iter(fills.rle_crops(segs, img.width, img.height))
     for r, box, ok_box, ok_mask in zip(m.detections, m.det_boxes_xywh, m.det_tp, tp_mask, strict=True):
-        crop = None
-        if r.segmentation is not None:
-            crop = fills.rle_crop(rle_for_pycocotools(r.segmentation), img.width, img.height)
+        crop = next(crops) if r.segmentation is not None else None
         bc, mc = _code(bool(ok_box), Code.FP), _code(bool(ok_mask), Code.FP)
         x, y, w, h = (float(v) for v in box)
         hover = f"{r.score:.2f}" + ("" if ok_mask else " (mask FP)")  # the class: from the context

@@ -11,6 +11,7 @@ per-entry alpha (about 0.9 KiB at 240x135) and scaled back up in the viewer by a
 from __future__ import annotations
 
 import io
+import math
 import struct
 import zlib
 from collections.abc import Sequence
@@ -20,7 +21,7 @@ import cv2
 import numpy as np
 from PIL import Image
 
-from ..validate import rle_runs
+from ..validate import rle_runs, rle_runs_many
 
 FILL_SCALE = 0.5  # fills are painted at half the image's resolution (measured: 2 KiB for 3 per image)
 FILL_ALPHA = 0.45  # opacity of one instance's fill
@@ -53,8 +54,9 @@ def polygon_crop(polys: Sequence[np.ndarray], width: int, height: int) -> tuple[
         return None
     cw, ch = canvas_size(width, height)
     allp = np.concatenate(pts)
-    x0, y0 = (max(0, int(np.floor(v))) for v in allp.min(0))
-    x1, y1 = min(cw, int(np.ceil(allp[:, 0].max())) + 1), min(ch, int(np.ceil(allp[:, 1].max())) + 1)
+    (lx, ly), (hx, hy) = allp.min(0).tolist(), allp.max(0).tolist()
+    x0, y0 = max(0, math.floor(lx)), max(0, math.floor(ly))
+    x1, y1 = min(cw, math.ceil(hx) + 1), min(ch, math.ceil(hy) + 1)
     if x1 <= x0 or y1 <= y0:
         return None
     m = np.zeros((y1 - y0, x1 - x0), np.uint8)
@@ -71,11 +73,22 @@ def rle_counts(rle: dict) -> np.ndarray:
     return rle_runs(counts)
 
 
-def rle_crop(rle: dict, width: int, height: int) -> tuple[np.ndarray, int, int] | None:
+def rle_crops(rles: Sequence[dict], width: int, height: int) -> list[tuple[np.ndarray, int, int] | None]:
+    """``rle_crop`` of each RLE, the compressed strings decoded together (``validate.rle_runs_many``:
+    one numpy pass instead of one per mask)."""
+    packed = [isinstance(r["counts"], (str, bytes)) for r in rles]
+    runs = iter(rle_runs_many([r["counts"] for r, z in zip(rles, packed, strict=True) if z]))
+    return [rle_crop(r, width, height, next(runs) if z else None) for r, z in zip(rles, packed, strict=True)]
+
+
+def rle_crop(
+    rle: dict, width: int, height: int, counts: np.ndarray | None = None
+) -> tuple[np.ndarray, int, int] | None:
     """The fill-scale crop of a COCO RLE (compressed or not; column-major runs starting with 0s),
-    decoded only inside the mask's box; None if the mask is empty."""
+    decoded only inside the mask's box; None if the mask is empty. ``counts``: its run lengths, if
+    already decoded."""
     h, w = (int(v) for v in rle["size"])
-    counts = rle_counts(rle)
+    counts = rle_counts(rle) if counts is None else counts
     ends = np.cumsum(counts)
     starts = ends - counts
     on = np.arange(len(counts)) % 2 == 1
@@ -151,7 +164,7 @@ def paint(width: int, height: int, stamps: Sequence[Stamp]) -> bytes:
         lut = np.zeros(1 << 16, np.uint16)
         lut[keys] = np.arange(len(keys))
         index = index.astype(np.uint16) if len(keys) > 256 else index
-        index[u] = lut[key]
+        index[u] = lut.take(key)  # np.take: half the time of lut[key] here
     pal = np.zeros((len(keys), 4), np.float64)
     cols = np.array(colors or [(0, 0, 0)], np.float64)
     for j, k in enumerate(keys.tolist()):
