@@ -99,7 +99,11 @@ def check(root: Path, splits: tuple[str, ...], json_out: Path | None, no_images:
 @click.option("--min-visible", type=float, default=0.25, show_default=True,
               help="Drop annotations keeping less than this share of their area visible.")  # fmt: skip
 @click.option("--jpeg-quality", type=int, default=90, show_default=True)
-@click.option("--resolution", type=float, help="Resolution factor (1.0 = thesis sizes).")
+@click.option(
+    "--resolution", type=float, help="Resolution factor of images and objects (1.0 = thesis sizes)."
+)
+@click.option("--object-resolution", type=float,
+              help="Resolution factor of the objects alone (mini: 0.5 on 0.25 canvases).")  # fmt: skip
 @click.option("--foregrounds", type=PathType, help="Folder of RGBA PNG + LabelMe foregrounds.")
 @click.option("--backgrounds", type=PathType, help="Folder of background images.")
 @click.option("--overwrite", is_flag=True, help="Replace OUT if it exists.")

@@ -105,6 +105,8 @@ def test_eval_writes_intervals_and_the_tables_mark_noise(tiny_root, oracle_dir, 
 
     other = tmp_path / "other"  # the same noise model, another draw: a difference within the noise
     write_oracle_predictions(other, {Split.VAL_S1: load_split(tiny_root, Split.VAL_S1)}, seed=5)
+    weak = other / "val-s1" / "grasp_types.json"  # and a difference beyond it: a third of B's grasp types
+    weak.write_text(json.dumps(json.loads(weak.read_text())[::3]))
     a, b = tmp_path / "a.json", tmp_path / "b.json"
     for out, name, pred in ((a, "A", oracle_dir), (b, "B", other)):
         code, _, err = run_cli("eval", tiny_root, "--predictions", pred, "--name", name, "-o", out,

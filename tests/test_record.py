@@ -209,8 +209,9 @@ def test_eval_recording_has_gt_pred_pr_curves_and_tables(tiny_root, tmp_path):
 
 
 def _planted(tiny_root):
-    """Val-S1 objects predicted from the ground truth, with on the first image: the first instance
-    missed, the second found by its box but with a wrong mask, and one false positive."""
+    """Val-S1 objects predicted from the ground truth, with on the first image that has three
+    objects or more (index ``p``): the first instance missed, the second found by its box but with a
+    wrong mask, and one false positive. Returns (data, predictions, p)."""
     import numpy as np
     from pycocotools import mask as mask_utils
 
@@ -220,50 +221,51 @@ def _planted(tiny_root):
     from momaviz.taxonomy import Category
 
     data = load_split(tiny_root, Split.VAL_S1)
+    p = next(k for k, img in enumerate(data.images) if len(img.of(Category.OBJECTS)) >= 3)
     out = []
     for k, img in enumerate(data.images):
         for j, g in enumerate(img.of(Category.OBJECTS)):
-            if k == 0 and j == 0:
+            if k == p and j == 0:
                 continue
             rle = polygons_to_rle(g.polygons, img.height, img.width)
-            if k == 0 and j == 1:
+            if k == p and j == 1:
                 m = np.zeros((img.height, img.width), np.uint8, order="F")
                 x, y = int(g.bbox_xywh[0]), int(g.bbox_xywh[1])
                 m[y : y + 2, x : x + 2] = 1
                 rle = mask_utils.encode(m)
             seg = Rle(size=[img.height, img.width], counts=rle["counts"].decode())
             out.append(Result(img.id, g.class_id + 1, 0.9, list(g.bbox_xywh), seg))
-        if k == 0:
+        if k == p:
             m = np.zeros((img.height, img.width), np.uint8, order="F")
             m[0:6, 0:6] = 1
             seg = Rle(size=[img.height, img.width], counts=mask_utils.encode(m)["counts"].decode())
             out.append(Result(img.id, 1, 0.7, [0.0, 0.0, 6.0, 6.0], seg))
-    return data, Predictions(entries={(Split.VAL_S1, Category.OBJECTS): out})
+    return data, Predictions(entries={(Split.VAL_S1, Category.OBJECTS): out}), p
 
 
 def test_match_counts_box_and_mask_errors_apart(tiny_root):
     from momaviz.taxonomy import Category
 
-    data, preds = _planted(tiny_root)
+    data, preds, p = _planted(tiny_root)
     sm = match_splits([data], preds, 0.5, None)[0]
-    img = data.images[0]
+    img = data.images[p]
     n = sum(not g.iscrowd for g in img.of(Category.OBJECTS))
     m = sm.matches[(img.id, Category.OBJECTS)]
     assert m.errors("bbox") == (n - 1, 1, 1)
     assert m.errors("segm") == (n - 2, 2, 2)
-    assert sm.matches[(data.images[1].id, Category.OBJECTS)].errors("segm")[1:] == (0, 0)
+    assert sm.matches[(data.images[p + 1].id, Category.OBJECTS)].errors("segm")[1:] == (0, 0)
 
 
 def test_worst_first_and_errors_only(tiny_root):
     from momaviz.protocol import Order
     from momaviz.taxonomy import Category
 
-    data, preds = _planted(tiny_root)
+    data, preds, p = _planted(tiny_root)
     objs = (Category.OBJECTS,)
     ids = [i.id for i in match_splits([data], preds, 0.5, 3, Order.WORST, objs)[0].images]
-    assert ids[0] == data.images[0].id and len(ids) == 3
+    assert ids[0] == data.images[p].id and len(ids) == 3
     only = match_splits([data], preds, 0.5, None, Order.ID, objs, errors_only=True)[0].images
-    assert [i.id for i in only] == [data.images[0].id]
+    assert [i.id for i in only] == [data.images[p].id]
     # all three categories summed: the others have no predictions, so every image has errors;
     # the order is by the count, most first, ties in file order
     sm = match_splits([data], preds, 0.5, None, Order.WORST)[0]
@@ -278,7 +280,7 @@ def test_eval_recording_codes_tp_fp_fn_by_box_and_by_mask(tiny_root, tmp_path):
     from momaviz.record.common import Code
     from momaviz.taxonomy import Category
 
-    data, preds = _planted(tiny_root)
+    data, preds, p = _planted(tiny_root)
     doc = evaluate_dir(tiny_root, "x", tmp_path, splits=(Split.VAL_S1,), categories=())  # scores unused here
     matches = match_splits([data], preds, 0.5, 2, Order.WORST, (Category.OBJECTS,))
     out = tmp_path / "e.rrd"
@@ -298,7 +300,7 @@ def test_eval_recording_codes_tp_fp_fn_by_box_and_by_mask(tiny_root, tmp_path):
     gt = _png(out, "/fill/objects/gt")
     assert Code.FN.color in {tuple(v) for v in gt[gt[..., 3] == 255][:, :3]}
     info = _column(out, "/info", "TextDocument:text")[0][0]
-    n = sum(not g.iscrowd for g in data.images[0].of(Category.OBJECTS))
+    n = sum(not g.iscrowd for g in data.images[p].of(Category.OBJECTS))
     assert f"| objects | {n} | {n - 1}/1/1 | {n - 2}/2/2 |" in info
     legend = _column(out, "/legend", "Points2D:labels")[0]
     assert [Code.TP.value, Code.FP.value, Code.FN.value] == legend[:3]

@@ -132,3 +132,35 @@ def test_synth_cli_refuses_bad_input(tmp_path):
     code, _, err = run_cli("synth", tmp_path / "o", "--foregrounds", tmp_path / "missing")
     assert_one_line_error(code, err, 2, "manifest")
     assert not (tmp_path / "o").exists()
+
+
+def test_mini_preset_objects_are_larger_and_fewer_than_at_a_quarter(tmp_path):
+    """The mini preset's objects are at half size on quarter-size canvases (half as many per
+    image); ``--object-resolution 0.25`` gives back the quarter-size objects and ``--resolution``
+    alone the thesis's proportions (Table 3.3's counts). The manifest says which."""
+    import json
+
+    from momaviz.synth.generate import SPEC_GROUPS
+    from momaviz.twins import instance_sizes
+
+    cfg = dict(scale=0.5, seed=2, splits=(Split.VAL_S1,))
+    synthesize(tmp_path / "mini", SynthConfig(**cfg))
+    synthesize(tmp_path / "quarter", SynthConfig(object_resolution=0.25, **cfg))
+    sizes = {}
+    for name in ("mini", "quarter"):
+        data = load_split(tmp_path / name, Split.VAL_S1)
+        assert {(r.width, r.height) for r in data.images} <= {(480, 270), (240, 135), (120, 135), (135, 120)}
+        sizes[name] = instance_sizes(data.images)
+    for c in CATEGORIES:
+        assert sizes["mini"][c.value]["median_px2"] > 2.5 * sizes["quarter"][c.value]["median_px2"]
+    g = sizes["mini"][Category.GRASP_TYPES.value]
+    assert g["share_under_64_px2"] < 0.1 < sizes["quarter"][Category.GRASP_TYPES.value]["share_under_64_px2"]
+    gen = json.loads((tmp_path / "mini" / "dataset.json").read_text())["generator"]
+    assert gen["resolution"] == 0.25 and gen["object_resolution"] == 0.5
+    assert gen["objects_per_image"] == [[3, 5], [3, 5], [1, 3], [1, 2]]
+    thesis = SynthConfig(resolution=0.5)
+    assert thesis.object_res == 0.5 and [thesis.objects(i) for i in range(4)] == [
+        g.objects for g in SPEC_GROUPS
+    ]
+    code, _, err = run_cli("synth", tmp_path / "bad", "--object-resolution", "0")
+    assert_one_line_error(code, err, 2, "--object-resolution")

@@ -56,14 +56,20 @@ class Preset(StrEnum):
 
 @dataclass(frozen=True)
 class PresetSpec:
-    resolution: float  # output sizes and foregrounds are multiplied by this
+    resolution: float  # output sizes are multiplied by this
     train_counts: tuple[int, int, int, int]  # images per spec group in Train-S
     eval_counts: tuple[int, int, int, int]  # images per spec group in each val/test split
+    object_resolution: float | None = None  # foregrounds are multiplied by this (None: resolution)
+    objects: tuple[tuple[int, int], ...] | None = None  # objects per image per spec group (None: Table 3.3)
 
 
+# The mini preset keeps instance sizes nearer the thesis's: its canvases are a quarter of the
+# thesis's sizes, but its objects are at half size (4x the area they would have at a quarter) and
+# half as many per image, so a quarter-size canvas still holds objects that are not tiny
+# (README, "The mini preset"). --resolution R puts canvases and objects at R (the thesis's ratio).
 PRESETS = {
     Preset.FULL: PresetSpec(1.0, (2500, 2500, 2500, 2500), (1250, 0, 625, 625)),
-    Preset.MINI: PresetSpec(0.25, (40, 40, 40, 40), (20, 0, 10, 10)),
+    Preset.MINI: PresetSpec(0.25, (40, 40, 40, 40), (20, 0, 10, 10), 0.5, ((3, 5), (3, 5), (1, 3), (1, 2))),
 }
 
 MAX_ATTEMPTS = 20
@@ -86,7 +92,8 @@ class SynthConfig:
     jpeg_quality: int = 90
     foregrounds: str | None = None  # folder, or None for the built-in library
     backgrounds: str | None = None  # folder, or None for the procedural generator
-    resolution: float | None = None  # override the preset's
+    resolution: float | None = None  # override the preset's (canvases and objects)
+    object_resolution: float | None = None  # override the objects' only
     size: tuple[int, int] | None = None  # every image this (width, height), whatever its spec group
     workers: int = 1
     extra: dict = field(default_factory=dict)
@@ -102,10 +109,32 @@ class SynthConfig:
             raise UsageError(f"--size must be WIDTHxHEIGHT of at least 16x16, got {self.size}")
         if self.workers < 1:
             raise UsageError(f"--workers must be at least 1, got {self.workers}")
+        for name in ("resolution", "object_resolution"):
+            v = getattr(self, name)
+            if v is not None and not v > 0:
+                raise UsageError(f"--{name.replace('_', '-')} must be positive, got {v}")
 
     @property
     def res(self) -> float:
+        """The canvases' share of the thesis's image sizes."""
         return self.resolution if self.resolution is not None else PRESETS[self.preset].resolution
+
+    @property
+    def object_res(self) -> float:
+        """The foregrounds' share of their thesis size."""
+        if self.object_resolution is not None:
+            return self.object_resolution
+        spec = PRESETS[self.preset]
+        if self.resolution is not None or spec.object_resolution is None:
+            return self.res
+        return spec.object_resolution
+
+    def objects(self, group: int) -> tuple[int, int]:
+        """(fewest, most) objects per image in spec ``group``: Table 3.3's with ``--resolution`` alone
+        (the thesis's proportions), else the preset's."""
+        spec = PRESETS[self.preset].objects
+        thesis = self.resolution is not None and self.object_resolution is None
+        return spec[group] if spec is not None and not thesis else SPEC_GROUPS[group].objects
 
     def plan(self, split: Split) -> list[int]:
         """Images per spec group for ``split``."""
@@ -123,9 +152,9 @@ def _init_worker(cfg: SynthConfig, out_dir: str) -> None:
     cv2.setNumThreads(1)
     src: ForegroundSource
     if cfg.foregrounds:
-        src = FolderSource(Path(cfg.foregrounds), resolution=cfg.res)
+        src = FolderSource(Path(cfg.foregrounds), resolution=cfg.object_res)
     else:
-        src = BuiltinSource(cfg.seed, cfg.res)
+        src = BuiltinSource(cfg.seed, cfg.object_res)
     _STATE.update(
         cfg=cfg,
         src=src,
@@ -166,7 +195,8 @@ def _make_image(job: tuple[Split, int, int]) -> tuple[str, int, int, str, dict]:
         bg, bg_name = load_background(f, W, H), f"{pool.value}/{f.name}"
     cands = _candidates(split)
     for _attempt in range(MAX_ATTEMPTS):  # re-draw the rare layout in which every object is dropped
-        n_obj = int(rng.integers(g.objects[0], g.objects[1] + 1))
+        lo, hi = cfg.objects(group)
+        n_obj = int(rng.integers(lo, hi + 1))
         placements = []
         for _ in range(n_obj):
             cls = int(rng.integers(len(cands)))  # each object class equally likely
@@ -262,6 +292,8 @@ def synthesize(
                 "scale": cfg.scale,
                 "seed": cfg.seed,
                 "resolution": cfg.res,
+                "object_resolution": cfg.object_res,
+                "objects_per_image": [list(cfg.objects(i)) for i in range(len(SPEC_GROUPS))],
                 "size": list(cfg.size) if cfg.size else None,
                 "min_visible": cfg.min_visible,
                 "jpeg_quality": cfg.jpeg_quality,
