@@ -114,9 +114,14 @@ def read_json(path: str | os.PathLike, error: type[MomavizError], what: str = "J
     path = Path(path)
     if not path.is_file():
         raise error(f"{path}: {what} not found")
+    raw = path.read_bytes()
     try:
-        with path.open("rb") as f:
-            return json.load(f)
+        with gc_paused():
+            return msgspec.json.decode(raw)  # 2-3x the standard library's speed on COCO files
+    except msgspec.DecodeError:
+        pass  # NaN, an integer past 64 bits, or malformed: the standard library decides and explains
+    try:
+        return json.loads(raw)
     except json.JSONDecodeError as e:
         raise error(f"{path}: malformed JSON at line {e.lineno} column {e.colno}: {e.msg}") from None
     except UnicodeDecodeError:
