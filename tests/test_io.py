@@ -37,3 +37,17 @@ def test_malformed_json_names_file_line_and_column(tmp_path):
 def test_a_missing_file_names_what_was_expected(tmp_path):
     with pytest.raises(DatasetError, match="manifest not found"):
         read_json(tmp_path / "dataset.json", DatasetError, "manifest")
+
+
+def test_read_json_takes_what_the_standard_library_takes(tmp_path):
+    """msgspec reads first; what it refuses (NaN, integers past 64 bits) still reads as the standard
+    library reads it, and malformed JSON still names line and column."""
+    import math
+
+    p = tmp_path / "x.json"
+    p.write_text('{"a": [1, NaN], "b": 123456789012345678901234567890, "c": 0.1}')
+    got = read_json(p, DatasetError)
+    assert math.isnan(got["a"][1]) and got["b"] == 123456789012345678901234567890 and got["c"] == 0.1
+    p.write_text('{"a": [1,\n 2,, 3]}')
+    with pytest.raises(DatasetError, match=r"x.json: malformed JSON at line 2 column 4"):
+        read_json(p, DatasetError)
