@@ -22,7 +22,7 @@ from .dataset import GroundTruthHead
 from .errors import PredictionsError
 from .io import gc_paused
 from .taxonomy import CLASSES, Category, Split
-from .validate import bad_rle_counts
+from .validate import bad_rle_counts, rows_of
 
 
 class MatchBy(StrEnum):
@@ -134,16 +134,6 @@ def _numeric_stem_trap(gt: GroundTruthHead) -> str | None:
     return None
 
 
-def _rows_of(ids: np.ndarray, image_ids: np.ndarray) -> np.ndarray:
-    """(N,) int64 row of each id in ``image_ids`` (ids unique), -1 where it is not there."""
-    order = np.argsort(image_ids, kind="stable")
-    srt = image_ids[order]
-    at = np.searchsorted(srt, ids).clip(0, max(srt.size - 1, 0))
-    if not srt.size:
-        return np.full(ids.size, -1, np.int64)
-    return np.where(srt[at] == ids, order[at], -1).astype(np.int64)
-
-
 def _resolve_rows(
     path: Path, items: list[Result], gt: GroundTruthHead, split: Split, match_by: MatchBy
 ) -> tuple[np.ndarray, list[tuple[int, str]], MatchBy]:
@@ -167,7 +157,7 @@ def _resolve_rows(
         try:
             if set(map(type, ids)) != {int}:
                 raise TypeError("not all integers")  # np.fromiter would read "5" as 5
-            rows = _rows_of(np.fromiter(ids, np.int64, len(ids)), np.asarray(gt.image_ids, np.int64))
+            rows = rows_of(np.fromiter(ids, np.int64, len(ids)), np.asarray(gt.image_ids, np.int64))
         except (TypeError, OverflowError):  # a name, or an id past int64: entry by entry
             pos = {int(i): j for j, i in enumerate(gt.image_ids)}
             rows = np.array([pos.get(i, -1) if type(i) is int else -2 for i in ids], dtype=np.int64)

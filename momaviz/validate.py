@@ -222,10 +222,18 @@ def _decode_runs(
 
 def rle_runs(counts: str | bytes) -> np.ndarray:
     """Run lengths (int64) of one compressed COCO RLE string, by the decoder ``bad_rle_counts`` uses."""
-    raw = counts.encode("ascii") if isinstance(counts, str) else bytes(counts)
-    if not raw:
-        return np.zeros(0, np.int64)
-    return _decode_runs(np.frombuffer(raw, np.uint8) - np.uint8(48), np.array([len(raw)]))[0]
+    return rle_runs_many([counts])[0]
+
+
+def rows_of(ids: np.ndarray, table: np.ndarray) -> np.ndarray:
+    """(N,) int64: the row of each of ``ids`` in ``table`` (the first, if ``table`` repeats an id),
+    -1 where it is not there. One sorted search, no per-entry Python."""
+    if not table.size:
+        return np.full(ids.size, -1, np.int64)
+    order = np.argsort(table, kind="stable")
+    at = np.minimum(np.searchsorted(table, ids, sorter=order), table.size - 1)
+    row = order[at]
+    return np.where(table[row] == ids, row, -1).astype(np.int64)
 
 
 def rle_runs_many(counts: Sequence[str | bytes]) -> list[np.ndarray]:
@@ -387,12 +395,8 @@ def validate_coco_file(path: Path, category: Category, split: Split, rel: str | 
                 add(kind, f"annotations[{j}] (id {anns[j].id}, image {anns[j].image_id}): {msg}",
                     int(anns[j].image_id), int(anns[j].id))  # fmt: skip
 
-        order = np.argsort(img_ids, kind="stable")
-        pos = np.searchsorted(img_ids, iid, sorter=order) if len(ims) else np.zeros(n, np.int64)
-        pos = np.minimum(pos, max(len(ims) - 1, 0))
-        row = order[pos] if len(ims) else np.full(n, -1)
-        known = (img_ids[row] == iid) if len(ims) else np.zeros(n, bool)
-        row = np.where(known, row, -1)
+        row = rows_of(iid, img_ids)
+        known = row >= 0
         each(FindingKind.MALFORMED_FIELD, ~no_crowd_key & (isc != 0) & ~crowd,
              lambda j: f"'iscrowd' is {anns[j].iscrowd}, expected 0 or 1")  # fmt: skip
         # COCO engines mark "no match" with id 0 (pycocotools' gtm/dtm): an id < 1 corrupts matching
