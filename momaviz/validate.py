@@ -236,18 +236,24 @@ def rows_of(ids: np.ndarray, table: np.ndarray) -> np.ndarray:
     return np.where(table[row] == ids, row, -1).astype(np.int64)
 
 
-def rle_runs_many(counts: Sequence[str | bytes]) -> list[np.ndarray]:
-    """``rle_runs`` of each string, decoded in one vectorised pass (strings decode independently)."""
+def rle_runs_flat(counts: Sequence[str | bytes]) -> tuple[np.ndarray, np.ndarray]:
+    """``rle_runs`` of each string, decoded in one vectorised pass (strings decode independently):
+    all the run lengths (int64) one string after another, and how many each string has (int64)."""
     raws = [c.encode("ascii") if isinstance(c, str) else bytes(c) for c in counts]
     lens = np.fromiter(map(len, raws), np.int64, len(raws))
-    out = [np.zeros(0, np.int64)] * len(raws)
+    per = np.zeros(len(raws), np.int64)
     nz = np.flatnonzero(lens)
-    if nz.size:
-        c = np.frombuffer(b"".join(raws), np.uint8) - np.uint8(48)
-        cnts, _first, per, *_ = _decode_runs(c, lens[nz])
-        for i, runs in zip(nz.tolist(), np.split(cnts, np.cumsum(per)[:-1]), strict=True):
-            out[i] = runs
-    return out
+    if not nz.size:
+        return np.zeros(0, np.int64), per
+    c = np.frombuffer(b"".join(raws), np.uint8) - np.uint8(48)
+    cnts, _first, per[nz], *_ = _decode_runs(c, lens[nz])
+    return cnts, per
+
+
+def rle_runs_many(counts: Sequence[str | bytes]) -> list[np.ndarray]:
+    """``rle_runs`` of each string (``rle_runs_flat``, split)."""
+    cnts, per = rle_runs_flat(counts)
+    return np.split(cnts, np.cumsum(per)[:-1]) if len(per) else []
 
 
 def _rle_chunk(counts: list[str], areas: np.ndarray) -> np.ndarray:

@@ -1,13 +1,14 @@
 """The fill PNGs: overlapping instances stay distinguishable, colours and opacity as documented."""
 
 import io
+from pathlib import Path
 
 import numpy as np
 import pytest
 from PIL import Image
 
+from momaviz import fills
 from momaviz.geometry import rasterize
-from momaviz.record import fills
 
 RED, BLUE, WHITE = (230, 25, 75), (0, 130, 200), (255, 255, 255)
 
@@ -85,6 +86,23 @@ def test_empty_and_degenerate_inputs():
         fills.paint(80, 60, many)
 
 
+def _assert_crop_is(got, m, width=None, height=None):
+    """``got`` (a fill-scale crop or None) is full-resolution mask ``m`` at the fill pixels of a
+    ``width`` x ``height`` image (default: the mask's size)."""
+    h, w = m.shape
+    cw, ch = fills.canvas_size(width or w, height or h)
+    want = np.zeros((ch, cw), bool)
+    sub = m[::2, ::2].astype(bool)[:ch, :cw]
+    want[: sub.shape[0], : sub.shape[1]] = sub
+    if got is None:
+        assert not want.any()
+        return
+    crop, x0, y0 = got
+    canvas = np.zeros_like(want)
+    canvas[y0 : y0 + crop.shape[0], x0 : x0 + crop.shape[1]] = crop
+    assert np.array_equal(canvas, want)
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_rle_decoding_matches_pycocotools(seed):
     """``rle_counts`` and ``rle_crop`` against pycocotools' own decoder on random masks."""
@@ -102,39 +120,153 @@ def test_rle_decoding_matches_pycocotools(seed):
         assert counts.sum() == h * w
         flat = np.repeat(np.arange(len(counts)) % 2, counts).astype(np.uint8)
         assert np.array_equal(flat.reshape(w, h).T, m)  # column-major runs, 0s first
-        cw, ch = fills.canvas_size(w, h)
-        ref = m[::2, ::2].astype(bool)[:ch, :cw]
-        got = fills.rle_crop(rle, w, h)
-        if got is None:
-            assert not ref.any()
-            continue
-        crop, x0, y0 = got
-        canvas = np.zeros_like(ref)
-        canvas[y0 : y0 + crop.shape[0], x0 : x0 + crop.shape[1]] = crop
-        assert np.array_equal(canvas, ref)
+        _assert_crop_is(fills.rle_crop(rle, w, h), m)
     assert np.array_equal(fills.rle_counts({"size": [2, 2], "counts": [1, 2, 1]}), [1, 2, 1])  # uncompressed
 
 
-def test_batched_rle_crops_equal_one_by_one():
-    """``rle_crops`` (one decode for all masks) gives each mask's ``rle_crop``: empty masks, runs
-    as lists and compressed strings mixed."""
+def test_batched_rle_crops_match_pycocotools():
+    """``rle_crops`` decodes many masks in one pass: each crop equals pycocotools' decoded mask at
+    the fill pixels. Empty masks, full-height masks (runs that wrap into the next column), masks of
+    two heights, run lists and compressed strings mixed."""
     from pycocotools import mask as mask_utils
 
     rng = np.random.default_rng(7)
-    rles = []
-    for i in range(40):
-        m = np.zeros((50, 70), np.uint8)
-        if i % 7:
-            y0, x0 = (int(v) for v in rng.integers(0, 45, 2))
-            m[y0 : y0 + int(rng.integers(1, 30)), x0 : x0 + int(rng.integers(1, 40))] = 1
+    rles, masks = [], []
+    for i in range(60):
+        h, w = (50, 70) if i % 3 else (37, 70)
+        m = np.zeros((h, w), np.uint8)
+        if i % 7 == 0:
+            pass  # empty
+        elif i % 11 == 0:
+            m[:, int(rng.integers(0, 40)) :][:, : int(rng.integers(1, 20))] = (
+                1  # whole columns: wrapping runs
+            )
+        else:
+            for _ in range(int(rng.integers(1, 4))):
+                y0, x0 = int(rng.integers(0, h)), int(rng.integers(0, w))
+                m[y0 : y0 + int(rng.integers(1, 30)), x0 : x0 + int(rng.integers(1, 40))] = 1
         rle = mask_utils.encode(np.asfortranarray(m))
         if i % 5 == 0:
             rle = {"size": rle["size"], "counts": fills.rle_counts(rle).tolist()}
         rles.append(rle)
+        masks.append(m)
     batch = fills.rle_crops(rles, 70, 50)
-    assert sum(b is None for b in batch) >= 5
-    for rle, got in zip(rles, batch, strict=True):
-        want = fills.rle_crop(rle, 70, 50)
-        assert (got is None) == (want is None)
-        if got is not None:
-            assert np.array_equal(got[0], want[0]) and got[1:] == want[1:]
+    assert sum(b is None for b in batch) >= 8
+    for rle, m, got in zip(rles, masks, batch, strict=True):
+        ref = mask_utils.decode(
+            rle if isinstance(rle["counts"], bytes) else mask_utils.frPyObjects(rle, *rle["size"])
+        )
+        assert np.array_equal(ref, m)
+        _assert_crop_is(got, m, 70, 50)
+    assert fills.rle_crops([], 70, 50) == []
+
+
+def _reference_paint(width, height, stamps):
+    """RGBA of ``stamps`` pixel by pixel, as ``paint`` documents it (independent of its keys and palette)."""
+    import cv2
+
+    cw, ch = fills.canvas_size(width, height)
+    cover = np.zeros((ch, cw), int)
+    classes = [[set() for _ in range(cw)] for _ in range(ch)]
+    edge = np.full((ch, cw, 3), -1)
+    for s in stamps:
+        m = s.mask[: ch - s.y0, : cw - s.x0]
+        ys, xs = np.nonzero(m)
+        for y, x in zip(ys + s.y0, xs + s.x0, strict=True):
+            cover[y, x] += 1
+            classes[y][x].add(s.color)
+        k = np.ones((2 * s.width + 1,) * 2, np.uint8)
+        inner = cv2.erode(m.astype(np.uint8), k, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+        ey, ex = np.nonzero(m & (inner == 0))
+        edge[ey + s.y0, ex + s.x0] = s.edge
+    out = np.zeros((ch, cw, 4), int)
+    for y in range(ch):
+        for x in range(cw):
+            if edge[y, x, 0] >= 0:
+                out[y, x] = (*edge[y, x], 255)
+            elif cover[y, x]:
+                col = np.mean(sorted(classes[y][x]), axis=0)
+                out[y, x] = (*np.round(col), round(255 * (1 - (1 - fills.FILL_ALPHA) ** min(cover[y, x], 3))))
+    return out
+
+
+@pytest.mark.parametrize("n_colors", [2, 7, 12])
+def test_paint_equals_a_pixel_by_pixel_reference(n_colors):
+    """Byte keys (up to 6 colours), 16-bit keys (more), 4-bit and 8-bit palettes (many mixes): all
+    decode to what the documented rule gives pixel by pixel."""
+    rng = np.random.default_rng(n_colors)
+    palette = [tuple(int(v) for v in rng.integers(0, 256, 3)) for _ in range(n_colors)]
+    stamps = []
+    for i in range(3 * n_colors):
+        h, w = (int(v) for v in rng.integers(3, 25, 2))
+        m = rng.random((h, w)) < 0.8
+        x0, y0 = int(rng.integers(0, 45)), int(rng.integers(0, 30))
+        col = palette[i % n_colors]
+        edge = [WHITE, (255, 0, 255), (0, 0, 0), col][i % 4]
+        stamps.append(fills.Stamp(m, x0, y0, col, edge, 1 + i % 2))
+    png = fills.paint(110, 70, stamps)
+    assert np.array_equal(_rgba(png).astype(int), _reference_paint(110, 70, stamps))
+    depth = png[24]  # IHDR's bit depth
+    assert depth in (4, 8)
+
+
+def _fills_job(seed: int) -> list:
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(3):
+        items = []
+        for i in range(5):
+            x, y = (float(v) for v in rng.integers(0, 60, 2))
+            poly = np.array([[x, y], [x + 30, y + 2], [x + 20, y + 25]])
+            items.append(((poly,), RED if i % 2 else BLUE, WHITE, 1))
+        out.append(fills.Fill(96, 64, tuple(items)) if k != 1 else None)
+    return out
+
+
+def test_render_stream_in_processes_equals_in_line():
+    jobs = [(f"key{i}", _fills_job(i)) for i in range(12)]
+    inline = list(fills.render_stream(iter(jobs), workers=0))
+    parallel = list(fills.render_stream(iter(jobs), workers=2))
+    assert [k for k, _ in parallel] == [k for k, _ in jobs]
+    assert parallel == inline
+    assert all(pngs[1] is None and pngs[0] and pngs[2] for _, pngs in inline)
+
+
+def test_painting_processes_work_from_an_unguarded_script(tmp_path):
+    """The painting processes are plain subprocesses: a user's script without a ``__main__`` guard
+    (which ``multiprocessing``'s spawn would re-run and refuse) paints the same bytes."""
+    import hashlib
+    import os
+    import subprocess
+    import sys
+
+    script = tmp_path / "user_script.py"
+    script.write_text(
+        "import hashlib\n"
+        "from momaviz import fills\n"
+        "from tests.test_fills import _fills_job\n"
+        "jobs = [(i, _fills_job(i)) for i in range(6)]\n"
+        "h = hashlib.sha256()\n"
+        "for _, pngs in fills.render_stream(iter(jobs), workers=2):\n"
+        "    for p in pngs:\n"
+        "        h.update(p or b'-')\n"
+        "print(h.hexdigest())\n"
+    )
+    root = str(Path(fills.__file__).resolve().parent.parent)
+    env = {**os.environ, "PYTHONPATH": root}
+    r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=env, timeout=120)
+    assert r.returncode == 0, r.stderr
+    h = hashlib.sha256()
+    for _, pngs in fills.render_stream(((i, _fills_job(i)) for i in range(6)), workers=0):
+        for p in pngs:
+            h.update(p or b"-")
+    assert r.stdout.strip() == h.hexdigest()
+
+
+def test_a_failing_painting_process_is_reported():
+    many = tuple(
+        ((np.array([[0.0, 0.0], [9.0, 0.0], [0.0, 9.0]]),), (i, 0, 0), WHITE, 1)
+        for i in range(fills.MAX_COLORS + 1)
+    )
+    with pytest.raises(RuntimeError, match="fill painting failed: ValueError: fills.paint mixes at most"):
+        list(fills.render_stream(iter([(0, [fills.Fill(40, 40, many)])]), workers=1))

@@ -42,10 +42,12 @@ def _blueprint_text(path) -> str:
 
 def _column(path, entity, column):
     """One component column of ``entity``, one list entry per logged row in timeline order (an
-    empty list for a row that did not log the component)."""
+    empty list for a row that did not log the component; static rows only where they hold it)."""
     rows = []
     for ch in RrdReader(path).store().stream().filter(content=entity).to_chunks():
         rb = ch.to_record_batch()
+        if "image" not in rb.schema.names and column not in rb.schema.names:
+            continue  # a static row of other components (an entity's radii, draw order)
         t = rb.column("image").to_pylist() if "image" in rb.schema.names else [None] * rb.num_rows
         v = rb.column(column).to_pylist() if column in rb.schema.names else [[]] * rb.num_rows
         rows += [(-1 if a is None else a, b or []) for a, b in zip(t, v, strict=True)]
@@ -53,7 +55,9 @@ def _column(path, entity, column):
 
 
 def _rows(path, entity):
-    return sum(ch.num_rows for ch in RrdReader(path).store().stream().filter(content=entity).to_chunks())
+    """Rows of ``entity`` on the image timeline (its static row, if any, not counted)."""
+    chunks = RrdReader(path).store().stream().filter(content=entity).to_chunks()
+    return sum(ch.num_rows for ch in chunks if "image" in ch.to_record_batch().schema.names)
 
 
 def test_view_recording_has_images_layers_and_blueprint(tiny_root, tmp_path):
@@ -94,6 +98,71 @@ def test_view_check_logs_findings(tiny_copy, tmp_path):
     assert "1 error(s)" in stdout and out.is_file()
     text = _column(out, "/findings", "TextDocument:text")
     assert "missing_image" in repr(text)
+    # the missing image's frame clears /image (the previous image does not linger); the other shows
+    names = [i.file_name for i in load_split(tiny_copy, Split.VAL_S1, strict=False).images[:2]]
+    cleared = {t for t, _ in _raw_rows(out, "/image", "Clear:is_recursive")}
+    shown = {t for t, v in _raw_rows(out, "/image", "EncodedImage:blob") if v}
+    assert cleared == {names.index("000001.jpg")} and shown == {1 - names.index("000001.jpg")}
+
+
+def _raw_rows(path, entity, column):
+    """(frame, value) of every temporal row of ``entity`` in a chunk holding ``column``; the value
+    as stored (None: the row does not set it, [] : it sets it to nothing)."""
+    out = []
+    for ch in RrdReader(path).store().stream().filter(content=entity).to_chunks():
+        rb = ch.to_record_batch()
+        if "image" in rb.schema.names and column in rb.schema.names:
+            out += zip(rb.column("image").to_pylist(), rb.column(column).to_pylist(), strict=True)
+    return sorted(out, key=lambda r: r[0])
+
+
+def test_a_row_without_labels_or_colours_does_not_inherit_the_previous_ones(tmp_path):
+    """The viewer reads each component at its latest time: frame 1 (plain boxes, no labels) must say
+    "no labels, no colours" rather than leave them out, or it would show frame 0's."""
+    import numpy as np
+    import rerun.blueprint as rrb
+
+    from momaviz.record.common import Boxes, Frames, Layer, _save, new_recording
+
+    def boxes(n, colors, labels):
+        xyxy = np.tile(np.array([[1, 1, 5, 5]], np.float32), (n, 1))
+        return Boxes("objects/gt/boxes", xyxy, np.ones(n, np.uint16), colors, labels, 1.0, False)
+
+    out = tmp_path / "rows.rrd"
+    frames_in = [
+        boxes(2, np.array([[255, 0, 255]] * 2, np.uint8), ["FP 0.40", "FP 0.30"]),
+        boxes(3, None, None),
+        boxes(0, None, None),
+    ]
+
+    def fill(rec, rows: Frames) -> None:
+        for t, b in enumerate(frames_in):
+            rows.image(t, None, f"frame {t}")
+            rows.layer(t, Layer("objects/gt", None, (b,)), None)
+            rows.next_frame()
+
+    _save(out, new_recording("test", "rows"), rrb.Blueprint(), fill)
+    labels = _raw_rows(out, "/objects/gt/boxes", "Boxes2D:labels")
+    colors = _raw_rows(out, "/objects/gt/boxes", "Boxes2D:colors")
+    assert labels == [(0, ["FP 0.40", "FP 0.30"]), (1, []), (2, [])]
+    assert [len(c) for _, c in colors] == [2, 0, 0]
+    assert [len(v) for _, v in _raw_rows(out, "/objects/gt/boxes", "Boxes2D:centers")] == [2, 3, 0]
+    assert [t for t, _ in _raw_rows(out, "/fill/objects/gt", "Clear:is_recursive")] == [0, 1, 2]
+
+
+def test_recording_painted_in_processes_equals_painted_in_line(tiny_root, tmp_path, monkeypatch):
+    """Long recordings paint their fills in worker processes (``fills.workers_for``): same content."""
+    import os
+
+    from momaviz import fills
+
+    assert fills.workers_for(None) == 0 and fills.workers_for(fills.PARALLEL_MIN - 1) == 0  # in line
+    assert fills.workers_for(fills.PARALLEL_MIN) == min(os.cpu_count() or 1, 4)
+    a, b = tmp_path / "a.rrd", tmp_path / "b.rrd"
+    record_view(a, tiny_root, [Split.VAL_S1, Split.TEST_I], limit=4)
+    monkeypatch.setattr(fills, "workers_for", lambda n: 2)
+    record_view(b, tiny_root, [Split.VAL_S1, Split.TEST_I], limit=4)
+    assert _content(a) == _content(b)
 
 
 def _rgba(packed: int) -> tuple[int, int, int]:
@@ -115,8 +184,8 @@ def test_view_fills_legend_and_instance_counts(tiny_root, tmp_path):
 
     import numpy as np
 
+    from momaviz import fills
     from momaviz.geometry import rasterize
-    from momaviz.record import fills
     from momaviz.record.common import Code
     from momaviz.taxonomy import CLASSES, COLORS
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 import rerun as rr
@@ -15,13 +15,16 @@ from .common import (
     INFO,
     TABLES,
     Drawn,
+    Frame,
+    Frames,
     _save,
+    image_md,
     log_contexts,
-    log_image,
-    log_layer,
+    log_frames,
     make_layer,
     new_recording,
     pred_path,
+    read_image,
 )
 
 
@@ -58,10 +61,7 @@ def record_analysis(
     n = 0
     obj = Category.OBJECTS
 
-    def fill(rec: rr.RecordingStream) -> None:
-        nonlocal n
-        log_contexts(rec)
-        rec.log(TABLES, rr.TextDocument(report_md, media_type=rr.MediaType.MARKDOWN), static=True)
+    def items() -> Iterator[Frame]:
         for s in splits:
             menus = doc["splits"].get(s.value, {}).get("grasp_menu", {}).get("menus", {})
             if not menus:
@@ -81,13 +81,14 @@ def record_analysis(
                     )
                     or "no object detected"
                 )
-                log_image(rec, n, s, data, img, "\n### Grasp menus\n" + md)
-                log_layer(
-                    rec, make_layer(pred_path(obj), obj, img.width, img.height, [menu_drawn(o) for o in objs])
-                )
-                n += 1
-                if progress:
-                    progress(1)
+                layer = make_layer(pred_path(obj), obj, img.width, img.height, [menu_drawn(o) for o in objs])
+                yield Frame(read_image(data, img), image_md(s, img, "\n### Grasp menus\n" + md), [layer])
+
+    def fill(rec: rr.RecordingStream, frames: Frames) -> None:
+        nonlocal n
+        log_contexts(rec)
+        rec.log(TABLES, rr.TextDocument(report_md, media_type=rr.MediaType.MARKDOWN), static=True)
+        n = log_frames(frames, items(), 0, progress)  # boxes only: nothing to paint
 
     bp = rrb.Blueprint(
         rrb.Tabs(

@@ -1,5 +1,5 @@
 """What every recording shares: entity paths, the fixed recording id, annotation contexts, the
-image and instance loggers, and the atomic save."""
+per-image rows (``Frames``: sent column-wise), the layers of instances, and the atomic save."""
 
 from __future__ import annotations
 
@@ -13,12 +13,12 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from .. import fills
 from ..dataset import ImageRecord, Instance, SplitData
 from ..detections import rle_for_pycocotools
 from ..errors import UsageError
 from ..io import atomic_path
 from ..taxonomy import CATEGORIES, CLASSES, COLORS, Category, Split
-from . import fills
 
 APP_ID = "momaviz"
 TIMELINE = "image"
@@ -112,15 +112,15 @@ def log_contexts(rec: rr.RecordingStream, roots: Iterable[str] = ()) -> None:
 
 @dataclass(frozen=True, eq=False)
 class Drawn:
-    """One instance as a recording draws it. ``box_xyxy`` in image pixels; ``crop`` its mask at the
-    fill scale (``fills.polygon_crop`` / ``rle_crop``) or None for a box only; ``box_code`` and
+    """One instance as a recording draws it. ``box_xyxy`` in image pixels; ``shape`` its mask
+    (``fills.Shape``: polygons or an RLE, painted later) or None for a box only; ``box_code`` and
     ``mask_code`` its standing under box IoU and mask IoU; ``hover`` text shown on hover besides the
     class (which the annotation context names), ``shown`` a short label drawn on the image (only
     where it is the news) or None."""
 
     class_id: int  # 0-based
     box_xyxy: tuple[float, float, float, float]
-    crop: tuple[np.ndarray, int, int] | None
+    shape: fills.Shape | None
     box_code: Code = Code.PLAIN
     mask_code: Code = Code.PLAIN
     hover: str = ""
@@ -138,21 +138,18 @@ def drawn_from_instance(
 ) -> Drawn:
     """A ground-truth instance (polygons, or the RLE of a crowd / mask annotation) ready to draw."""
     if inst.polygons:
-        crop = fills.polygon_crop(inst.polygons, width, height)
+        shape: fills.Shape | None = tuple(inst.polygons)
     elif inst.rle is not None:
-        crop = fills.rle_crop(rle_for_pycocotools(inst.rle), width, height)
+        shape = rle_for_pycocotools(inst.rle)
     else:
-        crop = None
+        shape = None
     hover = "" if 0 <= inst.class_id < len(CLASSES[category]) else class_name(category, inst.class_id)
-    return Drawn(inst.class_id, inst.bbox_xyxy, crop, box_code, mask_code, hover, shown)
+    return Drawn(inst.class_id, inst.bbox_xyxy, shape, box_code, mask_code, hover, shown)
 
 
 def _color(category: Category, class_id: int) -> tuple[int, int, int]:
     names = COLORS[category]
     return names[class_id] if 0 <= class_id < len(names) else (128, 128, 128)
-
-
-EMPTY_PNG = fills.paint(1, 1, [])  # a fully transparent pixel
 
 
 def fill_path(path: str) -> str:
@@ -171,57 +168,193 @@ def layer_contents(path: str) -> list[str]:
 
 
 @dataclass(frozen=True, eq=False)
-class Layer:
-    """One layer ready to log: the fill PNG (None: nothing to fill) and the box archetypes by entity
-    path. (Preparing layers in worker threads was measured slower than in line: the GIL.)"""
+class Boxes:
+    """One row of a boxes entity: ``xyxy`` (N, 4) float32 in image pixels, ``class_ids`` (N,) 1-based,
+    ``colors`` (N, 3) uint8 or None (the annotation context's class colours), ``labels`` N strings or
+    None; ``radius`` (UI points, every box) and ``show_labels``."""
 
     path: str
-    png: bytes | None
-    boxes: tuple[tuple[str, rr.Boxes2D], ...]
+    xyxy: np.ndarray
+    class_ids: np.ndarray
+    colors: np.ndarray | None
+    labels: list[str] | None
+    radius: float
+    show_labels: bool
+
+
+@dataclass(frozen=True, eq=False)
+class Layer:
+    """One layer of an image: what its fill PNG shows (``fills.Fill``, painted by ``log_frames``; None:
+    nothing to fill) and its rows of boxes."""
+
+    path: str
+    fill: fills.Fill | None
+    boxes: tuple[Boxes, ...]
 
 
 def make_layer(
     path: str, category: Category, width: int, height: int, items: Sequence[Drawn], labelled: bool = True
 ) -> Layer:
-    """``items`` as a layer: ``fill_path(path)`` (PNG of translucent class fills with code-coloured
+    """``items`` as a layer: ``fill_path(path)`` (translucent class fills with code-coloured
     outlines), ``path/boxes`` (quiet boxes, class and ``hover`` on hover) and, if ``labelled``,
     ``path/errors`` (boxes with a short visible label; a layer that never has any skips it)."""
-    stamps = []
+    shaped = []
     for d in items:
-        if d.crop is None:
+        if d.shape is None:
             continue
         col = _color(category, d.class_id)
-        stamps.append(fills.Stamp(*d.crop, color=col, edge=d.mask_code.color or col, width=d.mask_code.width))
-    png = fills.paint(width, height, stamps) if stamps else None
+        shaped.append((d.shape, col, d.mask_code.color or col, d.mask_code.width))
+    fill = fills.Fill(width, height, tuple(shaped)) if shaped else None
     boxes = []
     for part, sel, radius in (("boxes", False, 1.0), ("errors", True, 2.0))[: 2 if labelled else 1]:
         its = [d for d in items if (d.shown is not None) == sel]
-        labels = [d.shown if sel else d.hover for d in its]
-        arch = rr.Boxes2D(
-            array=np.array([d.box_xyxy for d in its], np.float32).reshape(-1, 4),
-            array_format=rr.Box2DFormat.XYXY,
-            class_ids=[d.class_id + 1 for d in its],
-            labels=labels if any(labels) else None,
-            colors=[d.box_code.color or _color(category, d.class_id) for d in its]
-            if any(d.box_code is not Code.PLAIN for d in its)
-            else None,  # plain boxes take the class colour from the annotation context
-            radii=rr.Radius.ui_points(radius),
-            show_labels=sel,
+        labels = [(d.shown or "") if sel else d.hover for d in its]
+        coded = any(d.box_code is not Code.PLAIN for d in its)
+        boxes.append(
+            Boxes(
+                f"{path}/{part}",
+                np.array([d.box_xyxy for d in its], np.float32).reshape(-1, 4),
+                np.array([d.class_id + 1 for d in its], np.uint16),
+                # plain boxes take the class colour from the annotation context
+                np.array([d.box_code.color or _color(category, d.class_id) for d in its], np.uint8)
+                if coded
+                else None,
+                labels if any(labels) else None,
+                radius,
+                sel,
+            )
         )
-        boxes.append((f"{path}/{part}", arch))
-    return Layer(path, png, tuple(boxes))
+    return Layer(path, fill, tuple(boxes))
 
 
-def log_layer(rec: rr.RecordingStream, layer: Layer) -> None:
-    """Log a layer at the current time; an empty fill is cleared so the previous image's does not linger."""
-    if layer.png is not None:
-        rec.log(
-            fill_path(layer.path), rr.EncodedImage(contents=layer.png, media_type="image/png", draw_order=5.0)
-        )
-    else:
-        rec.log(fill_path(layer.path), rr.Clear(recursive=False))
-    for path, arch in layer.boxes:
-        rec.log(path, arch)
+def image_md(split: Split, img: ImageRecord, extra_md: str = "") -> str:
+    """The per-image panel: split, file, id, size, instances per category, then ``extra_md``."""
+    counts = " | ".join(f"{c.value}: {len(img.of(c))}" for c in CATEGORIES)
+    return f"**{split.display}** `{img.file_name}` (id {img.id}, {img.width}x{img.height})\n\n{counts}\n{extra_md}"
+
+
+FRAME_BATCH = 64  # images per column-wise send: one chunk per entity and batch
+
+
+class Frames:
+    """The per-image rows of a recording, buffered and sent column-wise (``send_columns``) every
+    ``FRAME_BATCH`` images: a chunk per entity and batch instead of an archetype per row. Every row
+    carries every component of its entity (an empty list where it has none), because the viewer
+    reads each component at its latest time: a row without labels or colours would show the
+    previous image's. A row with no image or no fill is a ``Clear`` (nothing lingers either)."""
+
+    def __init__(self, rec: rr.RecordingStream) -> None:
+        self.rec = rec
+        self._blobs: dict[str, list[tuple[int, bytes | None, str, float | None]]] = {}
+        self._texts: dict[str, list[tuple[int, str]]] = {}
+        self._boxes: dict[str, list[tuple[int, Boxes]]] = {}
+        self._pending = 0
+
+    def blob(
+        self, frame: int, path: str, blob: bytes | None, media_type: str, draw_order: float | None = None
+    ) -> None:
+        """An encoded image (JPEG, PNG) at ``frame``; None or empty: a ``Clear``."""
+        self._blobs.setdefault(path, []).append((frame, blob or None, media_type, draw_order))
+
+    def text(self, frame: int, path: str, md: str) -> None:
+        """A markdown document at ``frame``."""
+        self._texts.setdefault(path, []).append((frame, md))
+
+    def image(self, frame: int, contents: bytes | None, info_md: str, media_type: str = "image/jpeg") -> None:
+        """The image as its file's bytes (no re-encode) and its info panel."""
+        self.blob(frame, IMAGE, contents, media_type)
+        self.text(frame, INFO, info_md)
+
+    def layer(self, frame: int, layer: Layer, png: bytes | None) -> None:
+        """A layer's fill (``png``, painted from ``layer.fill``) and boxes at ``frame``."""
+        self.blob(frame, fill_path(layer.path), png, "image/png", draw_order=5.0)
+        for b in layer.boxes:
+            self._boxes.setdefault(b.path, []).append((frame, b))
+
+    def next_frame(self) -> None:
+        self._pending += 1
+        if self._pending >= FRAME_BATCH:
+            self.flush()
+
+    def _send(self, path: str, frames: Sequence[int], columns: Iterable[rr.ComponentColumn]) -> None:
+        self.rec.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, sequence=frames)], columns=columns)
+
+    def flush(self) -> None:
+        """Send every buffered row."""
+        for path, rows in self._blobs.items():
+            full = [r for r in rows if r[1] is not None]
+            if full:
+                orders = [r[3] for r in full]
+                cols = rr.EncodedImage.columns(
+                    blob=[r[1] for r in full],
+                    media_type=[r[2] for r in full],
+                    draw_order=orders if None not in orders else None,
+                )
+                self._send(path, [r[0] for r in full], cols)
+            empty = [r[0] for r in rows if r[1] is None]
+            if empty:
+                self._send(path, empty, rr.Clear.columns(is_recursive=[False] * len(empty)))
+        for path, trows in self._texts.items():
+            cols = rr.TextDocument.columns(
+                text=[t for _, t in trows], media_type=[rr.MediaType.MARKDOWN] * len(trows)
+            )
+            self._send(path, [f for f, _ in trows], cols)
+        for path, brows in self._boxes.items():
+            bs = [b for _, b in brows]
+            n = [len(b.xyxy) for b in bs]
+            xyxy = np.concatenate([b.xyxy for b in bs])
+            cols = list(
+                rr.Boxes2D.columns(
+                    centers=(xyxy[:, :2] + xyxy[:, 2:]) / 2,
+                    half_sizes=(xyxy[:, 2:] - xyxy[:, :2]) / 2,
+                    class_ids=np.concatenate([b.class_ids for b in bs]),
+                ).partition(n)
+            )
+            cols += rr.Boxes2D.columns(  # the entity's style, one value a row (a chunk of its own costs more)
+                radii=np.array([rr.Radius.ui_points(b.radius) for b in bs], np.float32),
+                show_labels=np.array([b.show_labels for b in bs]),
+            )
+            colors = [b.colors for b in bs if b.colors is not None]
+            cols += rr.Boxes2D.columns(
+                colors=np.concatenate(colors) if colors else np.zeros((0, 3), np.uint8)
+            ).partition([k if b.colors is not None else 0 for k, b in zip(n, bs, strict=True)])
+            cols += rr.Boxes2D.columns(labels=[t for b in bs for t in b.labels or []]).partition(
+                [k if b.labels is not None else 0 for k, b in zip(n, bs, strict=True)]
+            )
+            self._send(path, [f for f, _ in brows], cols)
+        self._blobs, self._texts, self._boxes = {}, {}, {}
+        self._pending = 0
+
+
+@dataclass(frozen=True, eq=False)
+class Frame:
+    """One image as a recording logs it: the file's bytes (``media_type``), the info panel's
+    markdown and the layers."""
+
+    contents: bytes | None
+    info_md: str
+    layers: Sequence[Layer]
+    media_type: str = "image/jpeg"
+
+
+def log_frames(
+    frames: Frames,
+    items: Iterable[Frame],
+    workers: int = 0,
+    progress: Callable[[int], None] | None = None,
+) -> int:
+    """Log ``items`` at frames 0, 1, ... with their layers' fills painted (``fills.render_stream``:
+    in ``workers`` processes, or in line for 0); returns the images logged."""
+    n = 0
+    for fr, pngs in fills.render_stream(((f, [la.fill for la in f.layers]) for f in items), workers):
+        frames.image(n, fr.contents, fr.info_md, fr.media_type)
+        for layer, png in zip(fr.layers, pngs, strict=True):
+            frames.layer(n, layer, png)
+        frames.next_frame()
+        n += 1
+        if progress:
+            progress(1)
+    return n
 
 
 def log_legend(rec: rr.RecordingStream, codes: Sequence[Code]) -> None:
@@ -268,27 +401,6 @@ def read_image(data: SplitData, img: ImageRecord) -> bytes:
     return path.read_bytes() if path.is_file() else b""
 
 
-def log_image(
-    rec: rr.RecordingStream,
-    frame: int,
-    split: Split,
-    data: SplitData,
-    img: ImageRecord,
-    extra_md: str = "",
-    contents: bytes | None = None,
-) -> None:
-    """The image (JPEG bytes as they are, no re-encode; ``contents`` if already read) and its info
-    document at ``frame``."""
-    rec.set_time(TIMELINE, sequence=frame)
-    if contents is None:
-        contents = read_image(data, img)
-    if contents:
-        rec.log(IMAGE, rr.EncodedImage(contents=contents, media_type="image/jpeg"))
-    counts = " | ".join(f"{c.value}: {len(img.of(c))}" for c in CATEGORIES)
-    md = f"**{split.display}** `{img.file_name}` (id {img.id}, {img.width}x{img.height})\n\n{counts}\n{extra_md}"
-    rec.log(INFO, rr.TextDocument(md, media_type=rr.MediaType.MARKDOWN))
-
-
 _PANELS = (
     rrb.BlueprintPanel(state="collapsed"),
     rrb.SelectionPanel(state="collapsed"),
@@ -300,11 +412,13 @@ def _save(
     path: Path,
     rec: rr.RecordingStream,
     bp: rrb.Blueprint,
-    fill: Callable[[rr.RecordingStream], None],
+    fill: Callable[[rr.RecordingStream, Frames], None],
     tab: str | None = None,
 ) -> None:
-    """Write the recording to a temporary file and rename it into place when complete; ``tab``: the
-    name of the tab the viewer opens on (default: the first)."""
+    """Write the recording to a temporary file and rename it into place when complete: ``fill``
+    logs the static entities to the stream and the per-image rows to the ``Frames`` (sent as they
+    fill up, and the rest at the end); ``tab``: the name of the tab the viewer opens on (default:
+    the first)."""
     if tab is not None:
         names = [str(getattr(v, "name", "")) for v in getattr(bp.root_container, "contents", [])]
         if tab not in names:
@@ -312,6 +426,8 @@ def _save(
         bp.root_container.active_tab = names.index(tab)  # type: ignore[union-attr]  (by name: views only)
     with atomic_path(path) as tmp:
         rec.save(str(tmp), default_blueprint=bp)
-        fill(rec)
+        frames = Frames(rec)
+        fill(rec, frames)
+        frames.flush()
         rec.flush()
         rec.disconnect()

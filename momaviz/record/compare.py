@@ -11,6 +11,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from .. import fills
 from ..curves import curves_from_doc
 from ..dataset import ImageRecord
 from ..matching import ComparedSplit, ImageMatch, disagreements
@@ -22,16 +23,17 @@ from .common import (
     TABLES,
     Code,
     Drawn,
-    Layer,
+    Frame,
+    Frames,
     _save,
     drawn_from_instance,
     gt_path,
+    image_md,
     layer_contents,
     legend_view,
     log_contexts,
     log_fill_transform,
-    log_image,
-    log_layer,
+    log_frames,
     log_legend,
     make_layer,
     new_recording,
@@ -156,7 +158,7 @@ def record_comparison(
             colors.append(MODEL_COLORS[k % len(MODEL_COLORS)])
     n = 0
 
-    def fill(rec: rr.RecordingStream) -> None:
+    def fill(rec: rr.RecordingStream, frames: Frames) -> None:
         nonlocal n
         log_contexts(rec, roots=[model_root(k) for k in range(len(names))])
         log_fill_transform(rec)
@@ -168,7 +170,7 @@ def record_comparison(
             log_grid(rec, LOSS_ROOT, loss_cells(curves, colors))
         jobs = [(cs, img) for cs in compared for img in cs.images]
 
-        def prepare(job: tuple[ComparedSplit, ImageRecord]) -> tuple[bytes, list[Layer]]:
+        def frame(job: tuple[ComparedSplit, ImageRecord]) -> Frame:
             cs, img = job
             layers = []
             for c in CATEGORIES:
@@ -179,15 +181,11 @@ def record_comparison(
                     layers.append(
                         make_layer(model_path(k, c), c, img.width, img.height, drawn_model(img, c, mc))
                     )
-            return read_image(cs.data, img), layers
+            return Frame(
+                read_image(cs.data, img), image_md(cs.split, img, compare_summary(cs, img, names)), layers
+            )
 
-        for (cs, img), (contents, layers) in zip(jobs, map(prepare, jobs), strict=True):
-            log_image(rec, n, cs.split, cs.data, img, compare_summary(cs, img, names), contents)
-            for layer in layers:
-                log_layer(rec, layer)
-            n += 1
-            if progress:
-                progress(1)
+        n = log_frames(frames, map(frame, jobs), fills.workers_for(len(jobs)), progress)
 
     _save(Path(out), rec, compare_blueprint(names, splits, bool(curves)), fill, tab)
     return n

@@ -12,20 +12,19 @@ import rerun.blueprint as rrb
 from ..detect import FrameDetections
 from ..detections import Result, rle_for_pycocotools
 from ..taxonomy import CATEGORIES, CLASSES, Category
-from . import fills
 from .analysis import menu_label
 from .common import (
     _PANELS,
-    IMAGE,
     INFO,
-    TIMELINE,
     Drawn,
+    Frame,
+    Frames,
     _save,
     layer_contents,
     legend_view,
     log_contexts,
     log_fill_transform,
-    log_layer,
+    log_frames,
     log_legend,
     make_layer,
     new_recording,
@@ -58,8 +57,8 @@ def detect_blueprint() -> rrb.Blueprint:
 
 def _drawn(c: Category, r: Result, w: int, h: int, shown: str | None) -> Drawn:
     x, y, bw, bh = r.bbox or (0.0, 0.0, 0.0, 0.0)
-    crop = fills.rle_crop(rle_for_pycocotools(r.segmentation), w, h) if r.segmentation is not None else None
-    return Drawn(r.category_id - 1, (x, y, x + bw, y + bh), crop, hover=f"{r.score:.2f}", shown=shown)
+    shape = rle_for_pycocotools(r.segmentation) if r.segmentation is not None else None
+    return Drawn(r.category_id - 1, (x, y, x + bw, y + bh), shape, hover=f"{r.score:.2f}", shown=shown)
 
 
 def menus_markdown(fd: FrameDetections) -> str:
@@ -88,24 +87,25 @@ def record_detections(
     rec = new_recording("detect", key)
     n = 0
 
-    def fill(rec: rr.RecordingStream) -> None:
+    def frame(fd: FrameDetections) -> Frame:
+        h, w = fd.frame.rgb.shape[:2]
+        objs = [r for r in fd.results.get(Category.OBJECTS, []) if r.segmentation is not None]
+        labels = {id(r): menu_label(m) for r, m in zip(objs, fd.menus, strict=True)}
+        layers = [
+            make_layer(
+                pred_path(c), c, w, h, [_drawn(c, r, w, h, labels.get(id(r))) for r in fd.results.get(c, [])],
+                labelled=c is Category.OBJECTS,
+            )
+            for c in CATEGORIES
+        ]  # fmt: skip
+        return Frame(fd.frame.encoded, menus_markdown(fd), layers, fd.frame.media_type)
+
+    def fill(rec: rr.RecordingStream, rows: Frames) -> None:
         nonlocal n
         log_contexts(rec)
         log_fill_transform(rec)
         log_legend(rec, ())
-        for fd in frames:
-            h, w = fd.frame.rgb.shape[:2]
-            rec.set_time(TIMELINE, sequence=n)
-            rec.log(IMAGE, rr.EncodedImage(contents=fd.frame.encoded, media_type=fd.frame.media_type))
-            rec.log(INFO, rr.TextDocument(menus_markdown(fd), media_type=rr.MediaType.MARKDOWN))
-            objs = [r for r in fd.results.get(Category.OBJECTS, []) if r.segmentation is not None]
-            labels = {id(r): menu_label(m) for r, m in zip(objs, fd.menus, strict=True)}
-            for c in CATEGORIES:
-                items = [_drawn(c, r, w, h, labels.get(id(r))) for r in fd.results.get(c, [])]
-                log_layer(rec, make_layer(pred_path(c), c, w, h, items, labelled=c is Category.OBJECTS))
-            n += 1
-            if progress:
-                progress(1)
+        n = log_frames(rows, map(frame, frames), 0, progress)  # a stream: painted in line
 
     _save(Path(out), rec, detect_blueprint(), fill)
     return n

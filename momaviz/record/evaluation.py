@@ -9,6 +9,7 @@ from pathlib import Path
 import rerun as rr
 import rerun.blueprint as rrb
 
+from .. import fills
 from ..curves import curves_from_doc
 from ..dataset import ImageRecord
 from ..detections import rle_for_pycocotools
@@ -16,23 +17,23 @@ from ..matching import ImageMatch, SplitMatches, image_errors
 from ..protocol import IOU_TYPES
 from ..results import ResultsDoc
 from ..taxonomy import CATEGORIES, CLASSES, Category, Split
-from . import fills
 from .common import (
     _PANELS,
     INFO,
     TABLES,
     Code,
     Drawn,
-    Layer,
+    Frame,
+    Frames,
     _save,
     drawn_from_instance,
     gt_path,
+    image_md,
     layer_contents,
     legend_view,
     log_contexts,
     log_fill_transform,
-    log_image,
-    log_layer,
+    log_frames,
     log_legend,
     make_layer,
     new_recording,
@@ -109,15 +110,13 @@ def drawn_predictions(img: ImageRecord, c: Category, m: ImageMatch) -> list[Draw
     the score is on hover for all and drawn only on false positives."""
     tp_mask = m.det_tp_mask if m.det_tp_mask is not None else m.det_tp
     out = []
-    segs = [rle_for_pycocotools(r.segmentation) for r in m.detections if r.segmentation is not None]
-    crops = iter(fills.rle_crops(segs, img.width, img.height))
     for r, box, ok_box, ok_mask in zip(m.detections, m.det_boxes_xywh, m.det_tp, tp_mask, strict=True):
-        crop = next(crops) if r.segmentation is not None else None
+        shape = rle_for_pycocotools(r.segmentation) if r.segmentation is not None else None
         bc, mc = _code(bool(ok_box), Code.FP), _code(bool(ok_mask), Code.FP)
         x, y, w, h = (float(v) for v in box)
         hover = f"{r.score:.2f}" + ("" if ok_mask else " (mask FP)")  # the class: from the context
         shown = None if ok_box else f"FP {r.score:.2f}"  # an FP under mask IoU only: the magenta outline
-        out.append(Drawn(r.category_id - 1, (x, y, x + w, y + h), crop, bc, mc, hover, shown))
+        out.append(Drawn(r.category_id - 1, (x, y, x + w, y + h), shape, bc, mc, hover, shown))
     return out
 
 
@@ -158,7 +157,7 @@ def record_evaluation(
     curves = curves_from_doc(doc)
     n = 0
 
-    def fill(rec: rr.RecordingStream) -> None:
+    def fill(rec: rr.RecordingStream, frames: Frames) -> None:
         nonlocal n
         log_contexts(rec)
         log_fill_transform(rec)
@@ -169,7 +168,7 @@ def record_evaluation(
             log_grid(rec, LOSS_ROOT, loss_cells(curves, MODEL_COLORS))
         jobs = [(sm, img) for sm in matches for img in sm.images]
 
-        def prepare(job: tuple[SplitMatches, ImageRecord]) -> tuple[bytes, list[Layer]]:
+        def frame(job: tuple[SplitMatches, ImageRecord]) -> Frame:
             sm, img = job
             layers = []
             for c in CATEGORIES:
@@ -178,15 +177,9 @@ def record_evaluation(
                 layers.append(
                     make_layer(pred_path(c), c, img.width, img.height, drawn_predictions(img, c, m))
                 )
-            return read_image(sm.data, img), layers
+            return Frame(read_image(sm.data, img), image_md(sm.split, img, image_summary(sm, img)), layers)
 
-        for (sm, img), (contents, layers) in zip(jobs, map(prepare, jobs), strict=True):
-            log_image(rec, n, sm.split, sm.data, img, image_summary(sm, img), contents)
-            for layer in layers:
-                log_layer(rec, layer)
-            n += 1
-            if progress:
-                progress(1)
+        n = log_frames(frames, map(frame, jobs), fills.workers_for(len(jobs)), progress)
 
     _save(Path(out), rec, eval_blueprint(splits, bool(curves)), fill, tab)
     return n

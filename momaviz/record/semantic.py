@@ -12,18 +12,19 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from .. import fills
 from ..dataset import ImageRecord, SplitData
 from ..taxonomy import CLASSES, COLORS, Category, Split
-from . import fills
 from .common import (
     _PANELS,
     INFO,
     TABLES,
+    Frames,
     _save,
     fill_path,
+    image_md,
     legend_view,
     log_fill_transform,
-    log_image,
     log_legend,
     new_recording,
     read_image,
@@ -69,7 +70,7 @@ def record_semantic(
     rec = new_recording("semantic", f"{name}|{category.value}|{len(frames)}")
     n = 0
 
-    def fill(rec: rr.RecordingStream) -> None:
+    def fill(rec: rr.RecordingStream, rows: Frames) -> None:
         nonlocal n
         log_fill_transform(rec)
         log_legend(rec, ())
@@ -81,15 +82,15 @@ def record_semantic(
                 f"present classes {sc['present']:.3f} (+ background {sc['present_bg']:.3f}), pixel accuracy "
                 f"{sc['pixel_accuracy']:.3f}"
             )
-            log_image(rec, n, f.split, f.data, f.image, md, read_image(f.data, f.image))
+            rows.image(n, read_image(f.data, f.image), image_md(f.split, f.image, md))
             for path, maps in ((GT_MAPS, f.gt), (PRED_MAPS, f.pred)):
-                rec.log(fill_path(path), rr.EncodedImage(contents=maps_png(category, maps), media_type="image/png",
-                                                         draw_order=5.0))  # fmt: skip
+                rows.blob(n, fill_path(path), maps_png(category, maps), "image/png", draw_order=5.0)
+            rows.next_frame()
             n += 1
             if progress:
                 progress(1)
 
-    rows = 1 + sum(len(v) for v in CLASSES.values()) + 3
+    legend_rows = 1 + sum(len(v) for v in CLASSES.values()) + 3
     bp = rrb.Blueprint(
         rrb.Tabs(
             rrb.Horizontal(
@@ -103,7 +104,7 @@ def record_semantic(
                     origin="/",
                     contents=["/image", f"/{fill_path(PRED_MAPS)}"],
                 ),
-                rrb.Vertical(rrb.TextDocumentView(origin=f"/{INFO}", name="image"), legend_view(rows)),
+                rrb.Vertical(rrb.TextDocumentView(origin=f"/{INFO}", name="image"), legend_view(legend_rows)),
                 column_shares=[2, 2, 1],
                 name="Maps",
             ),  # fmt: skip

@@ -9,7 +9,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from ..curves import LossCurve
-from .common import _PANELS, _save, new_recording
+from .common import _PANELS, Frames, _save, new_recording
 from .plots import LOSS_ROOT, MODEL_COLORS, grid_view, log_grid, loss_cells
 
 
@@ -18,7 +18,7 @@ def record_curves(out: str | Path, curves: Sequence[LossCurve]) -> int:
     rec = new_recording("curves", "|".join(c.name for c in curves))
     colors = [MODEL_COLORS[k % len(MODEL_COLORS)] for k in range(len(curves))]
 
-    def fill(rec: rr.RecordingStream) -> None:
+    def fill(rec: rr.RecordingStream, frames: Frames) -> None:
         log_grid(rec, LOSS_ROOT, loss_cells(curves, colors))
 
     bp = rrb.Blueprint(grid_view(LOSS_ROOT, "loss per epoch (Figs. 4.1-4.3)", 1, 2), *_PANELS)

@@ -9,6 +9,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from .. import fills
 from ..dataset import ImageRecord, SplitData, load_split
 from ..taxonomy import CATEGORIES, CLASSES, Category, Split
 from ..validate import Finding
@@ -18,16 +19,17 @@ from .common import (
     INFO,
     Code,
     Drawn,
-    Layer,
+    Frame,
+    Frames,
     _save,
     drawn_from_instance,
     gt_path,
+    image_md,
     layer_contents,
     legend_view,
     log_contexts,
     log_fill_transform,
-    log_image,
-    log_layer,
+    log_frames,
     log_legend,
     make_layer,
     new_recording,
@@ -115,7 +117,7 @@ def record_view(
     )
     n = 0
 
-    def fill(rec: rr.RecordingStream) -> None:
+    def fill(rec: rr.RecordingStream, frames: Frames) -> None:
         nonlocal n
         log_contexts(rec)
         log_fill_transform(rec)
@@ -139,7 +141,7 @@ def record_view(
             rec.log(FINDINGS, rr.TextDocument(md, media_type=rr.MediaType.MARKDOWN), static=True)
         jobs = [(s, data, img) for s, data in zip(splits, datas, strict=True) for img in data.images[:limit]]
 
-        def prepare(job: tuple[Split, SplitData, ImageRecord]) -> tuple[bytes, list[Layer]]:
+        def frame(job: tuple[Split, SplitData, ImageRecord]) -> Frame:
             s, data, img = job
             fs = by_img.get((s.value, img.id), [])
             layers = [
@@ -148,17 +150,10 @@ def record_view(
                 )
                 for c in CATEGORIES
             ]
-            return read_image(data, img), layers
-
-        for (s, data, img), (contents, layers) in zip(jobs, map(prepare, jobs), strict=True):
-            fs = by_img.get((s.value, img.id), [])
             extra = "\n".join(f"- **{f.kind.value}**: {f.message}" for f in fs)
-            log_image(rec, n, s, data, img, extra, contents)
-            for layer in layers:
-                log_layer(rec, layer)
-            n += 1
-            if progress:
-                progress(1)
+            return Frame(read_image(data, img), image_md(s, img, extra), layers)
+
+        n = log_frames(frames, map(frame, jobs), fills.workers_for(len(jobs)), progress)
 
     _save(Path(out), rec, view_blueprint(findings is not None, splits), fill, tab)
     return n

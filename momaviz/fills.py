@@ -1,0 +1,471 @@
+"""Translucent mask fills as one small PNG per image, category and side (ground truth or predictions).
+
+Rerun 0.41 draws no filled polygons, and a ``SegmentationImage`` holds one class per pixel (task
+regions overlap on purpose; predictions overlap), so each instance is painted into an RGBA canvas
+at ``FILL_SCALE`` of the image's resolution: its fill translucent (where instances overlap the
+pixel is darker and mixes their class colours) and its outline opaque on top (two instances of one
+class stay apart). The canvas has few distinct colours, so it is stored as a palette PNG with
+per-entry alpha (about 0.6 KiB at 240x135) and scaled back up in the viewer by a static
+``Transform3D`` on its entity.
+
+Computation only (no Rerun): the recordings describe what to paint (``Fill``), this module paints
+it (``render_stream``: in line, or in worker processes for long recordings) and they log the bytes.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import math
+import os
+import pickle
+import queue
+import struct
+import subprocess
+import sys
+import threading
+import zlib
+from collections import deque
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TypeVar
+
+import cv2
+import numpy as np
+from PIL import Image
+
+from .validate import rle_runs, rle_runs_flat
+
+FILL_SCALE = 0.5  # fills are painted at half the image's resolution (measured: 2 KiB for 3 per image)
+FILL_ALPHA = 0.45  # opacity of one instance's fill
+RGB = tuple[int, int, int]
+Shape = tuple[np.ndarray, ...] | dict
+"""An instance's mask as drawn: its polygons ((N, 2) float xy in image pixels), or a COCO RLE in
+pycocotools' form (``detections.rle_for_pycocotools``)."""
+
+
+@dataclass(frozen=True, eq=False)
+class Stamp:
+    """One instance at the fill scale: ``mask`` (h, w) bool is the crop whose top-left pixel is
+    (``x0``, ``y0``) on the canvas; ``edge`` is its outline colour and ``width`` (pixels at the fill
+    scale) its thickness."""
+
+    mask: np.ndarray
+    x0: int
+    y0: int
+    color: RGB
+    edge: RGB
+    width: int = 1
+
+
+def canvas_size(width: int, height: int) -> tuple[int, int]:
+    """(w, h) of the fill canvas of a ``width`` x ``height`` image."""
+    return max(1, round(width * FILL_SCALE)), max(1, round(height * FILL_SCALE))
+
+
+def polygon_crop(polys: Sequence[np.ndarray], width: int, height: int) -> tuple[np.ndarray, int, int] | None:
+    """The fill-scale crop (mask, x0, y0) of polygons given in image pixels (N, 2) xy; None if empty."""
+    pts = [np.asarray(p, np.float64) * FILL_SCALE for p in polys if len(p) >= 3]
+    if not pts:
+        return None
+    cw, ch = canvas_size(width, height)
+    allp = np.concatenate(pts)
+    (lx, ly), (hx, hy) = allp.min(0).tolist(), allp.max(0).tolist()
+    x0, y0 = max(0, math.floor(lx)), max(0, math.floor(ly))
+    x1, y1 = min(cw, math.ceil(hx) + 1), min(ch, math.ceil(hy) + 1)
+    if x1 <= x0 or y1 <= y0:
+        return None
+    m = np.zeros((y1 - y0, x1 - x0), np.uint8)
+    cv2.fillPoly(m, [np.round(p - (x0, y0)).astype(np.int32) for p in pts], 1)
+    return m.astype(bool), x0, y0
+
+
+def rle_counts(rle: dict) -> np.ndarray:
+    """Run lengths (int64) of an RLE: the list as given, or the compressed string decoded by the
+    validator's numpy decoder (``validate.rle_runs``)."""
+    counts = rle["counts"]
+    if isinstance(counts, list):
+        return np.asarray(counts, np.int64)
+    return rle_runs(counts)
+
+
+Crop = tuple[np.ndarray, int, int]
+"""A mask at the fill scale: (mask (h, w) bool, x0, y0), its top-left pixel on the canvas."""
+
+
+def rle_crops(rles: Sequence[dict], width: int, height: int) -> list[Crop | None]:
+    """The fill-scale crop of each COCO RLE (compressed or not; column-major runs starting with 0s)
+    of a ``width`` x ``height`` image, decoded only at the fill pixels inside the mask's box; None
+    for an empty mask. All masks are decoded together: their runs laid end to end, one search for
+    every fill pixel of every mask (the per-mask numpy calls were the cost, measured)."""
+    if not rles:
+        return []
+    packed = [isinstance(r["counts"], (str, bytes)) for r in rles]
+    flat, per = rle_runs_flat([r["counts"] for r, z in zip(rles, packed, strict=True) if z])
+    runs, k, at = [], 0, 0  # the compressed masks' runs are ``flat`` in order; lists are spliced in
+    for r, z in zip(rles, packed, strict=True):
+        if z:
+            runs.append(flat[at : at + per[k]])
+            at += int(per[k])
+            k += 1
+        else:
+            runs.append(np.asarray(r["counts"], np.int64))
+    lens = np.array([len(c) for c in runs], np.int64)
+    cat = np.concatenate(runs) if len(rles) > 1 else runs[0]
+    hs = np.array([int(r["size"][0]) for r in rles], np.int64)
+    step = round(1 / FILL_SCALE)
+    cw, ch = canvas_size(width, height)
+    gend = np.cumsum(cat)  # run ends, every mask's positions after the previous mask's
+    first = np.cumsum(lens) - lens
+    offset = np.where(first > 0, gend[np.maximum(first - 1, 0)], 0)
+    local = np.arange(len(cat)) - np.repeat(first, lens)
+    on = (local & 1 == 1) & (cat > 0)  # the non-empty 1-runs
+    ends, owner = gend[on], np.repeat(np.arange(len(rles)), lens)[on]
+    starts = ends - cat[on]
+    h = hs[owner]
+    ls, le = starts - offset[owner], ends - 1 - offset[owner]  # first and last pixel, in the mask
+    cs, ce = ls // h, le // h
+    rs, re = ls - cs * h, le - ce * h
+    n = len(rles)
+    lo = np.searchsorted(owner, np.arange(n))
+    hi = np.searchsorted(owner, np.arange(n), side="right")
+    has = hi > lo
+    out: list[Crop | None] = [None] * n
+    if not has.any():
+        return out
+    seg = lo[has]
+    # each mask's box at full resolution: columns [c0, c1), rows [r0, r1) (all rows if a run wraps)
+    c0, c1, r0, r1 = (np.zeros(n, np.int64) for _ in range(4))
+    c0[has], c1[has] = cs[seg], ce[hi[has] - 1] + 1
+    wraps = np.logical_or.reduceat(ce > cs, seg)
+    r0[has] = np.where(wraps, 0, np.minimum.reduceat(rs, seg))
+    r1[has] = np.where(wraps, hs[has], np.maximum.reduceat(re, seg) + 1)
+    c0, r0 = c0 - c0 % step, r0 - r0 % step  # on the fill grid
+    x0, y0 = c0 // step, r0 // step
+    nx = np.clip(np.minimum(-((c0 - c1) // step), cw - x0), 0, None) * has
+    ny = np.clip(np.minimum(-((r0 - r1) // step), ch - y0), 0, None) * has
+    # every run as pieces of one column each (a run that wraps: one piece per column it touches)
+    npiece = ce - cs + 1
+    if (npiece == 1).all():
+        o, col, a, b = owner, cs, rs, re
+    else:
+        rid = np.repeat(np.arange(len(cs)), npiece)
+        col = cs[rid] + np.arange(len(rid)) - np.repeat(np.cumsum(npiece) - npiece, npiece)
+        o = owner[rid]
+        a = np.where(col == cs[rid], rs[rid], 0)
+        b = np.where(col == ce[rid], re[rid], hs[o] - 1)
+    # a piece marks fill rows [t0, t1] of fill column x; the crops are laid out column by column,
+    # each column with one spare row, and the marks summed down the columns
+    x = (col - c0[o]) // step
+    t0 = np.maximum(-((r0[o] - a) // step), 0)
+    t1 = np.minimum((b - r0[o]) // step, ny[o] - 1)
+    keep = ((col - c0[o]) % step == 0) & (x < nx[o]) & (t0 <= t1)
+    size = nx * (ny + 1)
+    base = np.cumsum(size) - size
+    at = (base[o] + x * (ny[o] + 1))[keep]
+    total = int(size.sum())
+    marks = np.bincount(at + t0[keep], minlength=total + 1)[: total + 1].astype(np.int32)
+    marks -= np.bincount(at + t1[keep] + 1, minlength=total + 1)[: total + 1].astype(np.int32)
+    inside = np.cumsum(marks[:total], dtype=np.int32) > 0
+    for i in np.flatnonzero(has).tolist():
+        m = inside[base[i] : base[i] + size[i]].reshape(int(nx[i]), int(ny[i]) + 1)[:, :-1].T
+        if m.any():
+            out[i] = (m, int(x0[i]), int(y0[i]))
+    return out
+
+
+def rle_crop(rle: dict, width: int, height: int) -> Crop | None:
+    """``rle_crops`` of one RLE."""
+    return rle_crops([rle], width, height)[0]
+
+
+def _edge(mask: np.ndarray, width: int) -> np.ndarray:
+    """Inner outline of ``mask`` (bool), ``width`` pixels thick, as a bool array."""
+    m = mask.view(np.uint8)
+    inner = cv2.erode(m, _KERNELS[width], borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    return cv2.subtract(m, inner).view(bool)
+
+
+class _Kernels(dict):
+    def __missing__(self, width: int) -> np.ndarray:
+        self[width] = k = np.ones((2 * width + 1, 2 * width + 1), np.uint8)
+        return k
+
+
+_KERNELS = _Kernels()
+
+
+MAX_COLORS = 13  # fill colours one canvas can mix (a category has at most 8 classes, + grey)
+_BYTE_COLORS = 6  # up to this many fill colours, a pixel's key (class bits << 2 | coverage) is a byte
+
+
+def paint(width: int, height: int, stamps: Sequence[Stamp]) -> bytes:
+    """The PNG of ``stamps`` on a transparent canvas of the image's fill size. A pixel covered by
+    instances of classes K, n times, is the mean colour of K at opacity 1 - (1 - FILL_ALPHA)^n (n
+    capped at 3); outlines are opaque on top, a later stamp's over an earlier one's.
+
+    Each pixel gets a key (its classes as bits, then its coverage); the palette is the keys present
+    (index 0: the empty key, transparent), then the outline colours. With at most ``_BYTE_COLORS``
+    classes the key is a byte and OpenCV's histogram and table lookup do the indexing."""
+    cw, ch = canvas_size(width, height)
+    colors: list[RGB] = list(dict.fromkeys(s.color for s in stamps))
+    if len(colors) > MAX_COLORS:
+        raise ValueError(f"fills.paint mixes at most {MAX_COLORS} fill colours")
+    edges: list[RGB] = list(dict.fromkeys(s.edge for s in stamps))
+    small = len(colors) <= _BYTE_COLORS
+    dt = np.uint8 if small else np.uint16
+    bit = {c: dt(1 << i) for i, c in enumerate(colors)}
+    key = np.zeros((ch, cw), dt)
+    count = np.zeros((ch, cw), np.uint8)
+    placed = []
+    ux0, uy0, ux1, uy1 = cw, ch, 0, 0
+    for s in stamps:
+        m = np.ascontiguousarray(s.mask[: ch - s.y0, : cw - s.x0], bool)
+        h, w = m.shape
+        sl = np.s_[s.y0 : s.y0 + h, s.x0 : s.x0 + w]
+        ux0, uy0, ux1, uy1 = min(ux0, s.x0), min(uy0, s.y0), max(ux1, s.x0 + w), max(uy1, s.y0 + h)
+        m8 = m.view(np.uint8)
+        k = key[sl]
+        k |= m8 * bit[s.color]  # (faster than ``where=m``: measured)
+        c = count[sl]
+        c += m8
+        placed.append((sl, m, edges.index(s.edge), s.width))
+    index = np.zeros((ch, cw), np.uint8)
+    keys = np.zeros(1, np.int64)  # the fill keys present, 0 first
+    if ux1 > ux0 and uy1 > uy0:  # within the stamps' bounding box
+        u = np.s_[uy0:uy1, ux0:ux1]
+        ku = (key[u] << 2) | cv2.min(count[u], 3)
+        if small:
+            hist = cv2.calcHist([ku], [0], None, [256], [0, 256]).ravel()
+            hist[0] = 1  # index 0 is the transparent background
+            keys = np.flatnonzero(hist)
+            lut8 = np.zeros(256, np.uint8)
+            lut8[keys] = np.arange(len(keys))
+            index[u] = cv2.LUT(ku, lut8)
+        else:
+            present = np.zeros(1 << 16, bool)
+            present[ku] = True
+            present[0] = True
+            keys = np.flatnonzero(present)
+            lut = np.zeros(1 << 16, np.uint16)
+            lut[keys] = np.arange(len(keys))
+            index = index.astype(np.uint16) if len(keys) + len(edges) > 256 else index
+            index[u] = lut.take(ku)  # np.take: half the time of lut[key] here
+        for sl, m, e, w in placed:  # outlines on top of every fill, in stamp order
+            np.copyto(index[sl], len(keys) + e, where=_edge(m, w))
+    pal = np.zeros((len(keys) + len(edges), 4), np.float64)
+    if len(keys) > 1:  # each fill key's colour: the mean of its classes' colours
+        fk = keys[1:]
+        member = ((fk[:, None] >> 2) >> np.arange(len(colors))) & 1
+        pal[1 : len(keys), :3] = member @ np.array(colors, np.float64) / member.sum(1, keepdims=True)
+        pal[1 : len(keys), 3] = 255 * (1 - (1 - FILL_ALPHA) ** (fk & 3))
+    if edges:
+        pal[len(keys) :, :3] = edges
+        pal[len(keys) :, 3] = 255
+    return _png(index, np.round(pal).astype(np.uint8))
+
+
+def _chunk(kind: bytes, data: bytes) -> bytes:
+    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+
+SMALL_CANVAS = 1 << 16  # fill pixels up to which a canvas is deflated in full rather than by runs
+
+
+def _png(index: np.ndarray, pal: np.ndarray) -> bytes:
+    """A palette PNG (4-bit indices up to 16 entries, else 8-bit; per-entry alpha in tRNS) of
+    ``index`` (h, w) into ``pal`` (K, 4) RGBA. A large canvas is deflated with zlib's run-length
+    strategy (long runs of one index: twice as fast as the default for 15% more bytes, measured on
+    960x540 fills); a small one (``SMALL_CANVAS``, e.g. the mini preset's 240x135) with the default
+    strategy, 16% smaller for 0.06 ms more a canvas (measured), where the bytes weigh more against
+    the small JPEGs. Beyond 256 colours: an RGBA PNG through PIL."""
+    if len(pal) > 256:
+        buf = io.BytesIO()
+        Image.fromarray(pal[index], "RGBA").save(buf, "PNG", compress_level=6)
+        return buf.getvalue()
+    h, w = index.shape
+    depth = 4 if len(pal) <= 16 else 8  # 4 bits: two pixels a byte, half the bytes to deflate
+    if depth == 4:
+        pairs = np.zeros((h, w + w % 2), np.uint8)
+        pairs[:, :w] = index
+        v = pairs.view("<u2")  # (even pixel, odd pixel) -> even | odd << 8
+        index = ((v << 4) | (v >> 8)).astype(np.uint8)  # even in the high nibble
+    raw = np.zeros((h, index.shape[1] + 1), np.uint8)  # each scanline: filter byte 0 (none), then the indices
+    raw[:, 1:] = index
+    strategy = zlib.Z_DEFAULT_STRATEGY if h * w <= SMALL_CANVAS else zlib.Z_RLE
+    z = zlib.compressobj(6, zlib.DEFLATED, 15, 9, strategy)
+    idat = z.compress(raw.tobytes()) + z.flush()
+    return b"".join(
+        [
+            b"\x89PNG\r\n\x1a\n",
+            _chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, depth, 3, 0, 0, 0)),
+            _chunk(b"PLTE", pal[:, :3].tobytes()),
+            _chunk(b"tRNS", pal[:, 3].tobytes()),
+            _chunk(b"IDAT", idat),
+            _chunk(b"IEND", b""),
+        ]
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class Fill:
+    """What one layer's fill PNG shows: ``items`` are (shape, fill colour, outline colour, outline
+    width in fill pixels) of each instance, painted in order on a ``width`` x ``height`` image's canvas.
+    Plain data: it crosses to the painting processes (``render_stream``) by pickle."""
+
+    width: int
+    height: int
+    items: tuple[tuple[Shape, RGB, RGB, int], ...]
+
+
+def crops(shapes: Sequence[Shape], width: int, height: int) -> list[tuple[np.ndarray, int, int] | None]:
+    """The fill-scale crop of each shape (``polygon_crop`` / ``rle_crop``; the RLE strings decoded in one pass)."""
+    rles = iter(rle_crops([s for s in shapes if isinstance(s, dict)], width, height))
+    return [next(rles) if isinstance(s, dict) else polygon_crop(s, width, height) for s in shapes]
+
+
+def render(fill: Fill | None, cropped: Sequence[Crop | None] | None = None) -> bytes | None:
+    """The PNG of ``fill`` (``paint``), or None when nothing in it has pixels (or no fill).
+    ``cropped``: its shapes' crops, if already made."""
+    if fill is None:
+        return None
+    cs = crops([it[0] for it in fill.items], fill.width, fill.height) if cropped is None else cropped
+    stamps = [
+        Stamp(*c, color=col, edge=e, width=w) for c, (_, col, e, w) in zip(cs, fill.items, strict=True) if c
+    ]
+    return paint(fill.width, fill.height, stamps) if stamps else None
+
+
+def render_all(fills: Sequence[Fill | None]) -> list[bytes | None]:
+    """``render`` of each (one image's layers: the unit of work of a painting process); the shapes
+    of fills of one size are cropped together (one RLE decode for all the image's masks)."""
+    given = [f for f in fills if f is not None]
+    if len({(f.width, f.height) for f in given}) != 1:
+        return [render(f) for f in fills]
+    cs = iter(crops([it[0] for f in given for it in f.items], given[0].width, given[0].height))
+    return [None if f is None else render(f, [next(cs) for _ in f.items]) for f in fills]
+
+
+K = TypeVar("K")
+PARALLEL_MIN = 100  # below this many images, starting the painting processes (about 0.3 s) does not pay
+
+
+def workers_for(images: int | None) -> int:
+    """Painting processes for a recording of ``images`` images: 0 (paint in line) for a short or
+    open-ended one, else one per CPU (at most 4)."""
+    if images is None or images < PARALLEL_MIN:
+        return 0
+    return min(os.cpu_count() or 1, 4)
+
+
+class _Painters:
+    """``n`` painting processes (``python -m momaviz.fills``), each fed pickled lists of fills on
+    its stdin and answering with their PNGs on its stdout, in order; a thread per process drains its
+    answers so neither side can block the other on a full pipe. Plain subprocesses rather than
+    ``multiprocessing``: no fork of a parent that runs rerun's and torch's threads, and no re-import
+    of the caller's main module (a user's unguarded script works)."""
+
+    def __init__(self, n: int) -> None:
+        pkg_root = str(Path(__file__).resolve().parent.parent)
+        env = {
+            **os.environ,
+            "PYTHONPATH": os.pathsep.join(filter(None, [pkg_root, os.environ.get("PYTHONPATH")])),
+        }
+        self.procs = [
+            subprocess.Popen(
+                [sys.executable, "-m", "momaviz.fills"],
+                stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE,
+                env=env,
+            )
+            for _ in range(n)
+        ]
+        self.answers: list[queue.SimpleQueue] = [queue.SimpleQueue() for _ in range(n)]
+        self.readers = [
+            threading.Thread(target=self._drain, args=(p, q), daemon=True)
+            for p, q in zip(self.procs, self.answers, strict=True)
+        ]
+        for t in self.readers:
+            t.start()
+
+    @staticmethod
+    def _drain(proc: subprocess.Popen, answers: queue.SimpleQueue) -> None:
+        try:
+            while True:
+                answers.put(pickle.load(proc.stdout))  # type: ignore[arg-type]
+        except (EOFError, OSError, pickle.UnpicklingError):
+            answers.put(None)  # the process ended
+
+    def send(self, k: int, fs: Sequence[Fill | None]) -> None:
+        pickle.dump(list(fs), self.procs[k].stdin, pickle.HIGHEST_PROTOCOL)  # type: ignore[arg-type]
+        self.procs[k].stdin.flush()  # type: ignore[union-attr]
+
+    def receive(self, k: int) -> list[bytes | None]:
+        answer = self.answers[k].get()
+        if answer is None:
+            raise RuntimeError(
+                f"a fill-painting process ended unexpectedly (exit status {self.procs[k].wait()})"
+            )
+        ok, value = answer
+        if not ok:
+            raise RuntimeError(f"fill painting failed: {value}")
+        return value
+
+    def close(self) -> None:
+        for p in self.procs:
+            with contextlib.suppress(OSError):
+                p.stdin.close()  # type: ignore[union-attr]  (end of input: the process exits)
+        for p in self.procs:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+
+def render_stream(
+    jobs: Iterable[tuple[K, Sequence[Fill | None]]], workers: int = 0
+) -> Iterator[tuple[K, list[bytes | None]]]:
+    """Each job's key with the PNGs of its fills, in the order given. With ``workers`` > 0 the fills
+    are painted in that many processes (``_Painters``), a few images ahead of the consumer (which
+    logs the previous ones meanwhile); the bytes are the same either way. Consumes ``jobs`` lazily."""
+    if workers <= 0:
+        for key, fs in jobs:
+            yield key, render_all(fs)
+        return
+    painters = _Painters(workers)
+    ahead: deque[tuple[K, int]] = deque()
+    try:
+        for i, (key, fs) in enumerate(jobs):
+            painters.send(i % workers, fs)
+            ahead.append((key, i % workers))
+            if len(ahead) > 4 * workers:
+                k, w = ahead.popleft()
+                yield k, painters.receive(w)
+        while ahead:
+            k, w = ahead.popleft()
+            yield k, painters.receive(w)
+    finally:
+        painters.close()
+
+
+def _serve() -> None:
+    """A painting process: read pickled lists of fills from stdin until it ends, answer each with
+    (True, their PNGs) or (False, what went wrong) on stdout."""
+    inp, out = sys.stdin.buffer, sys.stdout.buffer
+    while True:
+        try:
+            fs = pickle.load(inp)
+        except EOFError:
+            return
+        try:
+            answer: tuple[bool, object] = (True, render_all(fs))
+        except Exception as e:  # noqa: BLE001  (reported to the parent, which raises)
+            answer = (False, f"{type(e).__name__}: {e}")
+        pickle.dump(answer, out, pickle.HIGHEST_PROTOCOL)
+        out.flush()
+
+
+if __name__ == "__main__":
+    _serve()
