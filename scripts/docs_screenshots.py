@@ -21,7 +21,7 @@ from pathlib import Path
 
 from momaviz.dataset import load_split
 from momaviz.oracle import write_oracle_predictions
-from momaviz.taxonomy import EVAL_SPLITS
+from momaviz.taxonomy import EVAL_SPLITS, Split
 
 REPO = Path(__file__).resolve().parent.parent
 CLI = [sys.executable, "-m", "momaviz.cli"]
@@ -102,6 +102,34 @@ def main() -> None:
                 None,
             ),  # fmt: skip
         }
+        if not a.only or "dense" in a.only:
+            # a thesis-size image (1920x1080, Table 3.3's object counts): the evaluation recording of
+            # the Test-S image with the most grasp-type errors, one image (the viewer shows the last)
+            full = d / "full"
+            cli(
+                "synth",
+                full,
+                "--preset",
+                "full",
+                "--scale",
+                "0.003",
+                "--split",
+                "test-s",
+                "--seed",
+                "3",
+                "--workers",
+                "2",
+            )
+            write_oracle_predictions(
+                d / "oracle-full", {Split.TEST_S: load_split(full, Split.TEST_S)}, seed=0
+            )
+            shots["dense"] = (
+                [
+                    "eval", full, "--predictions", d / "oracle-full", "-o", d / "rf.json", "--split", "test-s",
+                    "--rrd-limit", "1", "--rrd-order", "worst", "--rrd-worst-by", "grasp_types", "--rrd",
+                ],
+                None,
+            )  # fmt: skip
         if a.checkpoint is not None:
             shots["curves"] = (["curves", a.checkpoint], None)
             shots["detect"] = (
