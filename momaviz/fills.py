@@ -378,6 +378,7 @@ class _Painters:
                 stdin=subprocess.PIPE,
                 stdout=subprocess.PIPE,
                 env=env,
+                start_new_session=True,  # Ctrl+C goes to the parent alone, which closes their input
             )
             for _ in range(n)
         ]
@@ -454,17 +455,20 @@ def _serve() -> None:
     """A painting process: read pickled lists of fills from stdin until it ends, answer each with
     (True, their PNGs) or (False, what went wrong) on stdout."""
     inp, out = sys.stdin.buffer, sys.stdout.buffer
-    while True:
-        try:
-            fs = pickle.load(inp)
-        except EOFError:
-            return
-        try:
-            answer: tuple[bool, object] = (True, render_all(fs))
-        except Exception as e:  # noqa: BLE001  (reported to the parent, which raises)
-            answer = (False, f"{type(e).__name__}: {e}")
-        pickle.dump(answer, out, pickle.HIGHEST_PROTOCOL)
-        out.flush()
+    try:
+        while True:
+            try:
+                fs = pickle.load(inp)
+            except EOFError:
+                return
+            try:
+                answer: tuple[bool, object] = (True, render_all(fs))
+            except Exception as e:  # noqa: BLE001  (reported to the parent, which raises)
+                answer = (False, f"{type(e).__name__}: {e}")
+            pickle.dump(answer, out, pickle.HIGHEST_PROTOCOL)
+            out.flush()
+    except (KeyboardInterrupt, BrokenPipeError):
+        return  # Ctrl+C reaches the whole process group, or the parent went: the parent reports it
 
 
 if __name__ == "__main__":

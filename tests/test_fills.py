@@ -270,3 +270,36 @@ def test_a_failing_painting_process_is_reported():
     )
     with pytest.raises(RuntimeError, match="fill painting failed: ValueError: fills.paint mixes at most"):
         list(fills.render_stream(iter([(0, [fills.Fill(40, 40, many)])]), workers=1))
+
+
+def test_ctrl_c_stops_the_painting_processes_quietly(tmp_path):
+    """Ctrl+C (SIGINT to the terminal's process group) reaches the parent alone: it stops, its
+    painting processes end with their input, and only the parent's interruption is reported."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    script = tmp_path / "long.py"
+    script.write_text(
+        "from momaviz import fills\n"
+        "from tests.test_fills import _fills_job\n"
+        "for i, _ in fills.render_stream(((i, _fills_job(i % 7)) for i in range(10**6)), workers=2):\n"
+        "    if i == 20:\n"
+        "        print('painting', flush=True)\n"
+    )
+    root = str(Path(fills.__file__).resolve().parent.parent)
+    p = subprocess.Popen(
+        [sys.executable, str(script)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env={**os.environ, "PYTHONPATH": root},
+        start_new_session=True,  # its own process group, as a terminal's foreground job
+    )
+    assert p.stdout.readline() == b"painting\n"
+    time.sleep(0.5)
+    os.killpg(p.pid, signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode != 0
+    assert err.count(b"Traceback") == 1 and b"KeyboardInterrupt" in err, err.decode()
