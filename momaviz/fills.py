@@ -15,6 +15,7 @@ it (``render_stream``: in line, or in worker processes for long recordings) and 
 from __future__ import annotations
 
 import contextlib
+import functools
 import io
 import math
 import os
@@ -45,6 +46,10 @@ Shape = tuple[np.ndarray, ...] | dict
 pycocotools' form (``detections.rle_for_pycocotools``)."""
 
 
+Crop = tuple[np.ndarray, int, int]
+"""A mask at the fill scale: (mask (h, w) bool, x0, y0), its top-left pixel on the canvas."""
+
+
 @dataclass(frozen=True, eq=False)
 class Stamp:
     """One instance at the fill scale: ``mask`` (h, w) bool is the crop whose top-left pixel is
@@ -64,7 +69,7 @@ def canvas_size(width: int, height: int) -> tuple[int, int]:
     return max(1, round(width * FILL_SCALE)), max(1, round(height * FILL_SCALE))
 
 
-def polygon_crop(polys: Sequence[np.ndarray], width: int, height: int) -> tuple[np.ndarray, int, int] | None:
+def polygon_crop(polys: Sequence[np.ndarray], width: int, height: int) -> Crop | None:
     """The fill-scale crop (mask, x0, y0) of polygons given in image pixels (N, 2) xy; None if empty."""
     pts = [np.asarray(p, np.float64) * FILL_SCALE for p in polys if len(p) >= 3]
     if not pts:
@@ -90,29 +95,22 @@ def rle_counts(rle: dict) -> np.ndarray:
     return rle_runs(counts)
 
 
-Crop = tuple[np.ndarray, int, int]
-"""A mask at the fill scale: (mask (h, w) bool, x0, y0), its top-left pixel on the canvas."""
-
-
 def rle_crops(rles: Sequence[dict], width: int, height: int) -> list[Crop | None]:
     """The fill-scale crop of each COCO RLE (compressed or not; column-major runs starting with 0s)
     of a ``width`` x ``height`` image, decoded only at the fill pixels inside the mask's box; None
-    for an empty mask. All masks are decoded together: their runs laid end to end, one search for
-    every fill pixel of every mask (the per-mask numpy calls were the cost, measured)."""
+    for an empty mask. All masks are decoded together (the per-mask numpy calls were the cost,
+    measured): their runs laid end to end, each run marking the fill rows it covers in its column."""
     if not rles:
         return []
     packed = [isinstance(r["counts"], (str, bytes)) for r in rles]
-    flat, per = rle_runs_flat([r["counts"] for r, z in zip(rles, packed, strict=True) if z])
-    runs, k, at = [], 0, 0  # the compressed masks' runs are ``flat`` in order; lists are spliced in
-    for r, z in zip(rles, packed, strict=True):
-        if z:
-            runs.append(flat[at : at + per[k]])
-            at += int(per[k])
-            k += 1
-        else:
-            runs.append(np.asarray(r["counts"], np.int64))
-    lens = np.array([len(c) for c in runs], np.int64)
-    cat = np.concatenate(runs) if len(rles) > 1 else runs[0]
+    cat, lens = rle_runs_flat([r["counts"] for r, z in zip(rles, packed, strict=True) if z])
+    if not all(packed):  # run lists given as such: spliced in among the decoded strings
+        decoded = iter(np.split(cat, np.cumsum(lens)[:-1]))
+        runs = [
+            next(decoded) if z else np.asarray(r["counts"], np.int64)
+            for r, z in zip(rles, packed, strict=True)
+        ]
+        cat, lens = np.concatenate(runs), np.array([len(c) for c in runs], np.int64)
     hs = np.array([int(r["size"][0]) for r in rles], np.int64)
     step = round(1 / FILL_SCALE)
     cw, ch = canvas_size(width, height)
@@ -183,17 +181,13 @@ def rle_crop(rle: dict, width: int, height: int) -> Crop | None:
 def _edge(mask: np.ndarray, width: int) -> np.ndarray:
     """Inner outline of ``mask`` (bool), ``width`` pixels thick, as a bool array."""
     m = mask.view(np.uint8)
-    inner = cv2.erode(m, _KERNELS[width], borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    inner = cv2.erode(m, _kernel(width), borderType=cv2.BORDER_CONSTANT, borderValue=0)
     return cv2.subtract(m, inner).view(bool)
 
 
-class _Kernels(dict):
-    def __missing__(self, width: int) -> np.ndarray:
-        self[width] = k = np.ones((2 * width + 1, 2 * width + 1), np.uint8)
-        return k
-
-
-_KERNELS = _Kernels()
+@functools.cache
+def _kernel(width: int) -> np.ndarray:
+    return np.ones((2 * width + 1, 2 * width + 1), np.uint8)
 
 
 MAX_COLORS = 13  # fill colours one canvas can mix (a category has at most 8 classes, + grey)
@@ -319,7 +313,7 @@ class Fill:
     items: tuple[tuple[Shape, RGB, RGB, int], ...]
 
 
-def crops(shapes: Sequence[Shape], width: int, height: int) -> list[tuple[np.ndarray, int, int] | None]:
+def crops(shapes: Sequence[Shape], width: int, height: int) -> list[Crop | None]:
     """The fill-scale crop of each shape (``polygon_crop`` / ``rle_crop``; the RLE strings decoded in one pass)."""
     rles = iter(rle_crops([s for s in shapes if isinstance(s, dict)], width, height))
     return [next(rles) if isinstance(s, dict) else polygon_crop(s, width, height) for s in shapes]
@@ -348,7 +342,7 @@ def render_all(fills: Sequence[Fill | None]) -> list[bytes | None]:
 
 
 K = TypeVar("K")
-PARALLEL_MIN = 100  # below this many images, starting the painting processes (about 0.3 s) does not pay
+PARALLEL_MIN = 100  # below this many images, starting the painting processes (about 0.2 s) does not pay
 
 
 def workers_for(images: int | None) -> int:

@@ -222,7 +222,7 @@ def _decode_runs(
 
 def rle_runs(counts: str | bytes) -> np.ndarray:
     """Run lengths (int64) of one compressed COCO RLE string, by the decoder ``bad_rle_counts`` uses."""
-    return rle_runs_many([counts])[0]
+    return rle_runs_flat([counts])[0]
 
 
 def rows_of(ids: np.ndarray, table: np.ndarray) -> np.ndarray:
@@ -248,12 +248,6 @@ def rle_runs_flat(counts: Sequence[str | bytes]) -> tuple[np.ndarray, np.ndarray
     c = np.frombuffer(b"".join(raws), np.uint8) - np.uint8(48)
     cnts, _first, per[nz], *_ = _decode_runs(c, lens[nz])
     return cnts, per
-
-
-def rle_runs_many(counts: Sequence[str | bytes]) -> list[np.ndarray]:
-    """``rle_runs`` of each string (``rle_runs_flat``, split)."""
-    cnts, per = rle_runs_flat(counts)
-    return np.split(cnts, np.cumsum(per)[:-1]) if len(per) else []
 
 
 def _rle_chunk(counts: list[str], areas: np.ndarray) -> np.ndarray:
