@@ -268,18 +268,22 @@ SMALL_CANVAS = 1 << 16  # fill pixels up to which a canvas is deflated in full r
 
 
 def _png(index: np.ndarray, pal: np.ndarray) -> bytes:
-    """A palette PNG (4-bit indices up to 16 entries, else 8-bit; per-entry alpha in tRNS) of
-    ``index`` (h, w) into ``pal`` (K, 4) RGBA. A large canvas is deflated with zlib's run-length
-    strategy (long runs of one index: twice as fast as the default for 15% more bytes, measured on
-    960x540 fills); a small one (``SMALL_CANVAS``, e.g. the mini preset's 240x135) with the default
-    strategy, 16% smaller for 0.06 ms more a canvas (measured), where the bytes weigh more against
-    the small JPEGs. Beyond 256 colours: an RGBA PNG through PIL."""
+    """A palette PNG (per-entry alpha in tRNS) of ``index`` (h, w) into ``pal`` (K, 4) RGBA.
+
+    A large canvas: 4-bit indices up to 16 entries (two pixels a byte, half the bytes to deflate),
+    deflated with zlib's run-length strategy (long runs of one index: twice as fast as the default
+    for 15% more bytes, measured on 960x540 fills). A small one (``SMALL_CANVAS``, e.g. the mini
+    preset's 240x135), where the bytes weigh more against small JPEGs and the time is small:
+    8-bit indices at zlib's level 9, the smallest of the layouts measured on the mini set's fills
+    (9% under 4-bit at level 6, 2% under 4-bit at level 9; PNG's row filters only added bytes).
+    Beyond 256 colours: an RGBA PNG through PIL."""
     if len(pal) > 256:
         buf = io.BytesIO()
         Image.fromarray(pal[index], "RGBA").save(buf, "PNG", compress_level=6)
         return buf.getvalue()
     h, w = index.shape
-    depth = 4 if len(pal) <= 16 else 8  # 4 bits: two pixels a byte, half the bytes to deflate
+    small = h * w <= SMALL_CANVAS
+    depth = 4 if len(pal) <= 16 and not small else 8
     if depth == 4:
         pairs = np.zeros((h, w + w % 2), np.uint8)
         pairs[:, :w] = index
@@ -287,8 +291,11 @@ def _png(index: np.ndarray, pal: np.ndarray) -> bytes:
         index = ((v << 4) | (v >> 8)).astype(np.uint8)  # even in the high nibble
     raw = np.zeros((h, index.shape[1] + 1), np.uint8)  # each scanline: filter byte 0 (none), then the indices
     raw[:, 1:] = index
-    strategy = zlib.Z_DEFAULT_STRATEGY if h * w <= SMALL_CANVAS else zlib.Z_RLE
-    z = zlib.compressobj(6, zlib.DEFLATED, 15, 9, strategy)
+    z = (
+        zlib.compressobj(9, zlib.DEFLATED, 15, 9)
+        if small
+        else zlib.compressobj(6, zlib.DEFLATED, 15, 9, zlib.Z_RLE)
+    )
     idat = z.compress(raw.tobytes()) + z.flush()
     return b"".join(
         [

@@ -38,13 +38,13 @@ def test_compare_records_both_models_their_curves_and_tables(tiny_root, two_mode
             assert (
                 f"/model{k}/{c.value}/pred/boxes" in summary and f"/fill/model{k}/{c.value}/pred" in summary
             )
-        assert f"/model{k}/{c.value} rows=1 static=True" in summary  # each model root has the classes
+    assert "/ rows=1 static=True timelines=[] cols=['AnnotationContext:context']" in summary  # names all
     assert _rows(out, "/image") == 6
     labels = _column(out, "/pr/bbox", "LineStrips2D:labels")[0]
     texts = _column(out, "/pr/bbox", "Points2D:labels")[0]
     n_cells = sum(len(v) for v in CLASSES.values()) * 2
     assert sum(t.endswith(("Val-S1", "Test-I")) for t in texts) == n_cells  # a cell per class and split
-    assert {lab.split()[0] for lab in labels} == {"A", "B"}  # one line per model, named
+    assert {lab.split()[0] for lab in labels if lab} == {"A", "B"}  # one line per model, named
     tables = _column(out, "/tables", "TextDocument:text")[0][0]
     assert "| A |" in tables and "| B |" in tables
 

@@ -51,8 +51,9 @@ def test_curves_command_reads_a_checkpoint_and_a_results_file(tiny_root, oracle_
     code, stdout, err = run_cli("curves", ck, res, "-o", out)
     assert code == 0, err
     assert "m: 3 epochs, train loss 2.000 -> 1.000" in stdout and "joint: 2 epochs" in stdout
-    strips = _column(out, "/loss", "LineStrips2D:strips")[0]
-    labels = _column(out, "/loss", "LineStrips2D:labels")[0]
+    tagged = _column(out, "/loss", "LineStrips2D:labels")[0]  # frames and grid lines: ""
+    strips = [s for s, t in zip(_column(out, "/loss", "LineStrips2D:strips")[0], tagged, strict=True) if t]
+    labels = [t for t in tagged if t]
     assert labels == ["m", "joint", "m", "joint"]  # train cell, then the Val-S1 cell
     top = 2.5
     ys = [PLOT - p[1] for p in strips[0]]  # the plot is y-up on a 0..100 square

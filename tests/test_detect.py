@@ -79,7 +79,7 @@ def test_detect_command_records_all_heads_and_menus(trained, photos, tmp_path):
     assert _rows(out, "/image") == 6
     for c in ("objects", "grasp_types", "task_regions"):
         assert f"/{c}/pred/boxes" in summary
-    labels = [v for row in _column(out, "/objects/pred/errors", "Boxes2D:labels") for v in row]
+    labels = [v for row in _column(out, "/objects/pred/boxes", "Boxes2D:labels") for v in row if v]
     info = _column(out, "/info", "TextDocument:text")
     assert labels and all(" " in lab for lab in labels)  # "hammer 0.51 | carry: ..." or "... (no menu)"
     assert "clip.avi#4" in info[-1][0]

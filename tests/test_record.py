@@ -10,7 +10,7 @@ from momaviz.oracle import write_oracle_predictions
 from momaviz.pipelines import evaluate_dir
 from momaviz.predictions import load_predictions
 from momaviz.record import record_evaluation, record_view
-from momaviz.taxonomy import CATEGORIES, EVAL_SPLITS, Split
+from momaviz.taxonomy import CATEGORIES, CLASSES, EVAL_SPLITS, Split
 
 from .conftest import assert_one_line_error, run_cli
 
@@ -54,6 +54,16 @@ def _column(path, entity, column):
     return [b for _, b in sorted(rows, key=lambda r: r[0])]
 
 
+def _static(path, entity, column):
+    """(entity, value) of the static rows of exactly ``entity`` holding ``column``."""
+    out = []
+    for ch in RrdReader(path).store().stream().filter(content=entity).to_chunks():
+        rb = ch.to_record_batch()
+        if ch.entity_path == entity and ch.is_static and column in rb.schema.names:
+            out += [(entity, v) for v in rb.column(column).to_pylist()]
+    return out
+
+
 def _rows(path, entity):
     """Rows of ``entity`` on the image timeline (its static row, if any, not counted)."""
     chunks = RrdReader(path).store().stream().filter(content=entity).to_chunks()
@@ -68,18 +78,28 @@ def test_view_recording_has_images_layers_and_blueprint(tiny_root, tmp_path):
     assert code == 0, err
     assert "rerun" in stdout
     summary = _summary(out)
+    assert "/ rows=1 static=True timelines=[] cols=['AnnotationContext:context']" in summary  # one context
     for c in CATEGORIES:
-        assert f"/{c.value} rows=1 static=True" in summary  # annotation context
         assert f"/{c.value}/gt/boxes" in summary and f"/fill/{c.value}/gt" in summary
-        assert f"/{c.value}/gt/errors" not in summary  # no labels without --check
+        assert f"/{c.value} rows" not in summary  # no context of its own
+    for line in summary.splitlines():  # columns no row needs are not sent (no labels without --check)
+        if "/gt/boxes" in line:
+            assert "Boxes2D:labels" not in line and "Boxes2D:show_labels" not in line, line
+            assert "Boxes2D:colors" not in line and "detail" not in line, line
+        if line.startswith(("/image", "/fill/")):
+            assert "media_type" not in line, line  # the viewer reads JPEG / PNG from the bytes
     assert _rows(out, "/image") == 8  # 4 images of each of the two splits on one timeline
     assert _rows(out, "/fill/objects/gt") == 8
     assert len(RrdReader(out).blueprints()) == 1
-    # class ids of the object boxes are 1-based taxonomy ids
+    # class ids: the taxonomy's, 1-based, made unique across categories (100 * category index + id)
     data = load_split(tiny_root, Split.VAL_S1)
-    ids = [v for row in _column(out, "/objects/gt/boxes", "Boxes2D:class_ids") for v in row]
-    expect = [i.class_id + 1 for r in data.images[:4] for i in r.of(CATEGORIES[0])]
-    assert ids[: len(expect)] == expect
+    for k, c in enumerate(CATEGORIES):
+        ids = [v for row in _column(out, f"/{c.value}/gt/boxes", "Boxes2D:class_ids") for v in row]
+        expect = [100 * k + i.class_id + 1 for r in data.images[:4] for i in r.of(c)]
+        assert ids[: len(expect)] == expect
+    (context,) = [v for _, v in _static(out, "/", "AnnotationContext:context")]
+    named = {e["class_id"]: e["class_description"]["info"]["label"] for e in context[0]}
+    assert named[1] == CLASSES[CATEGORIES[0]][0] and named[201] == CLASSES[CATEGORIES[2]][0]
     assert not list(tmp_path.glob(".v.rrd*"))
 
 
@@ -116,21 +136,48 @@ def _raw_rows(path, entity, column):
     return sorted(out, key=lambda r: r[0])
 
 
+def _drawn(path, entity, row=0):
+    """The boxes of ``entity``'s ``row``-th frame as (label, colour or None, radius, hover detail);
+    "" where the entity has no such value (None colour: the class colour, from the context)."""
+    frames = [t for t, _ in _raw_rows(path, entity, "Boxes2D:radii")]
+    t = frames[row]
+    got = {
+        k: dict(_raw_rows(path, entity, k)).get(t) or []
+        for k in ("Boxes2D:labels", "Boxes2D:colors", "detail")
+    }
+    radii = dict(_raw_rows(path, entity, "Boxes2D:radii"))[t]
+    n = len(radii)
+    return list(
+        zip(
+            got["Boxes2D:labels"] or [""] * n,
+            [_rgba(v) for v in got["Boxes2D:colors"]] or [None] * n,
+            radii,
+            got["detail"] or [""] * n,
+            strict=True,
+        )
+    )
+
+
 def test_a_row_without_labels_or_colours_does_not_inherit_the_previous_ones(tmp_path):
-    """The viewer reads each component at its latest time: frame 1 (plain boxes, no labels) must say
-    "no labels, no colours" rather than leave them out, or it would show frame 0's."""
+    """The viewer reads each component at its latest time: once an entity has had labels, colours
+    or hover details, a later row without them (frame 2) must say "none" rather than leave them
+    out, or it would show the previous row's; and ``show_labels`` off, since an empty list of labels
+    would show the class names. Before any row has them (frame 0), they are not sent at all."""
     import numpy as np
     import rerun.blueprint as rrb
 
     from momaviz.record.common import Boxes, Frames, Layer, _save, new_recording
 
-    def boxes(n, colors, labels):
+    def boxes(n, colors, labels, details=None):
         xyxy = np.tile(np.array([[1, 1, 5, 5]], np.float32), (n, 1))
-        return Boxes("objects/gt/boxes", xyxy, np.ones(n, np.uint16), colors, labels, 1.0, False)
+        return Boxes(
+            "objects/gt/boxes", xyxy, np.ones(n, np.uint16), np.ones(n, np.float32), colors, labels, details
+        )
 
     out = tmp_path / "rows.rrd"
     frames_in = [
-        boxes(2, np.array([[255, 0, 255]] * 2, np.uint8), ["FP 0.40", "FP 0.30"]),
+        boxes(1, None, None),
+        boxes(2, np.array([[255, 0, 255]] * 2, np.uint8), ["FP 0.40", ""], ["0.40", "0.93"]),
         boxes(3, None, None),
         boxes(0, None, None),
     ]
@@ -138,16 +185,21 @@ def test_a_row_without_labels_or_colours_does_not_inherit_the_previous_ones(tmp_
     def fill(rec, rows: Frames) -> None:
         for t, b in enumerate(frames_in):
             rows.image(t, None, f"frame {t}")
-            rows.layer(t, Layer("objects/gt", None, (b,)), None)
+            rows.layer(t, Layer("objects/gt", None, b), None)
             rows.next_frame()
+            if t == 0:
+                rows.flush()  # frame 0 in a chunk of its own, before any labels
 
     _save(out, new_recording("test", "rows"), rrb.Blueprint(), fill)
     labels = _raw_rows(out, "/objects/gt/boxes", "Boxes2D:labels")
+    assert labels == [(1, ["FP 0.40", ""]), (2, []), (3, [])]  # frame 0's chunk has no labels column
+    show = _raw_rows(out, "/objects/gt/boxes", "Boxes2D:show_labels")
+    assert show == [(1, [True]), (2, [False]), (3, [False])]
     colors = _raw_rows(out, "/objects/gt/boxes", "Boxes2D:colors")
-    assert labels == [(0, ["FP 0.40", "FP 0.30"]), (1, []), (2, [])]
-    assert [len(c) for _, c in colors] == [2, 0, 0]
-    assert [len(v) for _, v in _raw_rows(out, "/objects/gt/boxes", "Boxes2D:centers")] == [2, 3, 0]
-    assert [t for t, _ in _raw_rows(out, "/fill/objects/gt", "Clear:is_recursive")] == [0, 1, 2]
+    assert [(t, len(c)) for t, c in colors] == [(1, 2), (2, 0), (3, 0)]
+    assert _raw_rows(out, "/objects/gt/boxes", "detail") == [(1, ["0.40", "0.93"]), (2, []), (3, [])]
+    assert [len(v) for _, v in _raw_rows(out, "/objects/gt/boxes", "Boxes2D:centers")] == [1, 2, 3, 0]
+    assert [t for t, _ in _raw_rows(out, "/fill/objects/gt", "Clear:is_recursive")] == [0, 1, 2, 3]
 
 
 def test_recording_painted_in_processes_equals_painted_in_line(tiny_root, tmp_path, monkeypatch):
@@ -206,13 +258,24 @@ def test_view_fills_legend_and_instance_counts(tiny_root, tmp_path):
     assert {tuple(v) for v in im[drawn][:, :3]} <= palette | {
         tuple(np.round(np.mean([a, b], 0)).astype(int)) for a in palette for b in palette
     }  # class colours, or the mean of two where instances overlap
-    # the legend names every class (and no TP/FP code without an evaluation)
-    legend = _column(out, "/legend", "Points2D:labels")[0]
+    # the legend, logged with the count bars (one entity), names every class (and no TP/FP code
+    # without an evaluation) right of the bars' grid
+    from momaviz.record.plots import grid_legend_x
+
+    names = _column(out, "/counts", "Points2D:labels")[0]
+    points = _column(out, "/counts", "Points2D:positions")[0]
+    legend = {t for t, (x, _) in zip(names, points, strict=True) if x == grid_legend_x(2)}
     for c in CATEGORIES:
-        assert set(CLASSES[c]) <= set(legend)
-    assert Code.FP.value not in legend
-    # bars: per split and category, one per class, labelled with the count in the COCO file
-    bars = _column(out, "/counts", "Boxes2D:labels")[0]
+        assert set(CLASSES[c]) <= legend
+    assert Code.FP.value not in names and "/legend" not in _summary(out)
+    # bars: per split and category, one per class, labelled with the count in the COCO file; then
+    # the legend's swatches, unlabelled
+    labels = _column(out, "/counts", "Boxes2D:labels")[0]
+    n_swatches = sum(len(v) for v in CLASSES.values())
+    bars, swatches = labels[:-n_swatches], labels[-n_swatches:]
+    assert set(swatches) == {""}
+    colors = [_rgba(v)[:3] for v in _column(out, "/counts", "Boxes2D:colors")[0]]
+    assert colors[-n_swatches:] == [tuple(c) for cat in CATEGORIES for c in COLORS[cat]]
     expect = []
     for c in CATEGORIES:
         for s in ("val-s1", "test-i"):
@@ -224,14 +287,15 @@ def test_view_fills_legend_and_instance_counts(tiny_root, tmp_path):
             expect += [str(v) for v in n]
     assert bars == expect
     bp = _blueprint_text(out)
-    assert "'/counts'" in bp and "Instances per class" in bp and "'/legend'" in bp  # the tab shows them
-    assert "BarChartView" not in bp
+    assert "'/counts'" in bp and "Instances per class" in bp and "BarChartView" not in bp
+    assert "'legend'" not in bp  # without --check no legend beside the images: the counts tab has it
 
 
 def test_view_check_draws_problems_in_the_problem_style(tiny_copy, tmp_path):
     import json
 
     from momaviz.record.common import Code
+    from momaviz.taxonomy import COLORS
 
     f = tiny_copy / "val-s1" / "annotations" / "objects.json"
     coco = json.loads(f.read_text())
@@ -240,10 +304,19 @@ def test_view_check_draws_problems_in_the_problem_style(tiny_copy, tmp_path):
     f.write_text(json.dumps(coco))
     out = tmp_path / "c.rrd"
     run_cli("view", tiny_copy, "--split", "val-s1", "--limit", "2", "--check", "-o", out)
-    labels = [v for row in _column(out, "/objects/gt/errors", "Boxes2D:labels") for v in row]
-    colors = [_rgba(v) for row in _column(out, "/objects/gt/errors", "Boxes2D:colors") for v in row]
-    assert labels and set(colors) == {Code.PROBLEM.color}
-    assert Code.PROBLEM.value in _column(out, "/legend", "Points2D:labels")[0]
+    drawn = []  # (label, colour, radius) of every box, frame by frame
+    for (_, lab), (_, col), (_, rad) in zip(
+        *(_raw_rows(out, "/objects/gt/boxes", f"Boxes2D:{k}") for k in ("labels", "colors", "radii")),
+        strict=True,
+    ):
+        colours = [_rgba(v) for v in col] or [None] * len(rad)  # none: the class colours (context)
+        drawn += zip(lab or [""] * len(rad), colours, rad, strict=True)
+    shown = {(c, r) for t, c, r in drawn if t}
+    assert shown == {(Code.PROBLEM.color, -2.0)}  # magenta, 2 UI points
+    quiet = {(c, r) for t, c, r in drawn if not t}
+    assert quiet and quiet <= {(c, -1.0) for c in [None, *map(tuple, COLORS[CATEGORIES[0]])]}  # class colours
+    assert Code.PROBLEM.value in _column(out, "/counts", "Points2D:labels")[0]
+    assert "'legend'" in _blueprint_text(out)  # beside the images, to explain the magenta
 
 
 def test_eval_recording_has_gt_pred_pr_curves_and_tables(tiny_root, tmp_path):
@@ -256,8 +329,9 @@ def test_eval_recording_has_gt_pred_pr_curves_and_tables(tiny_root, tmp_path):
     assert code == 0, err
     summary = _summary(out)
     for c in CATEGORIES:
-        for part in ("gt/boxes", "gt/errors", "pred/boxes", "pred/errors"):
+        for part in ("gt/boxes", "pred/boxes"):
             assert f"/{c.value}/{part}" in summary, part
+        assert f"/{c.value}/gt/errors" not in summary  # errors are boxes of the same entity
         assert f"/fill/{c.value}/pred" in summary
     assert _rows(out, "/image") == 8
     assert "/tables rows=1 static=True" in summary
@@ -265,14 +339,16 @@ def test_eval_recording_has_gt_pred_pr_curves_and_tables(tiny_root, tmp_path):
     assert "Table 4.1" in tables and "MAD-Net (thesis)" in tables and "Average mAP" in tables
     # one PR line per (split, category, class with ground truth), 101 points each, labelled with the AP
     doc = json.loads((tmp_path / "r.json").read_text())
-    lines = _column(out, "/pr/bbox", "LineStrips2D:strips")
-    labels = _column(out, "/pr/bbox", "LineStrips2D:labels")[0]
+    strips = _column(out, "/pr/bbox", "LineStrips2D:strips")[0]
+    tagged = _column(out, "/pr/bbox", "LineStrips2D:labels")[0]  # the frames' and grid lines' are ""
+    labels = [t for t in tagged if t]
+    lines = [s for s, t in zip(strips, tagged, strict=True) if t]
     n = sum(
         sum(v is not None for v in doc["splits"][s.value][c.value]["bbox"]["ap"].values())
         for s in EVAL_SPLITS
         for c in CATEGORIES
     )
-    assert len(labels) == n and all(len(s) == 101 for s in lines[0])
+    assert len(labels) == n and all(len(s) == 101 for s in lines)
     ap = doc["splits"]["val-s1"]["objects"]["bbox"]["ap"]["bottle"]
     assert f"bottle {ap:.3f}" in labels
 
@@ -354,15 +430,16 @@ def test_eval_recording_codes_tp_fp_fn_by_box_and_by_mask(tiny_root, tmp_path):
     matches = match_splits([data], preds, 0.5, 2, Order.WORST, (Category.OBJECTS,))
     out = tmp_path / "e.rrd"
     record_evaluation(out, doc, matches, "# tables", 2)
-    fn_labels = _column(out, "/objects/gt/errors", "Boxes2D:labels")[0]
-    fn_colors = {_rgba(v) for v in _column(out, "/objects/gt/errors", "Boxes2D:colors")[0]}
-    assert fn_labels == ["FN"] and fn_colors == {Code.FN.color}
-    fp_labels = _column(out, "/objects/pred/errors", "Boxes2D:labels")[0]
-    fp_colors = {_rgba(v) for v in _column(out, "/objects/pred/errors", "Boxes2D:colors")[0]}
-    assert fp_labels == ["FP 0.70"] and fp_colors == {Code.FP.color}
-    quiet = _column(out, "/objects/pred/boxes", "Boxes2D:labels")[0]
-    assert {_rgba(v) for v in _column(out, "/objects/pred/boxes", "Boxes2D:colors")[0]} == {Code.TP.color}
-    assert sum("(mask FP)" in q for q in quiet) == 1  # box TP, mask FP: said on hover
+    gt = _drawn(out, "/objects/gt/boxes")
+    assert [(t, c, r) for t, c, r, _ in gt if t] == [("FN", Code.FN.color, -2.0)]  # the news: labelled
+    assert {(c, r) for t, c, r, _ in gt if not t} == {(Code.TP.color, -1.0)}  # quiet, unlabelled
+    pred = _drawn(out, "/objects/pred/boxes")
+    assert [(t, c, r) for t, c, r, _ in pred if t] == [("FP 0.70", Code.FP.color, -2.0)]
+    assert pred[-1][0] == "FP 0.70"  # labelled boxes last: drawn on top
+    quiet = [(c, d) for t, c, _, d in pred if not t]
+    assert {c for c, _ in quiet} == {Code.TP.color}
+    assert sum(d.endswith("(mask FP)") for _, d in quiet) == 1  # box TP, mask FP: said on hover
+    assert all(d.startswith("0.90") for _, d in quiet)  # every prediction's score on hover
     im = _png(out, "/fill/objects/pred")
     opaque = {tuple(v) for v in im[im[..., 3] == 255][:, :3]}
     assert Code.FP.color in opaque and Code.TP.color in opaque  # mask outlines by the mask match
@@ -371,8 +448,14 @@ def test_eval_recording_codes_tp_fp_fn_by_box_and_by_mask(tiny_root, tmp_path):
     info = _column(out, "/info", "TextDocument:text")[0][0]
     n = sum(not g.iscrowd for g in data.images[p].of(Category.OBJECTS))
     assert f"| objects | {n} | {n - 1}/1/1 | {n - 2}/2/2 |" in info
-    legend = _column(out, "/legend", "Points2D:labels")[0]
-    assert [Code.TP.value, Code.FP.value, Code.FN.value] == legend[:3]
+    from momaviz.record.plots import grid_legend_x
+
+    names = _column(out, "/pr/bbox", "Points2D:labels")[0]
+    points = _column(out, "/pr/bbox", "Points2D:positions")[0]
+    legend = [t for t, (x, _) in zip(names, points, strict=True) if x == grid_legend_x(1)]
+    assert [Code.TP.value, Code.FP.value, Code.FN.value] == legend[:3]  # with the box PR curves
+    bp = _blueprint_text(out)
+    assert "'legend'" in bp and "'/pr/bbox'" in bp
 
 
 def test_eval_recording_library_entry_is_deterministic(tiny_root, tmp_path):

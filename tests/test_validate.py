@@ -287,7 +287,7 @@ def test_view_check_records_a_split_with_defects(ds, tmp_path, name):
     assert out.is_file() and "Traceback" not in err
     assert needle in repr(_column(out, "/findings", "TextDocument:text"))
     if name in ("unknown category id", "two-point polygon"):  # drawable: in the problem style, labelled
-        labels = repr(_column(out, "/objects/gt/errors", "Boxes2D:labels"))
+        labels = repr(_column(out, "/objects/gt/boxes", "Boxes2D:labels"))  # the shown ones: findings
         kind = "unknown_category" if name == "unknown category id" else "degenerate_polygon"
         assert kind in labels
         assert needle in repr(_column(out, "/info", "TextDocument:text"))  # the text beside the image

@@ -3,17 +3,26 @@
 Recordings hold one sequence timeline ``image`` over the images shown (several splits follow each
 other on it; each image's ``info`` document names its split). Entity tree::
 
-    /image                              the JPEG bytes as on disk (EncodedImage)
+    /                                   static AnnotationContext: every class of every category
+                                        (class id 100 * category index + 1-based taxonomy id)
+    /image                              the image file's bytes as on disk (EncodedImage)
     /info                               per-image markdown: split, file, counts, what went wrong
-    /<category>                         static AnnotationContext (class names, colours)
-    /<category>/gt/boxes|errors         ground truth: quiet boxes (hover) and labelled ones (FN, findings)
-    /<category>/pred/boxes|errors       evaluation: predictions (TP quiet, FP labelled with the score)
-    /model<k>/<category>/pred/...       compare: model k's layer
+    /<category>/gt/boxes                ground truth: quiet boxes, then labelled ones (FN, findings)
+    /<category>/pred/boxes              evaluation: predictions (TP quiet, FP labelled with the
+                                        score); every score on hover (``detail``)
+    /model<k>/<category>/pred/boxes     compare: model k's layer
     /fill                               static Transform3D: fill canvas -> image pixels
     /fill/<layer path>                  the layer's fill PNG (translucent class fills, coded outlines)
-    /legend                             static: the TP / FP / FN code and the class colours
-    /pr/<bbox|segm>, /counts, /loss     static grids of plots (curves, bars), frames under .../axes
+    /pr/<bbox|segm>, /counts, /loss     static grids of plots (curves, bars), one entity each; the
+                                        legend (codes, class colours) beside the box PR curves of
+                                        ``eval`` and the bars of ``view``
+    /legend                             static legend of the other recordings (compare, detect, ...)
     /tables, /findings                  markdown documents
+
+Every entity and every column costs bytes in each chunk and in the file's footer (its schema and
+chunk manifest): measured, one (entity, component) column about 0.5 KB and a chunk 1 to 2 KB,
+against 15 KB for a mini-preset JPEG. Hence one entity per layer, one context, optional components
+sent only by entities that have them (``Frames``), and grids that carry their legend.
 
 Rerun stamps every row with a time-based unique id, so two recordings of the same data differ in
 those ids only: the recording id, the timeline and every logged value are fixed.

@@ -93,21 +93,35 @@ def new_recording(kind: str, key: str) -> rr.RecordingStream:
     return rec
 
 
-def annotation_context(c: Category) -> rr.AnnotationContext:
+CLASS_ID_STRIDE = 100  # category k's classes have recording class ids 100 * k + 1, 100 * k + 2, ...
+
+
+def recording_class_id(category: Category, class_id: int) -> int:
+    """The class id a recording gives a 0-based ``class_id`` of ``category``: unique across the
+    categories, so that one annotation context names them all; 0 (no class) when it is not in the
+    taxonomy (a dataset with defects)."""
+    if not 0 <= class_id < len(CLASSES[category]):
+        return 0
+    return CLASS_ID_STRIDE * CATEGORIES.index(category) + class_id + 1
+
+
+def annotation_context() -> rr.AnnotationContext:
+    """Every class of every category (``recording_class_id``) with its name and colour."""
     return rr.AnnotationContext(
         [
-            rr.ClassDescription(info=rr.AnnotationInfo(id=i + 1, label=name, color=COLORS[c][i]))
+            rr.ClassDescription(
+                info=rr.AnnotationInfo(id=recording_class_id(c, i), label=name, color=COLORS[c][i])
+            )
+            for c in CATEGORIES
             for i, name in enumerate(CLASSES[c])
         ]
     )
 
 
-def log_contexts(rec: rr.RecordingStream, roots: Iterable[str] = ()) -> None:
-    """One static annotation context per category root (and per extra root + category)."""
-    for c in CATEGORIES:
-        rec.log(c.value, annotation_context(c), static=True)
-        for r in roots:
-            rec.log(f"{r}/{c.value}", annotation_context(c), static=True)
+def log_contexts(rec: rr.RecordingStream) -> None:
+    """The one static annotation context, at the root: it names the classes of every entity (a
+    context per category cost a chunk and a column each)."""
+    rec.log("/", annotation_context(), static=True)
 
 
 @dataclass(frozen=True, eq=False)
@@ -169,35 +183,41 @@ def layer_contents(path: str) -> list[str]:
 
 @dataclass(frozen=True, eq=False)
 class Boxes:
-    """One row of a boxes entity: ``xyxy`` (N, 4) float32 in image pixels, ``class_ids`` (N,) 1-based,
-    ``colors`` (N, 3) uint8 or None (the annotation context's class colours), ``labels`` N strings or
-    None; ``radius`` (UI points, every box) and ``show_labels``."""
+    """One row of a layer's boxes entity: ``xyxy`` (N, 4) float32 in image pixels, ``class_ids`` (N,)
+    uint16 (``recording_class_id``), ``radii`` (N,) float32 line radii in UI points, ``colors`` (N, 3) uint8 or None (the
+    annotation context's class colours), ``labels`` N strings drawn on the image ("" draws none) or
+    None (no labels on this row), ``details`` N strings shown on hover only or None."""
 
     path: str
     xyxy: np.ndarray
     class_ids: np.ndarray
+    radii: np.ndarray
     colors: np.ndarray | None
     labels: list[str] | None
-    radius: float
-    show_labels: bool
+    details: list[str] | None
 
 
 @dataclass(frozen=True, eq=False)
 class Layer:
     """One layer of an image: what its fill PNG shows (``fills.Fill``, painted by ``log_frames``; None:
-    nothing to fill) and its rows of boxes."""
+    nothing to fill) and its boxes."""
 
     path: str
     fill: fills.Fill | None
-    boxes: tuple[Boxes, ...]
+    boxes: Boxes
+
+
+QUIET_RADIUS = 1.0  # UI points: the box of an instance that is not the news
+SHOWN_RADIUS = 2.0  # a labelled one (an error, a finding) is drawn heavier
 
 
 def make_layer(
     path: str, category: Category, width: int, height: int, items: Sequence[Drawn], labelled: bool = True
 ) -> Layer:
     """``items`` as a layer: ``fill_path(path)`` (translucent class fills with code-coloured
-    outlines), ``path/boxes`` (quiet boxes, class and ``hover`` on hover) and, if ``labelled``,
-    ``path/errors`` (boxes with a short visible label; a layer that never has any skips it)."""
+    outlines) and ``path/boxes``: one entity for all the boxes (one chunk and one schema, not two),
+    the quiet ones first, then, if ``labelled``, those with a short visible label (``Drawn.shown``),
+    heavier and on top; the class (from the annotation context) and ``hover`` on hover."""
     shaped = []
     for d in items:
         if d.shape is None:
@@ -205,26 +225,22 @@ def make_layer(
         col = _color(category, d.class_id)
         shaped.append((d.shape, col, d.mask_code.color or col, d.mask_code.width))
     fill = fills.Fill(width, height, tuple(shaped)) if shaped else None
-    boxes = []
-    for part, sel, radius in (("boxes", False, 1.0), ("errors", True, 2.0))[: 2 if labelled else 1]:
-        its = [d for d in items if (d.shown is not None) == sel]
-        labels = [(d.shown or "") if sel else d.hover for d in its]
-        coded = any(d.box_code is not Code.PLAIN for d in its)
-        boxes.append(
-            Boxes(
-                f"{path}/{part}",
-                np.array([d.box_xyxy for d in its], np.float32).reshape(-1, 4),
-                np.array([d.class_id + 1 for d in its], np.uint16),
-                # plain boxes take the class colour from the annotation context
-                np.array([d.box_code.color or _color(category, d.class_id) for d in its], np.uint8)
-                if coded
-                else None,
-                labels if any(labels) else None,
-                radius,
-                sel,
-            )
-        )
-    return Layer(path, fill, tuple(boxes))
+    its = sorted(items, key=lambda d: labelled and d.shown is not None)  # stable: quiet, then shown
+    shown = [(d.shown or "") if labelled else "" for d in its]
+    coded = any(d.box_code is not Code.PLAIN for d in its)
+    boxes = Boxes(
+        f"{path}/boxes",
+        np.array([d.box_xyxy for d in its], np.float32).reshape(-1, 4),
+        np.array([recording_class_id(category, d.class_id) for d in its], np.uint16),
+        np.array([SHOWN_RADIUS if t else QUIET_RADIUS for t in shown], np.float32),
+        # plain boxes take the class colour from the annotation context
+        np.array([d.box_code.color or _color(category, d.class_id) for d in its], np.uint8)
+        if coded
+        else None,
+        shown if any(shown) else None,
+        [d.hover for d in its] if any(d.hover for d in its) else None,
+    )
+    return Layer(path, fill, boxes)
 
 
 def image_md(split: Split, img: ImageRecord, extra_md: str = "") -> str:
@@ -234,42 +250,46 @@ def image_md(split: Split, img: ImageRecord, extra_md: str = "") -> str:
 
 
 FRAME_BATCH = 64  # images per column-wise send: one chunk per entity and batch
+DETAIL = "detail"  # the hover-only text of a box (an AnyValues component of the boxes entity)
 
 
 class Frames:
     """The per-image rows of a recording, buffered and sent column-wise (``send_columns``) every
-    ``FRAME_BATCH`` images: a chunk per entity and batch instead of an archetype per row. Every row
-    carries every component of its entity (an empty list where it has none), because the viewer
-    reads each component at its latest time: a row without labels or colours would show the
-    previous image's. A row with no image or no fill is a ``Clear`` (nothing lingers either)."""
+    ``FRAME_BATCH`` images: a chunk per entity and batch instead of an archetype per row.
+
+    The viewer reads each component at its latest time, so once an entity has had a component
+    (colours, labels, hover details), every later row states it (an empty list where it has none):
+    a row without would show the previous image's. A component no row has had yet is not sent at
+    all (every one costs a column in each chunk and in the file's schema). A row with no image or
+    no fill is a ``Clear`` (nothing lingers either). Encoded images go without a media type: the
+    viewer reads it from the bytes (JPEG, PNG)."""
 
     def __init__(self, rec: rr.RecordingStream) -> None:
         self.rec = rec
-        self._blobs: dict[str, list[tuple[int, bytes | None, str, float | None]]] = {}
+        self._blobs: dict[str, list[tuple[int, bytes | None, float | None]]] = {}
         self._texts: dict[str, list[tuple[int, str]]] = {}
         self._boxes: dict[str, list[tuple[int, Boxes]]] = {}
+        self._had: set[tuple[str, str]] = set()  # (entity, optional component) sent so far
         self._pending = 0
 
-    def blob(
-        self, frame: int, path: str, blob: bytes | None, media_type: str, draw_order: float | None = None
-    ) -> None:
+    def blob(self, frame: int, path: str, blob: bytes | None, draw_order: float | None = None) -> None:
         """An encoded image (JPEG, PNG) at ``frame``; None or empty: a ``Clear``."""
-        self._blobs.setdefault(path, []).append((frame, blob or None, media_type, draw_order))
+        self._blobs.setdefault(path, []).append((frame, blob or None, draw_order))
 
     def text(self, frame: int, path: str, md: str) -> None:
         """A markdown document at ``frame``."""
         self._texts.setdefault(path, []).append((frame, md))
 
-    def image(self, frame: int, contents: bytes | None, info_md: str, media_type: str = "image/jpeg") -> None:
+    def image(self, frame: int, contents: bytes | None, info_md: str) -> None:
         """The image as its file's bytes (no re-encode) and its info panel."""
-        self.blob(frame, IMAGE, contents, media_type)
+        self.blob(frame, IMAGE, contents)
         self.text(frame, INFO, info_md)
 
     def layer(self, frame: int, layer: Layer, png: bytes | None) -> None:
         """A layer's fill (``png``, painted from ``layer.fill``) and boxes at ``frame``."""
-        self.blob(frame, fill_path(layer.path), png, "image/png", draw_order=5.0)
-        for b in layer.boxes:
-            self._boxes.setdefault(b.path, []).append((frame, b))
+        self.blob(frame, fill_path(layer.path), png, draw_order=5.0)
+        b = layer.boxes
+        self._boxes.setdefault(b.path, []).append((frame, b))
 
     def next_frame(self) -> None:
         self._pending += 1
@@ -279,16 +299,21 @@ class Frames:
     def _send(self, path: str, frames: Sequence[int], columns: Iterable[rr.ComponentColumn]) -> None:
         self.rec.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, sequence=frames)], columns=columns)
 
+    def _has(self, path: str, part: str, rows: Sequence[object | None]) -> bool:
+        """Whether ``path`` sends its optional ``part`` in this batch: some row has it, or an earlier
+        batch sent it."""
+        if any(r is not None for r in rows):
+            self._had.add((path, part))
+        return (path, part) in self._had
+
     def flush(self) -> None:
         """Send every buffered row."""
         for path, rows in self._blobs.items():
             full = [r for r in rows if r[1] is not None]
             if full:
-                orders = [r[3] for r in full]
+                orders = [r[2] for r in full]
                 cols = rr.EncodedImage.columns(
-                    blob=[r[1] for r in full],
-                    media_type=[r[2] for r in full],
-                    draw_order=orders if None not in orders else None,
+                    blob=[r[1] for r in full], draw_order=orders if None not in orders else None
                 )
                 self._send(path, [r[0] for r in full], cols)
             empty = [r[0] for r in rows if r[1] is None]
@@ -308,33 +333,42 @@ class Frames:
                     centers=(xyxy[:, :2] + xyxy[:, 2:]) / 2,
                     half_sizes=(xyxy[:, 2:] - xyxy[:, :2]) / 2,
                     class_ids=np.concatenate([b.class_ids for b in bs]),
+                    radii=rr.Radius.ui_points(np.concatenate([b.radii for b in bs])),
                 ).partition(n)
             )
-            cols += rr.Boxes2D.columns(  # the entity's style, one value a row (a chunk of its own costs more)
-                radii=np.array([rr.Radius.ui_points(b.radius) for b in bs], np.float32),
-                show_labels=np.array([b.show_labels for b in bs]),
-            )
-            colors = [b.colors for b in bs if b.colors is not None]
-            cols += rr.Boxes2D.columns(
-                colors=np.concatenate(colors) if colors else np.zeros((0, 3), np.uint8)
-            ).partition([k if b.colors is not None else 0 for k, b in zip(n, bs, strict=True)])
-            cols += rr.Boxes2D.columns(labels=[t for b in bs for t in b.labels or []]).partition(
-                [k if b.labels is not None else 0 for k, b in zip(n, bs, strict=True)]
-            )
+            if self._has(path, "colors", [b.colors for b in bs]):
+                colors = [b.colors for b in bs if b.colors is not None]
+                cols += rr.Boxes2D.columns(
+                    colors=np.concatenate(colors) if colors else np.zeros((0, 3), np.uint8)
+                ).partition(_lengths(n, [b.colors for b in bs]))
+            if self._has(path, "labels", [b.labels for b in bs]):
+                # a row without labels says so: an empty list alone would show the class names
+                cols += rr.Boxes2D.columns(show_labels=np.array([b.labels is not None for b in bs]))
+                cols += rr.Boxes2D.columns(labels=[t for b in bs for t in b.labels or []]).partition(
+                    _lengths(n, [b.labels for b in bs])
+                )
+            if self._has(path, DETAIL, [b.details for b in bs]):
+                cols += rr.AnyValues.columns(**{DETAIL: [t for b in bs for t in b.details or []]}).partition(
+                    _lengths(n, [b.details for b in bs])
+                )
             self._send(path, [f for f, _ in brows], cols)
         self._blobs, self._texts, self._boxes = {}, {}, {}
         self._pending = 0
 
 
+def _lengths(n: Sequence[int], parts: Sequence[object | None]) -> list[int]:
+    """Each row's count of an optional per-instance component: its boxes where it has it, else 0."""
+    return [k if p is not None else 0 for k, p in zip(n, parts, strict=True)]
+
+
 @dataclass(frozen=True, eq=False)
 class Frame:
-    """One image as a recording logs it: the file's bytes (``media_type``), the info panel's
-    markdown and the layers."""
+    """One image as a recording logs it: the file's bytes (JPEG or PNG), the info panel's markdown
+    and the layers."""
 
     contents: bytes | None
     info_md: str
     layers: Sequence[Layer]
-    media_type: str = "image/jpeg"
 
 
 def log_frames(
@@ -347,7 +381,7 @@ def log_frames(
     in ``workers`` processes, or in line for 0); returns the images logged."""
     n = 0
     for fr, pngs in fills.render_stream(((f, [la.fill for la in f.layers]) for f in items), workers):
-        frames.image(n, fr.contents, fr.info_md, fr.media_type)
+        frames.image(n, fr.contents, fr.info_md)
         for layer, png in zip(fr.layers, pngs, strict=True):
             frames.layer(n, layer, png)
         frames.next_frame()
@@ -357,9 +391,30 @@ def log_frames(
     return n
 
 
-def log_legend(rec: rr.RecordingStream, codes: Sequence[Code]) -> None:
-    """A static legend (``/legend``): the code colours, then each category's class colours under a
-    heading; names centred on x = 0 (Rerun centres labels on their point), swatches to the right."""
+@dataclass(frozen=True, eq=False)
+class LegendMarks:
+    """A legend as marks in a 2D scene: ``swatch_centers`` (K, 2) float32 with ``swatch_colors`` K
+    RGB (half size ``LEGEND_SWATCH_HALF``), and ``name_points`` (R, 2) float32 with ``names`` R
+    (headings included), labels centred on their point."""
+
+    swatch_centers: np.ndarray
+    swatch_colors: list[tuple[int, int, int]]
+    name_points: np.ndarray
+    names: list[str]
+
+
+LEGEND_SWATCH_HALF = 3.0
+
+
+def legend_rows(codes: Sequence[Code]) -> int:
+    """Rows of the legend of ``codes``: the codes, then each category's heading and classes."""
+    return len(codes) + len(CATEGORIES) + sum(len(v) for v in CLASSES.values())
+
+
+def legend_marks(codes: Sequence[Code], x0: float = 0.0) -> LegendMarks:
+    """The code colours, then each category's class colours under a heading, a row every 10 units
+    from y = 0; names centred on x = ``x0`` (Rerun centres labels on their point), swatches
+    ``LEGEND_SWATCH_X`` to the right."""
     rows: list[tuple[str, tuple[int, int, int] | None]] = [
         (c.value, c.color or (200, 200, 200)) for c in codes
     ]
@@ -368,31 +423,41 @@ def log_legend(rec: rr.RecordingStream, codes: Sequence[Code]) -> None:
         rows += [(n, COLORS[cat][i]) for i, n in enumerate(CLASSES[cat])]
     ys = np.arange(len(rows), dtype=np.float32) * 10
     sw = [(y, c) for y, (_, c) in zip(ys, rows, strict=True) if c is not None]
+    return LegendMarks(
+        np.array([(x0 + LEGEND_SWATCH_X, y) for y, _ in sw], np.float32).reshape(-1, 2),
+        [c for _, c in sw],
+        np.stack([np.full_like(ys, x0), ys - LEGEND_LABEL_DROP], 1),  # Rerun draws a label below its point
+        [n for n, _ in rows],
+    )
+
+
+def log_legend(rec: rr.RecordingStream, codes: Sequence[Code]) -> None:
+    """A static legend of ``codes`` and the class colours at ``/legend`` (``legend_marks``)."""
+    m = legend_marks(codes)
     rec.log(
         LEGEND,
         rr.Boxes2D(
-            centers=[(LEGEND_SWATCH_X, y) for y, _ in sw],
-            half_sizes=[(3, 3)] * len(sw),
-            colors=[c for _, c in sw],
+            centers=m.swatch_centers,
+            half_sizes=[(LEGEND_SWATCH_HALF, LEGEND_SWATCH_HALF)] * len(m.swatch_colors),
+            colors=m.swatch_colors,
             radii=rr.Radius.ui_points(4.0),
         ),
         rr.Points2D(
-            np.stack([np.zeros_like(ys), ys - LEGEND_LABEL_DROP], 1),  # Rerun draws a label below its point
-            labels=[n for n, _ in rows],
-            colors=[LEGEND_TEXT] * len(rows),
-            radii=0.01,
-            show_labels=True,
+            m.name_points, labels=m.names, colors=[LEGEND_TEXT] * len(m.names), radii=0.01, show_labels=True
         ),
         static=True,
     )
 
 
-def legend_view(rows: int) -> rrb.Spatial2DView:
-    return rrb.Spatial2DView(
-        name="legend",
-        origin=f"/{LEGEND}",
-        visual_bounds=rrb.VisualBounds2D(x_range=[-28, LEGEND_SWATCH_X + 6], y_range=[-10, rows * 10]),
-    )
+def legend_bounds(rows: int, x0: float = 0.0) -> rrb.VisualBounds2D:
+    """The scene rectangle of a legend of ``rows`` whose names are centred on ``x0``."""
+    return rrb.VisualBounds2D(x_range=[x0 - 28, x0 + LEGEND_SWATCH_X + 6], y_range=[-10, rows * 10])
+
+
+def legend_view(rows: int, origin: str = f"/{LEGEND}", x0: float = 0.0) -> rrb.Spatial2DView:
+    """A view of the legend at ``origin`` (its names centred on ``x0``; the entity may hold more,
+    outside these bounds)."""
+    return rrb.Spatial2DView(name="legend", origin=origin, visual_bounds=legend_bounds(rows, x0))
 
 
 def read_image(data: SplitData, img: ImageRecord) -> bytes:

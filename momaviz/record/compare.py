@@ -30,6 +30,7 @@ from .common import (
     gt_path,
     image_md,
     layer_contents,
+    legend_rows,
     legend_view,
     log_contexts,
     log_fill_transform,
@@ -39,7 +40,7 @@ from .common import (
     new_recording,
     read_image,
 )
-from .evaluation import EVAL_CODES, LEGEND_ROWS, drawn_predictions
+from .evaluation import EVAL_CODES, drawn_predictions
 from .plots import LOSS_ROOT, MODEL_COLORS, Cell, grid_view, log_grid, loss_cells, pr_root
 
 
@@ -53,23 +54,16 @@ def model_path(k: int, c: Category) -> str:
 
 
 def compare_blueprint(names: Sequence[str], splits: Sequence[Split], training: bool = False) -> rrb.Blueprint:
-    rows = [
-        rrb.Horizontal(
-            rrb.Spatial2DView(
-                name=f"{c.value}: ground truth", origin="/", contents=layer_contents(gt_path(c))
-            ),
-            *[
-                rrb.Spatial2DView(
-                    name=f"{c.value}: {n}", origin="/", contents=layer_contents(model_path(k, c))
-                )
-                for k, n in enumerate(names)
-            ],
-        )
+    views = [
+        rrb.Spatial2DView(name=f"{c.value}: {n}", origin="/", contents=layer_contents(path))
         for c in CATEGORIES
+        for n, path in [("ground truth", gt_path(c))] + [(n, model_path(k, c)) for k, n in enumerate(names)]
     ]
     det = rrb.Horizontal(
-        rrb.Vertical(*rows),
-        rrb.Vertical(rrb.TextDocumentView(origin=f"/{INFO}", name="image"), legend_view(LEGEND_ROWS)),
+        rrb.Grid(*views, grid_columns=1 + len(names)),
+        rrb.Vertical(
+            rrb.TextDocumentView(origin=f"/{INFO}", name="image"), legend_view(legend_rows(EVAL_CODES))
+        ),
         column_shares=[5, 1],
         name="Models side by side",
     )
@@ -160,7 +154,7 @@ def record_comparison(
 
     def fill(rec: rr.RecordingStream, frames: Frames) -> None:
         nonlocal n
-        log_contexts(rec, roots=[model_root(k) for k in range(len(names))])
+        log_contexts(rec)
         log_fill_transform(rec)
         log_legend(rec, EVAL_CODES)
         for t in ("bbox", "segm"):

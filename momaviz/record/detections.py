@@ -11,7 +11,7 @@ import rerun.blueprint as rrb
 
 from ..detect import FrameDetections
 from ..detections import Result, rle_for_pycocotools
-from ..taxonomy import CATEGORIES, CLASSES, Category
+from ..taxonomy import CATEGORIES, Category
 from .analysis import menu_label
 from .common import (
     _PANELS,
@@ -21,6 +21,7 @@ from .common import (
     Frames,
     _save,
     layer_contents,
+    legend_rows,
     legend_view,
     log_contexts,
     log_fill_transform,
@@ -31,7 +32,7 @@ from .common import (
     pred_path,
 )
 
-LEGEND_ROWS = len(CATEGORIES) + sum(len(v) for v in CLASSES.values())
+LEGEND_ROWS = legend_rows(())
 
 
 def detect_blueprint() -> rrb.Blueprint:
@@ -98,7 +99,7 @@ def record_detections(
             )
             for c in CATEGORIES
         ]  # fmt: skip
-        return Frame(fd.frame.encoded, menus_markdown(fd), layers, fd.frame.media_type)
+        return Frame(fd.frame.encoded, menus_markdown(fd), layers)
 
     def fill(rec: rr.RecordingStream, rows: Frames) -> None:
         nonlocal n

@@ -16,7 +16,7 @@ from ..detections import rle_for_pycocotools
 from ..matching import ImageMatch, SplitMatches, image_errors
 from ..protocol import IOU_TYPES
 from ..results import ResultsDoc
-from ..taxonomy import CATEGORIES, CLASSES, Category, Split
+from ..taxonomy import CATEGORIES, Category, Split
 from .common import (
     _PANELS,
     INFO,
@@ -30,37 +30,45 @@ from .common import (
     gt_path,
     image_md,
     layer_contents,
+    legend_rows,
     legend_view,
     log_contexts,
     log_fill_transform,
     log_frames,
-    log_legend,
     make_layer,
     new_recording,
     pred_path,
     read_image,
 )
-from .plots import LOSS_ROOT, MODEL_COLORS, grid_view, log_grid, log_pr_curves, loss_cells, pr_root
-
-LEGEND_ROWS = 3 + len(CATEGORIES) + sum(len(v) for v in CLASSES.values())
+from .plots import (
+    LOSS_ROOT,
+    MODEL_COLORS,
+    grid_legend_x,
+    grid_view,
+    log_grid,
+    log_pr_curves,
+    loss_cells,
+    pr_root,
+)
 
 
 def eval_blueprint(splits: Sequence[Split], training: bool = False) -> rrb.Blueprint:
-    rows = [
-        rrb.Horizontal(
-            rrb.Spatial2DView(
-                name=f"{c.value}: ground truth", origin="/", contents=layer_contents(gt_path(c))
-            ),
-            rrb.Spatial2DView(
-                name=f"{c.value}: predictions", origin="/", contents=layer_contents(pred_path(c))
-            ),
-        )
+    """Tabs: ground truth | predictions per category (a 3 x 2 grid) with the image panel and the
+    legend beside, the PR curves (box, mask) with the legend, the tables and, with ``training``,
+    the loss curves. The legend is logged with the box PR grid (one entity): its view is bounded
+    to it."""
+    views = [
+        rrb.Spatial2DView(name=f"{c.value}: {side}", origin="/", contents=layer_contents(path(c)))
         for c in CATEGORIES
+        for side, path in (("ground truth", gt_path), ("predictions", pred_path))
     ]
+    rows = legend_rows(EVAL_CODES)
     det = rrb.Horizontal(
-        rrb.Vertical(*rows),
+        rrb.Grid(*views, grid_columns=2),
         rrb.Vertical(
-            rrb.TextDocumentView(origin=f"/{INFO}", name="image"), legend_view(LEGEND_ROWS), row_shares=[1, 1]
+            rrb.TextDocumentView(origin=f"/{INFO}", name="image"),
+            legend_view(rows, f"/{pr_root('bbox')}", grid_legend_x(len(splits))),
+            row_shares=[1, 1],
         ),
         column_shares=[4, 1],
         name="Detections",
@@ -68,7 +76,7 @@ def eval_blueprint(splits: Sequence[Split], training: bool = False) -> rrb.Bluep
     return rrb.Blueprint(
         rrb.Tabs(
             det,
-            grid_view(pr_root("bbox"), "PR curves (box)", len(CATEGORIES), len(splits)),
+            grid_view(pr_root("bbox"), "PR curves (box)", len(CATEGORIES), len(splits), legend=rows),
             grid_view(pr_root("segm"), "PR curves (mask)", len(CATEGORIES), len(splits)),
             rrb.TextDocumentView(origin=f"/{TABLES}", name="Tables"),
             *([grid_view(LOSS_ROOT, "Training: loss per epoch", 1, 2)] if training else []),
@@ -161,8 +169,7 @@ def record_evaluation(
         nonlocal n
         log_contexts(rec)
         log_fill_transform(rec)
-        log_legend(rec, EVAL_CODES)
-        log_pr_curves(rec, doc, splits)
+        log_pr_curves(rec, doc, splits, legend=EVAL_CODES)
         rec.log(TABLES, rr.TextDocument(tables_md, media_type=rr.MediaType.MARKDOWN), static=True)
         if curves:
             log_grid(rec, LOSS_ROOT, loss_cells(curves, MODEL_COLORS))

@@ -1,7 +1,7 @@
 """Plots drawn in one 2D view each (Rerun 0.41 has no x-y plot view, and one view per plot makes the
 blueprint heavy: about 3.5 KiB each): a grid of cells, each a 0..100 square with a frame, grid
-lines, tick labels and a title, all cells of a grid in two static entities (``axes``: frames and grid
-lines; the grid's own path: titles, tick labels and the curves or bars). Used for PR curves (recall right, precision up), instance-count bars and loss curves (a
+lines, tick labels and a title, all cells of a grid in one static entity (frames, grid lines and
+curves; titles and tick labels; bars), optionally with a legend beside them. Used for PR curves (recall right, precision up), instance-count bars and loss curves (a
 ``TimeSeriesView`` would plot against the recording's image timeline, not epochs)."""
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import rerun.blueprint as rrb
 from ..curves import LossCurve
 from ..results import ResultsDoc
 from ..taxonomy import CATEGORIES, CLASSES, COLORS, Category, Split
+from .common import LEGEND_SWATCH_HALF, LEGEND_SWATCH_X, LEGEND_TEXT, Code, legend_marks
 
 PLOT = 100.0  # each cell's plot is a 0..100 square
 CELL = 150.0  # cell pitch: the plot plus room for the tick labels and the title
@@ -66,28 +67,52 @@ class Cell:
         ).astype(np.float32)
 
 
-def grid_view(path: str, name: str, rows: int, cols: int) -> rrb.Spatial2DView:
+LEGEND_GAP = 30.0  # from the last column's cell pitch to the names of a grid's legend
+
+
+def grid_legend_x(cols: int) -> float:
+    """Where the names of a grid's legend are centred: right of its ``cols`` columns."""
+    return cols * CELL + LEGEND_GAP
+
+
+def grid_view(path: str, name: str, rows: int, cols: int, legend: int = 0) -> rrb.Spatial2DView:
+    """A view of the grid at ``path``: its ``rows`` x ``cols`` cells and, with ``legend`` rows, the
+    legend logged with it."""
+    x1, y1 = cols * CELL, rows * CELL
+    if legend:
+        x1, y1 = grid_legend_x(cols) + LEGEND_SWATCH_X + 6, max(y1, legend * 10)
     return rrb.Spatial2DView(
-        name=name,
-        origin=f"/{path}",
-        visual_bounds=rrb.VisualBounds2D(x_range=[-25, cols * CELL], y_range=[-22, rows * CELL]),
+        name=name, origin=f"/{path}", visual_bounds=rrb.VisualBounds2D(x_range=[-25, x1], y_range=[-22, y1])
     )
 
 
-def log_grid(rec: rr.RecordingStream, path: str, cells: Sequence[Cell]) -> None:
-    """All ``cells`` as static ``path/axes`` (frames and grid lines) and ``path`` (titles, tick labels
-    and notes as Points2D; curves, labelled, as LineStrips2D; bars, labelled, as Boxes2D)."""
-    strips, scol, pts, labels = [], [], [], []
-    lines, lcol, llab = [], [], []
-    boxes, bcol, blab = [], [], []
+def log_grid(
+    rec: rr.RecordingStream, path: str, cells: Sequence[Cell], legend: Sequence[Code] | None = None
+) -> None:
+    """All ``cells`` as one static entity at ``path`` (one chunk, one set of columns): frames, grid
+    lines and curves (labelled) as LineStrips2D, titles, tick labels and notes as Points2D, bars
+    (labelled) as Boxes2D; with ``legend``, the legend of those codes and the class colours right
+    of the grid (``grid_legend_x``), its swatches with the bars and its names with the titles."""
+    strips, scol, srad, slab = [], [], [], []
+    pts, labels, pcol = [], [], []
+    boxes, bcol, blab, brad = [], [], [], []
+
+    def strip(xy: np.ndarray, col: RGB, radius: float, label: str = "") -> None:
+        strips.append(np.asarray(xy, np.float32))
+        scol.append(col)
+        srad.append(radius)
+        slab.append(label)
+
     for c in cells:
         ox, oy = c.origin
-        strips.append(np.array([[0, 0], [PLOT, 0], [PLOT, PLOT], [0, PLOT], [0, 0]], np.float32) + (ox, oy))
-        scol.append((200, 200, 200))
+        strip(
+            np.array([[0, 0], [PLOT, 0], [PLOT, PLOT], [0, PLOT], [0, 0]], np.float32) + (ox, oy),
+            (200, 200, 200),
+            0.6,
+        )
         for v in (25, 50, 75):
-            strips += [np.array([[ox + v, oy], [ox + v, oy + PLOT]], np.float32)]
-            strips += [np.array([[ox, oy + v], [ox + PLOT, oy + v]], np.float32)]
-            scol += [(90, 90, 90)] * 2
+            strip(np.array([[ox + v, oy], [ox + v, oy + PLOT]]), (90, 90, 90), 0.6)
+            strip(np.array([[ox, oy + v], [ox + PLOT, oy + v]]), (90, 90, 90), 0.6)
         for v, t in zip((0, 0.5, 1), c.x_ticks, strict=True):
             pts.append((ox + v * PLOT, oy + PLOT + 5))
             labels.append(t)
@@ -101,21 +126,41 @@ def log_grid(rec: rr.RecordingStream, path: str, cells: Sequence[Cell]) -> None:
             labels.append(c.note)
             continue
         for lab, col, x, y in c.lines:
-            lines.append(c.to_scene(x, y))
-            lcol.append(col)
-            llab.append(lab)
+            strip(c.to_scene(x, y), col, 2.0, lab)
         w = PLOT / max(1, len(c.bars))
         for k, (lab, col, h) in enumerate(c.bars):
             top = c.to_scene(np.array([0.0]), np.array([h]))[0, 1]
             boxes.append((ox + k * w + 0.1 * w, top, 0.8 * w, oy + PLOT - top))
             bcol.append(col)
             blab.append(lab)
-    rec.log(f"{path}/axes", rr.LineStrips2D(strips, colors=scol, radii=rr.Radius.ui_points(0.6)), static=True)
-    parts: list = [rr.Points2D(pts, labels=labels, radii=0.01, colors=[TEXT] * len(pts), show_labels=True)]
-    if lines:
-        parts.append(
-            rr.LineStrips2D(lines, colors=lcol, labels=llab, show_labels=True, radii=rr.Radius.ui_points(2.0))
-        )
+            brad.append(3.0)
+    pcol = [TEXT] * len(pts)
+    if legend is not None:
+        m = legend_marks(legend, grid_legend_x(max([c.col for c in cells], default=0) + 1))
+        for (x, y), col in zip(m.swatch_centers.tolist(), m.swatch_colors, strict=True):
+            boxes.append(
+                (
+                    x - LEGEND_SWATCH_HALF,
+                    y - LEGEND_SWATCH_HALF,
+                    2 * LEGEND_SWATCH_HALF,
+                    2 * LEGEND_SWATCH_HALF,
+                )
+            )
+            bcol.append(col)
+            blab.append("")  # an empty label draws nothing
+            brad.append(4.0)
+        pts += [tuple(p) for p in m.name_points.tolist()]
+        labels += m.names
+        pcol += [LEGEND_TEXT] * len(m.names)
+    parts: list = [
+        rr.LineStrips2D(
+            strips,
+            colors=scol,
+            radii=rr.Radius.ui_points(np.array(srad, np.float32)),
+            **({"labels": slab, "show_labels": True} if any(slab) else {}),
+        ),
+        rr.Points2D(pts, labels=labels, radii=0.01, colors=pcol, show_labels=True),
+    ]
     if boxes:
         parts.append(
             rr.Boxes2D(
@@ -124,10 +169,10 @@ def log_grid(rec: rr.RecordingStream, path: str, cells: Sequence[Cell]) -> None:
                 colors=bcol,
                 labels=blab,
                 show_labels=True,
-                radii=rr.Radius.ui_points(3.0),
+                radii=rr.Radius.ui_points(np.array(brad, np.float32)),
             )
         )
-    rec.log(path, *parts, static=True)  # one entity (one chunk): titles and ticks, curves or bars
+    rec.log(path, *parts, static=True)
 
 
 def pr_cells(doc: ResultsDoc, iou_type: str, splits: Sequence[Split]) -> list[Cell]:
@@ -153,10 +198,13 @@ def pr_cells(doc: ResultsDoc, iou_type: str, splits: Sequence[Split]) -> list[Ce
     return cells
 
 
-def log_pr_curves(rec: rr.RecordingStream, doc: ResultsDoc, splits: Sequence[Split]) -> None:
-    """PR curves of ``doc`` per IoU type at ``/pr/<bbox|segm>`` (see ``pr_cells``)."""
+def log_pr_curves(
+    rec: rr.RecordingStream, doc: ResultsDoc, splits: Sequence[Split], legend: Sequence[Code] | None = None
+) -> None:
+    """PR curves of ``doc`` per IoU type at ``/pr/<bbox|segm>`` (see ``pr_cells``); with ``legend``,
+    the legend of those codes and the class colours beside the box curves."""
     for t in ("bbox", "segm"):
-        log_grid(rec, pr_root(t), pr_cells(doc, t, splits))
+        log_grid(rec, pr_root(t), pr_cells(doc, t, splits), legend if t == "bbox" else None)
 
 
 def count_cells(counts: dict[Split, dict[Category, list[int]]]) -> list[Cell]:
