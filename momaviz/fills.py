@@ -265,6 +265,7 @@ def _chunk(kind: bytes, data: bytes) -> bytes:
 
 
 SMALL_CANVAS = 1 << 16  # fill pixels up to which a canvas is deflated in full rather than by runs
+_SMALL_DEFLATE = (7, zlib.DEFLATED, 11, 6)  # level, method, window bits (2 KiB), memory level
 
 
 def _png(index: np.ndarray, pal: np.ndarray) -> bytes:
@@ -273,10 +274,11 @@ def _png(index: np.ndarray, pal: np.ndarray) -> bytes:
     A large canvas: 4-bit indices up to 16 entries (two pixels a byte, half the bytes to deflate),
     deflated with zlib's run-length strategy (long runs of one index: twice as fast as the default
     for 15% more bytes, measured on 960x540 fills). A small one (``SMALL_CANVAS``, e.g. the mini
-    preset's 240x135), where the bytes weigh more against small JPEGs and the time is small:
-    8-bit indices at zlib's level 9, the smallest of the layouts measured on the mini set's fills
-    (9% under 4-bit at level 6, 2% under 4-bit at level 9; PNG's row filters only added bytes).
-    Beyond 256 colours: an RGBA PNG through PIL."""
+    preset's 240x135), where the bytes weigh more against small JPEGs: 8-bit indices at zlib's
+    level 7 with a 2 KiB window (``_SMALL_DEFLATE``; nearer matches take fewer bits), measured on
+    the mini set's 120 ``view`` fills: 6% under 4-bit at level 6 with the full window, for 0.22 ms
+    a canvas instead of 0.16 (level 9 with the full window: 8% under, for 1.4 ms; PNG's row
+    filters only added bytes). Beyond 256 colours: an RGBA PNG through PIL."""
     if len(pal) > 256:
         buf = io.BytesIO()
         Image.fromarray(pal[index], "RGBA").save(buf, "PNG", compress_level=6)
@@ -291,11 +293,7 @@ def _png(index: np.ndarray, pal: np.ndarray) -> bytes:
         index = ((v << 4) | (v >> 8)).astype(np.uint8)  # even in the high nibble
     raw = np.zeros((h, index.shape[1] + 1), np.uint8)  # each scanline: filter byte 0 (none), then the indices
     raw[:, 1:] = index
-    z = (
-        zlib.compressobj(9, zlib.DEFLATED, 15, 9)
-        if small
-        else zlib.compressobj(6, zlib.DEFLATED, 15, 9, zlib.Z_RLE)
-    )
+    z = zlib.compressobj(*_SMALL_DEFLATE) if small else zlib.compressobj(6, zlib.DEFLATED, 15, 9, zlib.Z_RLE)
     idat = z.compress(raw.tobytes()) + z.flush()
     return b"".join(
         [

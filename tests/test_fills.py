@@ -190,10 +190,12 @@ def _reference_paint(width, height, stamps):
     return out
 
 
+@pytest.mark.parametrize("size", [(110, 70), (600, 460)])  # a small canvas and a large one
 @pytest.mark.parametrize("n_colors", [2, 7, 12])
-def test_paint_equals_a_pixel_by_pixel_reference(n_colors):
-    """Byte keys (up to 6 colours), 16-bit keys (more), 4-bit and 8-bit palettes (many mixes): all
-    decode to what the documented rule gives pixel by pixel."""
+def test_paint_equals_a_pixel_by_pixel_reference(n_colors, size):
+    """Byte keys (up to 6 colours), 16-bit keys (more), 4-bit and 8-bit palettes (many mixes), the
+    small canvases' and the large ones' deflate: all decode to what the documented rule gives
+    pixel by pixel."""
     rng = np.random.default_rng(n_colors)
     palette = [tuple(int(v) for v in rng.integers(0, 256, 3)) for _ in range(n_colors)]
     stamps = []
@@ -204,10 +206,19 @@ def test_paint_equals_a_pixel_by_pixel_reference(n_colors):
         col = palette[i % n_colors]
         edge = [WHITE, (255, 0, 255), (0, 0, 0), col][i % 4]
         stamps.append(fills.Stamp(m, x0, y0, col, edge, 1 + i % 2))
-    png = fills.paint(110, 70, stamps)
-    assert np.array_equal(_rgba(png).astype(int), _reference_paint(110, 70, stamps))
-    depth = png[24]  # IHDR's bit depth
-    assert depth in (4, 8)
+    png = fills.paint(*size, stamps)
+    assert np.array_equal(_rgba(png).astype(int), _reference_paint(*size, stamps))
+    cw, ch = fills.canvas_size(*size)
+    depth, color_type = png[24], png[25]  # IHDR's
+    if color_type == 6:  # past 256 palette entries: RGBA
+        assert depth == 8
+        return
+    at = png.index(b"PLTE")
+    entries = int.from_bytes(png[at - 4 : at], "big") // 3
+    if cw * ch <= fills.SMALL_CANVAS:
+        assert depth == 8  # small: 8-bit rows (they deflate smaller)
+    else:
+        assert depth == (4 if entries <= 16 else 8)
 
 
 def _fills_job(seed: int) -> list:

@@ -88,6 +88,9 @@ def test_view_recording_has_images_layers_and_blueprint(tiny_root, tmp_path):
             assert "Boxes2D:colors" not in line and "detail" not in line, line
         if line.startswith(("/image", "/fill/")):
             assert "media_type" not in line, line  # the viewer reads JPEG / PNG from the bytes
+        if line.startswith("/fill/"):
+            assert "draw_order" not in line, line  # the default order of encoded images: over /image
+    assert {v for row in _column(out, "/image", "EncodedImage:draw_order") for v in row} == {-20.0}
     assert _rows(out, "/image") == 8  # 4 images of each of the two splits on one timeline
     assert _rows(out, "/fill/objects/gt") == 8
     assert len(RrdReader(out).blueprints()) == 1

@@ -250,6 +250,7 @@ def image_md(split: Split, img: ImageRecord, extra_md: str = "") -> str:
 
 
 FRAME_BATCH = 64  # images per column-wise send: one chunk per entity and batch
+IMAGE_DRAW_ORDER = -20.0  # under encoded images' default (-10): one column on /image, not on every fill
 DETAIL = "detail"  # the hover-only text of a box (an AnyValues component of the boxes entity)
 
 
@@ -281,13 +282,15 @@ class Frames:
         self._texts.setdefault(path, []).append((frame, md))
 
     def image(self, frame: int, contents: bytes | None, info_md: str) -> None:
-        """The image as its file's bytes (no re-encode) and its info panel."""
-        self.blob(frame, IMAGE, contents)
+        """The image as its file's bytes (no re-encode), drawn under everything (``IMAGE_DRAW_ORDER``:
+        the fills, encoded images too, keep the default order above it, the boxes theirs above
+        those), and its info panel."""
+        self.blob(frame, IMAGE, contents, IMAGE_DRAW_ORDER)
         self.text(frame, INFO, info_md)
 
     def layer(self, frame: int, layer: Layer, png: bytes | None) -> None:
         """A layer's fill (``png``, painted from ``layer.fill``) and boxes at ``frame``."""
-        self.blob(frame, fill_path(layer.path), png, draw_order=5.0)
+        self.blob(frame, fill_path(layer.path), png)
         b = layer.boxes
         self._boxes.setdefault(b.path, []).append((frame, b))
 

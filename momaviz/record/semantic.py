@@ -84,7 +84,7 @@ def record_semantic(
             )
             rows.image(n, read_image(f.data, f.image), image_md(f.split, f.image, md))
             for path, maps in ((GT_MAPS, f.gt), (PRED_MAPS, f.pred)):
-                rows.blob(n, fill_path(path), maps_png(category, maps), draw_order=5.0)
+                rows.blob(n, fill_path(path), maps_png(category, maps))
             rows.next_frame()
             n += 1
             if progress:
