@@ -84,8 +84,8 @@ def test_view_recording_has_images_layers_and_blueprint(tiny_root, tmp_path):
         assert f"/{c.value} rows" not in summary  # no context of its own
     for line in summary.splitlines():  # columns no row needs are not sent (no labels without --check)
         if "/gt/boxes" in line:
-            assert "Boxes2D:labels" not in line and "Boxes2D:show_labels" not in line, line
-            assert "Boxes2D:colors" not in line and "detail" not in line, line
+            assert "Boxes2D:labels" not in line and "Boxes2D:colors" not in line, line
+            assert "detail" not in line, line
         if line.startswith(("/image", "/fill/")):
             assert "media_type" not in line, line  # the viewer reads JPEG / PNG from the bytes
         if line.startswith("/fill/"):
@@ -93,6 +93,8 @@ def test_view_recording_has_images_layers_and_blueprint(tiny_root, tmp_path):
     assert {v for row in _column(out, "/image", "EncodedImage:draw_order") for v in row} == {-20.0}
     assert _rows(out, "/image") == 8  # 4 images of each of the two splits on one timeline
     assert _rows(out, "/fill/objects/gt") == 8
+    # ... but show_labels is, off: else the viewer would draw the class names of up to 30 boxes
+    assert {v for row in _column(out, "/objects/gt/boxes", "Boxes2D:show_labels") for v in row} == {False}
     assert len(RrdReader(out).blueprints()) == 1
     # class ids: the taxonomy's, 1-based, made unique across categories (100 * category index + id)
     data = load_split(tiny_root, Split.VAL_S1)
@@ -197,7 +199,7 @@ def test_a_row_without_labels_or_colours_does_not_inherit_the_previous_ones(tmp_
     labels = _raw_rows(out, "/objects/gt/boxes", "Boxes2D:labels")
     assert labels == [(1, ["FP 0.40", ""]), (2, []), (3, [])]  # frame 0's chunk has no labels column
     show = _raw_rows(out, "/objects/gt/boxes", "Boxes2D:show_labels")
-    assert show == [(1, [True]), (2, [False]), (3, [False])]
+    assert show == [(0, [False]), (1, [True]), (2, [False]), (3, [False])]  # always said
     colors = _raw_rows(out, "/objects/gt/boxes", "Boxes2D:colors")
     assert [(t, len(c)) for t, c in colors] == [(1, 2), (2, 0), (3, 0)]
     assert _raw_rows(out, "/objects/gt/boxes", "detail") == [(1, ["0.40", "0.93"]), (2, []), (3, [])]
@@ -318,8 +320,9 @@ def test_view_check_draws_problems_in_the_problem_style(tiny_copy, tmp_path):
     assert shown == {(Code.PROBLEM.color, -2.0)}  # magenta, 2 UI points
     quiet = {(c, r) for t, c, r in drawn if not t}
     assert quiet and quiet <= {(c, -1.0) for c in [None, *map(tuple, COLORS[CATEGORIES[0]])]}  # class colours
-    assert Code.PROBLEM.value in _column(out, "/counts", "Points2D:labels")[0]
-    assert "'legend'" in _blueprint_text(out)  # beside the images, to explain the magenta
+    assert Code.PROBLEM.value in _column(out, "/legend", "Points2D:labels")[0]  # beside the images
+    assert Code.PROBLEM.value not in _column(out, "/counts", "Points2D:labels")[0]
+    assert "'legend'" in _blueprint_text(out)
 
 
 def test_eval_recording_has_gt_pred_pr_curves_and_tables(tiny_root, tmp_path):
@@ -451,14 +454,9 @@ def test_eval_recording_codes_tp_fp_fn_by_box_and_by_mask(tiny_root, tmp_path):
     info = _column(out, "/info", "TextDocument:text")[0][0]
     n = sum(not g.iscrowd for g in data.images[p].of(Category.OBJECTS))
     assert f"| objects | {n} | {n - 1}/1/1 | {n - 2}/2/2 |" in info
-    from momaviz.record.plots import grid_legend_x
-
-    names = _column(out, "/pr/bbox", "Points2D:labels")[0]
-    points = _column(out, "/pr/bbox", "Points2D:positions")[0]
-    legend = [t for t, (x, _) in zip(names, points, strict=True) if x == grid_legend_x(1)]
-    assert [Code.TP.value, Code.FP.value, Code.FN.value] == legend[:3]  # with the box PR curves
-    bp = _blueprint_text(out)
-    assert "'legend'" in bp and "'/pr/bbox'" in bp
+    legend = _column(out, "/legend", "Points2D:labels")[0]
+    assert [Code.TP.value, Code.FP.value, Code.FN.value] == legend[:3]
+    assert "'legend'" in _blueprint_text(out)
 
 
 def test_eval_recording_library_entry_is_deterministic(tiny_root, tmp_path):

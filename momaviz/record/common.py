@@ -261,7 +261,9 @@ class Frames:
     The viewer reads each component at its latest time, so once an entity has had a component
     (colours, labels, hover details), every later row states it (an empty list where it has none):
     a row without would show the previous image's. A component no row has had yet is not sent at
-    all (every one costs a column in each chunk and in the file's schema). A row with no image or
+    all (every one costs a column in each chunk and in the file's schema), but ``show_labels``
+    always is: off on a row without labels, else the viewer would label the boxes with their
+    class names. A row with no image or
     no fill is a ``Clear`` (nothing lingers either). Encoded images go without a media type: the
     viewer reads it from the bytes (JPEG, PNG)."""
 
@@ -344,9 +346,9 @@ class Frames:
                 cols += rr.Boxes2D.columns(
                     colors=np.concatenate(colors) if colors else np.zeros((0, 3), np.uint8)
                 ).partition(_lengths(n, [b.colors for b in bs]))
+            # always said: without it the viewer shows the class names of up to 30 boxes (its fallback)
+            cols += rr.Boxes2D.columns(show_labels=np.array([b.labels is not None for b in bs]))
             if self._has(path, "labels", [b.labels for b in bs]):
-                # a row without labels says so: an empty list alone would show the class names
-                cols += rr.Boxes2D.columns(show_labels=np.array([b.labels is not None for b in bs]))
                 cols += rr.Boxes2D.columns(labels=[t for b in bs for t in b.labels or []]).partition(
                     _lengths(n, [b.labels for b in bs])
                 )
@@ -414,22 +416,25 @@ def legend_rows(codes: Sequence[Code]) -> int:
     return len(codes) + len(CATEGORIES) + sum(len(v) for v in CLASSES.values())
 
 
-def legend_marks(codes: Sequence[Code], x0: float = 0.0) -> LegendMarks:
-    """The code colours, then each category's class colours under a heading, a row every 10 units
-    from y = 0; names centred on x = ``x0`` (Rerun centres labels on their point), swatches
-    ``LEGEND_SWATCH_X`` to the right."""
+def legend_marks(codes: Sequence[Code], x0: float = 0.0, scale: float = 1.0) -> LegendMarks:
+    """The code colours, then each category's class colours under a heading, a row every
+    ``10 * scale`` units from y = 0; names centred on x = ``x0`` (Rerun centres labels on their
+    point), swatches ``LEGEND_SWATCH_X * scale`` to the right (half size ``LEGEND_SWATCH_HALF *
+    scale``). Labels keep their screen size: ``scale`` fits the rows to the view's zoom."""
     rows: list[tuple[str, tuple[int, int, int] | None]] = [
         (c.value, c.color or (200, 200, 200)) for c in codes
     ]
     for cat in CATEGORIES:
         rows.append((cat.value.upper().replace("_", " "), None))
         rows += [(n, COLORS[cat][i]) for i, n in enumerate(CLASSES[cat])]
-    ys = np.arange(len(rows), dtype=np.float32) * 10
+    ys = np.arange(len(rows), dtype=np.float32) * 10 * scale
     sw = [(y, c) for y, (_, c) in zip(ys, rows, strict=True) if c is not None]
     return LegendMarks(
-        np.array([(x0 + LEGEND_SWATCH_X, y) for y, _ in sw], np.float32).reshape(-1, 2),
+        np.array([(x0 + LEGEND_SWATCH_X * scale, y) for y, _ in sw], np.float32).reshape(-1, 2),
         [c for _, c in sw],
-        np.stack([np.full_like(ys, x0), ys - LEGEND_LABEL_DROP], 1),  # Rerun draws a label below its point
+        np.stack(
+            [np.full_like(ys, x0), ys - LEGEND_LABEL_DROP * scale], 1
+        ),  # a label is drawn below its point
         [n for n, _ in rows],
     )
 
@@ -452,15 +457,13 @@ def log_legend(rec: rr.RecordingStream, codes: Sequence[Code]) -> None:
     )
 
 
-def legend_bounds(rows: int, x0: float = 0.0) -> rrb.VisualBounds2D:
-    """The scene rectangle of a legend of ``rows`` whose names are centred on ``x0``."""
-    return rrb.VisualBounds2D(x_range=[x0 - 28, x0 + LEGEND_SWATCH_X + 6], y_range=[-10, rows * 10])
-
-
-def legend_view(rows: int, origin: str = f"/{LEGEND}", x0: float = 0.0) -> rrb.Spatial2DView:
-    """A view of the legend at ``origin`` (its names centred on ``x0``; the entity may hold more,
-    outside these bounds)."""
-    return rrb.Spatial2DView(name="legend", origin=origin, visual_bounds=legend_bounds(rows, x0))
+def legend_view(rows: int) -> rrb.Spatial2DView:
+    """A view of the ``/legend`` of ``rows`` rows."""
+    return rrb.Spatial2DView(
+        name="legend",
+        origin=f"/{LEGEND}",
+        visual_bounds=rrb.VisualBounds2D(x_range=[-28, LEGEND_SWATCH_X + 6], y_range=[-10, rows * 10]),
+    )
 
 
 def read_image(data: SplitData, img: ImageRecord) -> bytes:

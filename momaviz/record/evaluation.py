@@ -35,6 +35,7 @@ from .common import (
     log_contexts,
     log_fill_transform,
     log_frames,
+    log_legend,
     make_layer,
     new_recording,
     pred_path,
@@ -43,7 +44,6 @@ from .common import (
 from .plots import (
     LOSS_ROOT,
     MODEL_COLORS,
-    grid_legend_x,
     grid_view,
     log_grid,
     log_pr_curves,
@@ -54,20 +54,18 @@ from .plots import (
 
 def eval_blueprint(splits: Sequence[Split], training: bool = False) -> rrb.Blueprint:
     """Tabs: ground truth | predictions per category (a 3 x 2 grid) with the image panel and the
-    legend beside, the PR curves (box, mask) with the legend, the tables and, with ``training``,
-    the loss curves. The legend is logged with the box PR grid (one entity): its view is bounded
-    to it."""
+    legend beside, the PR curves (box, mask), the tables and, with ``training``,
+    the loss curves."""
     views = [
         rrb.Spatial2DView(name=f"{c.value}: {side}", origin="/", contents=layer_contents(path(c)))
         for c in CATEGORIES
         for side, path in (("ground truth", gt_path), ("predictions", pred_path))
     ]
-    rows = legend_rows(EVAL_CODES)
     det = rrb.Horizontal(
         rrb.Grid(*views, grid_columns=2),
         rrb.Vertical(
             rrb.TextDocumentView(origin=f"/{INFO}", name="image"),
-            legend_view(rows, f"/{pr_root('bbox')}", grid_legend_x(len(splits))),
+            legend_view(legend_rows(EVAL_CODES)),
             row_shares=[1, 1],
         ),
         column_shares=[4, 1],
@@ -76,7 +74,7 @@ def eval_blueprint(splits: Sequence[Split], training: bool = False) -> rrb.Bluep
     return rrb.Blueprint(
         rrb.Tabs(
             det,
-            grid_view(pr_root("bbox"), "PR curves (box)", len(CATEGORIES), len(splits), legend=rows),
+            grid_view(pr_root("bbox"), "PR curves (box)", len(CATEGORIES), len(splits)),
             grid_view(pr_root("segm"), "PR curves (mask)", len(CATEGORIES), len(splits)),
             rrb.TextDocumentView(origin=f"/{TABLES}", name="Tables"),
             *([grid_view(LOSS_ROOT, "Training: loss per epoch", 1, 2)] if training else []),
@@ -169,7 +167,8 @@ def record_evaluation(
         nonlocal n
         log_contexts(rec)
         log_fill_transform(rec)
-        log_pr_curves(rec, doc, splits, legend=EVAL_CODES)
+        log_legend(rec, EVAL_CODES)
+        log_pr_curves(rec, doc, splits)
         rec.log(TABLES, rr.TextDocument(tables_md, media_type=rr.MediaType.MARKDOWN), static=True)
         if curves:
             log_grid(rec, LOSS_ROOT, loss_cells(curves, MODEL_COLORS))

@@ -68,6 +68,9 @@ class Cell:
 
 
 LEGEND_GAP = 30.0  # from the last column's cell pitch to the names of a grid's legend
+# A grid's legend is drawn at twice a legend view's scale: a grid view shows more scene units per
+# pixel (about 1.6 px a unit for 3 rows of cells), and labels keep their screen size
+GRID_LEGEND_SCALE = 2.0
 
 
 def grid_legend_x(cols: int) -> float:
@@ -80,7 +83,8 @@ def grid_view(path: str, name: str, rows: int, cols: int, legend: int = 0) -> rr
     legend logged with it."""
     x1, y1 = cols * CELL, rows * CELL
     if legend:
-        x1, y1 = grid_legend_x(cols) + LEGEND_SWATCH_X + 6, max(y1, legend * 10)
+        k = GRID_LEGEND_SCALE
+        x1, y1 = grid_legend_x(cols) + (LEGEND_SWATCH_X + 6) * k, max(y1, legend * 10 * k)
     return rrb.Spatial2DView(
         name=name, origin=f"/{path}", visual_bounds=rrb.VisualBounds2D(x_range=[-25, x1], y_range=[-22, y1])
     )
@@ -92,7 +96,8 @@ def log_grid(
     """All ``cells`` as one static entity at ``path`` (one chunk, one set of columns): frames, grid
     lines and curves (labelled) as LineStrips2D, titles, tick labels and notes as Points2D, bars
     (labelled) as Boxes2D; with ``legend``, the legend of those codes and the class colours right
-    of the grid (``grid_legend_x``), its swatches with the bars and its names with the titles."""
+    of the grid (``grid_legend_x``, at ``GRID_LEGEND_SCALE``), its swatches with the bars and its
+    names with the titles."""
     strips, scol, srad, slab = [], [], [], []
     pts, labels, pcol = [], [], []
     boxes, bcol, blab, brad = [], [], [], []
@@ -136,16 +141,11 @@ def log_grid(
             brad.append(3.0)
     pcol = [TEXT] * len(pts)
     if legend is not None:
-        m = legend_marks(legend, grid_legend_x(max([c.col for c in cells], default=0) + 1))
+        k = GRID_LEGEND_SCALE
+        m = legend_marks(legend, grid_legend_x(max([c.col for c in cells], default=0) + 1), k)
+        half = LEGEND_SWATCH_HALF * k
         for (x, y), col in zip(m.swatch_centers.tolist(), m.swatch_colors, strict=True):
-            boxes.append(
-                (
-                    x - LEGEND_SWATCH_HALF,
-                    y - LEGEND_SWATCH_HALF,
-                    2 * LEGEND_SWATCH_HALF,
-                    2 * LEGEND_SWATCH_HALF,
-                )
-            )
+            boxes.append((x - half, y - half, 2 * half, 2 * half))
             bcol.append(col)
             blab.append("")  # an empty label draws nothing
             brad.append(4.0)
@@ -198,13 +198,10 @@ def pr_cells(doc: ResultsDoc, iou_type: str, splits: Sequence[Split]) -> list[Ce
     return cells
 
 
-def log_pr_curves(
-    rec: rr.RecordingStream, doc: ResultsDoc, splits: Sequence[Split], legend: Sequence[Code] | None = None
-) -> None:
-    """PR curves of ``doc`` per IoU type at ``/pr/<bbox|segm>`` (see ``pr_cells``); with ``legend``,
-    the legend of those codes and the class colours beside the box curves."""
+def log_pr_curves(rec: rr.RecordingStream, doc: ResultsDoc, splits: Sequence[Split]) -> None:
+    """PR curves of ``doc`` per IoU type at ``/pr/<bbox|segm>`` (see ``pr_cells``)."""
     for t in ("bbox", "segm"):
-        log_grid(rec, pr_root(t), pr_cells(doc, t, splits), legend if t == "bbox" else None)
+        log_grid(rec, pr_root(t), pr_cells(doc, t, splits))
 
 
 def count_cells(counts: dict[Split, dict[Category, list[int]]]) -> list[Cell]:

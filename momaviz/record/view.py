@@ -31,11 +31,12 @@ from .common import (
     log_contexts,
     log_fill_transform,
     log_frames,
+    log_legend,
     make_layer,
     new_recording,
     read_image,
 )
-from .plots import count_cells, grid_legend_x, grid_view, log_grid
+from .plots import count_cells, grid_view, log_grid
 
 
 def drawn_annotations(c: Category, img: ImageRecord, fs: Sequence[Finding]) -> list[Drawn]:
@@ -75,22 +76,18 @@ def instance_counts(datas: Sequence[SplitData]) -> dict[Split, dict[Category, li
 
 def view_blueprint(check: bool, splits: Sequence[Split]) -> rrb.Blueprint:
     """Tabs: the annotations (a view per category, the image panel beside; with ``check``, the
-    legend of the problem style and the class colours), the instance counts with the legend, and
-    with ``check`` the findings. The legend is the counts grid's (one entity): its view is bounded
-    to it."""
+    legend of the problem style and the class colours), the instance counts with the class colours'
+    legend (logged with the bars: one entity), and with ``check`` the findings."""
     views = [
         rrb.Spatial2DView(name=c.value, origin="/", contents=layer_contents(gt_path(c))) for c in CATEGORIES
     ]
-    rows = legend_rows(VIEW_CODES if check else ())
     info = rrb.TextDocumentView(origin=f"/{INFO}", name="image")
     # the legend beside the images only to explain the problem style: without --check it would
     # repeat the counts tab's (measured: 11 KB, 0.018x the mini set's JPEGs)
-    side = (
-        rrb.Horizontal(info, legend_view(rows, f"/{COUNTS}", grid_legend_x(len(splits)))) if check else info
-    )
+    side = rrb.Horizontal(info, legend_view(legend_rows(VIEW_CODES))) if check else info
     tabs: list = [
         rrb.Grid(*views, side, grid_columns=2, name="Annotations"),
-        grid_view(COUNTS, "Instances per class", len(CATEGORIES), len(splits), legend=rows),
+        grid_view(COUNTS, "Instances per class", len(CATEGORIES), len(splits), legend=legend_rows(())),
     ]
     if check:
         tabs.append(rrb.TextDocumentView(origin=f"/{FINDINGS}", name="Findings"))
@@ -120,7 +117,9 @@ def record_view(
         nonlocal n
         log_contexts(rec)
         log_fill_transform(rec)
-        log_grid(rec, COUNTS, count_cells(instance_counts(datas)), VIEW_CODES if findings is not None else ())
+        if findings is not None:
+            log_legend(rec, VIEW_CODES)
+        log_grid(rec, COUNTS, count_cells(instance_counts(datas)), legend=())
         by_img: dict[tuple[str, int], list] = {}
         for f in findings or []:
             by_img.setdefault((f.split.value, f.image_id), []).append(f)
