@@ -183,10 +183,11 @@ def layer_contents(path: str) -> list[str]:
 
 @dataclass(frozen=True, eq=False)
 class Boxes:
-    """One row of a layer's boxes entity: ``xyxy`` (N, 4) float32 in image pixels, ``class_ids`` (N,)
-    uint16 (``recording_class_id``), ``radii`` (N,) float32 line radii in UI points, ``colors`` (N, 3) uint8 or None (the
-    annotation context's class colours), ``labels`` N strings drawn on the image ("" draws none) or
-    None (no labels on this row), ``details`` N strings shown on hover only or None."""
+    """One row of a layer's boxes entity: ``xyxy`` (N, 4) float32 in image pixels, ``class_ids``
+    (N,) uint16 (``recording_class_id``), ``radii`` (N,) float32 line radii in UI points,
+    ``colors`` (N, 3) uint8 or None (the annotation context's class colours), ``labels`` N strings
+    drawn on the image ("" draws none) or None (no labels on this row), ``details`` N strings
+    shown on hover only or None."""
 
     path: str
     xyxy: np.ndarray
@@ -263,9 +264,8 @@ class Frames:
     a row without would show the previous image's. A component no row has had yet is not sent at
     all (every one costs a column in each chunk and in the file's schema), but ``show_labels``
     always is: off on a row without labels, else the viewer would label the boxes with their
-    class names. A row with no image or
-    no fill is a ``Clear`` (nothing lingers either). Encoded images go without a media type: the
-    viewer reads it from the bytes (JPEG, PNG)."""
+    class names. A row with no image or no fill is a ``Clear`` (nothing lingers either). Encoded
+    images go without a media type: the viewer reads it from the bytes (JPEG, PNG)."""
 
     def __init__(self, rec: rr.RecordingStream) -> None:
         self.rec = rec
