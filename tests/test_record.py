@@ -10,6 +10,7 @@ from momaviz.oracle import write_oracle_predictions
 from momaviz.pipelines import evaluate_dir
 from momaviz.predictions import load_predictions
 from momaviz.record import record_evaluation, record_view
+from momaviz.record.common import LABEL_TEXT, SWATCH_RING
 from momaviz.taxonomy import CATEGORIES, CLASSES, EVAL_SPLITS, Split
 
 from .conftest import assert_one_line_error, run_cli
@@ -273,14 +274,23 @@ def test_view_fills_legend_and_instance_counts(tiny_root, tmp_path):
     for c in CATEGORIES:
         assert set(CLASSES[c]) <= legend
     assert Code.FP.value not in names and "/legend" not in _summary(out)
-    # bars: per split and category, one per class, labelled with the count in the COCO file; then
-    # the legend's swatches, unlabelled
-    labels = _column(out, "/counts", "Boxes2D:labels")[0]
+    # bars: per split and category, one per class, its count in the COCO file written under it
+    # (grey text); then the legend's swatches: a grey frame each, then the class colours
+    from momaviz.record.plots import BAR_LABEL_DY
+
     n_swatches = sum(len(v) for v in CLASSES.values())
-    bars, swatches = labels[:-n_swatches], labels[-n_swatches:]
-    assert set(swatches) == {""}
+    xywh = _column(out, "/counts", "Boxes2D:half_sizes")[0]
+    centers = _column(out, "/counts", "Boxes2D:centers")[0]
+    pts = np.array(points, np.float64)
+    bars = []
+    for (cx, cy), (_, hy) in list(zip(centers, xywh, strict=True))[: -2 * n_swatches]:
+        d = np.hypot(*(pts - (cx, cy + hy + BAR_LABEL_DY)).T)  # the text under the bar's bottom edge
+        assert d.min() < 1e-3
+        bars.append(names[int(d.argmin())])
     colors = [_rgba(v)[:3] for v in _column(out, "/counts", "Boxes2D:colors")[0]]
     assert colors[-n_swatches:] == [tuple(c) for cat in CATEGORIES for c in COLORS[cat]]
+    assert set(colors[-2 * n_swatches : -n_swatches]) == {SWATCH_RING}
+    assert {_rgba(v)[:3] for v in _column(out, "/counts", "Points2D:colors")[0]} == {LABEL_TEXT}
     expect = []
     for c in CATEGORIES:
         for s in ("val-s1", "test-i"):
@@ -457,6 +467,32 @@ def test_eval_recording_codes_tp_fp_fn_by_box_and_by_mask(tiny_root, tmp_path):
     legend = _column(out, "/legend", "Points2D:labels")[0]
     assert [Code.TP.value, Code.FP.value, Code.FN.value] == legend[:3]
     assert "'legend'" in _blueprint_text(out)
+    # swatches: a grey frame each (white and black show on either theme), then the colours; the
+    # names in the grey that reads on both themes' label backgrounds
+    swatch = [_rgba(v)[:3] for v in _column(out, "/legend", "Boxes2D:colors")[0]]
+    k = len(swatch) // 2
+    assert set(swatch[:k]) == {SWATCH_RING}
+    assert swatch[k : k + 3] == [Code.TP.color, Code.FP.color, Code.FN.color]
+    assert {_rgba(v)[:3] for v in _column(out, "/legend", "Points2D:colors")[0]} == {LABEL_TEXT}
+
+
+def _contrast(a: tuple[int, int, int], b: tuple[int, int, int]) -> float:
+    """WCAG contrast ratio of two sRGB colours."""
+
+    def lum(c: tuple[int, int, int]) -> float:
+        v = [x / 255 for x in c]
+        v = [x / 12.92 if x <= 0.04045 else ((x + 0.055) / 1.055) ** 2.4 for x in v]
+        return 0.2126 * v[0] + 0.7152 * v[1] + 0.0722 * v[2]
+
+    hi, lo = sorted((lum(a), lum(b)), reverse=True)
+    return (hi + 0.05) / (lo + 0.05)
+
+
+def test_label_text_reads_on_both_viewer_themes():
+    # the viewer's label background, read from screenshots of its light and dark themes
+    for background in ((239, 239, 239), (28, 28, 28)):
+        assert _contrast(LABEL_TEXT, background) > 3.8
+    assert _contrast(SWATCH_RING, (255, 255, 255)) > 3 and _contrast(SWATCH_RING, (0, 0, 0)) > 3
 
 
 def test_eval_recording_library_entry_is_deterministic(tiny_root, tmp_path):

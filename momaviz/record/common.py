@@ -28,8 +28,14 @@ TABLES = "tables"
 FINDINGS = "findings"
 LEGEND = "legend"
 FILL_ROOT = "fill"
-LEGEND_TEXT = (40, 40, 40)
-LEGEND_SWATCH_X = 26.0
+# Text drawn in a 2D view (legend names, plot titles and ticks) sits on the viewer's label background:
+# (239, 239, 239) in its light theme, (28, 28, 28) in its dark one (the viewer follows the system's
+# preference; both read from screenshots). This grey is 3.9:1 against either (dark grey was 12:1 on
+# light and 1.2:1, unreadable, on dark).
+LABEL_TEXT = (119, 119, 119)
+LEGEND_SWATCH_X = 40.0  # a legend's names are centred, and up to 19 characters long (about 27 units
+# half-width at a legend view's 2 px a unit): the swatches clear them
+SWATCH_RING = (128, 128, 128)  # a frame round each swatch: white and black ones show on either theme
 LEGEND_LABEL_DROP = 3.5  # about the label offset, in rows of 10, at a typical legend size
 
 
@@ -408,7 +414,27 @@ class LegendMarks:
     names: list[str]
 
 
-LEGEND_SWATCH_HALF = 3.0
+LEGEND_SWATCH_HALF = 3.5
+
+
+def swatch_boxes(
+    m: LegendMarks, scale: float = 1.0
+) -> tuple[np.ndarray, list[tuple[int, int, int]], np.ndarray]:
+    """Boxes2D arrays drawing ``m``'s swatches as solid squares (half size ``LEGEND_SWATCH_HALF *
+    scale``, in scene units, so they scale with the view like the rows) each in a thin grey frame:
+    (2K, 4) float32 XYWH boxes (frames first), their 2K colours, and their (2K,) float32 radii in
+    scene units (an outline of radius r round a box of half size r fills it)."""
+    h = LEGEND_SWATCH_HALF * scale / 2  # fill: box and line of half the swatch's half size
+    ring_half, ring_r = LEGEND_SWATCH_HALF * scale + 0.5 * scale, 0.5 * scale
+    c = m.swatch_centers.reshape(-1, 2)
+    boxes = np.concatenate(
+        [
+            np.hstack([c - ring_half, np.full_like(c, 2 * ring_half)]),
+            np.hstack([c - h, np.full_like(c, 2 * h)]),
+        ]
+    )
+    radii = np.array([ring_r] * len(c) + [h] * len(c), np.float32)
+    return boxes.astype(np.float32), [SWATCH_RING] * len(c) + list(m.swatch_colors), radii
 
 
 def legend_rows(codes: Sequence[Code]) -> int:
@@ -416,11 +442,14 @@ def legend_rows(codes: Sequence[Code]) -> int:
     return len(codes) + len(CATEGORIES) + sum(len(v) for v in CLASSES.values())
 
 
-def legend_marks(codes: Sequence[Code], x0: float = 0.0, scale: float = 1.0) -> LegendMarks:
+def legend_marks(
+    codes: Sequence[Code], x0: float = 0.0, scale: float = 1.0, swatch_x: float = LEGEND_SWATCH_X
+) -> LegendMarks:
     """The code colours, then each category's class colours under a heading, a row every
     ``10 * scale`` units from y = 0; names centred on x = ``x0`` (Rerun centres labels on their
-    point), swatches ``LEGEND_SWATCH_X * scale`` to the right (half size ``LEGEND_SWATCH_HALF *
-    scale``). Labels keep their screen size: ``scale`` fits the rows to the view's zoom."""
+    point), swatches ``swatch_x * scale`` to the right (half size ``LEGEND_SWATCH_HALF * scale``).
+    Labels keep their screen size: ``scale`` fits the rows to the view's zoom, and ``swatch_x`` clears
+    the longest name at that zoom."""
     rows: list[tuple[str, tuple[int, int, int] | None]] = [
         (c.value, c.color or (200, 200, 200)) for c in codes
     ]
@@ -430,7 +459,7 @@ def legend_marks(codes: Sequence[Code], x0: float = 0.0, scale: float = 1.0) -> 
     ys = np.arange(len(rows), dtype=np.float32) * 10 * scale
     sw = [(y, c) for y, (_, c) in zip(ys, rows, strict=True) if c is not None]
     return LegendMarks(
-        np.array([(x0 + LEGEND_SWATCH_X * scale, y) for y, _ in sw], np.float32).reshape(-1, 2),
+        np.array([(x0 + swatch_x * scale, y) for y, _ in sw], np.float32).reshape(-1, 2),
         [c for _, c in sw],
         np.stack(
             [np.full_like(ys, x0), ys - LEGEND_LABEL_DROP * scale], 1
@@ -442,16 +471,12 @@ def legend_marks(codes: Sequence[Code], x0: float = 0.0, scale: float = 1.0) -> 
 def log_legend(rec: rr.RecordingStream, codes: Sequence[Code]) -> None:
     """A static legend of ``codes`` and the class colours at ``/legend`` (``legend_marks``)."""
     m = legend_marks(codes)
+    boxes, colors, radii = swatch_boxes(m)
     rec.log(
         LEGEND,
-        rr.Boxes2D(
-            centers=m.swatch_centers,
-            half_sizes=[(LEGEND_SWATCH_HALF, LEGEND_SWATCH_HALF)] * len(m.swatch_colors),
-            colors=m.swatch_colors,
-            radii=rr.Radius.ui_points(4.0),
-        ),
+        rr.Boxes2D(array=boxes, array_format=rr.Box2DFormat.XYWH, colors=colors, radii=radii),
         rr.Points2D(
-            m.name_points, labels=m.names, colors=[LEGEND_TEXT] * len(m.names), radii=0.01, show_labels=True
+            m.name_points, labels=m.names, colors=[LABEL_TEXT] * len(m.names), radii=0.01, show_labels=True
         ),
         static=True,
     )
@@ -462,7 +487,7 @@ def legend_view(rows: int) -> rrb.Spatial2DView:
     return rrb.Spatial2DView(
         name="legend",
         origin=f"/{LEGEND}",
-        visual_bounds=rrb.VisualBounds2D(x_range=[-28, LEGEND_SWATCH_X + 6], y_range=[-10, rows * 10]),
+        visual_bounds=rrb.VisualBounds2D(x_range=[-30, LEGEND_SWATCH_X + 8], y_range=[-10, rows * 10]),
     )
 
 

@@ -16,13 +16,12 @@ import rerun.blueprint as rrb
 from ..curves import LossCurve
 from ..results import ResultsDoc
 from ..taxonomy import CATEGORIES, CLASSES, COLORS, Category, Split
-from .common import LEGEND_SWATCH_HALF, LEGEND_SWATCH_X, LEGEND_TEXT, Code, legend_marks
+from .common import LABEL_TEXT, Code, legend_marks, swatch_boxes
 
 PLOT = 100.0  # each cell's plot is a 0..100 square
 CELL = 150.0  # cell pitch: the plot plus room for the tick labels and the title
 PR_ROOT = "pr"
 LOSS_ROOT = "loss"
-TEXT = (60, 60, 60)  # titles and tick labels: dark on the viewer's light label backgrounds
 RGB = tuple[int, int, int]
 # Line colours of the models in the PR plots (matplotlib's tab10, in order)
 MODEL_COLORS: tuple[RGB, ...] = (
@@ -71,6 +70,8 @@ LEGEND_GAP = 30.0  # from the last column's cell pitch to the names of a grid's 
 # A grid's legend is drawn at twice a legend view's scale: a grid view shows more scene units per
 # pixel (about 1.6 px a unit for 3 rows of cells), and labels keep their screen size
 GRID_LEGEND_SCALE = 2.0
+GRID_SWATCH_X = 26.0  # names to swatches, before the scale: clears the longest name at a grid's zoom
+BAR_LABEL_DY = 1.5  # a bar's count is written this far under its bottom edge (a label hangs below its point)
 
 
 def grid_legend_x(cols: int) -> float:
@@ -84,7 +85,7 @@ def grid_view(path: str, name: str, rows: int, cols: int, legend: int = 0) -> rr
     x1, y1 = cols * CELL, rows * CELL
     if legend:
         k = GRID_LEGEND_SCALE
-        x1, y1 = grid_legend_x(cols) + (LEGEND_SWATCH_X + 6) * k, max(y1, legend * 10 * k)
+        x1, y1 = grid_legend_x(cols) + (GRID_SWATCH_X + 6) * k, max(y1, legend * 10 * k)
     return rrb.Spatial2DView(
         name=name, origin=f"/{path}", visual_bounds=rrb.VisualBounds2D(x_range=[-25, x1], y_range=[-22, y1])
     )
@@ -94,13 +95,13 @@ def log_grid(
     rec: rr.RecordingStream, path: str, cells: Sequence[Cell], legend: Sequence[Code] | None = None
 ) -> None:
     """All ``cells`` as one static entity at ``path`` (one chunk, one set of columns): frames, grid
-    lines and curves (labelled) as LineStrips2D, titles, tick labels and notes as Points2D, bars
-    (labelled) as Boxes2D; with ``legend``, the legend of those codes and the class colours right
-    of the grid (``grid_legend_x``, at ``GRID_LEGEND_SCALE``), its swatches with the bars and its
-    names with the titles."""
+    lines and curves (labelled) as LineStrips2D, titles, tick labels, notes and the bars' counts
+    (under each bar) as Points2D, bars as Boxes2D; with ``legend``, the legend of those codes and
+    the class colours right of the grid (``grid_legend_x``, at ``GRID_LEGEND_SCALE``), its swatches
+    with the bars and its names with the titles."""
     strips, scol, srad, slab = [], [], [], []
     pts, labels, pcol = [], [], []
-    boxes, bcol, blab, brad = [], [], [], []
+    boxes, bcol, brad = [], [], []
 
     def strip(xy: np.ndarray, col: RGB, radius: float, label: str = "") -> None:
         strips.append(np.asarray(xy, np.float32))
@@ -137,21 +138,21 @@ def log_grid(
             top = c.to_scene(np.array([0.0]), np.array([h]))[0, 1]
             boxes.append((ox + k * w + 0.1 * w, top, 0.8 * w, oy + PLOT - top))
             bcol.append(col)
-            blab.append(lab)
-            brad.append(3.0)
-    pcol = [TEXT] * len(pts)
+            brad.append(3.0)  # its count: grey text under it (a yellow label is unreadable on light grey)
+            pts.append((ox + (k + 0.5) * w, oy + PLOT + BAR_LABEL_DY))
+            labels.append(lab)
+    pcol = [LABEL_TEXT] * len(pts)
+    bxy = np.array(boxes, np.float32).reshape(-1, 4)
+    bradius = rr.Radius.ui_points(np.array(brad, np.float32))  # bars: outlines of constant screen width
     if legend is not None:
         k = GRID_LEGEND_SCALE
-        m = legend_marks(legend, grid_legend_x(max([c.col for c in cells], default=0) + 1), k)
-        half = LEGEND_SWATCH_HALF * k
-        for (x, y), col in zip(m.swatch_centers.tolist(), m.swatch_colors, strict=True):
-            boxes.append((x - half, y - half, 2 * half, 2 * half))
-            bcol.append(col)
-            blab.append("")  # an empty label draws nothing
-            brad.append(4.0)
+        m = legend_marks(legend, grid_legend_x(max([c.col for c in cells], default=0) + 1), k, GRID_SWATCH_X)
+        sb, sc, sr = swatch_boxes(m, k)
+        bxy, bradius = np.concatenate([bxy, sb]), np.concatenate([bradius, sr])  # swatches: scene units
+        bcol += sc
         pts += [tuple(p) for p in m.name_points.tolist()]
         labels += m.names
-        pcol += [LEGEND_TEXT] * len(m.names)
+        pcol += [LABEL_TEXT] * len(m.names)
     parts: list = [
         rr.LineStrips2D(
             strips,
@@ -161,17 +162,8 @@ def log_grid(
         ),
         rr.Points2D(pts, labels=labels, radii=0.01, colors=pcol, show_labels=True),
     ]
-    if boxes:
-        parts.append(
-            rr.Boxes2D(
-                array=np.array(boxes, np.float32),
-                array_format=rr.Box2DFormat.XYWH,
-                colors=bcol,
-                labels=blab,
-                show_labels=True,
-                radii=rr.Radius.ui_points(np.array(brad, np.float32)),
-            )
-        )
+    if len(bxy):
+        parts.append(rr.Boxes2D(array=bxy, array_format=rr.Box2DFormat.XYWH, colors=bcol, radii=bradius))
     rec.log(path, *parts, static=True)
 
 
