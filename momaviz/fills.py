@@ -34,9 +34,8 @@ from typing import TypeVar
 
 import cv2
 import numpy as np
-from PIL import Image
 
-from .validate import rle_runs, rle_runs_flat
+from .rle import rle_runs, rle_runs_flat
 
 FILL_SCALE = 0.5  # fills are painted at half the image's resolution (measured: 2 KiB for 3 per image)
 FILL_ALPHA = 0.45  # opacity of one instance's fill
@@ -88,7 +87,7 @@ def polygon_crop(polys: Sequence[np.ndarray], width: int, height: int) -> Crop |
 
 def rle_counts(rle: dict) -> np.ndarray:
     """Run lengths (int64) of an RLE: the list as given, or the compressed string decoded by the
-    validator's numpy decoder (``validate.rle_runs``)."""
+    validator's numpy decoder (``rle.rle_runs``)."""
     counts = rle["counts"]
     if isinstance(counts, list):
         return np.asarray(counts, np.int64)
@@ -280,6 +279,8 @@ def _png(index: np.ndarray, pal: np.ndarray) -> bytes:
     a canvas instead of 0.16 (level 9 with the full window: 8% under, for 1.4 ms; PNG's row
     filters only added bytes). Beyond 256 colours: an RGBA PNG through PIL."""
     if len(pal) > 256:
+        from PIL import Image  # only here: the painting processes start without it
+
         buf = io.BytesIO()
         Image.fromarray(pal[index], "RGBA").save(buf, "PNG", compress_level=6)
         return buf.getvalue()
