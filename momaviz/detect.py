@@ -29,12 +29,12 @@ VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm")
 @dataclass(frozen=True, eq=False)
 class Frame:
     """One picture: ``name`` (file, or file#frame for a video), ``rgb`` (H, W, 3) uint8, and the
-    bytes to show (the JPEG file as it is, or a JPEG encoded here) with their media type."""
+    bytes to show (a JPEG or PNG file as it is, else a JPEG encoded here; the viewer reads which
+    from the bytes)."""
 
     name: str
     rgb: np.ndarray
     encoded: bytes
-    media_type: str
 
 
 @dataclass(frozen=True, eq=False)
@@ -89,7 +89,7 @@ def iter_frames(paths: Sequence[Path], every: int = 1) -> Iterator[Frame]:
                         break
                     if i % every == 0:
                         rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-                        yield Frame(f"{p.name}#{i}", rgb, _jpeg(rgb), "image/jpeg")
+                        yield Frame(f"{p.name}#{i}", rgb, _jpeg(rgb))
                     i += 1
             finally:
                 cap.release()
@@ -101,12 +101,7 @@ def iter_frames(paths: Sequence[Path], every: int = 1) -> Iterator[Frame]:
         if bgr is None:
             raise DatasetError(f"{p}: image cannot be read")
         rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-        if p.suffix.lower() in (".jpg", ".jpeg"):
-            yield Frame(p.name, rgb, raw, "image/jpeg")
-        elif p.suffix.lower() == ".png":
-            yield Frame(p.name, rgb, raw, "image/png")
-        else:
-            yield Frame(p.name, rgb, _jpeg(rgb), "image/jpeg")
+        yield Frame(p.name, rgb, raw if p.suffix.lower() in (".jpg", ".jpeg", ".png") else _jpeg(rgb))
 
 
 def frame_menus(results: dict[Category, list[Result]], max_grasps: int = 8) -> list[dict]:

@@ -87,7 +87,7 @@ def polygon_crop(polys: Sequence[np.ndarray], width: int, height: int) -> Crop |
 
 def rle_counts(rle: dict) -> np.ndarray:
     """Run lengths (int64) of an RLE: the list as given, or the compressed string decoded by the
-    validator's numpy decoder (``rle.rle_runs``)."""
+    numpy decoder the validator uses too (``rle.rle_runs``)."""
     counts = rle["counts"]
     if isinstance(counts, list):
         return np.asarray(counts, np.int64)

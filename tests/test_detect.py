@@ -62,7 +62,9 @@ def test_frames_of_folders_and_videos(photos):
     assert names[:3] == [p.name for p in sorted(d.iterdir())]
     assert names[3:] == ["clip.avi#0", "clip.avi#2", "clip.avi#4"]
     assert frames[0].encoded == (d / names[0]).read_bytes()  # a JPEG is shown as it is
-    assert frames[2].media_type == "image/png"
+    assert (
+        frames[2].encoded == (d / names[2]).read_bytes()
+    )  # a PNG too (the viewer reads the type from the bytes)
     with pytest.raises(UsageError, match="no such file"):
         list_sources([d / "nope"])
 

@@ -100,7 +100,7 @@ def log_grid(
     the class colours right of the grid (``grid_legend_x``, at ``GRID_LEGEND_SCALE``), its swatches
     with the bars and its names with the titles."""
     strips, scol, srad, slab = [], [], [], []
-    pts, labels, pcol = [], [], []
+    pts, labels = [], []
     boxes, bcol, brad = [], [], []
 
     def strip(xy: np.ndarray, col: RGB, radius: float, label: str = "") -> None:
@@ -141,7 +141,6 @@ def log_grid(
             brad.append(3.0)  # its count: grey text under it (a yellow label is unreadable on light grey)
             pts.append((ox + (k + 0.5) * w, oy + PLOT + BAR_LABEL_DY))
             labels.append(lab)
-    pcol = [LABEL_TEXT] * len(pts)
     bxy = np.array(boxes, np.float32).reshape(-1, 4)
     bradius = rr.Radius.ui_points(np.array(brad, np.float32))  # bars: outlines of constant screen width
     if legend is not None:
@@ -152,7 +151,6 @@ def log_grid(
         bcol += sc
         pts += [tuple(p) for p in m.name_points.tolist()]
         labels += m.names
-        pcol += [LABEL_TEXT] * len(m.names)
     parts: list = [
         rr.LineStrips2D(
             strips,
@@ -160,7 +158,7 @@ def log_grid(
             radii=rr.Radius.ui_points(np.array(srad, np.float32)),
             **({"labels": slab, "show_labels": True} if any(slab) else {}),
         ),
-        rr.Points2D(pts, labels=labels, radii=0.01, colors=pcol, show_labels=True),
+        rr.Points2D(pts, labels=labels, radii=0.01, colors=[LABEL_TEXT] * len(pts), show_labels=True),
     ]
     if len(bxy):
         parts.append(rr.Boxes2D(array=bxy, array_format=rr.Box2DFormat.XYWH, colors=bcol, radii=bradius))
