@@ -188,7 +188,11 @@ def foregrounds(out: Path, seed: int, resolution: float) -> None:
     help="Count the errors of these categories only (default: all three summed).",
 )
 @click.option("--rrd-errors-only", is_flag=True, help="Record only images with at least one such error.")
-@click.option("--open-tab", "rrd_tab", help="The recording's tab the viewer opens on (default: the first).")
+@click.option(
+    "--open-tab",
+    "rrd_tab",
+    help="The recording's tab the viewer opens on (default: the first; OUTER/INNER: a tab in a tab).",
+)
 @click.option("--device", default="cpu", show_default=True, help="With --checkpoint: cpu or cuda.")
 @click.option(
     "--batch-size", type=int, default=4, show_default=True, help="With --checkpoint: images/forward."
@@ -253,7 +257,9 @@ def eval_cmd(
     is_flag=True,
     help="Record only images with a disagreement (or, with --order worst, an error).",
 )
-@click.option("--open-tab", "tab", help="The tab the viewer opens on (default: the first).")
+@click.option(
+    "--open-tab", "tab", help="The tab the viewer opens on (default: the first; OUTER/INNER: a tab in a tab)."
+)
 @click.option("-o", "--output", type=PathType, required=True, help="Recording (.rrd) to write.")
 @handle_errors
 def compare(root: Path, splits: tuple[str, ...], order_by: tuple[str, ...], **kw: Any) -> None:
@@ -351,7 +357,9 @@ def tables(results: tuple[Path, ...], reference: str | None, fmt: str, output: P
 @click.option("--split", "splits", multiple=True, help="Splits to show (default: all present).")
 @click.option("--limit", type=int, help="At most this many images per split.")
 @click.option("--check", "with_check", is_flag=True, help="Also log the findings of momaviz check.")
-@click.option("--open-tab", "tab", help="The tab the viewer opens on (default: the first).")
+@click.option(
+    "--open-tab", "tab", help="The tab the viewer opens on (default: the first; OUTER/INNER: a tab in a tab)."
+)
 @click.option("-o", "--output", type=PathType, required=True, help="Recording (.rrd) to write.")
 @handle_errors
 def view(

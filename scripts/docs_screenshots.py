@@ -102,6 +102,10 @@ def main() -> None:
                 None,
             ),  # fmt: skip
         }
+        shots["compare-pr"] = (
+            shots["compare"][0],
+            "PR curves per class (box): one line per model/grasp_types",
+        )
         if not a.only or "dense" in a.only:
             # a thesis-size image (1920x1080, Table 3.3's object counts): the evaluation recording of
             # the Test-S image with the most grasp-type errors, one image (the viewer shows the last)

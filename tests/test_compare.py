@@ -6,12 +6,14 @@ import pytest
 from momaviz.dataset import load_split
 from momaviz.matching import disagreements, match_models
 from momaviz.oracle import write_oracle_predictions
+from momaviz.pipelines import evaluate_dir
 from momaviz.predictions import load_predictions
 from momaviz.protocol import Order
+from momaviz.record.plots import MODEL_COLORS
 from momaviz.taxonomy import CATEGORIES, CLASSES, EVAL_SPLITS, Split
 
 from .conftest import assert_one_line_error, run_cli
-from .test_record import _column, _rows, _summary
+from .test_record import _blueprint_text, _column, _grid_cells, _rows, _summary
 
 
 @pytest.fixture(scope="module")
@@ -40,11 +42,27 @@ def test_compare_records_both_models_their_curves_and_tables(tiny_root, two_mode
             )
     assert "/ rows=1 static=True timelines=[] cols=['AnnotationContext:context']" in summary  # names all
     assert _rows(out, "/image") == 6
-    labels = _column(out, "/pr/bbox", "LineStrips2D:labels")[0]
-    texts = _column(out, "/pr/bbox", "Points2D:labels")[0]
-    n_cells = sum(len(v) for v in CLASSES.values()) * 2
-    assert sum(t.endswith(("Val-S1", "Test-I")) for t in texts) == n_cells  # a cell per class and split
-    assert {lab.split()[0] for lab in labels if lab} == {"A", "B"}  # one line per model, named
+    # PR curves: a grid per category, a cell per split and class, a line per model in its colour,
+    # the key listing each model's AP (as evaluate computes it) after a stroke of that colour, and
+    # the models' names as the legend
+    docs = [
+        evaluate_dir(tiny_root, n, p, splits=(Split.VAL_S1, Split.TEST_I)) for n, p in (("A", a), ("B", b))
+    ]
+    for c in CATEGORIES:
+        entity = f"/pr/bbox/{c.value}"
+        cells = _grid_cells(out, entity)
+        assert len(cells) == len(CLASSES[c]) * 2
+        for s in (Split.VAL_S1, Split.TEST_I):
+            for name in CLASSES[c]:
+                curves, key = cells[f"{name} {s.display}"]
+                aps = [d.block(s, c, "bbox").ap[name] for d in docs]
+                shown = [(k, f"{ap:.3f}") for k, ap in enumerate(aps) if ap is not None]
+                assert key == [(t, MODEL_COLORS[k]) for k, t in shown]
+                assert curves == [(f"{'AB'[k]} AP {t}", MODEL_COLORS[k]) for k, t in shown]
+        legend = _column(out, entity, "Points2D:labels")[0]
+        assert "A" in legend and "B" in legend
+    bp = _blueprint_text(out)
+    assert "PR curves per class (box): one line per model" in bp and "'/pr/segm/task_regions'" in bp
     tables = _column(out, "/tables", "TextDocument:text")[0][0]
     assert "| A |" in tables and "| B |" in tables
 
@@ -99,3 +117,31 @@ def test_eval_refuses_the_disagreement_order(tiny_root, two_models, tmp_path):
         "disagree",
     )
     assert code == 2 and "disagree" in err
+
+
+def test_compare_opens_on_a_tab_inside_a_tab(tiny_root, two_models, tmp_path):
+    """``--open-tab OUTER/INNER``: the outer tab is the root's active one, the inner the outer's."""
+    from rerun.chunk import RrdReader
+
+    a, b = two_models
+    outer = "PR curves per class (box): one line per model"
+    args = ["compare", tiny_root, "--predictions", a, "--predictions", b, "--split", "val-s1", "--limit", "1"]
+    out = tmp_path / "c.rrd"
+    code, _, err = run_cli(*args, "-o", out, "--open-tab", f"{outer}/grasp_types")
+    assert code == 0, err
+    r = RrdReader(out)
+    props: dict[str, dict] = {}
+    for ch in r.stream(store=r.blueprints()[0]).to_chunks():
+        rb = ch.to_record_batch()
+        for n in rb.schema.names:
+            if n.endswith((":active_tab", ":display_name")):
+                props.setdefault(ch.entity_path, {})[n.split(":")[-1]] = rb.column(n).to_pylist()[0][0]
+    active = {e: "/" + p["active_tab"] for e, p in props.items() if "active_tab" in p}
+    opened = [props[t].get("display_name") for t in active.values()]
+    assert outer in opened and "grasp_types" in opened
+    outer_path = next(e for e, p in props.items() if p.get("display_name") == outer)
+    assert props[active[outer_path]]["display_name"] == "grasp_types"
+    bad = tmp_path / "bad.rrd"
+    code, _, err = run_cli(*args, "-o", bad, "--open-tab", f"{outer}/hooks")
+    assert_one_line_error(code, err, 2, "no tab 'hooks'", "'grasp_types'")
+    assert not bad.exists()

@@ -8,7 +8,7 @@ from momaviz.curves import LossCurve, curve_from_history, curves_from_file
 from momaviz.record.plots import PLOT, loss_cells
 
 from .conftest import assert_one_line_error, run_cli
-from .test_record import _column
+from .test_record import _column, _rgba
 
 HISTORY = [
     {"epoch": 1, "iterations": 10, "train_loss": 2.0, "val_s1_loss": 2.5},
@@ -54,7 +54,15 @@ def test_curves_command_reads_a_checkpoint_and_a_results_file(tiny_root, oracle_
     tagged = _column(out, "/loss", "LineStrips2D:labels")[0]  # frames and grid lines: ""
     strips = [s for s, t in zip(_column(out, "/loss", "LineStrips2D:strips")[0], tagged, strict=True) if t]
     labels = [t for t in tagged if t]
-    assert labels == ["m", "joint", "m", "joint"]  # train cell, then the Val-S1 cell
+    assert labels == ["m", "joint", "m", "joint"]  # train cell, then the Val-S1 cell (on hover)
+    # the runs' legend right of the cells: each name once, its swatch in its line's colour
+    texts = _column(out, "/loss", "Points2D:labels")[0]
+    assert texts.count("m") == 1 and texts.count("joint") == 1
+    line_colors = {
+        _rgba(v) for t, v in zip(tagged, _column(out, "/loss", "LineStrips2D:colors")[0], strict=True) if t
+    }
+    swatches = {_rgba(v) for v in _column(out, "/loss", "Boxes2D:colors")[0]}
+    assert line_colors <= swatches and len(line_colors) == 2
     top = 2.5
     ys = [PLOT - p[1] for p in strips[0]]  # the plot is y-up on a 0..100 square
     assert np.allclose(ys, [v / top * PLOT for v in (2.0, 1.5, 1.0)], atol=1e-3)

@@ -227,6 +227,47 @@ def _rgba(packed: int) -> tuple[int, int, int]:
     return (packed >> 24) & 255, (packed >> 16) & 255, (packed >> 8) & 255
 
 
+def _grid_cells(path, entity):
+    """The plot cells of a grid entity, by title: (its curves as (hover label, colour), its key
+    rows top to bottom as (text, stroke colour)). A cell is found by its frame (a closed 5-point
+    strip), its title as the text centred above it, a key row as a 2-point stroke right of the
+    plot with the nearest text right of it (and a little above: a label hangs below its point)."""
+    import numpy as np
+
+    from momaviz.record.plots import PLOT
+
+    texts = _column(path, entity, "Points2D:labels")[0]
+    pos = np.array(_column(path, entity, "Points2D:positions")[0], np.float64)
+    strips = [np.array(s, np.float64) for s in _column(path, entity, "LineStrips2D:strips")[0]]
+    tags = _column(path, entity, "LineStrips2D:labels")[0]
+    colors = [_rgba(v) for v in _column(path, entity, "LineStrips2D:colors")[0]]
+    cells = {}
+    for f in strips:
+        if len(f) != 5 or not np.allclose(f[2] - f[0], (PLOT, PLOT)):
+            continue
+        ox, oy = f[0]
+        above = [i for i, (x, y) in enumerate(pos) if abs(x - ox - PLOT / 2) < 1e-3 and oy - 40 < y < oy]
+        title = texts[max(above, key=lambda i: pos[i][1])]
+        curves = [
+            (t, c)
+            for s, t, c in zip(strips, tags, colors, strict=True)
+            if t and abs(s[0][0] - ox) < 1e-3 and oy - 1e-3 <= s[0][1] <= oy + PLOT + 1e-3
+        ]
+        key = []
+        for s, t, c in zip(strips, tags, colors, strict=True):
+            if t or len(s) != 2 or abs(s[0][0] - ox - PLOT - 6) > 1e-3 or not oy <= s[0][1] <= oy + PLOT:
+                continue
+            # its text hangs below its point, placed a little above the stroke
+            right = [
+                i
+                for i, (x, y) in enumerate(pos)
+                if s[1][0] < x < s[1][0] + 60 and s[0][1] - 20 < y <= s[0][1]
+            ]
+            key.append((s[0][1], texts[min(right, key=lambda i: (round(pos[i][0], 3), -pos[i][1]))], c))
+        cells[title] = (curves, [(t, c) for _, t, c in sorted(key)])
+    return cells
+
+
 def _png(path, entity, row=0):
     import io
 
@@ -266,11 +307,11 @@ def test_view_fills_legend_and_instance_counts(tiny_root, tmp_path):
     }  # class colours, or the mean of two where instances overlap
     # the legend, logged with the count bars (one entity), names every class (and no TP/FP code
     # without an evaluation) right of the bars' grid
-    from momaviz.record.plots import grid_legend_x
+    from momaviz.record.plots import CELL, LEGEND_GAP
 
     names = _column(out, "/counts", "Points2D:labels")[0]
     points = _column(out, "/counts", "Points2D:positions")[0]
-    legend = {t for t, (x, _) in zip(names, points, strict=True) if x == grid_legend_x(2)}
+    legend = {t for t, (x, _) in zip(names, points, strict=True) if x == 2 * CELL + LEGEND_GAP}
     for c in CATEGORIES:
         assert set(CLASSES[c]) <= legend
     assert Code.FP.value not in names and "/legend" not in _summary(out)
@@ -366,7 +407,22 @@ def test_eval_recording_has_gt_pred_pr_curves_and_tables(tiny_root, tmp_path):
     )
     assert len(labels) == n and all(len(s) == 101 for s in lines)
     ap = doc["splits"]["val-s1"]["objects"]["bbox"]["ap"]["bottle"]
-    assert f"bottle {ap:.3f}" in labels
+    assert f"bottle AP {ap:.3f}" in labels  # on hover: the curves' labels are not drawn
+    assert _column(out, "/pr/bbox", "LineStrips2D:show_labels")[0] == [False]
+    # each cell's key: the APs of its curves in class order, each after a stroke of its curve's colour
+    from momaviz.taxonomy import COLORS
+
+    cells = _grid_cells(out, "/pr/bbox")
+    assert len(cells) == len(CATEGORIES) * len(EVAL_SPLITS)
+    for s in EVAL_SPLITS:
+        for c in CATEGORIES:
+            curves, key = cells[f"{c.value} {s.display}"]
+            aps = doc["splits"][s.value][c.value]["bbox"]["ap"]
+            want = [(f"{aps[n]:.3f}", COLORS[c][i]) for i, n in enumerate(CLASSES[c]) if aps[n] is not None]
+            assert key == want and [col for _, col in curves] == [col for _, col in want]
+    # the class colours' legend right of the grid: every class named
+    names = set(_column(out, "/pr/bbox", "Points2D:labels")[0])
+    assert all(set(CLASSES[c]) <= names for c in CATEGORIES)
 
 
 def _planted(tiny_root):

@@ -437,25 +437,32 @@ def swatch_boxes(
     return boxes.astype(np.float32), [SWATCH_RING] * len(c) + list(m.swatch_colors), radii
 
 
-def legend_rows(codes: Sequence[Code]) -> int:
-    """Rows of the legend of ``codes``: the codes, then each category's heading and classes."""
-    return len(codes) + len(CATEGORIES) + sum(len(v) for v in CLASSES.values())
+LegendEntry = tuple[str, tuple[int, int, int] | None]
+"""A legend row: its name and its swatch's colour (None: a heading, no swatch)."""
 
 
-def legend_marks(
-    codes: Sequence[Code], x0: float = 0.0, scale: float = 1.0, swatch_x: float = LEGEND_SWATCH_X
-) -> LegendMarks:
-    """The code colours, then each category's class colours under a heading, a row every
-    ``10 * scale`` units from y = 0; names centred on x = ``x0`` (Rerun centres labels on their
-    point), swatches ``swatch_x * scale`` to the right (half size ``LEGEND_SWATCH_HALF * scale``).
-    Labels keep their screen size: ``scale`` fits the rows to the view's zoom, and ``swatch_x`` clears
-    the longest name at that zoom."""
-    rows: list[tuple[str, tuple[int, int, int] | None]] = [
-        (c.value, c.color or (200, 200, 200)) for c in codes
-    ]
+def legend_entries(codes: Sequence[Code]) -> list[LegendEntry]:
+    """The legend of ``codes`` and the class colours: the codes, then each category's heading and
+    classes."""
+    rows: list[LegendEntry] = [(c.value, c.color or (200, 200, 200)) for c in codes]
     for cat in CATEGORIES:
         rows.append((cat.value.upper().replace("_", " "), None))
         rows += [(n, COLORS[cat][i]) for i, n in enumerate(CLASSES[cat])]
+    return rows
+
+
+def legend_rows(codes: Sequence[Code]) -> int:
+    """Rows of the legend of ``codes`` (``legend_entries``)."""
+    return len(legend_entries(codes))
+
+
+def legend_marks(
+    rows: Sequence[LegendEntry], x0: float = 0.0, scale: float = 1.0, swatch_x: float = LEGEND_SWATCH_X
+) -> LegendMarks:
+    """``rows`` as marks, a row every ``10 * scale`` units from y = 0; names centred on x = ``x0``
+    (Rerun centres labels on their point), swatches ``swatch_x * scale`` to the right (half size
+    ``LEGEND_SWATCH_HALF * scale``). Labels keep their screen size: ``scale`` fits the rows to the
+    view's zoom, and ``swatch_x`` clears the longest name at that zoom."""
     ys = np.arange(len(rows), dtype=np.float32) * 10 * scale
     sw = [(y, c) for y, (_, c) in zip(ys, rows, strict=True) if c is not None]
     return LegendMarks(
@@ -470,7 +477,7 @@ def legend_marks(
 
 def log_legend(rec: rr.RecordingStream, codes: Sequence[Code]) -> None:
     """A static legend of ``codes`` and the class colours at ``/legend`` (``legend_marks``)."""
-    m = legend_marks(codes)
+    m = legend_marks(legend_entries(codes))
     boxes, colors, radii = swatch_boxes(m)
     rec.log(
         LEGEND,
@@ -514,12 +521,17 @@ def _save(
     """Write the recording to a temporary file and rename it into place when complete: ``fill``
     logs the static entities to the stream and the per-image rows to the ``Frames`` (sent as they
     fill up, and the rest at the end); ``tab``: the name of the tab the viewer opens on (default:
-    the first)."""
+    the first; ``outer/inner`` for a tab in a tab)."""
     if tab is not None:
-        names = [str(getattr(v, "name", "")) for v in getattr(bp.root_container, "contents", [])]
-        if tab not in names:
-            raise UsageError(f"--open-tab {tab!r}: this recording's tabs are {', '.join(map(repr, names))}")
-        bp.root_container.active_tab = names.index(tab)  # type: ignore[union-attr]  (by name: views only)
+        tabs = bp.root_container
+        for part in tab.split("/"):
+            names = [str(getattr(v, "name", "")) for v in getattr(tabs, "contents", [])]
+            if part not in names:
+                raise UsageError(
+                    f"--open-tab {tab!r}: no tab {part!r} here; its tabs are {', '.join(map(repr, names))}"
+                )
+            tabs.active_tab = names.index(part)  # type: ignore[union-attr]
+            tabs = tabs.contents[names.index(part)]  # type: ignore[union-attr]
     with atomic_path(path) as tmp:
         rec.save(str(tmp), default_blueprint=bp)
         frames = Frames(rec)

@@ -41,7 +41,7 @@ from .common import (
     read_image,
 )
 from .evaluation import EVAL_CODES, drawn_predictions
-from .plots import LOSS_ROOT, MODEL_COLORS, Cell, grid_view, log_grid, loss_cells, pr_root
+from .plots import MODEL_COLORS, Cell, Grid, log_grid, loss_grid, pr_root, pr_y_ticks
 
 
 def model_root(k: int) -> str:
@@ -53,7 +53,12 @@ def model_path(k: int, c: Category) -> str:
     return f"{model_root(k)}/{c.value}/pred"
 
 
-def compare_blueprint(names: Sequence[str], splits: Sequence[Split], training: bool = False) -> rrb.Blueprint:
+def compare_blueprint(
+    names: Sequence[str], pr: dict[str, list[Grid]], loss: Grid | None = None
+) -> rrb.Blueprint:
+    """Tabs: ground truth and each model per category side by side with the image panel and the
+    legend, the PR curves per IoU type (``pr``: a tab per category), the tables and, with ``loss``,
+    the loss curves."""
     views = [
         rrb.Spatial2DView(name=f"{c.value}: {n}", origin="/", contents=layer_contents(path))
         for c in CATEGORIES
@@ -67,28 +72,35 @@ def compare_blueprint(names: Sequence[str], splits: Sequence[Split], training: b
         column_shares=[5, 1],
         name="Models side by side",
     )
-    n_rows = sum(len(v) for v in CLASSES.values())
+    kind = {"bbox": "box", "segm": "mask"}
     return rrb.Blueprint(
         rrb.Tabs(
             det,
-            grid_view(pr_root("bbox"), "PR curves per class (box): one line per model", n_rows, len(splits)),
-            grid_view(pr_root("segm"), "PR curves per class (mask): one line per model", n_rows, len(splits)),
+            *(
+                rrb.Tabs(
+                    *(g.view(c.value) for g, c in zip(grids, CATEGORIES, strict=True)),
+                    name=f"PR curves per class ({kind[t]}): one line per model",
+                )
+                for t, grids in pr.items()
+            ),
             rrb.TextDocumentView(origin=f"/{TABLES}", name="Tables"),
-            *([grid_view(LOSS_ROOT, "Training: loss per epoch", 1, 2)] if training else []),
+            *([loss.view("Training: loss per epoch")] if loss is not None else []),
         ),
         *_PANELS,
     )
 
 
-def compare_pr_cells(docs: Sequence[ResultsDoc], iou_type: str, splits: Sequence[Split]) -> list[Cell]:
-    """One cell per class (rows: the categories' classes in order) x split (columns); one line per
-    model, labelled with its name and AP; a class no model has ground truth for says so."""
-    cells = []
-    row = 0
+def compare_pr_grids(docs: Sequence[ResultsDoc], iou_type: str, splits: Sequence[Split]) -> list[Grid]:
+    """A grid per category at ``/pr/<iou_type>/<category>``: one cell per split (row) x class
+    (column), a line per model in its colour with its AP in the cell's key, the models' names and
+    colours as the legend; a cell no model has ground truth for says so."""
+    grids = []
+    legend = tuple((d.model.name, MODEL_COLORS[k % len(MODEL_COLORS)]) for k, d in enumerate(docs))
     for c in CATEGORIES:
-        for name in CLASSES[c]:
-            for col, s in enumerate(splits):
-                cell = Cell(row, col, f"{name} ({c.value}) {s.display}")
+        cells = []
+        for row, s in enumerate(splits):
+            for col, name in enumerate(CLASSES[c]):
+                cell = Cell(row, col, f"{name} {s.display}", y_ticks=pr_y_ticks(col))
                 for k, doc in enumerate(docs):
                     block = doc.block(s, c, iou_type)  # type: ignore[arg-type]
                     p = None if block is None else block.precision.get(name)
@@ -96,13 +108,15 @@ def compare_pr_cells(docs: Sequence[ResultsDoc], iou_type: str, splits: Sequence
                         continue
                     recall = np.array(doc.protocol.recall_thresholds, np.float64)
                     ap = block.ap[name]  # type: ignore[union-attr]
-                    label = f"{doc.model.name} {ap:.3f}" if ap is not None else doc.model.name
-                    cell.lines.append((label, MODEL_COLORS[k % len(MODEL_COLORS)], recall, np.array(p)))
+                    text = f"{ap:.3f}" if ap is not None else "n/a"
+                    color = MODEL_COLORS[k % len(MODEL_COLORS)]
+                    cell.lines.append((f"{doc.model.name} AP {text}", color, recall, np.array(p)))
+                    cell.key.append((text, color))
                 if not cell.lines:
                     cell.note = "no ground truth / not evaluated"
                 cells.append(cell)
-            row += 1
-    return cells
+        grids.append(Grid(f"{pr_root(iou_type)}/{c.value}", tuple(cells), legend))
+    return grids
 
 
 def drawn_model(img: ImageRecord, c: Category, m: ImageMatch) -> list[Drawn]:
@@ -150,6 +164,8 @@ def record_comparison(
         for c in curves_from_doc(d):
             curves.append(c)
             colors.append(MODEL_COLORS[k % len(MODEL_COLORS)])
+    pr = {t: compare_pr_grids(docs, t, splits) for t in ("bbox", "segm")}
+    loss = loss_grid(curves, colors) if curves else None
     n = 0
 
     def fill(rec: rr.RecordingStream, frames: Frames) -> None:
@@ -157,11 +173,9 @@ def record_comparison(
         log_contexts(rec)
         log_fill_transform(rec)
         log_legend(rec, EVAL_CODES)
-        for t in ("bbox", "segm"):
-            log_grid(rec, pr_root(t), compare_pr_cells(docs, t, splits))
+        for g in [*pr["bbox"], *pr["segm"], *([loss] if loss is not None else [])]:
+            log_grid(rec, g)
         rec.log(TABLES, rr.TextDocument(tables_md, media_type=rr.MediaType.MARKDOWN), static=True)
-        if curves:
-            log_grid(rec, LOSS_ROOT, loss_cells(curves, colors))
         jobs = [(cs, img) for cs in compared for img in cs.images]
 
         def frame(job: tuple[ComparedSplit, ImageRecord]) -> Frame:
@@ -181,5 +195,5 @@ def record_comparison(
 
         n = log_frames(frames, map(frame, jobs), fills.workers_for(len(jobs)), progress)
 
-    _save(Path(out), rec, compare_blueprint(names, splits, bool(curves)), fill, tab)
+    _save(Path(out), rec, compare_blueprint(names, pr, loss), fill, tab)
     return n

@@ -16,7 +16,7 @@ from ..detections import rle_for_pycocotools
 from ..matching import ImageMatch, SplitMatches, image_errors
 from ..protocol import IOU_TYPES
 from ..results import ResultsDoc
-from ..taxonomy import CATEGORIES, Category, Split
+from ..taxonomy import CATEGORIES, Category
 from .common import (
     _PANELS,
     INFO,
@@ -41,21 +41,13 @@ from .common import (
     pred_path,
     read_image,
 )
-from .plots import (
-    LOSS_ROOT,
-    MODEL_COLORS,
-    grid_view,
-    log_grid,
-    log_pr_curves,
-    loss_cells,
-    pr_root,
-)
+from .plots import MODEL_COLORS, Grid, log_grid, loss_grid, pr_grid
 
 
-def eval_blueprint(splits: Sequence[Split], training: bool = False) -> rrb.Blueprint:
+def eval_blueprint(box: Grid, mask: Grid, loss: Grid | None = None) -> rrb.Blueprint:
     """Tabs: ground truth | predictions per category (a 3 x 2 grid) with the image panel and the
-    legend beside, the PR curves (box, mask), the tables and, with ``training``,
-    the loss curves."""
+    legend beside, the PR curves (``box``, ``mask``), the tables and, with ``loss``, the loss
+    curves."""
     views = [
         rrb.Spatial2DView(name=f"{c.value}: {side}", origin="/", contents=layer_contents(path(c)))
         for c in CATEGORIES
@@ -74,10 +66,10 @@ def eval_blueprint(splits: Sequence[Split], training: bool = False) -> rrb.Bluep
     return rrb.Blueprint(
         rrb.Tabs(
             det,
-            grid_view(pr_root("bbox"), "PR curves (box)", len(CATEGORIES), len(splits)),
-            grid_view(pr_root("segm"), "PR curves (mask)", len(CATEGORIES), len(splits)),
+            box.view("PR curves (box)"),
+            mask.view("PR curves (mask)"),
             rrb.TextDocumentView(origin=f"/{TABLES}", name="Tables"),
-            *([grid_view(LOSS_ROOT, "Training: loss per epoch", 1, 2)] if training else []),
+            *([loss.view("Training: loss per epoch")] if loss is not None else []),
         ),
         *_PANELS,
     )
@@ -161,6 +153,8 @@ def record_evaluation(
     splits = [m.split for m in matches]
     rec = new_recording("eval", f"{root.resolve()}|{doc.model.name}|{limit}")
     curves = curves_from_doc(doc)
+    box, mask = (pr_grid(doc, t, splits) for t in ("bbox", "segm"))
+    loss = loss_grid(curves, MODEL_COLORS) if curves else None
     n = 0
 
     def fill(rec: rr.RecordingStream, frames: Frames) -> None:
@@ -168,10 +162,10 @@ def record_evaluation(
         log_contexts(rec)
         log_fill_transform(rec)
         log_legend(rec, EVAL_CODES)
-        log_pr_curves(rec, doc, splits)
+        for g in (box, mask, loss):
+            if g is not None:
+                log_grid(rec, g)
         rec.log(TABLES, rr.TextDocument(tables_md, media_type=rr.MediaType.MARKDOWN), static=True)
-        if curves:
-            log_grid(rec, LOSS_ROOT, loss_cells(curves, MODEL_COLORS))
         jobs = [(sm, img) for sm in matches for img in sm.images]
 
         def frame(job: tuple[SplitMatches, ImageRecord]) -> Frame:
@@ -187,5 +181,5 @@ def record_evaluation(
 
         n = log_frames(frames, map(frame, jobs), fills.workers_for(len(jobs)), progress)
 
-    _save(Path(out), rec, eval_blueprint(splits, bool(curves)), fill, tab)
+    _save(Path(out), rec, eval_blueprint(box, mask, loss), fill, tab)
     return n

@@ -1,11 +1,15 @@
-"""Plots drawn in one 2D view each (Rerun 0.41 has no x-y plot view, and one view per plot makes the
-blueprint heavy: about 3.5 KiB each): a grid of cells, each a 0..100 square with a frame, grid
-lines, tick labels and a title, all cells of a grid in one static entity (frames, grid lines and
-curves; titles and tick labels; bars), optionally with a legend beside them. Used for PR curves (recall right, precision up), instance-count bars and loss curves (a
-``TimeSeriesView`` would plot against the recording's image timeline, not epochs)."""
+"""Plots drawn in one 2D view per grid (Rerun 0.41 has no x-y plot view, and one view per plot
+makes the blueprint heavy: about 3.5 KiB each): a ``Grid`` of cells, each a 0..100 square with a
+frame, grid lines, tick labels, a title and optionally a key (a row per curve: a stroke of its
+colour and a text, e.g. its AP), all in one static entity with the grid's legend (names and
+colours) beside it; laid out for the zoom at which the grid fills a typical view (``Grid.fit``),
+since labels keep their screen size. Used for PR curves (recall right, precision up),
+instance-count bars and loss curves (a ``TimeSeriesView`` would plot against the recording's
+image timeline, not epochs)."""
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -16,7 +20,7 @@ import rerun.blueprint as rrb
 from ..curves import LossCurve
 from ..results import ResultsDoc
 from ..taxonomy import CATEGORIES, CLASSES, COLORS, Category, Split
-from .common import LABEL_TEXT, Code, legend_marks, swatch_boxes
+from .common import LABEL_TEXT, LEGEND_SWATCH_HALF, LegendEntry, legend_entries, legend_marks, swatch_boxes
 
 PLOT = 100.0  # each cell's plot is a 0..100 square
 CELL = 150.0  # cell pitch: the plot plus room for the tick labels and the title
@@ -40,65 +44,153 @@ def pr_root(iou_type: str) -> str:
     return f"{PR_ROOT}/{iou_type}"
 
 
+def pr_y_ticks(col: int) -> tuple[str, str, str]:
+    """A PR cell's y tick labels: the axis named in the first column only (a row reads across)."""
+    return ("0", "0.5", "precision 1" if col == 0 else "1")
+
+
 @dataclass
 class Cell:
     """One plot at grid position (``row``, ``col``). ``lines``: (label, colour, x (N,), y (N,)) in
-    0..1 data units, y up; ``bars``: (label, colour, height 0..1); ``note`` replaces the data."""
+    0..1 data units, y up (the label shows on hover); ``key``: (text, colour) rows listed right of
+    the plot, each after a stroke of its line's colour (e.g. each line's AP); ``bars``: (label,
+    colour, height 0..1); ``note`` replaces the data."""
 
     row: int
     col: int
     title: str
     lines: list[tuple[str, RGB, np.ndarray, np.ndarray]] = field(default_factory=list)
+    key: list[tuple[str, RGB]] = field(default_factory=list)
     bars: list[tuple[str, RGB, float]] = field(default_factory=list)
     note: str | None = None
     x_ticks: tuple[str, str, str] = ("0", "0.5", "recall 1")
     y_ticks: tuple[str, str, str] = ("0", "0.5", "precision 1")
 
-    @property
-    def origin(self) -> tuple[float, float]:
-        return self.col * CELL, self.row * CELL
-
-    def to_scene(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """(N, 2) scene points of data (x, y) in 0..1 (y up; the 2D view is y-down)."""
-        ox, oy = self.origin
+    @staticmethod
+    def to_scene(origin: tuple[float, float], x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """(N, 2) float32 scene points of data (x, y) in 0..1 (y up; the 2D view is y-down) in the
+        plot whose top-left corner is ``origin``."""
+        ox, oy = origin
         return np.stack(
             [ox + np.asarray(x) * PLOT, oy + PLOT - np.clip(np.asarray(y), 0, 1) * PLOT], 1
         ).astype(np.float32)
 
 
 LEGEND_GAP = 30.0  # from the last column's cell pitch to the names of a grid's legend
-# A grid's legend is drawn at twice a legend view's scale: a grid view shows more scene units per
-# pixel (about 1.6 px a unit for 3 rows of cells), and labels keep their screen size
-GRID_LEGEND_SCALE = 2.0
-GRID_SWATCH_X = 26.0  # names to swatches, before the scale: clears the longest name at a grid's zoom
 BAR_LABEL_DY = 1.5  # a bar's count is written this far under its bottom edge (a label hangs below its point)
+TITLE_DY = 16.0  # a cell's title is at least this far above its plot
+# Labels keep their screen size while the view zooms the scene to fit it: a grid is laid out for
+# the zoom at which it fills a grid tab of a 1600 x 1000 px viewer (``VIEW_PX``), with labels
+# about ``CHAR_PX`` a character plus ``LABEL_PAD_PX`` wide and ``LABEL_PX`` high (measured in
+# screenshots of the web viewer), so they clear each other at that zoom and near it.
+VIEW_PX = (1600.0, 880.0)
+CHAR_PX, LABEL_PAD_PX, LABEL_PX = 6.0, 10.0, 18.0
+LEGEND_ROW_PX = 36.0  # a grid legend's rows
+KEY_ROW_PX = 24.0  # a key's rows (closer where they would not fit beside the plot)
+LABEL_DROP_PX = 12.6  # a label hangs below its point: this lifts it level with its swatch or stroke
+KEY_STROKE = 8.0  # a key row's stroke, 6 units right of the plot
+X_MARGIN, Y_MARGIN = 45.0, 28.0  # least room left of and above the first cell (y ticks' labels, titles)
 
 
-def grid_legend_x(cols: int) -> float:
-    """Where the names of a grid's legend are centred: right of its ``cols`` columns."""
-    return cols * CELL + LEGEND_GAP
+@dataclass(frozen=True)
+class Fit:
+    """A grid's layout at its fitted zoom: ``units_per_px`` (scene units a screen pixel), the
+    horizontal cell ``pitch``, the legend's ``scale`` (``legend_marks``) and ``swatch_x``."""
+
+    units_per_px: float
+    pitch: float
+    scale: float
+    swatch_x: float
+
+    def half(self, text: str) -> float:
+        """About half the width of ``text``'s label, in scene units."""
+        return (CHAR_PX * len(text) + LABEL_PAD_PX) / 2 * self.units_per_px
 
 
-def grid_view(path: str, name: str, rows: int, cols: int, legend: int = 0) -> rrb.Spatial2DView:
-    """A view of the grid at ``path``: its ``rows`` x ``cols`` cells and, with ``legend`` rows, the
-    legend logged with it."""
-    x1, y1 = cols * CELL, rows * CELL
-    if legend:
-        k = GRID_LEGEND_SCALE
-        x1, y1 = grid_legend_x(cols) + (GRID_SWATCH_X + 6) * k, max(y1, legend * 10 * k)
-    return rrb.Spatial2DView(
-        name=name, origin=f"/{path}", visual_bounds=rrb.VisualBounds2D(x_range=[-25, x1], y_range=[-22, y1])
-    )
+@dataclass(frozen=True, eq=False)
+class Grid:
+    """Plots as one static entity at ``path`` (``log_grid``) and the view that shows them
+    (``view``): ``cells`` at a pitch of ``fit.pitch`` x ``CELL`` units (wider when a cell has a key)
+    and, with ``legend``, a legend (names, colours; None: a heading) right of the last column."""
+
+    path: str
+    cells: tuple[Cell, ...]
+    legend: tuple[LegendEntry, ...] = ()
+
+    @property
+    def rows(self) -> int:
+        return max([c.row for c in self.cells], default=0) + 1
+
+    @property
+    def cols(self) -> int:
+        return max([c.col for c in self.cells], default=0) + 1
+
+    @functools.cached_property
+    def fit(self) -> Fit:
+        """The layout at the zoom that fits the grid into ``VIEW_PX`` (found by iterating: the
+        zoom depends on the grid's extent, which depends on its labels' widths at that zoom). A
+        keyed grid's pitch holds the plot, its key (stroke, gap, text) and the next cell's y tick
+        labels; any grid's is at least ``CELL``."""
+        keys = [t for c in self.cells for t, _ in c.key]
+        ticks = [t for c in self.cells if c.col > 0 for t in c.y_ticks]
+        longest = max([n for n, _ in self.legend], key=len, default="")
+        f = Fit(0.55, CELL, 2.0, 26.0)
+        for _ in range(6):
+            pitch = CELL
+            if keys:
+                right = 6 + KEY_STROKE + 3 + 2 * max(f.half(t) for t in keys) + 4
+                left = 4 + 2 * max([f.half(t) for t in ticks], default=0)
+                pitch = max(CELL, PLOT + right + left)
+            w = self.cols * pitch + X_MARGIN
+            h = self.rows * CELL + Y_MARGIN
+            if self.legend:
+                w += LEGEND_GAP + (f.swatch_x + 10) * f.scale
+                h = max(h, len(self.legend) * 10 * f.scale + Y_MARGIN)
+            u = max(w / VIEW_PX[0], h / VIEW_PX[1])
+            k = LEGEND_ROW_PX * u / 10
+            f = Fit(u, pitch, k, (f.half(longest) + 4) / k + LEGEND_SWATCH_HALF)
+        return f
+
+    def origin(self, c: Cell) -> tuple[float, float]:
+        """Top-left corner of ``c``'s plot."""
+        return c.col * self.fit.pitch, c.row * CELL
+
+    @property
+    def legend_x(self) -> float:
+        """Where the legend's names are centred."""
+        return self.cols * self.fit.pitch + LEGEND_GAP
+
+    def y_tick_x(self, c: Cell, text: str) -> float:
+        """Where a y tick label of ``c`` is centred: its right end a little left of the plot."""
+        return self.origin(c)[0] - 4 - self.fit.half(text)
+
+    @property
+    def title_dy(self) -> float:
+        """A cell's title this far above its plot: clear of the top tick label under it (a label
+        hangs below its point)."""
+        return max(TITLE_DY, (LABEL_PX + 3) * self.fit.units_per_px)
+
+    def view(self, name: str) -> rrb.Spatial2DView:
+        """A 2D view of the grid and its legend."""
+        f = self.fit
+        x1, y1 = self.cols * f.pitch, self.rows * CELL
+        if self.legend:
+            x1, y1 = self.legend_x + (f.swatch_x + 10) * f.scale, max(y1, len(self.legend) * 10 * f.scale)
+        ticks = [t for c in self.cells if c.col == 0 for t in c.y_ticks]
+        x0 = max([X_MARGIN] + [6 + 2 * f.half(t) for t in ticks])  # the first column's y tick labels
+        return rrb.Spatial2DView(
+            name=name,
+            origin=f"/{self.path}",
+            visual_bounds=rrb.VisualBounds2D(x_range=[-x0, x1], y_range=[-Y_MARGIN, y1]),
+        )
 
 
-def log_grid(
-    rec: rr.RecordingStream, path: str, cells: Sequence[Cell], legend: Sequence[Code] | None = None
-) -> None:
-    """All ``cells`` as one static entity at ``path`` (one chunk, one set of columns): frames, grid
-    lines and curves (labelled) as LineStrips2D, titles, tick labels, notes and the bars' counts
-    (under each bar) as Points2D, bars as Boxes2D; with ``legend``, the legend of those codes and
-    the class colours right of the grid (``grid_legend_x``, at ``GRID_LEGEND_SCALE``), its swatches
-    with the bars and its names with the titles."""
+def log_grid(rec: rr.RecordingStream, grid: Grid) -> None:
+    """``grid`` as one static entity (one chunk, one set of columns): frames, grid lines, curves
+    (their labels on hover) and key strokes as LineStrips2D; titles, tick labels, notes, key texts,
+    the bars' counts (under each bar) and the legend's names as Points2D; bars and the legend's
+    swatches as Boxes2D; the layout is ``grid.fit``'s."""
+    f = grid.fit
     strips, scol, srad, slab = [], [], [], []
     pts, labels = [], []
     boxes, bcol, brad = [], [], []
@@ -109,8 +201,8 @@ def log_grid(
         srad.append(radius)
         slab.append(label)
 
-    for c in cells:
-        ox, oy = c.origin
+    for c in grid.cells:
+        ox, oy = grid.origin(c)
         strip(
             np.array([[0, 0], [PLOT, 0], [PLOT, PLOT], [0, PLOT], [0, 0]], np.float32) + (ox, oy),
             (200, 200, 200),
@@ -123,19 +215,26 @@ def log_grid(
             pts.append((ox + v * PLOT, oy + PLOT + 5))
             labels.append(t)
         for v, t in zip((0, 0.5, 1), c.y_ticks, strict=True):
-            pts.append((ox - 9, oy + PLOT - v * PLOT))
+            pts.append((grid.y_tick_x(c, t), oy + PLOT - v * PLOT))
             labels.append(t)
-        pts.append((ox + PLOT / 2, oy - 10))
+        pts.append((ox + PLOT / 2, oy - grid.title_dy))
         labels.append(c.title)
         if c.note is not None:
             pts.append((ox + PLOT / 2, oy + PLOT / 2))
             labels.append(c.note)
             continue
         for lab, col, x, y in c.lines:
-            strip(c.to_scene(x, y), col, 2.0, lab)
+            strip(Cell.to_scene((ox, oy), x, y), col, 2.0, lab)
+        row = min(KEY_ROW_PX * f.units_per_px, PLOT / max(1, len(c.key)))
+        for i, (text, col) in enumerate(c.key):
+            y = oy + (i + 0.5) * row
+            x = ox + PLOT + 6
+            strip(np.array([[x, y], [x + KEY_STROKE, y]]), col, 2.0)
+            pts.append((x + KEY_STROKE + 3 + f.half(text), y - LABEL_DROP_PX * f.units_per_px))
+            labels.append(text)
         w = PLOT / max(1, len(c.bars))
         for k, (lab, col, h) in enumerate(c.bars):
-            top = c.to_scene(np.array([0.0]), np.array([h]))[0, 1]
+            top = Cell.to_scene((ox, oy), np.array([0.0]), np.array([h]))[0, 1]
             boxes.append((ox + k * w + 0.1 * w, top, 0.8 * w, oy + PLOT - top))
             bcol.append(col)
             brad.append(3.0)  # its count: grey text under it (a yellow label is unreadable on light grey)
@@ -143,9 +242,9 @@ def log_grid(
             labels.append(lab)
     bxy = np.array(boxes, np.float32).reshape(-1, 4)
     bradius = rr.Radius.ui_points(np.array(brad, np.float32))  # bars: outlines of constant screen width
-    if legend is not None:
-        k = GRID_LEGEND_SCALE
-        m = legend_marks(legend, grid_legend_x(max([c.col for c in cells], default=0) + 1), k, GRID_SWATCH_X)
+    if grid.legend:
+        k = f.scale
+        m = legend_marks(grid.legend, grid.legend_x, k, f.swatch_x)
         sb, sc, sr = swatch_boxes(m, k)
         bxy, bradius = np.concatenate([bxy, sb]), np.concatenate([bradius, sr])  # swatches: scene units
         bcol += sc
@@ -156,23 +255,24 @@ def log_grid(
             strips,
             colors=scol,
             radii=rr.Radius.ui_points(np.array(srad, np.float32)),
-            **({"labels": slab, "show_labels": True} if any(slab) else {}),
+            **({"labels": slab, "show_labels": False} if any(slab) else {}),
         ),
         rr.Points2D(pts, labels=labels, radii=0.01, colors=[LABEL_TEXT] * len(pts), show_labels=True),
     ]
     if len(bxy):
         parts.append(rr.Boxes2D(array=bxy, array_format=rr.Box2DFormat.XYWH, colors=bcol, radii=bradius))
-    rec.log(path, *parts, static=True)
+    rec.log(grid.path, *parts, static=True)
 
 
-def pr_cells(doc: ResultsDoc, iou_type: str, splits: Sequence[Split]) -> list[Cell]:
-    """One cell per category (row) x split (column): a line per class (the 101-point curve),
-    labelled with the class's AP."""
+def pr_grid(doc: ResultsDoc, iou_type: str, splits: Sequence[Split]) -> Grid:
+    """The PR curves of ``doc`` for ``iou_type`` at ``/pr/<iou_type>``: one cell per category (row)
+    x split (column), a line per class with ground truth (the 101-point curve) in its class colour,
+    the classes' APs in the cell's key and the class colours' legend right of the grid."""
     recall = np.array(doc.protocol.recall_thresholds, np.float64)
     cells = []
     for r, c in enumerate(CATEGORIES):
         for k, s in enumerate(splits):
-            cell = Cell(r, k, f"{c.value} {s.display}")
+            cell = Cell(r, k, f"{c.value} {s.display}", y_ticks=pr_y_ticks(k))
             block = doc.block(s, c, iou_type)  # type: ignore[arg-type]
             if block is None:
                 cell.note = "not evaluated"
@@ -182,21 +282,20 @@ def pr_cells(doc: ResultsDoc, iou_type: str, splits: Sequence[Split]) -> list[Ce
                     if p is None:
                         continue
                     ap = block.ap[name]
-                    label = f"{name} {ap:.3f}" if ap is not None else name
-                    cell.lines.append((label, COLORS[c][i], recall, np.array(p, np.float64)))
+                    cell.lines.append((f"{name} AP {_ap(ap)}", COLORS[c][i], recall, np.array(p, np.float64)))
+                    cell.key.append((_ap(ap), COLORS[c][i]))
             cells.append(cell)
-    return cells
+    return Grid(pr_root(iou_type), tuple(cells), tuple(legend_entries(())))
 
 
-def log_pr_curves(rec: rr.RecordingStream, doc: ResultsDoc, splits: Sequence[Split]) -> None:
-    """PR curves of ``doc`` per IoU type at ``/pr/<bbox|segm>`` (see ``pr_cells``)."""
-    for t in ("bbox", "segm"):
-        log_grid(rec, pr_root(t), pr_cells(doc, t, splits))
+def _ap(ap: float | None) -> str:
+    return f"{ap:.3f}" if ap is not None else "n/a"
 
 
-def count_cells(counts: dict[Split, dict[Category, list[int]]]) -> list[Cell]:
-    """Instance counts (Fig. 3.18): one cell per category (row) x split (column), a bar per class
-    in class colours and order, labelled with its count; bars share a scale along a row."""
+def count_grid(path: str, counts: dict[Split, dict[Category, list[int]]]) -> Grid:
+    """Instance counts (Fig. 3.18) at ``path``: one cell per category (row) x split (column), a bar
+    per class in class colours and order, labelled with its count, bars sharing a scale along a
+    row; the class colours' legend right of the grid."""
     cells = []
     splits = list(counts)
     for r, c in enumerate(CATEGORIES):
@@ -213,7 +312,7 @@ def count_cells(counts: dict[Split, dict[Category, list[int]]]) -> list[Cell]:
                     y_ticks=("0", "", str(top)),
                 )
             )
-    return cells
+    return Grid(path, tuple(cells), tuple(legend_entries(())))
 
 
 def loss_cells(curves: Sequence[LossCurve], colors: Sequence[RGB]) -> list[Cell]:
@@ -235,3 +334,9 @@ def loss_cells(curves: Sequence[LossCurve], colors: Sequence[RGB]) -> list[Cell]
         if not cell.lines:
             cell.note = "no loss recorded"
     return [train, val]
+
+
+def loss_grid(curves: Sequence[LossCurve], colors: Sequence[RGB]) -> Grid:
+    """``loss_cells`` at ``/loss``, with the runs' names and colours as the legend."""
+    legend = dict.fromkeys((c.name, col) for c, col in zip(curves, colors, strict=False))
+    return Grid(LOSS_ROOT, tuple(loss_cells(curves, colors)), tuple(legend))

@@ -10,17 +10,17 @@ import rerun.blueprint as rrb
 
 from ..curves import LossCurve
 from .common import _PANELS, Frames, _save, new_recording
-from .plots import LOSS_ROOT, MODEL_COLORS, grid_view, log_grid, loss_cells
+from .plots import MODEL_COLORS, log_grid, loss_grid
 
 
 def record_curves(out: str | Path, curves: Sequence[LossCurve]) -> int:
     """Train and Val-S1 loss per epoch of ``curves``, one colour per run; returns the runs drawn."""
     rec = new_recording("curves", "|".join(c.name for c in curves))
-    colors = [MODEL_COLORS[k % len(MODEL_COLORS)] for k in range(len(curves))]
+    grid = loss_grid(curves, [MODEL_COLORS[k % len(MODEL_COLORS)] for k in range(len(curves))])
 
     def fill(rec: rr.RecordingStream, frames: Frames) -> None:
-        log_grid(rec, LOSS_ROOT, loss_cells(curves, colors))
+        log_grid(rec, grid)
 
-    bp = rrb.Blueprint(grid_view(LOSS_ROOT, "loss per epoch (Figs. 4.1-4.3)", 1, 2), *_PANELS)
+    bp = rrb.Blueprint(grid.view("loss per epoch (Figs. 4.1-4.3)"), *_PANELS)
     _save(Path(out), rec, bp, fill)
     return len(curves)

@@ -36,7 +36,7 @@ from .common import (
     new_recording,
     read_image,
 )
-from .plots import count_cells, grid_view, log_grid
+from .plots import Grid, count_grid, log_grid
 
 
 def drawn_annotations(c: Category, img: ImageRecord, fs: Sequence[Finding]) -> list[Drawn]:
@@ -74,7 +74,7 @@ def instance_counts(datas: Sequence[SplitData]) -> dict[Split, dict[Category, li
     return out
 
 
-def view_blueprint(check: bool, splits: Sequence[Split]) -> rrb.Blueprint:
+def view_blueprint(check: bool, counts: Grid) -> rrb.Blueprint:
     """Tabs: the annotations (a view per category, the image panel beside; with ``check``, the
     legend of the problem style and the class colours), the instance counts with the class colours'
     legend (logged with the bars: one entity), and with ``check`` the findings."""
@@ -87,7 +87,7 @@ def view_blueprint(check: bool, splits: Sequence[Split]) -> rrb.Blueprint:
     side = rrb.Horizontal(info, legend_view(legend_rows(VIEW_CODES))) if check else info
     tabs: list = [
         rrb.Grid(*views, side, grid_columns=2, name="Annotations"),
-        grid_view(COUNTS, "Instances per class", len(CATEGORIES), len(splits), legend=legend_rows(())),
+        counts.view("Instances per class"),
     ]
     if check:
         tabs.append(rrb.TextDocumentView(origin=f"/{FINDINGS}", name="Findings"))
@@ -111,6 +111,7 @@ def record_view(
     rec = new_recording(
         "view", f"{root.resolve()}|{','.join(s.value for s in splits)}|{limit}|{findings is not None}"
     )
+    counts = count_grid(COUNTS, instance_counts(datas))
     n = 0
 
     def fill(rec: rr.RecordingStream, frames: Frames) -> None:
@@ -119,7 +120,7 @@ def record_view(
         log_fill_transform(rec)
         if findings is not None:
             log_legend(rec, VIEW_CODES)
-        log_grid(rec, COUNTS, count_cells(instance_counts(datas)), legend=())
+        log_grid(rec, counts)
         by_img: dict[tuple[str, int], list] = {}
         for f in findings or []:
             by_img.setdefault((f.split.value, f.image_id), []).append(f)
@@ -152,5 +153,5 @@ def record_view(
 
         n = log_frames(frames, map(frame, jobs), fills.workers_for(len(jobs)), progress)
 
-    _save(Path(out), rec, view_blueprint(findings is not None, splits), fill, tab)
+    _save(Path(out), rec, view_blueprint(findings is not None, counts), fill, tab)
     return n
