@@ -14,7 +14,7 @@ import rerun.blueprint as rrb
 
 from .. import fills
 from ..dataset import ImageRecord, SplitData
-from ..taxonomy import CLASSES, COLORS, Category, Split
+from ..taxonomy import COLORS, Category, Split
 from .common import (
     _PANELS,
     INFO,
@@ -23,6 +23,7 @@ from .common import (
     _save,
     fill_path,
     image_md,
+    legend_rows,
     legend_view,
     log_fill_transform,
     log_legend,
@@ -90,7 +91,6 @@ def record_semantic(
             if progress:
                 progress(1)
 
-    legend_rows = 1 + sum(len(v) for v in CLASSES.values()) + 3
     bp = rrb.Blueprint(
         rrb.Tabs(
             rrb.Horizontal(
@@ -104,7 +104,9 @@ def record_semantic(
                     origin="/",
                     contents=["/image", f"/{fill_path(PRED_MAPS)}"],
                 ),
-                rrb.Vertical(rrb.TextDocumentView(origin=f"/{INFO}", name="image"), legend_view(legend_rows)),
+                rrb.Vertical(
+                    rrb.TextDocumentView(origin=f"/{INFO}", name="image"), legend_view(legend_rows(()))
+                ),
                 column_shares=[2, 2, 1],
                 name="Maps",
             ),  # fmt: skip
