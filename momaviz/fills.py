@@ -17,7 +17,6 @@ from __future__ import annotations
 import contextlib
 import functools
 import io
-import math
 import os
 import pickle
 import queue
@@ -68,21 +67,47 @@ def canvas_size(width: int, height: int) -> tuple[int, int]:
     return max(1, round(width * FILL_SCALE)), max(1, round(height * FILL_SCALE))
 
 
-def polygon_crop(polys: Sequence[np.ndarray], width: int, height: int) -> Crop | None:
-    """The fill-scale crop (mask, x0, y0) of polygons given in image pixels (N, 2) xy; None if empty."""
-    pts = [np.asarray(p, np.float64) * FILL_SCALE for p in polys if len(p) >= 3]
-    if not pts:
-        return None
+def polygon_crops(shapes: Sequence[Sequence[np.ndarray]], width: int, height: int) -> list[Crop | None]:
+    """The fill-scale crop (mask, x0, y0) of each shape's polygons, given in image pixels as (N, 2)
+    xy (polygons of fewer than 3 points are ignored); None for a shape with nothing on the canvas.
+    The points of all shapes are scaled, bounded and rounded together (per-shape numpy calls were
+    most of the cost, measured); OpenCV fills each crop."""
+    out: list[Crop | None] = [None] * len(shapes)
+    polys, owner = [], []
+    for i, shape in enumerate(shapes):
+        for p in shape:
+            if len(p) >= 3:
+                polys.append(p)
+                owner.append(i)
+    if not polys:
+        return out
+    lens = np.array([len(p) for p in polys], np.int64)
+    pts = np.concatenate(polys).astype(np.float64, copy=False) * FILL_SCALE
+    starts = np.cumsum(lens) - lens
+    own = np.array(owner, np.int64)
+    first = np.flatnonzero(np.r_[True, own[1:] != own[:-1]])  # each shape's first polygon
+    at = starts[first]  # its first point
+    lo, hi = np.minimum.reduceat(pts, at), np.maximum.reduceat(pts, at)
     cw, ch = canvas_size(width, height)
-    allp = np.concatenate(pts)
-    (lx, ly), (hx, hy) = allp.min(0).tolist(), allp.max(0).tolist()
-    x0, y0 = max(0, math.floor(lx)), max(0, math.floor(ly))
-    x1, y1 = min(cw, math.ceil(hx) + 1), min(ch, math.ceil(hy) + 1)
-    if x1 <= x0 or y1 <= y0:
-        return None
-    m = np.zeros((y1 - y0, x1 - x0), np.uint8)
-    cv2.fillPoly(m, [np.round(p - (x0, y0)).astype(np.int32) for p in pts], 1)
-    return m.astype(bool), x0, y0
+    x0 = np.maximum(0, np.floor(lo[:, 0])).astype(np.int64)
+    y0 = np.maximum(0, np.floor(lo[:, 1])).astype(np.int64)
+    x1 = np.minimum(cw, np.ceil(hi[:, 0]) + 1).astype(np.int64)
+    y1 = np.minimum(ch, np.ceil(hi[:, 1]) + 1).astype(np.int64)
+    shape_of_point = np.repeat(np.arange(len(first)), np.diff(np.r_[at, len(pts)]))
+    local = np.rint(pts - np.stack([x0, y0], 1)[shape_of_point]).astype(np.int32)
+    ends = np.r_[first[1:], len(polys)]
+    for j, i in enumerate(own[first].tolist()):
+        if x1[j] <= x0[j] or y1[j] <= y0[j]:
+            continue
+        m = np.zeros((int(y1[j] - y0[j]), int(x1[j] - x0[j])), np.uint8)
+        cv2.fillPoly(m, [local[starts[k] : starts[k] + lens[k]] for k in range(first[j], ends[j])], 1)
+        out[i] = (m.view(bool), int(x0[j]), int(y0[j]))
+    return out
+
+
+def polygon_crop(polys: Sequence[np.ndarray], width: int, height: int) -> Crop | None:
+    """``polygon_crops`` of one shape."""
+    return polygon_crops([polys], width, height)[0]
 
 
 def rle_counts(rle: dict) -> np.ndarray:
@@ -320,9 +345,10 @@ class Fill:
 
 
 def crops(shapes: Sequence[Shape], width: int, height: int) -> list[Crop | None]:
-    """The fill-scale crop of each shape (``polygon_crop`` / ``rle_crop``; the RLE strings decoded in one pass)."""
+    """The fill-scale crop of each shape (``polygon_crops`` / ``rle_crops``: each kind in one pass)."""
     rles = iter(rle_crops([s for s in shapes if isinstance(s, dict)], width, height))
-    return [next(rles) if isinstance(s, dict) else polygon_crop(s, width, height) for s in shapes]
+    polys = iter(polygon_crops([s for s in shapes if not isinstance(s, dict)], width, height))
+    return [next(rles) if isinstance(s, dict) else next(polys) for s in shapes]
 
 
 def render(fill: Fill | None, cropped: Sequence[Crop | None] | None = None) -> bytes | None:
