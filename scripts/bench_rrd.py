@@ -7,7 +7,10 @@ several times: prints each recording's size divided by the total size of the JPE
 and the images logged per second (median of the runs; the logging only: splits and matches are
 loaded once before the clock starts). Then the same two ratios on the mini preset's 40-image
 Val-S1 (the demo's size), where a recording's fixed part (blueprint, static entities, the file's
-chunk manifest) weighs most.
+chunk manifest) weighs most. The images/s depend on the machine's speed of the moment (this shared
+2-core machine has run the same code at half and at full speed within an hour), so the run is
+bracketed by a yardstick: two 10-million-step Python loops side by side (about 0.9 s when the
+machine is quick).
 
 usage: python scripts/bench_rrd.py [--images 500] [--repeats 3]
 """
@@ -16,6 +19,8 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -60,11 +65,25 @@ def measure(root: Path, d: Path, repeats: int, tag: str) -> None:
         )
 
 
+LOOP = "s = 0\nfor i in range(10_000_000):\n    s += i\n"
+
+
+def machine_speed() -> float:
+    """Seconds that two 10-million-step Python loops take side by side, one process each, now
+    (a yardstick for the images/s: both cores, as the painting uses them)."""
+    t0 = time.perf_counter()
+    procs = [subprocess.Popen([sys.executable, "-c", LOOP]) for _ in range(2)]
+    for p in procs:
+        p.wait()
+    return time.perf_counter() - t0
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--images", type=int, default=500)
     ap.add_argument("--repeats", type=int, default=3)
     a = ap.parse_args()
+    print(f"machine: two 10-million-step Python loops side by side take {machine_speed():.2f} s (before)")
     with tempfile.TemporaryDirectory() as d:
         d = Path(d)
         big = SynthConfig(
@@ -74,6 +93,7 @@ def main() -> None:
         measure(d / "big", d, a.repeats, "960x540")
         synthesize(d / "mini", SynthConfig(splits=(S,), workers=2))
         measure(d / "mini", d, a.repeats, "mini")
+    print(f"machine: two 10-million-step Python loops side by side take {machine_speed():.2f} s (after)")
 
 
 if __name__ == "__main__":
