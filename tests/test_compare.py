@@ -49,7 +49,7 @@ def test_compare_records_both_models_their_curves_and_tables(tiny_root, two_mode
         evaluate_dir(tiny_root, n, p, splits=(Split.VAL_S1, Split.TEST_I)) for n, p in (("A", a), ("B", b))
     ]
     for c in CATEGORIES:
-        entity = f"/pr/bbox/{c.value}"
+        entity, empty = f"/pr/bbox/{c.value}", 0
         cells = _grid_cells(out, entity)
         assert len(cells) == len(CLASSES[c]) * 2
         for s in (Split.VAL_S1, Split.TEST_I):
@@ -59,8 +59,11 @@ def test_compare_records_both_models_their_curves_and_tables(tiny_root, two_mode
                 shown = [(k, f"{ap:.3f}") for k, ap in enumerate(aps) if ap is not None]
                 assert key == [(t, MODEL_COLORS[k]) for k, t in shown]
                 assert curves == [(f"{'AB'[k]} AP {t}", MODEL_COLORS[k]) for k, t in shown]
+                empty += not shown
         legend = _column(out, entity, "Points2D:labels")[0]
         assert "A" in legend and "B" in legend
+        assert legend.count("no ground truth") == empty  # a class a split has no instance of
+        assert "not evaluated" not in legend
     bp = _blueprint_text(out)
     assert "PR curves per class (box): one line per model" in bp and "'/pr/segm/task_regions'" in bp
     tables = _column(out, "/tables", "TextDocument:text")[0][0]

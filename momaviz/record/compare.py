@@ -93,7 +93,7 @@ def compare_blueprint(
 def compare_pr_grids(docs: Sequence[ResultsDoc], iou_type: str, splits: Sequence[Split]) -> list[Grid]:
     """A grid per category at ``/pr/<iou_type>/<category>``: one cell per split (row) x class
     (column), a line per model in its colour with its AP in the cell's key, the models' names and
-    colours as the legend; a cell no model has ground truth for says so."""
+    colours as the legend; a cell without curves says why (no ground truth, or not evaluated)."""
     grids = []
     legend = tuple((d.model.name, MODEL_COLORS[k % len(MODEL_COLORS)]) for k, d in enumerate(docs))
     for c in CATEGORIES:
@@ -112,8 +112,9 @@ def compare_pr_grids(docs: Sequence[ResultsDoc], iou_type: str, splits: Sequence
                     color = MODEL_COLORS[k % len(MODEL_COLORS)]
                     cell.lines.append((f"{doc.model.name} AP {text}", color, recall, np.array(p)))
                     cell.key.append((text, color))
-                if not cell.lines:
-                    cell.note = "no ground truth / not evaluated"
+                if not cell.lines:  # say which (the longer note ran into the y ticks at this zoom)
+                    evaluated = any(d.block(s, c, iou_type) is not None for d in docs)  # type: ignore[arg-type]
+                    cell.note = "no ground truth" if evaluated else "not evaluated"
                 cells.append(cell)
         grids.append(Grid(f"{pr_root(iou_type)}/{c.value}", tuple(cells), legend))
     return grids
