@@ -4,7 +4,17 @@ their screen size, so their extent in scene units is their pixel width times the
 import pytest
 
 from momaviz.record.common import LEGEND_SWATCH_HALF, legend_entries
-from momaviz.record.plots import CELL, PLOT, VIEW_PX, Cell, Grid, pr_y_ticks
+from momaviz.record.plots import (
+    CELL,
+    KEY_GAP,
+    KEY_STROKE,
+    KEY_TEXT_GAP,
+    PLOT,
+    VIEW_PX,
+    Cell,
+    Grid,
+    pr_y_ticks,
+)
 
 
 def _keyed(rows: int, cols: int, n_key: int, legend) -> Grid:
@@ -31,7 +41,7 @@ def test_a_fitted_grid_keeps_its_labels_apart(grid):
     h = max(grid.rows * CELL, len(grid.legend) * 10 * f.scale) + 28
     assert f.units_per_px == pytest.approx(max((x1 + 45) / VIEW_PX[0], h / VIEW_PX[1]), rel=0.02)
     # a key's text ends before the next cell's widest y tick label begins
-    key_end = PLOT + 6 + 8 + 3 + 2 * f.half("0.500")
+    key_end = PLOT + KEY_GAP + KEY_STROKE + KEY_TEXT_GAP + 2 * f.half("0.500")
     next_tick = f.pitch - 4 - 2 * max(f.half(t) for t in pr_y_ticks(1))
     assert key_end < next_tick
     # the legend's swatches clear its longest name

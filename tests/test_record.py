@@ -234,7 +234,7 @@ def _grid_cells(path, entity):
     plot with the nearest text right of it (and a little above: a label hangs below its point)."""
     import numpy as np
 
-    from momaviz.record.plots import PLOT
+    from momaviz.record.plots import KEY_GAP, PLOT
 
     texts = _column(path, entity, "Points2D:labels")[0]
     pos = np.array(_column(path, entity, "Points2D:positions")[0], np.float64)
@@ -255,7 +255,12 @@ def _grid_cells(path, entity):
         ]
         key = []
         for s, t, c in zip(strips, tags, colors, strict=True):
-            if t or len(s) != 2 or abs(s[0][0] - ox - PLOT - 6) > 1e-3 or not oy <= s[0][1] <= oy + PLOT:
+            if (
+                t
+                or len(s) != 2
+                or abs(s[0][0] - ox - PLOT - KEY_GAP) > 1e-3
+                or not oy <= s[0][1] <= oy + PLOT
+            ):
                 continue
             # its text hangs below its point, placed a little above the stroke
             right = [

@@ -41,7 +41,7 @@ from .common import (
     read_image,
 )
 from .evaluation import EVAL_CODES, drawn_predictions
-from .plots import MODEL_COLORS, Cell, Grid, log_grid, loss_grid, pr_root, pr_y_ticks
+from .plots import MODEL_COLORS, Cell, Grid, ap_text, log_grid, loss_grid, pr_root, pr_y_ticks
 
 
 def model_root(k: int) -> str:
@@ -108,7 +108,7 @@ def compare_pr_grids(docs: Sequence[ResultsDoc], iou_type: str, splits: Sequence
                         continue
                     recall = np.array(doc.protocol.recall_thresholds, np.float64)
                     ap = block.ap[name]  # type: ignore[union-attr]
-                    text = f"{ap:.3f}" if ap is not None else "n/a"
+                    text = ap_text(ap)
                     color = MODEL_COLORS[k % len(MODEL_COLORS)]
                     cell.lines.append((f"{doc.model.name} AP {text}", color, recall, np.array(p)))
                     cell.key.append((text, color))

@@ -88,7 +88,7 @@ CHAR_PX, LABEL_PAD_PX, LABEL_PX = 6.0, 10.0, 18.0
 LEGEND_ROW_PX = 36.0  # a grid legend's rows
 KEY_ROW_PX = 24.0  # a key's rows (closer where they would not fit beside the plot)
 LABEL_DROP_PX = 12.6  # a label hangs below its point: this lifts it level with its swatch or stroke
-KEY_STROKE = 8.0  # a key row's stroke, 6 units right of the plot
+KEY_GAP, KEY_STROKE, KEY_TEXT_GAP = 6.0, 8.0, 3.0  # a key row: plot to stroke, the stroke, stroke to text
 X_MARGIN, Y_MARGIN = 45.0, 28.0  # least room left of and above the first cell (y ticks' labels, titles)
 
 
@@ -138,7 +138,7 @@ class Grid:
         for _ in range(6):
             pitch = CELL
             if keys:
-                right = 6 + KEY_STROKE + 3 + 2 * max(f.half(t) for t in keys) + 4
+                right = KEY_GAP + KEY_STROKE + KEY_TEXT_GAP + 2 * max(f.half(t) for t in keys) + 4
                 left = 4 + 2 * max([f.half(t) for t in ticks], default=0)
                 pitch = max(CELL, PLOT + right + left)
             w = self.cols * pitch + X_MARGIN
@@ -228,9 +228,9 @@ def log_grid(rec: rr.RecordingStream, grid: Grid) -> None:
         row = min(KEY_ROW_PX * f.units_per_px, PLOT / max(1, len(c.key)))
         for i, (text, col) in enumerate(c.key):
             y = oy + (i + 0.5) * row
-            x = ox + PLOT + 6
+            x = ox + PLOT + KEY_GAP
             strip(np.array([[x, y], [x + KEY_STROKE, y]]), col, 2.0)
-            pts.append((x + KEY_STROKE + 3 + f.half(text), y - LABEL_DROP_PX * f.units_per_px))
+            pts.append((x + KEY_STROKE + KEY_TEXT_GAP + f.half(text), y - LABEL_DROP_PX * f.units_per_px))
             labels.append(text)
         w = PLOT / max(1, len(c.bars))
         for k, (lab, col, h) in enumerate(c.bars):
@@ -282,13 +282,16 @@ def pr_grid(doc: ResultsDoc, iou_type: str, splits: Sequence[Split]) -> Grid:
                     if p is None:
                         continue
                     ap = block.ap[name]
-                    cell.lines.append((f"{name} AP {_ap(ap)}", COLORS[c][i], recall, np.array(p, np.float64)))
-                    cell.key.append((_ap(ap), COLORS[c][i]))
+                    cell.lines.append(
+                        (f"{name} AP {ap_text(ap)}", COLORS[c][i], recall, np.array(p, np.float64))
+                    )
+                    cell.key.append((ap_text(ap), COLORS[c][i]))
             cells.append(cell)
     return Grid(pr_root(iou_type), tuple(cells), tuple(legend_entries(())))
 
 
-def _ap(ap: float | None) -> str:
+def ap_text(ap: float | None) -> str:
+    """An AP as a key shows it (a class with ground truth but no AP: "n/a")."""
     return f"{ap:.3f}" if ap is not None else "n/a"
 
 
