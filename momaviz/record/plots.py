@@ -20,7 +20,15 @@ import rerun.blueprint as rrb
 from ..curves import LossCurve
 from ..results import ResultsDoc
 from ..taxonomy import CATEGORIES, CLASSES, COLORS, Category, Split
-from .common import LABEL_TEXT, LEGEND_SWATCH_HALF, LegendEntry, legend_entries, legend_marks, swatch_boxes
+from .common import (
+    LABEL_TEXT,
+    LEGEND_LABEL_DROP,
+    LEGEND_SWATCH_HALF,
+    LegendEntry,
+    legend_entries,
+    legend_marks,
+    swatch_boxes,
+)
 
 PLOT = 100.0  # each cell's plot is a 0..100 square
 CELL = 150.0  # cell pitch: the plot plus room for the tick labels and the title
@@ -87,7 +95,9 @@ VIEW_PX = (1600.0, 880.0)
 CHAR_PX, LABEL_PAD_PX, LABEL_PX = 6.0, 10.0, 18.0
 LEGEND_ROW_PX = 36.0  # a grid legend's rows
 KEY_ROW_PX = 24.0  # a key's rows (closer where they would not fit beside the plot)
-LABEL_DROP_PX = 12.6  # a label hangs below its point: this lifts it level with its swatch or stroke
+# a label hangs below its point: lifting it by the legends' drop (rows of 10 units) at this row height
+# sets it level with its swatch or stroke
+LABEL_DROP_PX = LEGEND_LABEL_DROP * LEGEND_ROW_PX / 10
 KEY_GAP, KEY_STROKE, KEY_TEXT_GAP = 6.0, 8.0, 3.0  # a key row: plot to stroke, the stroke, stroke to text
 X_MARGIN, Y_MARGIN = 45.0, 28.0  # least room left of and above the first cell (y ticks' labels, titles)
 
