@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from momaviz.curves import LossCurve, curve_from_history, curves_from_file
-from momaviz.record.plots import PLOT, loss_cells
+from momaviz.record.plots import PLOT, loss_cells, nice_top
 
 from .conftest import assert_one_line_error, run_cli
 from .test_record import _column, _rgba
@@ -34,6 +34,18 @@ def test_cells_scale_every_run_alike():
     assert [lab for lab, *_ in val.lines] == ["a"]  # b has no validation loss
     assert np.allclose(val.lines[0][3], [2.5 / 4, 2.0 / 4])
     assert train.y_ticks[-1] == "4" and train.x_ticks[-1] == "epoch 4"
+    # the axis ends at a round number above the largest loss: 7.83 is drawn on 0..8, ticked at 4
+    c = LossCurve("c", (1, 2), (7.83, 5.1), (6.9, None))
+    train, _ = loss_cells([c], [(1, 2, 3)])
+    assert train.y_ticks == ("0", "4", "8") and np.allclose(train.lines[0][3], [7.83 / 8, 5.1 / 8])
+
+
+@pytest.mark.parametrize(
+    ("v", "top"),
+    [(7.83, 8), (4, 4), (2.5, 2.5), (0.93, 1), (0.0123, 0.015), (1234, 1500), (10.01, 12), (0, 1)],
+)
+def test_nice_top(v, top):
+    assert nice_top(v) == pytest.approx(top)
 
 
 def test_curves_command_reads_a_checkpoint_and_a_results_file(tiny_root, oracle_dir, tmp_path):
@@ -54,7 +66,7 @@ def test_curves_command_reads_a_checkpoint_and_a_results_file(tiny_root, oracle_
     tagged = _column(out, "/loss", "LineStrips2D:labels")[0]  # frames and grid lines: ""
     strips = [s for s, t in zip(_column(out, "/loss", "LineStrips2D:strips")[0], tagged, strict=True) if t]
     labels = [t for t in tagged if t]
-    assert labels == ["m", "joint", "m", "joint"]  # train cell, then the Val-S1 cell (on hover)
+    assert labels == ["m", "joint", "m", "joint"]  # train cell, then the Val-S1 cell (in their details)
     # the runs' legend right of the cells: each name once, its swatch in its line's colour
     texts = _column(out, "/loss", "Points2D:labels")[0]
     assert texts.count("m") == 1 and texts.count("joint") == 1

@@ -10,6 +10,7 @@ image timeline, not epochs)."""
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -60,7 +61,7 @@ def pr_y_ticks(col: int) -> tuple[str, str, str]:
 @dataclass
 class Cell:
     """One plot at grid position (``row``, ``col``). ``lines``: (label, colour, x (N,), y (N,)) in
-    0..1 data units, y up (the label shows on hover); ``key``: (text, colour) rows listed right of
+    0..1 data units, y up (the label is in its details, not drawn); ``key``: (text, colour) rows listed right of
     the plot, each after a stroke of its line's colour (e.g. each line's AP); ``bars``: (label,
     colour, height 0..1); ``note`` replaces the data."""
 
@@ -197,7 +198,7 @@ class Grid:
 
 def log_grid(rec: rr.RecordingStream, grid: Grid) -> None:
     """``grid`` as one static entity (one chunk, one set of columns): frames, grid lines, curves
-    (their labels on hover) and key strokes as LineStrips2D; titles, tick labels, notes, key texts,
+    (their labels in their details, not drawn) and key strokes as LineStrips2D; titles, tick labels, notes, key texts,
     the bars' counts (under each bar) and the legend's names as Points2D; bars and the legend's
     swatches as Boxes2D; the layout is ``grid.fit``'s."""
     f = grid.fit
@@ -328,11 +329,24 @@ def count_grid(path: str, counts: dict[Split, dict[Category, list[int]]]) -> Gri
     return Grid(path, tuple(cells), tuple(legend_entries(())))
 
 
+NICE_STEPS = (1.0, 1.2, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0)
+
+
+def nice_top(v: float) -> float:
+    """The smallest round number (``NICE_STEPS`` times a power of ten) at or above ``v`` > 0: a
+    loss axis ends at 8 and is ticked at 4, not at 7.83 and 3.91."""
+    if not math.isfinite(v) or v <= 0:
+        return 1.0
+    scale = 10.0 ** math.floor(math.log10(v))
+    return next(round(s * scale, 12) for s in NICE_STEPS if s * scale >= v * (1 - 1e-12))
+
+
 def loss_cells(curves: Sequence[LossCurve], colors: Sequence[RGB]) -> list[Cell]:
     """Two cells, train loss and Val-S1 loss per epoch (Figs. 4.1-4.3), one line per curve in
-    ``colors``, on one scale (0 to the largest loss) and one epoch axis (0 to the last epoch)."""
+    ``colors``, on one scale (0 to ``nice_top`` of the largest loss) and one epoch axis (0 to the
+    last epoch)."""
     last = max([max(c.epochs, default=0) for c in curves] + [1])
-    top = max([v for c in curves for v in (*c.train, *c.val) if v is not None] + [1e-9])
+    top = nice_top(max([v for c in curves for v in (*c.train, *c.val) if v is not None] + [1e-9]))
     ticks = dict(
         x_ticks=("0", f"epoch {last / 2:g}", f"epoch {last}"), y_ticks=("0", f"{top / 2:.3g}", f"{top:.3g}")
     )
