@@ -1,4 +1,5 @@
 import json
+import re
 
 import msgspec
 import numpy as np
@@ -153,6 +154,26 @@ def test_analyze_cli(tiny_root, tmp_path):
     assert len(b["grasp_types"]["confusion"]["matrix"]) == 8
     assert "verdict" in b["task_regions"]["twins"]
     assert 0 <= b["grasp_menu"]["precision"] <= 1
+    # each object labelled "class score" on the image, its menu in its details: as the panel lists them
+    from .test_record import _column
+
+    labels = _column(rrd, "/objects/pred/boxes", "Boxes2D:labels")
+    details = _column(rrd, "/objects/pred/boxes", "detail")
+    panels = [t[0] for t in _column(rrd, "/info", "TextDocument:text")]
+    assert len(labels) == len(details) == len(panels) == 3
+    for ls, ds, md in zip(labels, details, panels, strict=True):
+        objs = re.findall(r"^- \*\*(\w+)\*\* \((\d\.\d\d)\)((?:\n  - .*)*)", md, re.M)
+        assert ls == [f"{o} {sc}" for o, sc, _ in objs]
+        menus = [
+            [
+                (t, re.sub(r" \d\.\d\d", "", g))
+                for t, g in re.findall(r"\n  - (\w+): (.*)", sub)
+                if g != "none"
+            ]
+            for _, _, sub in objs
+        ]
+        assert ds == [" | ".join(f"{t}: {g}" for t, g in m) or "no menu" for m in menus]
+    assert any(d != "no menu" for row in details for d in row)
     assert out.with_suffix(".md").is_file() and "Twin instances" in stdout
     code, _, err = run_cli("analyze", tiny_root, "--predictions", tmp_path / "nope", "-o", out)
     assert_one_line_error(code, err, 1, "nope", "not found")

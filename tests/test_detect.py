@@ -1,5 +1,7 @@
 """momaviz detect: a checkpoint on a folder of photos and a video, no dataset; grasp menus."""
 
+import re
+
 import cv2
 import numpy as np
 import pytest
@@ -8,10 +10,11 @@ from pycocotools import mask as mask_utils
 from momaviz.detect import frame_menus, iter_frames, list_sources
 from momaviz.detections import Result, Rle
 from momaviz.errors import UsageError
-from momaviz.taxonomy import CLASSES, Category
+from momaviz.record.common import label_color
+from momaviz.taxonomy import CLASSES, COLORS, Category
 
 from .conftest import assert_one_line_error, run_cli
-from .test_record import _column, _rows, _summary
+from .test_record import _column, _rgba, _rows, _summary
 
 
 def _res(cat_id: int, score: float, box: tuple[int, int, int, int], h: int = 60, w: int = 80) -> Result:
@@ -81,9 +84,24 @@ def test_detect_command_records_all_heads_and_menus(trained, photos, tmp_path):
     assert _rows(out, "/image") == 6
     for c in ("objects", "grasp_types", "task_regions"):
         assert f"/{c}/pred/boxes" in summary
-    labels = [v for row in _column(out, "/objects/pred/boxes", "Boxes2D:labels") for v in row if v]
+    labels = _column(out, "/objects/pred/boxes", "Boxes2D:labels")
+    details = _column(out, "/objects/pred/boxes", "detail")
     info = _column(out, "/info", "TextDocument:text")
-    assert labels and all(" " in lab for lab in labels)  # "hammer 0.51 | carry: ..." or "... (no menu)"
+    names = "|".join(CLASSES[Category.OBJECTS])
+    shown = [
+        (lab, det) for ls, ds in zip(labels, details, strict=True) for lab, det in zip(ls, ds, strict=True)
+    ]
+    assert shown
+    for lab, det in shown:  # short labels on the image, the menu in the details (and in the panel)
+        assert re.fullmatch(rf"({names}) [01]\.\d\d", lab), lab
+        assert det == "no menu" or re.fullmatch(r"\w+: [\w, ]+( \| \w+: [\w, ]+)*", det), det
+        assert f"**{lab.split()[0]}** ({lab.split()[1]})" in "".join(t[0] for t in info)
+    # a labelled box in its class colour's readable shade (the label takes the box's colour)
+    colors = _column(out, "/objects/pred/boxes", "Boxes2D:colors")
+    for ls, cs in zip(labels, colors, strict=True):
+        for lab, c in zip(ls, cs, strict=True):
+            cls = CLASSES[Category.OBJECTS].index(lab.split()[0])
+            assert _rgba(c)[:3] == label_color(COLORS[Category.OBJECTS][cls])
     assert "clip.avi#4" in info[-1][0]
 
 

@@ -1,5 +1,6 @@
 import json
 
+import numpy as np
 import pyarrow as pa
 import pytest
 from rerun.chunk import RrdReader
@@ -10,8 +11,8 @@ from momaviz.oracle import write_oracle_predictions
 from momaviz.pipelines import evaluate_dir
 from momaviz.predictions import load_predictions
 from momaviz.record import record_evaluation, record_view
-from momaviz.record.common import LABEL_TEXT, SWATCH_RING
-from momaviz.taxonomy import CATEGORIES, CLASSES, EVAL_SPLITS, Split
+from momaviz.record.common import LABEL_TEXT, SWATCH_RING, label_color
+from momaviz.taxonomy import CATEGORIES, CLASSES, COLORS, EVAL_SPLITS, Split
 
 from .conftest import assert_one_line_error, run_cli
 
@@ -143,7 +144,7 @@ def _raw_rows(path, entity, column):
 
 
 def _drawn(path, entity, row=0):
-    """The boxes of ``entity``'s ``row``-th frame as (label, colour or None, radius, hover detail);
+    """The boxes of ``entity``'s ``row``-th frame as (label, colour or None, radius, detail);
     "" where the entity has no such value (None colour: the class colour, from the context)."""
     frames = [t for t, _ in _raw_rows(path, entity, "Boxes2D:radii")]
     t = frames[row]
@@ -166,7 +167,7 @@ def _drawn(path, entity, row=0):
 
 def test_a_row_without_labels_or_colours_does_not_inherit_the_previous_ones(tmp_path):
     """The viewer reads each component at its latest time: once an entity has had labels, colours
-    or hover details, a later row without them (frame 2) must say "none" rather than leave them
+    or details, a later row without them (frame 2) must say "none" rather than leave them
     out, or it would show the previous row's; and ``show_labels`` off, since an empty list of labels
     would show the class names. Before any row has them (frame 0), they are not sent at all."""
     import numpy as np
@@ -228,7 +229,7 @@ def _rgba(packed: int) -> tuple[int, int, int]:
 
 
 def _grid_cells(path, entity):
-    """The plot cells of a grid entity, by title: (its curves as (hover label, colour), its key
+    """The plot cells of a grid entity, by title: (its curves as (label, colour), its key
     rows top to bottom as (text, stroke colour)). A cell is found by its frame (a closed 5-point
     strip), its title as the text centred above it, a key row as a 2-point stroke right of the
     plot with the nearest text right of it (and a little above: a label hangs below its point)."""
@@ -412,7 +413,7 @@ def test_eval_recording_has_gt_pred_pr_curves_and_tables(tiny_root, tmp_path):
     )
     assert len(labels) == n and all(len(s) == 101 for s in lines)
     ap = doc["splits"]["val-s1"]["objects"]["bbox"]["ap"]["bottle"]
-    assert f"bottle AP {ap:.3f}" in labels  # on hover: the curves' labels are not drawn
+    assert f"bottle AP {ap:.3f}" in labels  # in the details: the curves' labels are not drawn
     assert _column(out, "/pr/bbox", "LineStrips2D:show_labels")[0] == [False]
     # each cell's key: the APs of its curves in class order, each after a stroke of its curve's colour
     from momaviz.taxonomy import COLORS
@@ -515,8 +516,8 @@ def test_eval_recording_codes_tp_fp_fn_by_box_and_by_mask(tiny_root, tmp_path):
     assert pred[-1][0] == "FP 0.70"  # labelled boxes last: drawn on top
     quiet = [(c, d) for t, c, _, d in pred if not t]
     assert {c for c, _ in quiet} == {Code.TP.color}
-    assert sum(d.endswith("(mask FP)") for _, d in quiet) == 1  # box TP, mask FP: said on hover
-    assert all(d.startswith("0.90") for _, d in quiet)  # every prediction's score on hover
+    assert sum(d.endswith("(mask FP)") for _, d in quiet) == 1  # box TP, mask FP: said in its details
+    assert all(d.startswith("0.90") for _, d in quiet)  # every prediction's score in its details
     im = _png(out, "/fill/objects/pred")
     opaque = {tuple(v) for v in im[im[..., 3] == 255][:, :3]}
     assert Code.FP.color in opaque and Code.TP.color in opaque  # mask outlines by the mask match
@@ -554,6 +555,15 @@ def test_label_text_reads_on_both_viewer_themes():
     for background in ((239, 239, 239), (28, 28, 28)):
         assert _contrast(LABEL_TEXT, background) > 3.8
     assert _contrast(SWATCH_RING, (255, 255, 255)) > 3 and _contrast(SWATCH_RING, (0, 0, 0)) > 3
+    # a label drawn in a class colour (detect, analyze) takes the colour's readable shade
+    for c in {c for cols in COLORS.values() for c in cols}:
+        shade = label_color(c)
+        for background in ((239, 239, 239), (28, 28, 28)):
+            assert _contrast(shade, background) >= 3, (c, shade, background)
+        if all(_contrast(c, bg) >= 3 for bg in ((239, 239, 239), (28, 28, 28))):
+            assert shade == c  # a colour that reads already is kept
+        else:  # same hue: the channels keep their order
+            assert np.argsort(shade, kind="stable").tolist() == np.argsort(c, kind="stable").tolist()
 
 
 def test_eval_recording_library_entry_is_deterministic(tiny_root, tmp_path):

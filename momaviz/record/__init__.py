@@ -10,7 +10,7 @@ other on it; each image's ``info`` document names its split). Entity tree::
     /info                               per-image markdown: split, file, counts, what went wrong
     /<category>/gt/boxes                ground truth: quiet boxes, then labelled ones (FN, findings)
     /<category>/pred/boxes              evaluation: predictions (TP quiet, FP labelled with the
-                                        score); every score on hover (``detail``)
+                                        score); every score in its details (``detail``)
     /model<k>/<category>/pred/boxes     compare: model k's layer
     /fill                               static Transform3D: fill canvas -> image pixels
     /fill/<layer path>                  the layer's fill PNG (translucent class fills, coded outlines)

@@ -29,20 +29,26 @@ from .common import (
 
 
 def menu_label(o: dict) -> str:
-    """``hammer 0.91 | carry: cylindrical, light_tool | handover: hook``"""
+    """The short label drawn on a detected object: ``hammer 0.91``. Its grasp menu goes in its
+    details (``menu_detail``) and in the panel: ten overlapping objects' menus drawn on the image buried it."""
+    return f"{o['object']} {o['score']:.2f}"
+
+
+def menu_detail(o: dict) -> str:
+    """An object's grasp menu on one line, for its details: ``carry: cylindrical, light_tool | handover: hook``."""
     parts = [f"{t}: {', '.join(g['grasp'] for g in opts)}" for t, opts in o["menu"].items() if opts]
-    return (
-        " | ".join([f"{o['object']} {o['score']:.2f}", *parts])
-        if parts
-        else f"{o['object']} {o['score']:.2f} (no menu)"
-    )
+    return " | ".join(parts) if parts else "no menu"
 
 
 def menu_drawn(o: dict) -> Drawn:
-    """A detected object as a box labelled with its grasp menu (the label is the point here)."""
+    """A detected object as a box labelled ``class score``, its grasp menu in its details."""
     x, y, w, h = o["bbox_xywh"]
     return Drawn(
-        CLASSES[Category.OBJECTS].index(o["object"]), (x, y, x + w, y + h), None, shown=menu_label(o)
+        CLASSES[Category.OBJECTS].index(o["object"]),
+        (x, y, x + w, y + h),
+        None,
+        detail=menu_detail(o),
+        shown=menu_label(o),
     )
 
 

@@ -134,7 +134,7 @@ def log_contexts(rec: rr.RecordingStream) -> None:
 class Drawn:
     """One instance as a recording draws it. ``box_xyxy`` in image pixels; ``shape`` its mask
     (``fills.Shape``: polygons or an RLE, painted later) or None for a box only; ``box_code`` and
-    ``mask_code`` its standing under box IoU and mask IoU; ``hover`` text shown on hover besides the
+    ``mask_code`` its standing under box IoU and mask IoU; ``detail`` text in its details (the selection panel, on a click) besides the
     class (which the annotation context names), ``shown`` a short label drawn on the image (only
     where it is the news) or None."""
 
@@ -143,7 +143,7 @@ class Drawn:
     shape: fills.Shape | None
     box_code: Code = Code.PLAIN
     mask_code: Code = Code.PLAIN
-    hover: str = ""
+    detail: str = ""
     shown: str | None = None
 
 
@@ -163,13 +163,46 @@ def drawn_from_instance(
         shape = rle_for_pycocotools(inst.rle)
     else:
         shape = None
-    hover = "" if 0 <= inst.class_id < len(CLASSES[category]) else class_name(category, inst.class_id)
-    return Drawn(inst.class_id, inst.bbox_xyxy, shape, box_code, mask_code, hover, shown)
+    detail = "" if 0 <= inst.class_id < len(CLASSES[category]) else class_name(category, inst.class_id)
+    return Drawn(inst.class_id, inst.bbox_xyxy, shape, box_code, mask_code, detail, shown)
 
 
 def _color(category: Category, class_id: int) -> tuple[int, int, int]:
     names = COLORS[category]
     return names[class_id] if 0 <= class_id < len(names) else (128, 128, 128)
+
+
+# A label is drawn in its box's colour on the viewer's label background (see LABEL_TEXT). Relative
+# luminance in [0.133, 0.253] reads at 3:1 or more on both themes' backgrounds; the palette's yellow,
+# cyan and green are lighter (1.2-2.5:1 on the light theme).
+LABEL_LUMINANCE = (0.133, 0.253)
+
+
+def _linear(v: float) -> float:
+    return v / 12.92 if v <= 0.04045 else ((v + 0.055) / 1.055) ** 2.4
+
+
+def _srgb(v: float) -> float:
+    return v * 12.92 if v <= 0.0031308 else 1.055 * v ** (1 / 2.4) - 0.055
+
+
+def label_color(rgb: tuple[int, int, int]) -> tuple[int, int, int]:
+    """``rgb`` (sRGB, 0-255) in a shade a label drawn in it can be read in on either viewer theme:
+    its linear light scaled (hue kept) towards black, or mixed towards white, into ``LABEL_LUMINANCE``;
+    a colour already there is returned as it is."""
+    lin = [_linear(c / 255) for c in rgb]
+    lum = 0.2126 * lin[0] + 0.7152 * lin[1] + 0.0722 * lin[2]
+    lo, hi = LABEL_LUMINANCE
+    if lo <= lum <= hi:
+        return rgb
+    if lum > hi:
+        target = hi - 0.01
+        lin = [c * target / lum for c in lin]
+    else:
+        t = (lo + 0.01 - lum) / (1 - lum)
+        lin = [c + (1 - c) * t for c in lin]
+    r, g, b = (round(_srgb(c) * 255) for c in lin)
+    return (r, g, b)
 
 
 def fill_path(path: str) -> str:
@@ -193,7 +226,7 @@ class Boxes:
     (N,) uint16 (``recording_class_id``), ``radii`` (N,) float32 line radii in UI points,
     ``colors`` (N, 3) uint8 or None (the annotation context's class colours), ``labels`` N strings
     drawn on the image ("" draws none) or None (no labels on this row), ``details`` N strings
-    shown on hover only or None."""
+    shown in the details only (selected, not drawn) or None."""
 
     path: str
     xyxy: np.ndarray
@@ -224,7 +257,8 @@ def make_layer(
     """``items`` as a layer: ``fill_path(path)`` (translucent class fills with code-coloured
     outlines) and ``path/boxes``: one entity for all the boxes (one chunk and one schema, not two),
     the quiet ones first, then, if ``labelled``, those with a short visible label (``Drawn.shown``),
-    heavier and on top; the class (from the annotation context) and ``hover`` on hover."""
+    heavier and on top (in their class colour's ``label_color`` shade, so the label reads); the class
+    (from the annotation context) and ``detail`` in its details (shown when selected)."""
     shaped = []
     for d in items:
         if d.shape is None:
@@ -234,18 +268,27 @@ def make_layer(
     fill = fills.Fill(width, height, tuple(shaped)) if shaped else None
     its = sorted(items, key=lambda d: labelled and d.shown is not None)  # stable: quiet, then shown
     shown = [(d.shown or "") if labelled else "" for d in its]
-    coded = any(d.box_code is not Code.PLAIN for d in its)
+
+    def box_color(d: Drawn, label: str) -> tuple[int, int, int]:
+        # a label in the class colour is drawn in its readable shade, and so is its box
+        if d.box_code.color is not None:
+            return d.box_code.color
+        col = _color(category, d.class_id)
+        return label_color(col) if label else col
+
+    colors = [box_color(d, t) for d, t in zip(its, shown, strict=True)]
+    coded = any(d.box_code is not Code.PLAIN for d in its) or any(
+        c != _color(category, d.class_id) for d, c in zip(its, colors, strict=True)
+    )
     boxes = Boxes(
         f"{path}/boxes",
         np.array([d.box_xyxy for d in its], np.float32).reshape(-1, 4),
         np.array([recording_class_id(category, d.class_id) for d in its], np.uint16),
         np.array([SHOWN_RADIUS if t else QUIET_RADIUS for t in shown], np.float32),
         # plain boxes take the class colour from the annotation context
-        np.array([d.box_code.color or _color(category, d.class_id) for d in its], np.uint8)
-        if coded
-        else None,
+        np.array(colors, np.uint8).reshape(-1, 3) if coded else None,
         shown if any(shown) else None,
-        [d.hover for d in its] if any(d.hover for d in its) else None,
+        [d.detail for d in its] if any(d.detail for d in its) else None,
     )
     return Layer(path, fill, boxes)
 
@@ -258,7 +301,7 @@ def image_md(split: Split, img: ImageRecord, extra_md: str = "") -> str:
 
 FRAME_BATCH = 64  # images per column-wise send: one chunk per entity and batch
 IMAGE_DRAW_ORDER = -20.0  # under encoded images' default (-10): one column on /image, not on every fill
-DETAIL = "detail"  # the hover-only text of a box (an AnyValues component of the boxes entity)
+DETAIL = "detail"  # a box's text shown when it is selected, not drawn (an AnyValues component)
 
 
 class Frames:
@@ -266,7 +309,7 @@ class Frames:
     ``FRAME_BATCH`` images: a chunk per entity and batch instead of an archetype per row.
 
     The viewer reads each component at its latest time, so once an entity has had a component
-    (colours, labels, hover details), every later row states it (an empty list where it has none):
+    (colours, labels, details), every later row states it (an empty list where it has none):
     a row without would show the previous image's. A component no row has had yet is not sent at
     all (every one costs a column in each chunk and in the file's schema), but ``show_labels``
     always is: off on a row without labels, else the viewer would label the boxes with their

@@ -12,7 +12,7 @@ import rerun.blueprint as rrb
 from ..detect import FrameDetections
 from ..detections import Result, rle_for_pycocotools
 from ..taxonomy import CATEGORIES, Category
-from .analysis import menu_label
+from .analysis import menu_detail, menu_label
 from .common import (
     _PANELS,
     INFO,
@@ -56,10 +56,15 @@ def detect_blueprint() -> rrb.Blueprint:
     )
 
 
-def _drawn(c: Category, r: Result, w: int, h: int, shown: str | None) -> Drawn:
+def _drawn(c: Category, r: Result, menu: dict | None) -> Drawn:
+    """A detection ready to draw: an object with its menu is labelled ``class score`` with the menu
+    in its details (shown when selected); anything else has its score there."""
     x, y, bw, bh = r.bbox or (0.0, 0.0, 0.0, 0.0)
     shape = rle_for_pycocotools(r.segmentation) if r.segmentation is not None else None
-    return Drawn(r.category_id - 1, (x, y, x + bw, y + bh), shape, hover=f"{r.score:.2f}", shown=shown)
+    box = (x, y, x + bw, y + bh)
+    if menu is None:
+        return Drawn(r.category_id - 1, box, shape, detail=f"{r.score:.2f}")
+    return Drawn(r.category_id - 1, box, shape, detail=menu_detail(menu), shown=menu_label(menu))
 
 
 def menus_markdown(fd: FrameDetections) -> str:
@@ -83,7 +88,8 @@ def record_detections(
     progress: Callable[[int], None] | None = None,
 ) -> int:
     """Recording of ``frames`` (consumed as they come: a video need not fit in memory); objects are
-    labelled with their grasp menus, grasp types and task regions shown with their scores on hover.
+    labelled ``class score`` with their grasp menus in the panel and in their details, grasp types
+    and task regions with their scores in theirs.
     ``key`` fixes the recording id. Returns the frames logged."""
     rec = new_recording("detect", key)
     n = 0
@@ -91,10 +97,10 @@ def record_detections(
     def frame(fd: FrameDetections) -> Frame:
         h, w = fd.frame.rgb.shape[:2]
         objs = [r for r in fd.results.get(Category.OBJECTS, []) if r.segmentation is not None]
-        labels = {id(r): menu_label(m) for r, m in zip(objs, fd.menus, strict=True)}
+        menus = {id(r): m for r, m in zip(objs, fd.menus, strict=True)}
         layers = [
             make_layer(
-                pred_path(c), c, w, h, [_drawn(c, r, w, h, labels.get(id(r))) for r in fd.results.get(c, [])],
+                pred_path(c), c, w, h, [_drawn(c, r, menus.get(id(r))) for r in fd.results.get(c, [])],
                 labelled=c is Category.OBJECTS,
             )
             for c in CATEGORIES

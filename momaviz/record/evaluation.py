@@ -105,16 +105,16 @@ def drawn_ground_truth(img: ImageRecord, c: Category, m: ImageMatch) -> list[Dra
 
 def drawn_predictions(img: ImageRecord, c: Category, m: ImageMatch) -> list[Drawn]:
     """The kept detections coded by ``m``: TP white, FP magenta, box and mask each by its own match;
-    the score is on hover for all and drawn only on false positives."""
+    the score is in every one's details and drawn only on false positives."""
     tp_mask = m.det_tp_mask if m.det_tp_mask is not None else m.det_tp
     out = []
     for r, box, ok_box, ok_mask in zip(m.detections, m.det_boxes_xywh, m.det_tp, tp_mask, strict=True):
         shape = rle_for_pycocotools(r.segmentation) if r.segmentation is not None else None
         bc, mc = _code(bool(ok_box), Code.FP), _code(bool(ok_mask), Code.FP)
         x, y, w, h = (float(v) for v in box)
-        hover = f"{r.score:.2f}" + ("" if ok_mask else " (mask FP)")  # the class: from the context
+        detail = f"{r.score:.2f}" + ("" if ok_mask else " (mask FP)")  # the class: from the context
         shown = None if ok_box else f"FP {r.score:.2f}"  # an FP under mask IoU only: the magenta outline
-        out.append(Drawn(r.category_id - 1, (x, y, x + w, y + h), shape, bc, mc, hover, shown))
+        out.append(Drawn(r.category_id - 1, (x, y, x + w, y + h), shape, bc, mc, detail, shown))
     return out
 
 
