@@ -30,12 +30,14 @@ from .common import (
 
 def menu_label(o: dict) -> str:
     """The short label drawn on a detected object: ``hammer 0.91``. Its grasp menu goes in its
-    details (``menu_detail``) and in the panel: ten overlapping objects' menus drawn on the image buried it."""
+    details (``menu_detail``) and in the panel: ten overlapping objects' menus drawn on the image
+    buried it."""
     return f"{o['object']} {o['score']:.2f}"
 
 
 def menu_detail(o: dict) -> str:
-    """An object's grasp menu on one line, for its details: ``carry: cylindrical, light_tool | handover: hook``."""
+    """An object's grasp menu on one line, for its details:
+    ``carry: cylindrical, light_tool | handover: hook``."""
     parts = [f"{t}: {', '.join(g['grasp'] for g in opts)}" for t, opts in o["menu"].items() if opts]
     return " | ".join(parts) if parts else "no menu"
 

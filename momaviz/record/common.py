@@ -134,9 +134,9 @@ def log_contexts(rec: rr.RecordingStream) -> None:
 class Drawn:
     """One instance as a recording draws it. ``box_xyxy`` in image pixels; ``shape`` its mask
     (``fills.Shape``: polygons or an RLE, painted later) or None for a box only; ``box_code`` and
-    ``mask_code`` its standing under box IoU and mask IoU; ``detail`` text in its details (the selection panel, on a click) besides the
-    class (which the annotation context names), ``shown`` a short label drawn on the image (only
-    where it is the news) or None."""
+    ``mask_code`` its standing under box IoU and mask IoU; ``detail`` text in its details (the
+    selection panel lists them when it is clicked) besides the class (which the annotation context
+    names), ``shown`` a short label drawn on the image (only where it is the news) or None."""
 
     class_id: int  # 0-based
     box_xyxy: tuple[float, float, float, float]

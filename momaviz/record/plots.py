@@ -61,9 +61,9 @@ def pr_y_ticks(col: int) -> tuple[str, str, str]:
 @dataclass
 class Cell:
     """One plot at grid position (``row``, ``col``). ``lines``: (label, colour, x (N,), y (N,)) in
-    0..1 data units, y up (the label is in its details, not drawn); ``key``: (text, colour) rows listed right of
-    the plot, each after a stroke of its line's colour (e.g. each line's AP); ``bars``: (label,
-    colour, height 0..1); ``note`` replaces the data."""
+    0..1 data units, y up (the label is in its details, not drawn); ``key``: (text, colour) rows
+    listed right of the plot, each after a stroke of its line's colour (e.g. each line's AP);
+    ``bars``: (label, colour, height 0..1); ``note`` replaces the data."""
 
     row: int
     col: int
@@ -198,9 +198,9 @@ class Grid:
 
 def log_grid(rec: rr.RecordingStream, grid: Grid) -> None:
     """``grid`` as one static entity (one chunk, one set of columns): frames, grid lines, curves
-    (their labels in their details, not drawn) and key strokes as LineStrips2D; titles, tick labels, notes, key texts,
-    the bars' counts (under each bar) and the legend's names as Points2D; bars and the legend's
-    swatches as Boxes2D; the layout is ``grid.fit``'s."""
+    (their labels in their details, not drawn) and key strokes as LineStrips2D; titles, tick
+    labels, notes, key texts, the bars' counts (under each bar) and the legend's names as Points2D;
+    bars and the legend's swatches as Boxes2D; the layout is ``grid.fit``'s."""
     f = grid.fit
     strips, scol, srad, slab = [], [], [], []
     pts, labels = [], []
