@@ -176,10 +176,10 @@ def foregrounds(out: Path, seed: int, resolution: float) -> None:
 @rrd_limit_option()
 @click.option(
     "--rrd-order",
-    type=choice(Order),
+    type=choice((Order.ID, Order.WORST)),  # disagree: momaviz compare (two or more models)
     default="id",
     show_default=True,
-    help="worst: the images with the most FP + FN (box IoU 0.5, operating point) first.",
+    help="worst: the images with the most FP + FN (box IoU 0.5, operating point) first; id: file order.",
 )
 @click.option(
     "--rrd-worst-by",

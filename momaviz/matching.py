@@ -184,7 +184,7 @@ def match_splits(
     over ``order_categories`` (most first, ties in file order) before the limit; ``errors_only``
     keeps only images with at least one error there."""
     if order is Order.DISAGREE:
-        raise UsageError("--order disagree needs two or more models (momaviz compare)")
+        raise UsageError("the disagreement order needs two or more models (momaviz compare)")
     compared = match_models(datas, [preds], score_threshold, limit, order, order_categories, errors_only)
     return [cs.of(0) for cs in compared]  # one model: its worst key is its own FP + FN
 

@@ -38,7 +38,7 @@ def handle_errors(fn: Callable) -> Callable:
     return wrapper
 
 
-def choice(values: type[Enum] | tuple[str, ...]) -> click.Choice:
+def choice(values: type[Enum] | tuple[str | Enum, ...]) -> click.Choice:
     return click.Choice([getattr(v, "value", v) for v in values])
 
 

@@ -119,7 +119,13 @@ def test_eval_refuses_the_disagreement_order(tiny_root, two_models, tmp_path):
         "--rrd-order",
         "disagree",
     )
-    assert code == 2 and "disagree" in err
+    assert code == 2 and "disagree" in err and "'id', 'worst'" in err  # not offered: one model
+    from momaviz.errors import UsageError
+    from momaviz.matching import match_splits
+    from momaviz.protocol import Order
+
+    with pytest.raises(UsageError, match="two or more models"):  # the library says why
+        match_splits([], {}, 0.5, None, Order.DISAGREE)
 
 
 def test_compare_opens_on_a_tab_inside_a_tab(tiny_root, two_models, tmp_path):
