@@ -86,22 +86,29 @@ def test_detect_command_records_all_heads_and_menus(trained, photos, tmp_path):
         assert f"/{c}/pred/boxes" in summary
     labels = _column(out, "/objects/pred/boxes", "Boxes2D:labels")
     details = _column(out, "/objects/pred/boxes", "detail")
+    colors = _column(out, "/objects/pred/boxes", "Boxes2D:colors")
     info = _column(out, "/info", "TextDocument:text")
     names = "|".join(CLASSES[Category.OBJECTS])
-    shown = [
-        (lab, det) for ls, ds in zip(labels, details, strict=True) for lab, det in zip(ls, ds, strict=True)
-    ]
-    assert shown
-    for lab, det in shown:  # short labels on the image, the menu in the details (and in the panel)
-        assert re.fullmatch(rf"({names}) [01]\.\d\d", lab), lab
-        assert det == "no menu" or re.fullmatch(r"\w+: [\w, ]+( \| \w+: [\w, ]+)*", det), det
-        assert f"**{lab.split()[0]}** ({lab.split()[1]})" in "".join(t[0] for t in info)
-    # a labelled box in its class colour's readable shade (the label takes the box's colour)
-    colors = _column(out, "/objects/pred/boxes", "Boxes2D:colors")
-    for ls, cs in zip(labels, colors, strict=True):
-        for lab, c in zip(ls, cs, strict=True):
-            cls = CLASSES[Category.OBJECTS].index(lab.split()[0])
-            assert _rgba(c)[:3] == label_color(COLORS[Category.OBJECTS][cls])
+    menu = r"(no menu|\w+: [\w, ]+( \| \w+: [\w, ]+)*)"
+    rows = list(zip(labels, details, colors, info, strict=True))
+    drawn = hidden = 0
+    for ls, ds, cs, (md,) in rows:
+        for lab, det, c in zip(ls, ds, cs, strict=True):
+            if lab:  # a short label on the image, the menu in the details (and in the panel)
+                drawn += 1
+                assert re.fullmatch(rf"({names}) [01]\.\d\d", lab), lab
+                assert re.fullmatch(menu, det), det
+                cls = CLASSES[Category.OBJECTS].index(lab.split()[0])
+                # in its class colour's readable shade (the label takes the box's colour)
+                assert _rgba(c)[:3] == label_color(COLORS[Category.OBJECTS][cls])
+            else:  # a label with no room (it would overlap a higher-scoring one's): it leads the details
+                hidden += 1
+                lab, _, rest = det.partition(" | ")
+                assert re.fullmatch(rf"({names}) [01]\.\d\d", lab) and re.fullmatch(
+                    menu, rest or "no menu"
+                ), det
+            assert f"**{lab.split()[0]}** ({lab.split()[1]})" in md
+    assert drawn and hidden  # --score 0 on these photos: some labels would overlap
     assert "clip.avi#4" in info[-1][0]
 
 

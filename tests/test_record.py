@@ -583,3 +583,39 @@ def test_view_bad_arguments(tiny_root, tmp_path, args):
     code, _, err = run_cli("view", tiny_root, *args, "-o", tmp_path / "x.rrd")
     assert_one_line_error(code, err, 2)
     assert not (tmp_path / "x.rrd").exists()
+
+
+def test_a_label_without_room_is_not_drawn_and_leads_the_details():
+    from dataclasses import replace
+
+    from momaviz.record.common import SHOWN_RADIUS, Code, Drawn, ImageGrid, label_room, make_layer
+    from momaviz.taxonomy import Category
+
+    same = (0.0, 0.0, 10.0, 10.0)
+    far = (200.0, 0.0, 210.0, 10.0)
+    assert label_room([(same, "FP 0.90"), (same, "FP 0.80"), (far, "FP 0.70")], 1.0) == [True, False, True]
+    low = (0.0, 0.0, 10.0, 40.0)  # its label 30 px lower: clear at 1 screen px per image px (18 px high)
+    assert label_room([(same, "FN"), (low, "FN")], 1.0) == [True, True]
+    assert label_room([(same, "FN"), (low, "FN")], 0.5) == [True, False]  # zoomed out: they would touch
+    # the viewer wraps a label to its box's width (60 px at least): two lines under a narrow box
+    narrow, below = (0.0, 0.0, 40.0, 10.0), (0.0, 0.0, 40.0, 35.0)
+    assert label_room([(narrow, "unknown_category"), (below, "FN")], 1.0) == [True, False]
+    wide, wide_below = (0.0, 0.0, 200.0, 10.0), (0.0, 0.0, 200.0, 35.0)
+    assert label_room([(wide, "unknown_category"), (wide_below, "FN")], 1.0) == [True, True]
+    items = [
+        Drawn(0, same, None, Code.FP, Code.FP, "0.90", "FP 0.90"),
+        Drawn(0, same, None, Code.FP, Code.FP, "0.80", "FP 0.80"),
+        Drawn(1, far, None, Code.TP, Code.TP, "0.95"),
+    ]
+    b = make_layer("objects/pred", Category.OBJECTS, 300, 100, items, scale=1.0).boxes
+    assert b.labels == ["", "FP 0.90", ""]  # the quiet TP first, then the coded ones (drawn on top)
+    assert b.details == ["0.95", "0.90", "FP 0.80"]  # the hidden label leads its details
+    assert b.radii.tolist() == [1.0, SHOWN_RADIUS, SHOWN_RADIUS]  # still heavier: it is an error
+    assert make_layer("o", Category.OBJECTS, 300, 100, items).boxes.labels[1:] == ["FP 0.90", "FP 0.80"]
+    # the higher rank (a prediction's score) keeps its label, whatever the order given
+    low_first = [replace(items[1], rank=0.8), replace(items[0], rank=0.9)]
+    b = make_layer("objects/pred", Category.OBJECTS, 300, 100, low_first, scale=1.0).boxes
+    assert b.labels == ["", "FP 0.90"] and b.details == ["FP 0.80", "0.90"]
+    # eval's image views: 640 x 276 px each in a 1600 x 1000 viewer
+    assert ImageGrid(6, 2, (4, 1)).scale(480, 270) == pytest.approx(276 / 270)
+    assert ImageGrid(6, 2, (4, 1)).scale(1920, 270) == pytest.approx(640 / 1920)

@@ -17,6 +17,7 @@ from .common import (
     Drawn,
     Frame,
     Frames,
+    ImageGrid,
     _save,
     image_md,
     log_contexts,
@@ -26,6 +27,8 @@ from .common import (
     pred_path,
     read_image,
 )
+
+IMAGE_GRID = ImageGrid(views=1, columns=1, shares=(3, 1))
 
 
 def menu_label(o: dict) -> str:
@@ -51,6 +54,7 @@ def menu_drawn(o: dict) -> Drawn:
         None,
         detail=menu_detail(o),
         shown=menu_label(o),
+        rank=o["score"],
     )
 
 
@@ -89,7 +93,9 @@ def record_analysis(
                     )
                     or "no object detected"
                 )
-                layer = make_layer(pred_path(obj), obj, img.width, img.height, [menu_drawn(o) for o in objs])
+                drawn = [menu_drawn(o) for o in objs]
+                scale = IMAGE_GRID.scale(img.width, img.height)
+                layer = make_layer(pred_path(obj), obj, img.width, img.height, drawn, scale=scale)
                 yield Frame(read_image(data, img), image_md(s, img, "\n### Grasp menus\n" + md), [layer])
 
     def fill(rec: rr.RecordingStream, frames: Frames) -> None:
@@ -105,7 +111,7 @@ def record_analysis(
                     name="grasp menus", origin="/", contents=["/image", f"/{obj.value}/pred/**"]
                 ),
                 rrb.TextDocumentView(origin=f"/{INFO}", name="menus"),
-                column_shares=[3, 1],
+                column_shares=list(IMAGE_GRID.shares),
                 name="Grasp menus",
             ),
             rrb.TextDocumentView(origin=f"/{TABLES}", name="Report"),

@@ -4,8 +4,9 @@ per-image rows (``Frames``: sent column-wise), the layers of instances, and the 
 from __future__ import annotations
 
 import hashlib
+import math
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import Enum
 from pathlib import Path
 
@@ -136,7 +137,8 @@ class Drawn:
     (``fills.Shape``: polygons or an RLE, painted later) or None for a box only; ``box_code`` and
     ``mask_code`` its standing under box IoU and mask IoU; ``detail`` text in its details (the
     selection panel lists them when it is clicked) besides the class (which the annotation context
-    names), ``shown`` a short label drawn on the image (only where it is the news) or None."""
+    names), ``shown`` a short label drawn on the image (only where it is the news) or None;
+    ``rank``: where labels compete for room, the higher keeps its label (a prediction's score)."""
 
     class_id: int  # 0-based
     box_xyxy: tuple[float, float, float, float]
@@ -145,6 +147,7 @@ class Drawn:
     mask_code: Code = Code.PLAIN
     detail: str = ""
     shown: str | None = None
+    rank: float = 0.0
 
 
 def drawn_from_instance(
@@ -250,15 +253,75 @@ class Layer:
 QUIET_RADIUS = 1.0  # UI points: the box of an instance that is not the news
 SHOWN_RADIUS = 2.0  # a labelled one (an error, a finding) is drawn heavier
 
+# A label is about CHAR_PX a character plus LABEL_PAD_PX wide and LABEL_PX high on screen (LINE_PX
+# more for each further line), whatever the zoom; the viewer centres a box's label under its bottom
+# edge and wraps it to the box's width on screen less 4 px, at least WRAP_MIN_PX (measured in
+# screenshots of the web viewer, and so in the viewer's label layout). The blueprints are laid out
+# for a VIEWER_PX viewer: the top bar, tab bar and collapsed time panel take CHROME_PX of its
+# height, each view's header VIEW_HEADER_PX.
+CHAR_PX, LABEL_PAD_PX, LABEL_PX = 6.0, 10.0, 18.0
+LINE_PX, WRAP_MIN_PX, LABEL_GAP_PX = 14.0, 60.0, 2.0
+VIEWER_PX = (1600.0, 1000.0)
+CHROME_PX, VIEW_HEADER_PX = 100.0, 24.0
+
+
+@dataclass(frozen=True)
+class ImageGrid:
+    """How a blueprint lays out its image views: ``views`` in a grid of ``columns``, the grid
+    beside the panels at ``shares`` (grid, panels) of the viewer's width."""
+
+    views: int
+    columns: int
+    shares: tuple[int, int]
+
+    def scale(self, width: int, height: int) -> float:
+        """Screen px per image px of a ``width`` x ``height`` image fitted into one of the views
+        (``eval``'s 6 views in 2 columns at 4:1: 640 x 276 px each, a 480x270 image at 1.02)."""
+        rows = -(-self.views // self.columns)
+        vw = VIEWER_PX[0] * self.shares[0] / sum(self.shares) / self.columns
+        vh = (VIEWER_PX[1] - CHROME_PX) / rows - VIEW_HEADER_PX
+        return min(vw / max(width, 1), vh / max(height, 1))
+
+
+def label_room(items: Sequence[tuple[tuple[float, float, float, float], str]], scale: float) -> list[bool]:
+    """Which of ``items`` ((box xyxy in image px, label), in priority order) keep their label drawn
+    in a view at ``scale`` screen px per image px: a label whose place (centred under its box's
+    bottom edge, wrapped to the box's width) overlaps, with ``LABEL_GAP_PX`` to spare, one kept
+    before it is not drawn (its text goes to the instance's details). Overlapping labels could not
+    be read anyway; the boxes stay, heavier and coded."""
+    kept: list[tuple[float, float, float, float]] = []
+    out = []
+    for (x0, _y0, x1, y1), text in items:
+        text_px = CHAR_PX * len(text)
+        wrap = max((x1 - x0) * scale - 4, WRAP_MIN_PX)
+        lines = max(1, math.ceil(text_px / wrap))
+        half = (min(text_px, wrap) + LABEL_PAD_PX + LABEL_GAP_PX) / 2 / scale
+        high = (LABEL_PX + LINE_PX * (lines - 1) + LABEL_GAP_PX) / scale
+        cx = (x0 + x1) / 2
+        r = (cx - half, y1, cx + half, y1 + high)
+        free = all(r[0] >= k[2] or r[2] <= k[0] or r[1] >= k[3] or r[3] <= k[1] for k in kept)
+        if free:
+            kept.append(r)
+        out.append(free)
+    return out
+
 
 def make_layer(
-    path: str, category: Category, width: int, height: int, items: Sequence[Drawn], labelled: bool = True
+    path: str,
+    category: Category,
+    width: int,
+    height: int,
+    items: Sequence[Drawn],
+    labelled: bool = True,
+    scale: float | None = None,
 ) -> Layer:
     """``items`` as a layer: ``fill_path(path)`` (translucent class fills with code-coloured
     outlines) and ``path/boxes``: one entity for all the boxes (one chunk and one schema, not two),
     the quiet ones first, then, if ``labelled``, those with a short visible label (``Drawn.shown``),
     heavier and on top (in their class colour's ``label_color`` shade, so the label reads); the class
-    (from the annotation context) and ``detail`` in its details (shown when selected)."""
+    (from the annotation context) and ``detail`` in its details (shown when selected). With
+    ``scale`` (screen px per image px of the view, ``ImageGrid.scale``), a label that would overlap
+    one before it in ``items`` is not drawn: ``label_room``; its text leads its details instead."""
     shaped = []
     for d in items:
         if d.shape is None:
@@ -266,6 +329,16 @@ def make_layer(
         col = _color(category, d.class_id)
         shaped.append((d.shape, col, d.mask_code.color or col, d.mask_code.width))
     fill = fills.Fill(width, height, tuple(shaped)) if shaped else None
+    if labelled and scale is not None:
+        wanted = sorted((d for d in items if d.shown), key=lambda d: -d.rank)  # stable: ties as given
+        fits = label_room([(d.box_xyxy, d.shown or "") for d in wanted], scale)
+        room = {id(d): ok for d, ok in zip(wanted, fits, strict=True)}
+        items = [
+            d
+            if room.get(id(d), True)
+            else replace(d, detail=_lead(d.shown or "", d.detail), shown="")  # heavier, unlabelled
+            for d in items
+        ]
     its = sorted(items, key=lambda d: labelled and d.shown is not None)  # stable: quiet, then shown
     shown = [(d.shown or "") if labelled else "" for d in its]
 
@@ -284,13 +357,21 @@ def make_layer(
         f"{path}/boxes",
         np.array([d.box_xyxy for d in its], np.float32).reshape(-1, 4),
         np.array([recording_class_id(category, d.class_id) for d in its], np.uint16),
-        np.array([SHOWN_RADIUS if t else QUIET_RADIUS for t in shown], np.float32),
+        np.array(
+            [SHOWN_RADIUS if labelled and d.shown is not None else QUIET_RADIUS for d in its], np.float32
+        ),
         # plain boxes take the class colour from the annotation context
         np.array(colors, np.uint8).reshape(-1, 3) if coded else None,
         shown if any(shown) else None,
         [d.detail for d in its] if any(d.detail for d in its) else None,
     )
     return Layer(path, fill, boxes)
+
+
+def _lead(label: str, detail: str) -> str:
+    """An undrawn label leading the details: ``FP 0.63`` (the score already in it), or
+    ``bottle 0.79 | carry: cylindrical``."""
+    return label if not detail or detail in label else f"{label} | {detail}"
 
 
 def image_md(split: Split, img: ImageRecord, extra_md: str = "") -> str:

@@ -25,6 +25,7 @@ from .common import (
     Drawn,
     Frame,
     Frames,
+    ImageGrid,
     _save,
     drawn_from_instance,
     gt_path,
@@ -53,6 +54,11 @@ def model_path(k: int, c: Category) -> str:
     return f"{model_root(k)}/{c.value}/pred"
 
 
+def image_grid(models: int) -> ImageGrid:
+    """The image views of ``compare_blueprint``: ground truth and each model, per category."""
+    return ImageGrid(views=(1 + models) * len(CATEGORIES), columns=1 + models, shares=(5, 1))
+
+
 def compare_blueprint(
     names: Sequence[str], pr: dict[str, list[Grid]], loss: Grid | None = None
 ) -> rrb.Blueprint:
@@ -64,12 +70,13 @@ def compare_blueprint(
         for c in CATEGORIES
         for n, path in [("ground truth", gt_path(c))] + [(n, model_path(k, c)) for k, n in enumerate(names)]
     ]
+    grid = image_grid(len(names))
     det = rrb.Horizontal(
-        rrb.Grid(*views, grid_columns=1 + len(names)),
+        rrb.Grid(*views, grid_columns=grid.columns),
         rrb.Vertical(
             rrb.TextDocumentView(origin=f"/{INFO}", name="image"), legend_view(legend_rows(EVAL_CODES))
         ),
-        column_shares=[5, 1],
+        column_shares=list(grid.shares),
         name="Models side by side",
     )
     kind = {"bbox": "box", "segm": "mask"}
@@ -182,14 +189,13 @@ def record_comparison(
         def frame(job: tuple[ComparedSplit, ImageRecord]) -> Frame:
             cs, img = job
             layers = []
+            scale = image_grid(len(names)).scale(img.width, img.height)
             for c in CATEGORIES:
                 gt = [drawn_from_instance(c, g, img.width, img.height) for g in img.of(c)]
                 layers.append(make_layer(gt_path(c), c, img.width, img.height, gt, labelled=False))
                 for k, m in enumerate(cs.models):
-                    mc = m[(img.id, c)]
-                    layers.append(
-                        make_layer(model_path(k, c), c, img.width, img.height, drawn_model(img, c, mc))
-                    )
+                    drawn = drawn_model(img, c, m[(img.id, c)])
+                    layers.append(make_layer(model_path(k, c), c, img.width, img.height, drawn, scale=scale))
             return Frame(
                 read_image(cs.data, img), image_md(cs.split, img, compare_summary(cs, img, names)), layers
             )

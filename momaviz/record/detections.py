@@ -19,6 +19,7 @@ from .common import (
     Drawn,
     Frame,
     Frames,
+    ImageGrid,
     _save,
     layer_contents,
     legend_rows,
@@ -33,6 +34,7 @@ from .common import (
 )
 
 LEGEND_ROWS = legend_rows(())
+IMAGE_GRID = ImageGrid(views=len(CATEGORIES), columns=2, shares=(4, 1))
 
 
 def detect_blueprint() -> rrb.Blueprint:
@@ -46,11 +48,11 @@ def detect_blueprint() -> rrb.Blueprint:
     ]
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Grid(*views, grid_columns=2),
+            rrb.Grid(*views, grid_columns=IMAGE_GRID.columns),
             rrb.Vertical(
                 rrb.TextDocumentView(origin=f"/{INFO}", name="grasp menus"), legend_view(LEGEND_ROWS)
             ),
-            column_shares=[4, 1],
+            column_shares=list(IMAGE_GRID.shares),
         ),
         *_PANELS,
     )
@@ -63,8 +65,10 @@ def _drawn(c: Category, r: Result, menu: dict | None) -> Drawn:
     shape = rle_for_pycocotools(r.segmentation) if r.segmentation is not None else None
     box = (x, y, x + bw, y + bh)
     if menu is None:
-        return Drawn(r.category_id - 1, box, shape, detail=f"{r.score:.2f}")
-    return Drawn(r.category_id - 1, box, shape, detail=menu_detail(menu), shown=menu_label(menu))
+        return Drawn(r.category_id - 1, box, shape, detail=f"{r.score:.2f}", rank=r.score)
+    return Drawn(
+        r.category_id - 1, box, shape, detail=menu_detail(menu), shown=menu_label(menu), rank=r.score
+    )
 
 
 def menus_markdown(fd: FrameDetections) -> str:
@@ -101,7 +105,7 @@ def record_detections(
         layers = [
             make_layer(
                 pred_path(c), c, w, h, [_drawn(c, r, menus.get(id(r))) for r in fd.results.get(c, [])],
-                labelled=c is Category.OBJECTS,
+                labelled=c is Category.OBJECTS, scale=IMAGE_GRID.scale(w, h),
             )
             for c in CATEGORIES
         ]  # fmt: skip

@@ -25,6 +25,7 @@ from .common import (
     Drawn,
     Frame,
     Frames,
+    ImageGrid,
     _save,
     drawn_from_instance,
     gt_path,
@@ -43,6 +44,8 @@ from .common import (
 )
 from .plots import MODEL_COLORS, Grid, log_grid, loss_grid, pr_grid
 
+IMAGE_GRID = ImageGrid(views=2 * len(CATEGORIES), columns=2, shares=(4, 1))
+
 
 def eval_blueprint(box: Grid, mask: Grid, loss: Grid | None = None) -> rrb.Blueprint:
     """Tabs: ground truth | predictions per category (a 3 x 2 grid) with the image panel and the
@@ -54,13 +57,13 @@ def eval_blueprint(box: Grid, mask: Grid, loss: Grid | None = None) -> rrb.Bluep
         for side, path in (("ground truth", gt_path), ("predictions", pred_path))
     ]
     det = rrb.Horizontal(
-        rrb.Grid(*views, grid_columns=2),
+        rrb.Grid(*views, grid_columns=IMAGE_GRID.columns),
         rrb.Vertical(
             rrb.TextDocumentView(origin=f"/{INFO}", name="image"),
             legend_view(legend_rows(EVAL_CODES)),
             row_shares=[1, 1],
         ),
-        column_shares=[4, 1],
+        column_shares=list(IMAGE_GRID.shares),
         name="Detections",
     )
     return rrb.Blueprint(
@@ -114,7 +117,7 @@ def drawn_predictions(img: ImageRecord, c: Category, m: ImageMatch) -> list[Draw
         x, y, w, h = (float(v) for v in box)
         detail = f"{r.score:.2f}" + ("" if ok_mask else " (mask FP)")  # the class: from the context
         shown = None if ok_box else f"FP {r.score:.2f}"  # an FP under mask IoU only: the magenta outline
-        out.append(Drawn(r.category_id - 1, (x, y, x + w, y + h), shape, bc, mc, detail, shown))
+        out.append(Drawn(r.category_id - 1, (x, y, x + w, y + h), shape, bc, mc, detail, shown, r.score))
     return out
 
 
@@ -171,12 +174,12 @@ def record_evaluation(
         def frame(job: tuple[SplitMatches, ImageRecord]) -> Frame:
             sm, img = job
             layers = []
+            scale = IMAGE_GRID.scale(img.width, img.height)
             for c in CATEGORIES:
                 m = sm.matches[(img.id, c)]
-                layers.append(make_layer(gt_path(c), c, img.width, img.height, drawn_ground_truth(img, c, m)))
-                layers.append(
-                    make_layer(pred_path(c), c, img.width, img.height, drawn_predictions(img, c, m))
-                )
+                gt, pred = drawn_ground_truth(img, c, m), drawn_predictions(img, c, m)
+                layers.append(make_layer(gt_path(c), c, img.width, img.height, gt, scale=scale))
+                layers.append(make_layer(pred_path(c), c, img.width, img.height, pred, scale=scale))
             return Frame(read_image(sm.data, img), image_md(sm.split, img, image_summary(sm, img)), layers)
 
         n = log_frames(frames, map(frame, jobs), fills.workers_for(len(jobs)), progress)

@@ -21,6 +21,7 @@ from .common import (
     Drawn,
     Frame,
     Frames,
+    ImageGrid,
     _save,
     drawn_from_instance,
     gt_path,
@@ -74,6 +75,9 @@ def instance_counts(datas: Sequence[SplitData]) -> dict[Split, dict[Category, li
     return out
 
 
+IMAGE_GRID = ImageGrid(views=len(CATEGORIES) + 1, columns=2, shares=(1, 0))  # the panel: a fourth view
+
+
 def view_blueprint(check: bool, counts: Grid) -> rrb.Blueprint:
     """Tabs: the annotations (a view per category, the image panel beside; with ``check``, the
     legend of the problem style and the class colours), the instance counts with the class colours'
@@ -86,7 +90,7 @@ def view_blueprint(check: bool, counts: Grid) -> rrb.Blueprint:
     # repeat the counts tab's (measured: 11 KB, 0.018x the mini set's JPEGs)
     side = rrb.Horizontal(info, legend_view(legend_rows(VIEW_CODES))) if check else info
     tabs: list = [
-        rrb.Grid(*views, side, grid_columns=2, name="Annotations"),
+        rrb.Grid(*views, side, grid_columns=IMAGE_GRID.columns, name="Annotations"),
         counts.view("Instances per class"),
     ]
     if check:
@@ -144,8 +148,14 @@ def record_view(
             fs = by_img.get((s.value, img.id), [])
             layers = [
                 make_layer(
-                    gt_path(c), c, img.width, img.height, drawn_annotations(c, img, fs), findings is not None
-                )
+                    gt_path(c),
+                    c,
+                    img.width,
+                    img.height,
+                    drawn_annotations(c, img, fs),
+                    findings is not None,
+                    scale=IMAGE_GRID.scale(img.width, img.height),
+                )  # fmt: skip
                 for c in CATEGORIES
             ]
             extra = "\n".join(f"- **{f.kind.value}**: {f.message}" for f in fs)
