@@ -321,7 +321,8 @@ def make_layer(
     heavier and on top (in their class colour's ``label_color`` shade, so the label reads); the class
     (from the annotation context) and ``detail`` in its details (shown when selected). With
     ``scale`` (screen px per image px of the view, ``ImageGrid.scale``), a label that would overlap
-    one before it in ``items`` is not drawn: ``label_room``; its text leads its details instead."""
+    one of a higher ``rank`` (or, at equal rank, earlier in ``items``) is not drawn: ``label_room``;
+    its text leads its details instead."""
     shaped = []
     for d in items:
         if d.shape is None:
