@@ -3,6 +3,7 @@ per-image rows (``Frames``: sent column-wise), the layers of instances, and the 
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 from collections.abc import Callable, Iterable, Sequence
@@ -189,6 +190,7 @@ def _srgb(v: float) -> float:
     return v * 12.92 if v <= 0.0031308 else 1.055 * v ** (1 / 2.4) - 0.055
 
 
+@functools.cache  # a handful of class colours, asked for by every labelled box
 def label_color(rgb: tuple[int, int, int]) -> tuple[int, int, int]:
     """``rgb`` (sRGB, 0-255) in a shade a label drawn in it can be read in on either viewer theme:
     its linear light scaled (hue kept) towards black, or mixed towards white, into ``LABEL_LUMINANCE``;
@@ -265,6 +267,11 @@ VIEWER_PX = (1600.0, 1000.0)
 CHROME_PX, VIEW_HEADER_PX = 100.0, 24.0
 
 
+def label_px(text: str) -> float:
+    """About the width on screen of ``text``'s label on one line, background included (px)."""
+    return CHAR_PX * len(text) + LABEL_PAD_PX
+
+
 @dataclass(frozen=True)
 class ImageGrid:
     """How a blueprint lays out its image views: ``views`` in a grid of ``columns``, the grid
@@ -292,10 +299,9 @@ def label_room(items: Sequence[tuple[tuple[float, float, float, float], str]], s
     kept: list[tuple[float, float, float, float]] = []
     out = []
     for (x0, _y0, x1, y1), text in items:
-        text_px = CHAR_PX * len(text)
         wrap = max((x1 - x0) * scale - 4, WRAP_MIN_PX)
-        lines = max(1, math.ceil(text_px / wrap))
-        half = (min(text_px, wrap) + LABEL_PAD_PX + LABEL_GAP_PX) / 2 / scale
+        lines = max(1, math.ceil((label_px(text) - LABEL_PAD_PX) / wrap))
+        half = (min(label_px(text), wrap + LABEL_PAD_PX) + LABEL_GAP_PX) / 2 / scale
         high = (LABEL_PX + LINE_PX * (lines - 1) + LABEL_GAP_PX) / scale
         cx = (x0 + x1) / 2
         r = (cx - half, y1, cx + half, y1 + high)
@@ -351,9 +357,8 @@ def make_layer(
         return label_color(col) if label else col
 
     colors = [box_color(d, t) for d, t in zip(its, shown, strict=True)]
-    coded = any(d.box_code is not Code.PLAIN for d in its) or any(
-        c != _color(category, d.class_id) for d, c in zip(its, colors, strict=True)
-    )
+    # a code's colour is never a class colour: any box not in its class colour needs the column
+    coded = any(c != _color(category, d.class_id) for d, c in zip(its, colors, strict=True))
     boxes = Boxes(
         f"{path}/boxes",
         np.array([d.box_xyxy for d in its], np.float32).reshape(-1, 4),

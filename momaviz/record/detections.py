@@ -58,7 +58,7 @@ def detect_blueprint() -> rrb.Blueprint:
     )
 
 
-def _drawn(c: Category, r: Result, menu: dict | None) -> Drawn:
+def _drawn(r: Result, menu: dict | None) -> Drawn:
     """A detection ready to draw: an object with its menu is labelled ``class score`` with the menu
     in its details (shown when selected); anything else has its score there."""
     x, y, bw, bh = r.bbox or (0.0, 0.0, 0.0, 0.0)
@@ -102,10 +102,11 @@ def record_detections(
         h, w = fd.frame.rgb.shape[:2]
         objs = [r for r in fd.results.get(Category.OBJECTS, []) if r.segmentation is not None]
         menus = {id(r): m for r, m in zip(objs, fd.menus, strict=True)}
+        scale = IMAGE_GRID.scale(w, h)
         layers = [
             make_layer(
-                pred_path(c), c, w, h, [_drawn(c, r, menus.get(id(r))) for r in fd.results.get(c, [])],
-                labelled=c is Category.OBJECTS, scale=IMAGE_GRID.scale(w, h),
+                pred_path(c), c, w, h, [_drawn(r, menus.get(id(r))) for r in fd.results.get(c, [])],
+                labelled=c is Category.OBJECTS, scale=scale,
             )
             for c in CATEGORIES
         ]  # fmt: skip

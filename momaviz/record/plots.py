@@ -22,13 +22,12 @@ from ..curves import LossCurve
 from ..results import ResultsDoc
 from ..taxonomy import CATEGORIES, CLASSES, COLORS, Category, Split
 from .common import (
-    CHAR_PX,
-    LABEL_PAD_PX,
     LABEL_PX,
     LABEL_TEXT,
     LEGEND_LABEL_DROP,
     LEGEND_SWATCH_HALF,
     LegendEntry,
+    label_px,
     legend_entries,
     legend_marks,
     swatch_boxes,
@@ -93,8 +92,8 @@ BAR_LABEL_DY = 1.5  # a bar's count is written this far under its bottom edge (a
 TITLE_DY = 16.0  # a cell's title is at least this far above its plot
 # Labels keep their screen size while the view zooms the scene to fit it: a grid is laid out for
 # the zoom at which it fills a grid tab of a 1600 x 1000 px viewer (``VIEW_PX``), with labels
-# about ``CHAR_PX`` a character plus ``LABEL_PAD_PX`` wide and ``LABEL_PX`` high (``common``'s,
-# measured in screenshots of the web viewer), so they clear each other at that zoom and near it.
+# about ``label_px`` wide and ``LABEL_PX`` high (``common``'s, measured in screenshots of the web
+# viewer), so they clear each other at that zoom and near it.
 VIEW_PX = (1600.0, 880.0)
 LEGEND_ROW_PX = 36.0  # a grid legend's rows
 KEY_ROW_PX = 24.0  # a key's rows (closer where they would not fit beside the plot)
@@ -117,7 +116,7 @@ class Fit:
 
     def half(self, text: str) -> float:
         """About half the width of ``text``'s label, in scene units."""
-        return (CHAR_PX * len(text) + LABEL_PAD_PX) / 2 * self.units_per_px
+        return label_px(text) / 2 * self.units_per_px
 
 
 @dataclass(frozen=True, eq=False)

@@ -146,16 +146,9 @@ def record_view(
         def frame(job: tuple[Split, SplitData, ImageRecord]) -> Frame:
             s, data, img = job
             fs = by_img.get((s.value, img.id), [])
+            check, scale = findings is not None, IMAGE_GRID.scale(img.width, img.height)
             layers = [
-                make_layer(
-                    gt_path(c),
-                    c,
-                    img.width,
-                    img.height,
-                    drawn_annotations(c, img, fs),
-                    findings is not None,
-                    scale=IMAGE_GRID.scale(img.width, img.height),
-                )  # fmt: skip
+                make_layer(gt_path(c), c, img.width, img.height, drawn_annotations(c, img, fs), check, scale)
                 for c in CATEGORIES
             ]
             extra = "\n".join(f"- **{f.kind.value}**: {f.message}" for f in fs)
