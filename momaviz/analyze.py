@@ -27,11 +27,15 @@ THRESHOLDS = ANALYSIS_THRESHOLDS
 ERROR_TYPES = ("Cls", "Loc", "Both", "Dupe", "Bkg", "Miss")
 
 
-def _hotcoco_eval(gt_path: Path, dets: list, c: Category, iou_type: str):  # noqa: ANN202
+def _hotcoco_eval(gt_path: Path, dets: list, c: Category, iou_type: str, drop: Sequence[int] = ()):  # noqa: ANN202
+    """The engine on one file; ``drop``: 0-based classes left out (the model's class list lacks them)."""
     import hotcoco
     import msgspec
 
-    coco_gt = hotcoco.COCO(_gt_dict(gt_path, c))
+    gt = _gt_dict(gt_path, c)
+    if drop:
+        gt = {**gt, "annotations": [a for a in gt["annotations"] if a["category_id"] - 1 not in drop]}
+    coco_gt = hotcoco.COCO(gt)
     coco_dt = coco_gt.loadRes(msgspec.to_builtins(dets)) if dets else coco_gt.loadRes([])
     ev = hotcoco.COCOeval(coco_gt, coco_dt, iou_type)
     ev.params.iouThrs = [MATCH_IOU]
@@ -44,10 +48,12 @@ def error_breakdown(
     c: Category,
     iou_type: str = "segm",
     score_threshold: float = THESIS_SCORE,
+    drop: Sequence[int] = (),
 ) -> dict:
-    """TIDE error types at IoU 0.5 (background below IoU 0.1): count of each and the AP each costs."""
+    """TIDE error types at IoU 0.5 (background below IoU 0.1): count of each and the AP each costs;
+    ``drop``: 0-based classes whose ground truth is left out (not evaluated)."""
     dets = [d for d in prepare_dets(entries, iou_type, Protocol.THESIS) if d.score >= score_threshold]
-    _, _, ev = _hotcoco_eval(gt_path, dets, c, iou_type)
+    _, _, ev = _hotcoco_eval(gt_path, dets, c, iou_type, drop)
     with contextlib.redirect_stdout(io.StringIO()):
         ev.evaluate()
         t = ev.tide_errors(pos_thr=MATCH_IOU, bg_thr=0.1)
@@ -59,11 +65,16 @@ def error_breakdown(
 
 
 def confusion(
-    gt_path: Path, entries: Sequence[Result], c: Category, score_threshold: float = THESIS_SCORE
+    gt_path: Path,
+    entries: Sequence[Result],
+    c: Category,
+    score_threshold: float = THESIS_SCORE,
+    drop: Sequence[int] = (),
 ) -> dict:
-    """Rows = ground-truth class (+ background), columns = predicted class (+ background), IoU 0.5."""
+    """Rows = ground-truth class (+ background), columns = predicted class (+ background), IoU 0.5
+    (``drop``: classes whose ground truth is left out)."""
     dets = [d for d in prepare_dets(entries, "bbox", Protocol.THESIS) if d.score >= score_threshold]
-    _, _, ev = _hotcoco_eval(gt_path, dets, c, "bbox")
+    _, _, ev = _hotcoco_eval(gt_path, dets, c, "bbox", drop)
     cm = ev.confusion_matrix(iou_thr=MATCH_IOU)
     names = [*CLASSES[c], "background"]
     return {"labels": names, "matrix": np.asarray(cm["matrix"]).astype(int).tolist()}
@@ -82,9 +93,11 @@ def twin_recall(
     c: Category,
     thresholds: Sequence[float] = THRESHOLDS,
     iou: float = TWIN_IOU,
+    drop: Sequence[int] = (),
 ) -> dict:
     """Recall (mask IoU >= 0.5, same class) on twin instances vs the rest, per class and threshold,
-    and per twin pair how many members are found."""
+    and per twin pair how many members are found; instances of ``drop`` (0-based classes the model
+    lacks) are not counted."""
     names = CLASSES[c]
     by_img: dict[int, list[Result]] = {}
     for e in entries:
@@ -123,6 +136,8 @@ def twin_recall(
             )
             a = acc[t]
             for k, g in enumerate(inst):
+                if g.class_id in drop:
+                    continue
                 key = "twin" if k in in_twin else "rest"
                 a[key][g.class_id, 0] += 1
                 a[key][g.class_id, 1] += int(matched[k])
@@ -344,10 +359,11 @@ def analyze(
             if progress:
                 progress(f"{s.display} {c.value}")
             gt = annotation_path(root, s, c)
+            drop = preds.not_evaluated_classes(c)
             sb[c.value] = {
-                "errors": {t: error_breakdown(gt, entries, c, t) for t in ("bbox", "segm")},
-                "confusion": confusion(gt, entries, c),
-                "twins": twin_recall(data, entries, c) if c is not Category.OBJECTS else None,
+                "errors": {t: error_breakdown(gt, entries, c, t, drop=drop) for t in ("bbox", "segm")},
+                "confusion": confusion(gt, entries, c, drop=drop),
+                "twins": twin_recall(data, entries, c, drop=drop) if c is not Category.OBJECTS else None,
             }
             if sb[c.value]["twins"] is not None:
                 sb[c.value]["twins"]["verdict"] = twin_verdict(sb[c.value]["twins"])
@@ -361,4 +377,14 @@ def analyze(
         doc["splits"][s.value] = sb
     if name is not None:
         doc["model"] = name
+    if preds.class_names is not None:  # the model's own class list: what was left out
+        doc["class_names"] = {
+            "path": str(preds.class_names.path),
+            "not_evaluated": {
+                c.value: [CLASSES[c][i] for i in t.missing]
+                for c, t in preds.tables.items()
+                if t.missing and any((s, c) in preds for s in splits)
+            },
+            "dropped": {f"{s.value}/{c.value}": d for (s, c), d in preds.dropped.items()},
+        }
     return doc

@@ -32,6 +32,9 @@ from .terminal import (
 @click.option("-v", "--verbose", is_flag=True, help="Log progress details to stderr.")
 def main(verbose: bool) -> None:
     """Make, check, evaluate and show multi-grasp affordance detection (MOMA / MAD-Net)."""
+    # rerun's Rust side logs its own failures (a file writer stopped on a full disk) on stderr; the
+    # command says what went wrong in one line. RUST_LOG=warn (or any level) shows them again.
+    os.environ.setdefault("RUST_LOG", "off")
     logging.basicConfig(
         level=logging.INFO if verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s"
     )
@@ -63,6 +66,14 @@ def match_by_options(f: Any) -> Any:
                      help="The file's first class id: 0 for YOLOv5's 0-based files.")(f)  # fmt: skip
     return click.option("--match-by", type=choice(MatchBy), default="auto", show_default=True,
                         help="How entries find their image (see the README).")(f)  # fmt: skip
+
+
+def class_names_option(multiple: bool = False) -> Any:
+    """--class-names: a model's own class list, its result ids mapped to MOMA classes by name."""
+    more = " Once for every model, or once per --predictions." if multiple else ""
+    return click.option("--class-names", "class_names", type=PathType, multiple=multiple,
+                        help="The model's class list (data.yaml, a COCO JSON's categories, or classes.txt): "
+                        "its ids map to classes by name; other classes are dropped and counted." + more)  # fmt: skip
 
 
 @main.command()
@@ -158,6 +169,7 @@ def foregrounds(out: Path, seed: int, resolution: float) -> None:
 @click.option("--protocol", type=choice(Protocol), default="thesis", show_default=True)
 @click.option("--engine", type=choice(Engine), default="hotcoco", show_default=True)
 @match_by_options
+@class_names_option()
 @click.option(
     "--bootstrap",
     type=int,
@@ -239,6 +251,7 @@ def eval_cmd(
 @click.option("--protocol", type=choice(Protocol), default="thesis", show_default=True)
 @click.option("--engine", type=choice(Engine), default="hotcoco", show_default=True)
 @match_by_options
+@class_names_option(multiple=True)
 @click.option("--limit", type=int, default=20, show_default=True, help="Images per split shown.")
 @click.option(
     "--order",
@@ -579,6 +592,7 @@ def predict_cmd(
 @splits_option()
 @click.option("--max-grasps", type=int, default=8, show_default=True, help="Grasps a hand holds.")
 @match_by_options
+@class_names_option()
 @click.option("--device", default="cpu", show_default=True)
 @click.option("-o", "--output", type=PathType, required=True, help="Analysis JSON (a .md goes beside).")
 @click.option("--rrd", type=PathType, help="Also write a recording: grasp menus, report.")
@@ -642,23 +656,47 @@ def import_group() -> None:
     """Bring a dataset from elsewhere into the MOMA layout."""
 
 
+def _import_options(f: Any) -> Any:
+    """The options every importer takes: class names, what to leave out, how images are placed."""
+    f = click.option("--overwrite", is_flag=True, help="Replace OUT if it exists.")(f)
+    f = _link_option(f)
+    f = click.option("--drop-empty-images", is_flag=True,
+                     help="Leave out images without annotations (default: kept, scored as COCO scores them).")(f)  # fmt: skip
+    f = click.option("--other-classes", type=click.Choice(["refuse", "drop"]), default="refuse", show_default=True,
+                     help="A class that is not MOMA's: refuse the file, or drop its annotations (counted).")(f)  # fmt: skip
+    return click.option("--class-map", type=PathType,
+                        help='JSON {"their name": "our name"}; null leaves that class out.')(f)  # fmt: skip
+
+
+def _opts(
+    class_map: Path | None, other_classes: str, drop_empty_images: bool, link: str, overwrite: bool
+) -> Any:
+    from .export import LinkMode
+    from .importer import ImportOptions, OtherClasses, read_class_map
+
+    return ImportOptions(read_class_map(class_map), OtherClasses(other_classes), drop_empty_images,
+                         LinkMode(link), overwrite)  # fmt: skip
+
+
 @import_group.command("coco")
 @click.argument("out", type=PathType)
 @click.option("--split", "splits", nargs=3, multiple=True, required=True, metavar="SPLIT FILES DIR",
               help="A split, its COCO file(s) (comma-separated: one per category, or one with all), its images.")  # fmt: skip
-@click.option("--class-map", type=PathType, help='JSON {"their name": "our name"}.')
-@_link_option
-@click.option("--overwrite", is_flag=True, help="Replace OUT if it exists.")
+@_import_options
 @handle_errors
-def import_coco_cmd(out: Path, splits: tuple, class_map: Path | None, link: str, overwrite: bool) -> None:
-    """COCO instances files and image folders -> OUT (checked before it is written)."""
-    from .importer import SplitSource, import_coco, read_class_map
+def import_coco_cmd(out: Path, splits: tuple, **kw: Any) -> None:
+    """COCO instances files and image folders -> OUT (checked before it is written).
+
+    Example, a labelme2coco.py output with VOC's 21 classes, keeping bottle:
+    momaviz import coco mine --split test-i voc/annotations.json voc --other-classes drop
+    """
+    from .importer import SplitSource, import_coco
 
     sources = [
         SplitSource(parse_split(s), [Path(p) for p in files.split(",")], Path(d)) for s, files, d in splits
     ]
     with Bars() as bars:
-        r = import_coco(out, sources, read_class_map(class_map), link, overwrite, bars("import", 0).update)  # type: ignore[arg-type]
+        r = import_coco(out, sources, _opts(**kw), bars("import", 0).update)
     _import_summary(r)
 
 
@@ -668,19 +706,39 @@ def import_coco_cmd(out: Path, splits: tuple, class_map: Path | None, link: str,
 @click.option("--category", required=True, help="What its classes are: objects, grasp_types or task_regions.")
 @click.option("--split-map", multiple=True, metavar="KEY=SPLIT",
               help="yaml folder -> split (default: train=train-s val=val-s1 test=test-s, where present).")  # fmt: skip
-@click.option("--class-map", type=PathType, help='JSON {"their name": "our name"}.')
-@_link_option
-@click.option("--overwrite", is_flag=True, help="Replace OUT if it exists.")
+@_import_options
 @handle_errors
-def import_yolo_cmd(out: Path, data_yaml: Path, category: str, split_map: tuple[str, ...], class_map: Path | None,
-                    link: str, overwrite: bool) -> None:  # fmt: skip
+def import_yolo_cmd(out: Path, data_yaml: Path, category: str, split_map: tuple[str, ...], **kw: Any) -> None:
     """A YOLO segment dataset (data.yaml + TXT labels) -> OUT (checked before it is written)."""
-    from .importer import import_yolo, parse_split_map, read_class_map
+    from .importer import import_yolo, parse_split_map
 
     sm = parse_split_map(split_map, None) if split_map else None  # type: ignore[arg-type]
     with Bars() as bars:
-        r = import_yolo(out, data_yaml, parse_category(category), sm, read_class_map(class_map), link, overwrite,  # type: ignore[arg-type]
-                        bars("import", 0).update)  # fmt: skip
+        r = import_yolo(out, data_yaml, parse_category(category), sm, _opts(**kw), bars("import", 0).update)
+    _import_summary(r)
+
+
+@import_group.command("labelme")
+@click.argument("out", type=PathType)
+@click.argument("folder", type=PathType)
+@click.option(
+    "--split", "split", required=True, help="The split the photos are (test-i: real, unseen objects)."
+)
+@click.option("--category", help="Only this category's classes (default: each label's class decides).")
+@_import_options
+@handle_errors
+def import_labelme_cmd(out: Path, folder: Path, split: str, category: str | None, **kw: Any) -> None:
+    """A folder of LabelMe JSON files (your own photos, annotated) -> OUT with one split.
+
+    Polygons and rectangles become instances (pieces with one group_id and label: one instance);
+    points, lines and circles are skipped and counted. Example:
+    momaviz import labelme mine my-photos/ --split test-i --other-classes drop
+    """
+    from .importer import import_labelme
+
+    cat = parse_category(category) if category else None
+    with Bars() as bars:
+        r = import_labelme(out, folder, parse_split(split), cat, _opts(**kw), bars("import", 0).update)
     _import_summary(r)
 
 
@@ -688,6 +746,17 @@ def _import_summary(r: Any) -> None:
     for s, n in r.images.items():
         inst = "  ".join(f"{k} {v}" for k, v in r.instances[s].items())
         click.echo(f"  {s.display:<7} {n:>6} images  {inst}")
+        left = r.left_out.get(s) or {}
+        if left:
+            per = ", ".join(f"{k} {v}" for k, v in sorted(left.items(), key=lambda x: (-x[1], x[0])))
+            click.echo(f"          left out {sum(left.values())} annotations of other classes: {per}")
+        if r.empty_images_dropped.get(s):
+            click.echo(f"          left out {r.empty_images_dropped[s]} images without annotations")
+        if r.shapes_skipped.get(s):
+            per = ", ".join(f"{v} {k}" for k, v in sorted(r.shapes_skipped[s].items()))
+            click.echo(f"          skipped shapes with no polygon: {per}")
+        if r.renumbered_images.get(s):
+            click.echo("          image ids renumbered from 1 (the old ids are in dataset.json)")
     for theirs, ours in r.normalised.items():
         click.echo(f"  class {theirs!r} read as {ours!r}")
     warn = f", {r.warnings} warning(s) (see momaviz check)" if r.warnings else ""

@@ -10,7 +10,7 @@ On-disk layout of a dataset ROOT::
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -183,6 +183,102 @@ def read_coco_file(path: Path, strict: bool = True) -> dict:
     return data
 
 
+# ------------------------------------------------------------------- class names decide over ids
+
+
+@dataclass(frozen=True)
+class ClassIds:
+    """How one COCO file's ``categories`` give its ids to the taxonomy's classes: by name.
+
+    ``remap`` is ``None`` when the file's ids are the taxonomy's (every name at the taxonomy's id for
+    it, after ``taxonomy.normalise_name``, or a list without names): the ids are used as they are.
+    Otherwise ``remap`` maps each listed id to the taxonomy's 1-based id of its name, and an id the
+    list does not hold is unknown. ``problems``: one sentence per entry whose name is not a class of
+    the category (or names a class twice): such a file is refused."""
+
+    remap: tuple[tuple[int, int], ...] | None = None
+    problems: tuple[str, ...] = ()
+
+    def lookup(self, ids: np.ndarray) -> np.ndarray:
+        """(N,) int64: the taxonomy's 1-based id of each of the file's ``ids``; 0 where unknown."""
+        ids = np.asarray(ids, np.int64)
+        if self.remap is None:
+            return ids
+        src, dst = (np.array(v, np.int64) for v in zip(*sorted(self.remap), strict=True))
+        at = np.clip(np.searchsorted(src, ids), 0, src.size - 1)
+        return np.where(src[at] == ids, dst[at], 0)
+
+    def describe(self, category: Category) -> str:
+        """``id 1 'cup' -> cup (2), id 2 'bottle' -> bottle (1)``: the ids that move."""
+        if self.remap is None:
+            return ""
+        return ", ".join(f"id {a} -> {CLASSES[category][b - 1]} ({b})" for a, b in self.remap if a != b)
+
+
+def class_ids_of(categories: Sequence[tuple[int, str | None]], category: Category) -> ClassIds:
+    """The ``ClassIds`` of a file of ``category`` whose ``categories`` list is (id, name) pairs."""
+    k = len(CLASSES[category])
+    if not categories or any(not isinstance(n, str) for _, n in categories):
+        return ClassIds()  # no names to decide: the ids are the taxonomy's, as they always were
+    pairs: list[tuple[int, int]] = []
+    problems: list[str] = []
+    seen: dict[int, int] = {}
+    for j, (i, name) in enumerate(categories):
+        found = taxonomy.find_class(name, category)  # type: ignore[arg-type]
+        at = f" (the taxonomy's id {i} is {CLASSES[category][i - 1]})" if 1 <= i <= k else ""
+        if found is None:
+            other = taxonomy.find_class(name)  # type: ignore[arg-type]
+            what = f"a {other[0].value} class, " if other is not None else ""
+            problems.append(
+                f"categories[{j}]: id {i} is named {name!r}, {what}not among the {category.value} classes "
+                f"({', '.join(CLASSES[category])}){at}"
+            )
+            continue
+        ours = found[1] + 1
+        if ours in seen:
+            problems.append(
+                f"categories[{j}]: id {i} is named {name!r}, the class id {seen[ours]} already names"
+            )
+            continue
+        seen[ours] = i
+        pairs.append((int(i), ours))
+    if problems or all(a == b for a, b in pairs):
+        return ClassIds(None, tuple(problems))
+    return ClassIds(tuple(pairs), ())
+
+
+def coco_class_ids(data: dict, category: Category) -> ClassIds:
+    """``class_ids_of`` a COCO dict's ``categories`` (entries without an integer id are skipped)."""
+    cats = [
+        (c["id"], c.get("name"))
+        for c in data.get("categories", ())
+        if isinstance(c, dict) and isinstance(c.get("id"), int)
+    ]
+    return class_ids_of(cats, category)
+
+
+def with_taxonomy_ids(data: dict, category: Category, path: Path, strict: bool = True) -> dict:
+    """A COCO dict whose annotations carry the taxonomy's ids, remapped by name (``class_ids_of``),
+    and the taxonomy's ``categories``. With ``strict`` a name that is not a class, or an annotation
+    of an id the names do not cover, raises ``DatasetError``; without it such ids become 0."""
+    ids = coco_class_ids(data, category)
+    if ids.problems and strict:
+        raise DatasetError(f"{path}: {ids.problems[0]}")
+    if ids.remap is None:
+        return data
+    table = dict(ids.remap)
+    anns = []
+    for i, a in enumerate(data["annotations"]):
+        new = table.get(a["category_id"], 0)
+        if not new and strict:
+            raise DatasetError(
+                f"{path}: annotations[{i}] (id {a['id']}): category id {a['category_id']} is not in the "
+                "file's 'categories'"
+            )
+        anns.append({**a, "category_id": new})
+    return {**data, "annotations": anns, "categories": taxonomy.coco_categories(category)}
+
+
 def _instance_from_coco(a: dict) -> Instance:
     """One annotation as an ``Instance``; geometry that cannot be read (a file loaded without
     ``strict``) gives an instance without polygons or RLE."""
@@ -224,7 +320,11 @@ def load_split(root: str | Path, split: Split, strict: bool = True) -> SplitData
     d = split_dir(root, split)
     if not d.is_dir():
         raise DatasetError(f"{d}: split folder not found (dataset root {root})")
-    files = {c: read_coco_file(annotation_path(root, split, c), strict) for c in CATEGORIES}
+    files = {
+        c: with_taxonomy_ids(read_coco_file(annotation_path(root, split, c), strict), c,
+                             annotation_path(root, split, c), strict)
+        for c in CATEGORIES
+    }  # fmt: skip
     first = files[CATEGORIES[0]]
     images: dict[int, dict] = {}
     for im in first["images"]:
@@ -348,3 +448,4 @@ class GroundTruthHead:
     n_gt: tuple[int, ...]
     has_crowd: bool
     named: bool
+    class_ids: ClassIds = field(default_factory=ClassIds)  # the file's ids -> the taxonomy's, by name

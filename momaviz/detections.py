@@ -18,6 +18,7 @@ from pathlib import Path
 import msgspec
 import numpy as np
 
+from .class_names import ClassTable
 from .dataset import GroundTruthHead
 from .errors import PredictionsError
 from .io import gc_paused
@@ -320,6 +321,37 @@ def check_results(
     return items
 
 
+def apply_class_table(
+    path: Path, items: list[Result], table: ClassTable
+) -> tuple[list[Result], dict[str, int]]:
+    """Entries with the taxonomy's 1-based ``category_id`` of their class *name* (a model's own class
+    order, ``--class-names``), those of classes the category does not have left out; returns them
+    and the count left out per name. An id the class list does not hold is one line naming the entry."""
+    n = len(items)
+    if not n:
+        return items, {}
+    cids = np.fromiter(map(attrgetter("category_id"), items), np.int64, n)
+    uniq, inverse = np.unique(cids, return_inverse=True)
+    unknown = [int(u) for u in uniq if int(u) not in table.ids]
+    if unknown:
+        b = int(np.flatnonzero(cids == unknown[0])[0])
+        raise PredictionsError(
+            f"{path}: entry {b}: category id {unknown[0]} is not in the class list {table.source} "
+            f"(ids {min(table.ids)}..{max(table.ids)}; a 0-based file needs --category-ids 0)"
+        )
+    new = np.array([table.ids[int(u)] for u in uniq], np.int64)[inverse]
+    dropped = {
+        table.names[int(u)]: int(c)
+        for u, c in zip(*np.unique(cids[new == 0], return_counts=True), strict=True)
+    }
+    kept = []
+    for it, c in zip(items, new.tolist(), strict=True):
+        if c:
+            it.category_id = c
+            kept.append(it)
+    return kept, dropped
+
+
 def read_results(
     path: str | Path,
     gt: GroundTruthHead,
@@ -328,17 +360,27 @@ def read_results(
     match_by: MatchBy = MatchBy.AUTO,
     category_ids: CategoryIds = CategoryIds.ONE_BASED,
     decode_from: float = 0.0,
+    classes: ClassTable | None = None,
+    dropped: dict[str, int] | None = None,
 ) -> list[Result]:
     """Read and check one COCO results file; raises ``PredictionsError`` naming file and entry
-    (``decode_from``: see ``check_results``)."""
+    (``decode_from``: see ``check_results``). With ``classes`` (a model's own class order) ids map
+    by name first (``apply_class_table``); the entries left out are counted into ``dropped``."""
     path = Path(path)
+    if path.is_dir():
+        raise PredictionsError(f"{path}: is a folder, not a COCO results file")
     try:
         raw = path.read_bytes()
     except FileNotFoundError:
         raise PredictionsError(f"{path}: COCO results file not found") from None
-    return check_results(
-        path, decode_results(path, raw), gt, split, category, match_by, category_ids, decode_from
-    )
+    items = decode_results(path, raw)
+    if classes is not None:
+        items, out = apply_class_table(path, items, classes)
+        category_ids = CategoryIds.ONE_BASED
+        if dropped is not None:
+            for k, v in out.items():
+                dropped[k] = dropped.get(k, 0) + v
+    return check_results(path, items, gt, split, category, match_by, category_ids, decode_from)
 
 
 def rle_for_pycocotools(seg: Rle | dict) -> dict:

@@ -35,3 +35,14 @@ class ResultsError(MomavizError):
     """A results file (output of ``momaviz eval``) that is missing or malformed."""
 
     exit_code = 2
+
+
+class OutputError(MomavizError):
+    """An output that cannot be written: the disk is full, a folder where a file should be, no
+    permission. Nothing half-written is left behind. ``reason``: the why, in words."""
+
+    exit_code = 1
+
+    def __init__(self, message: str, reason: str = "") -> None:
+        super().__init__(message)
+        self.reason = reason

@@ -28,7 +28,7 @@ import numpy as np
 from pycocotools import mask as mask_utils
 
 from . import __version__
-from .dataset import MANIFEST, GroundTruthHead, read_coco_file, split_dir
+from .dataset import MANIFEST, GroundTruthHead, read_coco_file, split_dir, with_taxonomy_ids
 from .detections import Result, Rle, gc_paused, rle_for_pycocotools
 from .errors import DatasetError, UsageError
 from .io import sha256_file
@@ -38,6 +38,7 @@ from .results import (
     SCHEMA_VERSION,
     BootstrapInfo,
     CategoryResult,
+    ClassNamesRef,
     DatasetRef,
     FileRef,
     InputWarning,
@@ -109,9 +110,10 @@ def _quiet() -> contextlib.AbstractContextManager:
 
 
 def _gt_dict(gt: dict | Path, category: Category) -> dict:
-    """Ground truth as a dict with the taxonomy's named category list (hotcoco warns without names)."""
+    """Ground truth as a dict with the taxonomy's ids (remapped by class name where the file's
+    ``categories`` give them other ids) and named category list (hotcoco warns without names)."""
     if isinstance(gt, Path):
-        gt = read_coco_file(gt)
+        gt = with_taxonomy_ids(read_coco_file(gt), category, gt)
     return {**gt, "categories": [{"id": i + 1, "name": n} for i, n in enumerate(CLASSES[category])]}
 
 
@@ -191,7 +193,7 @@ def run_engine(
         cache = cache if cache is not None else EngineCache()
         if cache.gt is None:
             try:
-                if isinstance(gt, Path) and head is not None and head.named:
+                if isinstance(gt, Path) and head is not None and head.named and head.class_ids.remap is None:
                     cache.gt = lib.COCO(str(gt))  # hotcoco parses the file itself (faster than Python)
                 else:
                     cache.gt = lib.COCO(_gt_dict(gt, category))
@@ -296,6 +298,42 @@ def _no_detections(gt: dict, category: Category) -> ClassCurves:
 
 def _r(v: float | None) -> float | None:
     return None if v is None else round(float(v), 12)
+
+
+def drop_classes(curves: ClassCurves, classes: Sequence[int]) -> ClassCurves:
+    """``curves`` with ``classes`` (0-based) not evaluated: no AP, no curve, no ground truth counted,
+    left out of "All" and of the bootstrap's resamples. COCO scores each class on its own, so the
+    other classes' numbers are those of the full evaluation."""
+    for c in classes:
+        curves.ap[c] = curves.ap50[c] = curves.ap75[c] = None
+        curves.precision[c] = -1.0
+        curves.scores[c] = -1.0
+        curves.tp[c] = curves.fp[c] = curves.n_gt[c] = 0
+        if curves.records is not None:
+            curves.records.n_gt[:, c] = 0
+    return curves
+
+
+def class_names_ref(predictions: Predictions, splits: Sequence[Split]) -> ClassNamesRef | None:
+    """The provenance of a model's own class list (``--class-names``), or ``None`` without one."""
+    mc = predictions.class_names
+    if mc is None:
+        return None
+    dropped: dict[str, dict[str, dict[str, int]]] = {}
+    for (s, c), d in predictions.dropped.items():
+        if s in splits:
+            dropped.setdefault(s.value, {})[c.value] = dict(sorted(d.items()))
+    return ClassNamesRef(
+        path=str(mc.path),
+        sha256=sha256_file(mc.path),
+        mapping={c.value: t.mapping(c) for c, t in predictions.tables.items()},
+        dropped=dropped,
+        not_evaluated={
+            c.value: [CLASSES[c][i] for i in t.missing]
+            for c, t in predictions.tables.items()
+            if t.missing and any((s, c) in predictions for s in splits)
+        },
+    )
 
 
 def category_result(
@@ -418,6 +456,10 @@ def evaluate(
         splits={},
         not_evaluated=[],
     )
+    ref = class_names_ref(predictions, req.splits)
+    if ref is not None:
+        doc.provenance.class_names = ref
+    remapped: dict[str, dict[str, dict[str, str]]] = {}
     jobs: list[_Job] = []
     for split in req.splits:
         if not split_dir(root, split).is_dir():
@@ -425,6 +467,10 @@ def evaluate(
         sblock: SplitResult | None = None
         for c in req.categories:
             head = heads.get(split, c)
+            if head.class_ids.remap is not None:
+                remapped.setdefault(split.value, {})[c.value] = {
+                    str(a): CLASSES[c][b - 1] for a, b in head.class_ids.remap
+                }
             if sblock is None:
                 sblock = SplitResult(images=len(head.image_ids))
             entries = predictions.get(split, c)
@@ -434,6 +480,9 @@ def evaluate(
                 continue
             job = _Job(split, c, head, CategoryResult())
             setattr(sblock, c.value, job.block)
+            for i in predictions.not_evaluated_classes(c):
+                doc.not_evaluated.append(NotEvaluated(split.value, c.value, None, "the model's class list "
+                                                      "has no such class", class_name=CLASSES[c][i]))  # fmt: skip
             full = None
             if predictions.for_iou(split, c, "bbox") is predictions.for_iou(split, c, "segm"):
                 with gc_paused():
@@ -485,14 +534,25 @@ def evaluate(
                     len(dets),
                     req.engine,
                 )
+                drop_classes(curves, predictions.not_evaluated_classes(job.category))
                 n_det = np.bincount([d.category_id - 1 for d in dets], minlength=k).tolist()
                 result = category_result(
                     curves, job.category, n_det, req.protocol, req.bootstrap, req.bootstrap_seed
                 )
                 setattr(job.block, t, result)
-    warned = [f for f in heads.warnings if f.split in req.splits]
+    if remapped:
+        doc.provenance.ground_truth_class_ids = remapped
+    warned = [InputWarning(f.file, f.kind.value, f.count, f.message) for f in heads.warnings
+              if f.split in req.splits]  # fmt: skip
+    for (s, c), d in predictions.dropped.items():
+        if s in req.splits:
+            top = ", ".join(f"{n} {k}" for n, k in sorted(d.items(), key=lambda x: (-x[1], x[0]))[:5])
+            more = ", ..." if len(d) > 5 else ""
+            warned.append(InputWarning(str(predictions.files[(s, c)]), "classes_dropped", sum(d.values()),
+                                       f"entries of classes that are not {c.value} classes were left out "
+                                       f"({top}{more})"))  # fmt: skip
     if warned:
-        doc.warnings = [InputWarning(f.file, f.kind.value, f.count, f.message) for f in warned]
+        doc.warnings = warned
     if req.bootstrap:
         doc.bootstrap = BootstrapInfo(
             req.bootstrap, req.bootstrap_seed, 0.95, "images of the split, with replacement"

@@ -9,21 +9,31 @@
   by ``/labels/``); one category per dataset (``--category``); polygons go back to COCO with their
   areas and boxes. The other two categories' files list the images with no annotations.
 
+- **LabelMe** scenes: a folder of LabelMe JSON files (one per photo) and their images. Polygon
+  shapes are instances, pieces sharing a ``group_id`` and a label are one instance, rectangles are
+  4-point polygons; points, lines and circles are skipped and counted. The class decides the
+  category (class names are unique across the three).
+
 Class names are matched after the obvious normalisation (case, spaces, hyphens: ``Adducted Thumb``
 and ``prismatic-4-finger`` are ``adducted_thumb`` and ``prismatic_4_finger``), which is reported, or
-through a class map (``{"their name": "our name"}``). An unknown class, an image without a file or
-an annotation on no image is one line naming the file and entry; the result is validated by
-``validate``'s rules before it is renamed into place, so nothing half-written or invalid is left.
-``dataset.json`` records where every file came from (path and sha256).
+through a class map (``{"their name": "our name"}``, or ``null`` to leave a class out). An unknown
+class is refused, or with ``OtherClasses.DROP`` left out and counted per class (a real dataset's
+classes that are not MOMA's); images left without annotations stay unless ``drop_empty_images``.
+An image without a file or an annotation on no image is one line naming the file and entry; image
+ids under 1 are renumbered 1.. (recorded). The result is validated by ``validate``'s rules before
+it is renamed into place, so nothing half-written or invalid is left. ``dataset.json`` records
+where every file came from (path and sha256), the renamings and what was left out.
 """
 
 from __future__ import annotations
 
+import base64
+import binascii
 import logging
 import os
-import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from enum import StrEnum
 from pathlib import Path
 
 import numpy as np
@@ -42,41 +52,69 @@ log = logging.getLogger(__name__)
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
 
 
-def normalise(name: str) -> str:
-    return re.sub(r"[\s\-]+", "_", name.strip().lower())
+class OtherClasses(StrEnum):
+    """What an import does with a class that is not MOMA's: refuse the file, or drop its annotations."""
+
+    REFUSE = "refuse"
+    DROP = "drop"
+
+
+@dataclass(frozen=True)
+class ImportOptions:
+    """How an import treats its source: ``class_map`` (their name -> ours, ``None``: leave it out),
+    ``other_classes`` (a class that is not MOMA's: refuse or drop), ``drop_empty_images`` (images
+    left without annotations), and how images are placed (``link``) and an existing OUT (``overwrite``)."""
+
+    class_map: dict[str, str | None] = field(default_factory=dict)
+    other_classes: OtherClasses = OtherClasses.REFUSE
+    drop_empty_images: bool = False
+    link: LinkMode = LinkMode.AUTO
+    overwrite: bool = False
 
 
 @dataclass
 class ClassMapper:
-    """Their class names -> (category, 0-based class); ``normalised`` records what was renamed."""
+    """Their class names -> (category, 0-based class), or ``None`` for a class left out;
+    ``normalised`` records what was renamed, ``left_out`` the names left out."""
 
-    explicit: dict[str, str] = field(default_factory=dict)
+    explicit: dict[str, str | None] = field(default_factory=dict)
+    other_classes: OtherClasses = OtherClasses.REFUSE
     normalised: dict[str, str] = field(default_factory=dict)
+    left_out: set[str] = field(default_factory=set)
 
-    def __call__(self, name: str, where: str, category: Category | None = None) -> tuple[Category, int]:
-        ours = self.explicit.get(name)
-        if ours is None:
-            ours = normalise(name)
-            if ours != name:
-                self.normalised[name] = ours
+    def __call__(
+        self, name: str, where: str, category: Category | None = None
+    ) -> tuple[Category, int] | None:
+        if name in self.explicit and self.explicit[name] is None:
+            self.left_out.add(name)
+            return None
+        ours = self.explicit.get(name) or name
+        found = taxonomy.find_class(ours, category)
+        if found is not None:
+            if CLASSES[found[0]][found[1]] != name:
+                self.normalised[name] = CLASSES[found[0]][found[1]]
+            return found
+        if self.other_classes is OtherClasses.DROP:
+            self.left_out.add(name)
+            return None
         cats = (category,) if category is not None else CATEGORIES
-        for c in cats:
-            if ours in CLASSES[c]:
-                return c, CLASSES[c].index(ours)
         known = ", ".join(n for c in cats for n in CLASSES[c])
         raise DatasetError(
-            f"{where}: class {name!r} is not in the taxonomy ({known}); map it with --class-map"
+            f"{where}: class {name!r} is not in the taxonomy ({known}); map it with --class-map, "
+            "or keep MOMA's classes only with --other-classes drop"
         )
 
 
-def read_class_map(path: Path | None) -> dict[str, str]:
+def read_class_map(path: Path | None) -> dict[str, str | None]:
     if path is None:
         return {}
     data = read_json(path, DatasetError, "class map")
     if not isinstance(data, dict) or not all(
-        isinstance(k, str) and isinstance(v, str) for k, v in data.items()
+        isinstance(k, str) and (v is None or isinstance(v, str)) for k, v in data.items()
     ):
-        raise DatasetError(f'{path}: a class map is a JSON object of names, {{"their name": "our name"}}')
+        raise DatasetError(
+            f'{path}: a class map is a JSON object of names, {{"their name": "our name"}} (null: leave it out)'
+        )
     return data
 
 
@@ -91,11 +129,57 @@ class SplitSource:
 
 @dataclass
 class ImportReport:
+    """What an import wrote: per split its images and instances per category, and what it left out
+    (annotations per their class name, images without annotations, shapes per kind)."""
+
     out: Path
     images: dict[Split, int] = field(default_factory=dict)
     instances: dict[Split, dict[str, int]] = field(default_factory=dict)
     normalised: dict[str, str] = field(default_factory=dict)
     warnings: int = 0
+    left_out: dict[Split, dict[str, int]] = field(default_factory=dict)  # their class -> annotations
+    empty_images_dropped: dict[Split, int] = field(default_factory=dict)
+    shapes_skipped: dict[Split, dict[str, int]] = field(default_factory=dict)  # LabelMe: kind -> count
+    renumbered_images: dict[Split, dict[str, int]] = field(default_factory=dict)  # old id -> new id
+
+    def left_out_json(self) -> dict:
+        """The manifest's record of what was left out (only what is not empty)."""
+        out: dict = {}
+        for key, per in (("annotations_of_other_classes", self.left_out), ("empty_images", self.empty_images_dropped),
+                         ("shapes", self.shapes_skipped), ("renumbered_image_ids", self.renumbered_images)):  # fmt: skip
+            kept = {s.value: v for s, v in per.items() if v}
+            if kept:
+                out[key] = kept
+        return out
+
+
+@dataclass
+class Prepared:
+    """One split, read and mapped, ready to write: COCO image entries, annotations per category
+    (taxonomy ids, no ``id`` yet), and each image id's source file."""
+
+    split: Split
+    images: list[dict]
+    anns: dict[Category, list[dict]]
+    sources: dict[int, Path]
+    owned: frozenset[Path] = frozenset()  # sources this import made (embedded imageData): copied
+
+    def settle(self, report: ImportReport, drop_empty: bool) -> Prepared:
+        """Image ids under 1 renumbered 1.. in id order (COCO engines read id 0 as "none"), and,
+        with ``drop_empty``, the images without annotations left out; both counted in ``report``."""
+        if drop_empty:
+            used = {a["image_id"] for v in self.anns.values() for a in v}
+            kept = [im for im in self.images if im["id"] in used]
+            report.empty_images_dropped[self.split] = len(self.images) - len(kept)
+            self.images = kept
+        self.images.sort(key=lambda im: im["id"])
+        if any(im["id"] < 1 for im in self.images):
+            new = {im["id"]: i for i, im in enumerate(self.images, 1)}
+            self.images = [{**im, "id": new[im["id"]]} for im in self.images]
+            self.anns = {c: [{**a, "image_id": new[a["image_id"]]} for a in v] for c, v in self.anns.items()}
+            self.sources = {new[i]: p for i, p in self.sources.items() if i in new}
+            report.renumbered_images[self.split] = {str(k): v for k, v in new.items()}
+        return self
 
 
 def _image_file(folder: Path, name: str, where: str) -> Path:
@@ -140,27 +224,35 @@ def _completed(a: dict, h: int, w: int) -> dict:
     return a
 
 
-def _write_split(
-    tmp: Path,
-    split: Split,
-    images: list[dict],
-    anns: dict[Category, list[dict]],
-    sources: dict[int, Path],
-    link: LinkMode,
-    progress: Callable[[int], None] | None,
-) -> None:
-    (tmp / split.value / "images").mkdir(parents=True)
-    for im in images:
-        place(sources[im["id"]], tmp / split.value / "images" / im["file_name"], link)
+def _write_split(tmp: Path, p: Prepared, link: LinkMode, progress: Callable[[int], None] | None) -> None:
+    (tmp / p.split.value / "images").mkdir(parents=True)
+    for im in p.images:
+        src = p.sources[im["id"]]
+        place(
+            src, tmp / p.split.value / "images" / im["file_name"], LinkMode.COPY if src in p.owned else link
+        )
         if progress:
             progress(1)
     for c in CATEGORIES:
-        for i, a in enumerate(anns[c]):
+        for i, a in enumerate(p.anns[c]):
             a["id"] = i + 1
         write_json_atomic(
-            annotation_path(tmp, split, c),
-            {"images": images, "annotations": anns[c], "categories": taxonomy.coco_categories(c)},
+            annotation_path(tmp, p.split, c),
+            {"images": p.images, "annotations": p.anns[c], "categories": taxonomy.coco_categories(c)},
         )
+
+
+def _write(out: Path, prepared: list[Prepared], report: ImportReport, mapper: ClassMapper,
+           opts: ImportOptions, provenance: dict, progress: Callable[[int], None] | None) -> ImportReport:  # fmt: skip
+    """Settle and write every split into a temporary folder, validate it (``validate``'s rules),
+    write the manifest, and rename it onto ``out``."""
+    prepared = [p.settle(report, opts.drop_empty_images) for p in prepared]
+    with atomic_dir(out, opts.overwrite) as tmp:
+        for p in prepared:
+            _write_split(tmp, p, opts.link, progress)
+        report.normalised = dict(mapper.normalised)
+        _finish(tmp, [p.split for p in prepared], report, provenance)
+    return report
 
 
 def _finish(tmp: Path, splits: list[Split], report: ImportReport, provenance: dict) -> None:
@@ -183,22 +275,41 @@ def _finish(tmp: Path, splits: list[Split], report: ImportReport, provenance: di
         "format_version": FORMAT_VERSION,
         "taxonomy": taxonomy.as_dict(),
         "splits": stats,
-        "import": {"momaviz_version": __version__, **provenance, "renamed_classes": report.normalised},
+        "import": {
+            "momaviz_version": __version__,
+            **provenance,
+            "renamed_classes": report.normalised,
+            "left_out": report.left_out_json(),
+        },  # fmt: skip
     }
     write_json_atomic(tmp / MANIFEST, manifest, indent=1)
+
+
+def _count(per: dict[str, int], name: str) -> None:
+    per[name] = per.get(name, 0) + 1
+
+
+def _find_image(folder: Path, name: str, where: str) -> Path:
+    """``folder/name``, else ``folder/<its file name>`` (labelme2coco writes ``JPEGImages/x.jpg``:
+    the folder given may be the dataset's or its images')."""
+    p = folder / name
+    if p.is_file():
+        return p
+    q = folder / Path(name).name
+    if q.is_file():
+        return q
+    raise DatasetError(f"{where}: image file {p} not found")
 
 
 def import_coco(
     out: str | Path,
     sources: list[SplitSource],
-    class_map: dict[str, str] | None = None,
-    link: LinkMode = LinkMode.AUTO,
-    overwrite: bool = False,
+    opts: ImportOptions | None = None,
     progress: Callable[[int], None] | None = None,
 ) -> ImportReport:
     """COCO instances files (any mix of categories) + image folders -> a MOMA dataset at ``out``."""
-    out = Path(out)
-    mapper = ClassMapper(class_map or {})
+    out, opts = Path(out), opts or ImportOptions()
+    mapper = ClassMapper(opts.class_map, opts.other_classes)
     report = ImportReport(out)
     if not sources:
         raise UsageError("give at least one --split SPLIT ANNOTATIONS.json IMAGES_DIR")
@@ -210,6 +321,7 @@ def import_coco(
         images: dict[int, dict] = {}
         files_of: dict[int, Path] = {}
         anns: dict[Category, list[dict]] = {c: [] for c in CATEGORIES}
+        left = report.left_out.setdefault(src.split, {})
         for f in src.files:
             data = read_json(f, DatasetError, "COCO annotation file")
             if not isinstance(data, dict) or not all(
@@ -218,7 +330,8 @@ def import_coco(
                 raise DatasetError(
                     f"{f}: not a COCO instances file (needs 'images', 'annotations', 'categories' lists)"
                 )
-            cmap = {}
+            cmap: dict[int, tuple[Category, int] | None] = {}
+            names: dict[int, str] = {}
             for j, cat in enumerate(data["categories"]):
                 if (
                     not isinstance(cat, dict)
@@ -227,6 +340,7 @@ def import_coco(
                 ):
                     raise DatasetError(f"{f}: categories[{j}] needs an integer 'id' and a 'name'")
                 cmap[cat["id"]] = mapper(cat["name"], f"{f}: categories[{j}]")
+                names[cat["id"]] = cat["name"]
             for j, im in enumerate(data["images"]):
                 if (
                     not isinstance(im, dict)
@@ -234,7 +348,7 @@ def import_coco(
                     or not isinstance(im.get("file_name"), str)
                 ):
                     raise DatasetError(f"{f}: images[{j}] needs an integer 'id' and a 'file_name'")
-                src_file = _image_file(src.images, im["file_name"], f"{f}: images[{j}]")
+                src_file = _find_image(src.images, im["file_name"], f"{f}: images[{j}]")
                 w, h = im.get("width"), im.get("height")
                 if not (isinstance(w, int) and isinstance(h, int)):
                     w, h = _size(src_file)
@@ -253,20 +367,21 @@ def import_coco(
                     raise DatasetError(
                         f"{f}: annotations[{j}] has category id {a.get('category_id')}, not in its 'categories'"
                     )
-                c, k = cmap[a["category_id"]]
+                mapped = cmap[a["category_id"]]
+                if mapped is None:
+                    _count(left, names[a["category_id"]])
+                    continue
+                c, k = mapped
                 im = images[a["image_id"]]
                 anns[c].append(_completed({**a, "category_id": k + 1}, im["height"], im["width"]))
-        prepared.append((src, sorted(images.values(), key=lambda im: im["id"]), anns, files_of))
+        if len({im["file_name"] for im in images.values()}) != len(images):
+            raise DatasetError(f"{src.files[0]}: two images share a file name in different folders")
+        prepared.append(Prepared(src.split, list(images.values()), anns, files_of))
         prov["splits"][src.split.value] = {
             "annotations": [{"path": str(f), "sha256": sha256_file(f)} for f in src.files],
             "images": str(src.images),
         }
-    with atomic_dir(out, overwrite) as tmp:
-        for src, images_, anns, files_of in prepared:
-            _write_split(tmp, src.split, images_, anns, files_of, link, progress)
-        report.normalised = dict(mapper.normalised)
-        _finish(tmp, [p[0].split for p in prepared], report, prov)
-    return report
+    return _write(out, prepared, report, mapper, opts, prov, progress)
 
 
 # -------------------------------------------------------------------------------------------- YOLO
@@ -320,16 +435,14 @@ def import_yolo(
     data_yaml: str | Path,
     category: Category,
     split_map: dict[str, Split] | None = None,
-    class_map: dict[str, str] | None = None,
-    link: LinkMode = LinkMode.AUTO,
-    overwrite: bool = False,
+    opts: ImportOptions | None = None,
     progress: Callable[[int], None] | None = None,
 ) -> ImportReport:
     """A YOLO segment dataset of ``category`` -> a MOMA dataset (``split_map``: yaml key -> split)."""
     import cv2
     import yaml
 
-    out, data_yaml = Path(out), Path(data_yaml)
+    out, data_yaml, opts = Path(out), Path(data_yaml), opts or ImportOptions()
     if not data_yaml.is_file():
         raise DatasetError(f"{data_yaml}: data.yaml not found")
     try:
@@ -340,8 +453,8 @@ def import_yolo(
         raise DatasetError(f"{data_yaml}: not a YOLO data.yaml (no 'names')")
     names = data["names"]
     names = [names[i] for i in sorted(names)] if isinstance(names, dict) else list(names)
-    mapper = ClassMapper(class_map or {})
-    ours = [mapper(str(n), f"{data_yaml}: names[{i}]", category)[1] for i, n in enumerate(names)]
+    mapper = ClassMapper(opts.class_map, opts.other_classes)
+    ours = [mapper(str(n), f"{data_yaml}: names[{i}]", category) for i, n in enumerate(names)]
     base = Path(data.get("path") or data_yaml.parent)
     if not base.is_absolute():
         base = data_yaml.parent / base
@@ -363,6 +476,7 @@ def import_yolo(
             raise DatasetError(f"{data_yaml}: '{key}' folder {folder} not found")
         files = sorted(p for p in folder.rglob("*") if p.suffix.lower() in IMAGE_SUFFIXES)
         images, anns, sources = [], {c: [] for c in CATEGORIES}, {}
+        left = report.left_out.setdefault(split, {})
         for i, p in enumerate(files, 1):
             img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
             if img is None:
@@ -375,22 +489,164 @@ def import_yolo(
                 for ln, line in enumerate(label.read_text().splitlines(), 1):
                     if line.strip():
                         a = _yolo_polygon_annotation(line, w, h, f"{label}:{ln}", len(names))
-                        a["image_id"], a["category_id"] = i, ours[a["category_id"]] + 1
+                        mapped = ours[a["category_id"]]
+                        if mapped is None:
+                            _count(left, str(names[a["category_id"]]))
+                            continue
+                        a["image_id"], a["category_id"] = i, mapped[1] + 1
                         anns[category].append(a)
         if len({im["file_name"] for im in images}) != len(images):
             raise DatasetError(f"{folder}: two images share a file name in different subfolders")
-        prepared.append((split, images, anns, sources))
+        prepared.append(Prepared(split, images, anns, sources))
         prov["splits"][split.value] = {
             "images": str(folder),
             "yaml_key": key,
             "labels": str(_img2label(folder / "x.jpg").parent),
         }
-    with atomic_dir(out, overwrite) as tmp:
-        for split, images, anns, sources in prepared:
-            _write_split(tmp, split, images, anns, sources, link, progress)
-        report.normalised = dict(mapper.normalised)
-        _finish(tmp, [p[0] for p in prepared], report, prov)
-    return report
+    return _write(out, prepared, report, mapper, opts, prov, progress)
+
+
+# ----------------------------------------------------------------------------------------- LabelMe
+
+LABELME_SKIPPED = ("point", "points", "line", "linestrip", "circle", "mask")  # no polygon to score
+
+
+def _labelme_image(path: Path, data: dict, folder: Path, tmp_images: Path) -> Path:
+    """The image a LabelMe file annotates: ``imagePath`` beside the JSON (or the JSON's stem with an
+    image suffix), else the embedded ``imageData`` written to ``tmp_images``."""
+    ip = data.get("imagePath")
+    if isinstance(ip, str) and ip:
+        cand = (path.parent / ip.replace("\\", "/")).resolve()
+        if cand.is_file():
+            return cand
+    for sfx in IMAGE_SUFFIXES:
+        cand = path.with_suffix(sfx)
+        if cand.is_file():
+            return cand
+    raw = data.get("imageData")
+    if isinstance(raw, str) and raw:
+        try:
+            blob = base64.b64decode(raw, validate=False)
+        except (binascii.Error, ValueError):
+            raise DatasetError(f"{path}: 'imageData' is not base64") from None
+        from io import BytesIO
+
+        from PIL import Image
+
+        try:
+            with Image.open(BytesIO(blob)) as im:
+                fmt = (im.format or "PNG").lower()
+        except Exception:
+            raise DatasetError(f"{path}: 'imageData' is not an image") from None
+        sfx = ".jpg" if fmt == "jpeg" else f".{fmt}"
+        name = Path(ip).stem if isinstance(ip, str) and ip else path.stem
+        out = tmp_images / f"{name}{sfx}"
+        tmp_images.mkdir(parents=True, exist_ok=True)
+        out.write_bytes(blob)
+        return out
+    raise DatasetError(f"{path}: image {ip!r} not found beside it and no 'imageData'")
+
+
+def _labelme_instances(path: Path, data: dict, mapper: ClassMapper, category: Category | None,
+                       left: dict[str, int], skipped: dict[str, int]) -> dict[Category, list[dict]]:  # fmt: skip
+    """One LabelMe file's shapes as COCO annotations per category (taxonomy ids, no image id yet):
+    polygons and rectangles; pieces with one label and one ``group_id`` are one instance."""
+    shapes = data.get("shapes")
+    if not isinstance(shapes, list):
+        raise DatasetError(f"{path}: not a LabelMe file (no 'shapes' list)")
+    groups: dict[tuple, list[list[float]]] = {}
+    for i, sh in enumerate(shapes):
+        if (
+            not isinstance(sh, dict)
+            or not isinstance(sh.get("label"), str)
+            or not isinstance(sh.get("points"), list)
+        ):
+            raise DatasetError(f"{path}: shapes[{i}] needs a 'label' and 'points'")
+        kind = sh.get("shape_type") or "polygon"
+        if kind in LABELME_SKIPPED:
+            _count(skipped, kind)
+            continue
+        try:
+            pts = np.asarray(sh["points"], np.float64).reshape(-1, 2)
+        except (TypeError, ValueError):
+            raise DatasetError(f"{path}: shapes[{i}] points are not [[x, y], ...]") from None
+        if kind == "rectangle":
+            if len(pts) != 2:
+                raise DatasetError(f"{path}: shapes[{i}] is a rectangle with {len(pts)} points, not 2")
+            (x1, x2), (y1, y2) = sorted(pts[:, 0]), sorted(pts[:, 1])
+            pts = np.array([[x1, y1], [x2, y1], [x2, y2], [x1, y2]])
+        elif kind != "polygon":
+            raise DatasetError(f"{path}: shapes[{i}] has shape_type {kind!r}, which LabelMe does not write")
+        if len(pts) < 3:
+            raise DatasetError(
+                f"{path}: shapes[{i}] ({sh['label']!r}) has {len(pts)} points, a polygon needs 3"
+            )
+        gid = sh.get("group_id")
+        key = (sh["label"], gid) if gid is not None else (sh["label"], None, i)
+        groups.setdefault(key, []).append(pts.reshape(-1).tolist())
+    out: dict[Category, list[dict]] = {c: [] for c in CATEGORIES}
+    for key, seg in groups.items():
+        mapped = mapper(key[0], f"{path}: label {key[0]!r}", category)
+        if mapped is None:
+            _count(left, key[0])
+            continue
+        c, k = mapped
+        box, area = _box_area(seg)
+        out[c].append({"image_id": 0, "category_id": k + 1, "segmentation": seg, "area": area, "bbox": box,
+                       "iscrowd": 0})  # fmt: skip
+    return out
+
+
+def import_labelme(
+    out: str | Path,
+    folder: str | Path,
+    split: Split,
+    category: Category | None = None,
+    opts: ImportOptions | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> ImportReport:
+    """A folder of LabelMe JSON files (one per image, the image beside it or embedded) -> a MOMA
+    dataset at ``out`` with one split; ``category`` restricts the classes to one category's."""
+    import tempfile
+
+    out, folder, opts = Path(out), Path(folder), opts or ImportOptions()
+    if not folder.is_dir():
+        raise DatasetError(f"{folder}: {'is not a folder' if folder.exists() else 'folder not found'}")
+    files = sorted(folder.glob("*.json"))
+    if not files:
+        raise DatasetError(f"{folder}: no LabelMe JSON files (*.json) in it")
+    mapper = ClassMapper(opts.class_map, opts.other_classes)
+    report = ImportReport(out)
+    left = report.left_out.setdefault(split, {})
+    skipped = report.shapes_skipped.setdefault(split, {})
+    images: list[dict] = []
+    anns: dict[Category, list[dict]] = {c: [] for c in CATEGORIES}
+    sources: dict[int, Path] = {}
+    with tempfile.TemporaryDirectory(prefix=".momaviz-labelme-") as embedded:
+        for i, f in enumerate(files, 1):
+            data = read_json(f, DatasetError, "LabelMe file")
+            if not isinstance(data, dict) or "shapes" not in data:
+                raise DatasetError(f"{f}: not a LabelMe file (no 'shapes')")
+            img = _labelme_image(f, data, folder, Path(embedded))
+            w, h = _size(img)
+            jw, jh = data.get("imageWidth"), data.get("imageHeight")
+            if isinstance(jw, int) and isinstance(jh, int) and (jw, jh) != (w, h):
+                raise DatasetError(
+                    f"{f}: 'imageWidth' x 'imageHeight' is {jw}x{jh}, the image {img.name} is {w}x{h}"
+                )
+            images.append({"id": i, "file_name": img.name, "width": w, "height": h})
+            sources[i] = img
+            for c, v in _labelme_instances(f, data, mapper, category, left, skipped).items():
+                anns[c] += [{**a, "image_id": i} for a in v]
+        if len({im["file_name"] for im in images}) != len(images):
+            raise DatasetError(f"{folder}: two LabelMe files name images with the same file name")
+        prov = {"tool": "momaviz import labelme", "category": category.value if category else None,
+                "splits": {split.value: {"folder": str(folder),
+                                         "files": [{"path": str(f), "sha256": sha256_file(f)} for f in files]}}}  # fmt: skip
+        owned = frozenset(p for p in sources.values() if p.parent == Path(embedded))
+        return _write(
+            out, [Prepared(split, images, anns, sources, owned)], report, mapper, opts, prov, progress
+        )
 
 
 def parse_split_map(values: tuple[str, ...], default: dict[str, Split]) -> dict[str, Split]:

@@ -8,11 +8,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .check import check_dataset
+from .class_names import ModelClasses, read_class_names
 from .dataset import available_splits, load_split
 from .detections import CategoryIds, MatchBy
 from .errors import DatasetError, UsageError
 from .evaluate import Engine, EvalRequest, evaluate
-from .io import write_bytes_atomic, write_json_atomic
+from .io import all_or_none, dumps_json, write_files_atomic
 from .matching import match_splits
 from .predictions import GroundTruthHeads, Predictions, load_predictions, write_predictions
 from .progress import Stage, silent
@@ -102,6 +103,11 @@ def run_predict(
 # ------------------------------------------------------------------------------------------ eval
 
 
+def model_classes(path: Path | None, base: CategoryIds) -> ModelClasses | None:
+    """A model's own class list (``--class-names``), read once; ``None`` without one."""
+    return None if path is None else read_class_names(path, int(base))
+
+
 @dataclass
 class EvalJob:
     """``momaviz eval``: predictions from files (``predictions``) or from a ``checkpoint``."""
@@ -116,6 +122,7 @@ class EvalJob:
     engine: Engine = Engine.HOTCOCO
     match_by: MatchBy = MatchBy.AUTO
     category_ids: CategoryIds = CategoryIds.ONE_BASED
+    class_names: Path | None = None  # the model's own class list (data.yaml, COCO JSON, classes.txt)
     output: Path | None = None  # default: results/NAME.json
     rrd: Path | None = None
     rrd_limit: int = 20
@@ -322,6 +329,7 @@ def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
             heads,
             job.category_ids,  # type: ignore[arg-type]
             job.protocol.score_threshold,  # RLE counts decoded on the entries the protocol scores
+            model_classes(job.class_names, job.category_ids),
         )
     req = EvalRequest(
         root,
@@ -340,18 +348,25 @@ def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
         doc.timing = timing
     if job.semantic:
         doc.semantic = semantic_section(root, preds, job.splits, categories, job.protocol.operating_threshold)
-    write_results_file(job.output, doc)  # type: ignore[arg-type]
     out = EvalOutcome(doc, job.output, preds)  # type: ignore[arg-type]
-    if job.checkpoint and job.keep_predictions:
-        write_predictions(job.predictions_dir, preds)
-        out.predictions_dir = job.predictions_dir
-    if job.rrd is not None:
-        thesis_md = "\n" + build_tables([job.output], reference="thesis")  # type: ignore[list-item]
-        record_eval(
-            root, doc, preds, job.splits, job.rrd, job.rrd_limit, thesis_md, stage,
-            job.rrd_order, job.rrd_worst_by, job.rrd_errors_only, job.rrd_tab,
-        )  # fmt: skip
-        out.recording = job.rrd
+    with all_or_none() as written:  # a failed later output takes the earlier ones with it
+        write_results_file(job.output, doc)  # type: ignore[arg-type]
+        written.append(job.output)  # type: ignore[arg-type]
+        if job.checkpoint and job.keep_predictions:
+            existed = job.predictions_dir.exists()
+            if not existed:
+                written.append(job.predictions_dir)
+            paths = write_predictions(job.predictions_dir, preds)
+            written += paths if existed else []
+            out.predictions_dir = job.predictions_dir
+        if job.rrd is not None:
+            thesis_md = "\n" + build_tables([job.output], reference="thesis")  # type: ignore[list-item]
+            written.append(job.rrd)
+            record_eval(
+                root, doc, preds, job.splits, job.rrd, job.rrd_limit, thesis_md, stage,
+                job.rrd_order, job.rrd_worst_by, job.rrd_errors_only, job.rrd_tab,
+            )  # fmt: skip
+            out.recording = job.rrd
     return out
 
 
@@ -372,6 +387,7 @@ class CompareJob:
     engine: Engine = Engine.HOTCOCO
     match_by: MatchBy = MatchBy.AUTO
     category_ids: CategoryIds = CategoryIds.ONE_BASED
+    class_names: tuple[Path, ...] = ()  # none, one for every model, or one per model
     limit: int = 20  # images per split
     order: Order = Order.DISAGREE
     order_by: tuple[Category, ...] = CATEGORIES
@@ -388,6 +404,12 @@ class CompareJob:
                 f"give one --name per --predictions: {len(self.names)} names, {len(self.predictions)} models"
             )
         self.names = tuple(self.names) or tuple(p.name for p in self.predictions)
+        self.class_names = tuple(Path(p) for p in self.class_names)
+        if len(self.class_names) > 1 and len(self.class_names) != len(self.predictions):
+            raise UsageError(
+                f"give one --class-names for every model or one per --predictions: "
+                f"{len(self.class_names)} lists, {len(self.predictions)} models"
+            )
         dup = sorted({n for n in self.names if self.names.count(n) > 1})
         if dup:
             raise UsageError(f"two models named {dup[0]!r}: give each a --name")
@@ -418,7 +440,8 @@ def run_compare(job: CompareJob, stage: Stage = silent) -> CompareOutcome:
     for s in job.splits:
         heads.validate(s)
     docs, preds = [], []
-    for name, d in zip(job.names, job.predictions, strict=True):
+    lists = job.class_names * len(job.predictions) if len(job.class_names) == 1 else job.class_names
+    for i, (name, d) in enumerate(zip(job.names, job.predictions, strict=True)):
         p = load_predictions(
             root,
             d,
@@ -428,6 +451,7 @@ def run_compare(job: CompareJob, stage: Stage = silent) -> CompareOutcome:
             heads,
             job.category_ids,
             job.protocol.score_threshold,  # type: ignore[arg-type]
+            model_classes(lists[i] if lists else None, job.category_ids),
         )
         bar = stage(f"eval {name}", len(job.splits) * len(CATEGORIES) * 2)
         req = EvalRequest(root, name, job.splits, CATEGORIES, job.protocol, job.engine)
@@ -457,6 +481,7 @@ class AnalysisJob:
     max_grasps: int = 8
     match_by: MatchBy = MatchBy.AUTO
     category_ids: CategoryIds = CategoryIds.ONE_BASED
+    class_names: Path | None = None  # the model's own class list
     device: str = "cpu"
     rrd: Path | None = None
     rrd_limit: int = 20
@@ -501,6 +526,7 @@ def run_analysis(job: AnalysisJob, stage: Stage = silent) -> AnalysisOutcome:
             job.match_by,
             heads,
             job.category_ids,  # type: ignore[arg-type]
+            class_names=model_classes(job.class_names, job.category_ids),
         )
     from .analyze import analyze
 
@@ -511,16 +537,18 @@ def run_analysis(job: AnalysisJob, stage: Stage = silent) -> AnalysisOutcome:
     )
     md = analysis_markdown(doc, job.name)  # type: ignore[arg-type]
     out = AnalysisOutcome(doc, md)
-    if job.rrd is not None:
-        from .record import record_analysis
+    md_path = job.output.with_suffix(".md")
+    with all_or_none() as written:  # the recording goes with the report it shows
+        if job.rrd is not None:
+            from .record import record_analysis
 
-        record_analysis(job.rrd, root, doc, md, job.splits)
-        for sb in doc["splits"].values():
-            sb.get("grasp_menu", {}).pop("menus", None)
-        out.outputs.append(job.rrd)
-    write_json_atomic(job.output, doc, indent=1)
-    write_bytes_atomic(job.output.with_suffix(".md"), md.encode())
-    out.outputs[:0] = [job.output, job.output.with_suffix(".md")]
+            written.append(job.rrd)
+            record_analysis(job.rrd, root, doc, md, job.splits)
+            for sb in doc["splits"].values():
+                sb.get("grasp_menu", {}).pop("menus", None)
+            out.outputs.append(job.rrd)
+        write_files_atomic({job.output: (dumps_json(doc, 1) + "\n").encode(), md_path: md.encode()})
+    out.outputs[:0] = [job.output, md_path]
     return out
 
 

@@ -13,10 +13,11 @@ from pathlib import Path
 
 import msgspec
 
+from .class_names import ClassTable, ModelClasses
 from .dataset import GroundTruthHead, annotation_path
 from .detections import CategoryIds, MatchBy, Result, gc_paused, read_results
 from .errors import DatasetError, PredictionsError
-from .io import sha256_file, write_json_atomic
+from .io import dumps_json, sha256_file, write_files_atomic
 from .taxonomy import Category, Split
 from .validate import CocoFile, Finding, Severity, refusal, validate_split
 
@@ -70,6 +71,14 @@ class Predictions:
     from_files: bool = False
     match_by: MatchBy = MatchBy.AUTO  # how the files' entries were matched to images
     category_ids: CategoryIds = CategoryIds.ONE_BASED  # the files' first class id
+    class_names: ModelClasses | None = None  # the model's own class list (--class-names)
+    tables: dict[Category, ClassTable] = field(default_factory=dict)  # its view per category
+    dropped: dict[Key, dict[str, int]] = field(default_factory=dict)  # entries of other classes, per name
+
+    def not_evaluated_classes(self, category: Category) -> tuple[int, ...]:
+        """0-based classes of ``category`` the model's class list lacks (never scored)."""
+        table = self.tables.get(category)
+        return table.missing if table is not None else ()
 
     def get(self, split: Split, category: Category) -> list[Result] | None:
         """The entries (for a box + mask pair: box entries, with their masks where the two files
@@ -93,11 +102,20 @@ class Predictions:
         return tuple(c for c in Category if any(k[1] is c for k in self.entries))
 
 
+def _file(p: Path) -> bool:
+    """Whether ``p`` is a file; something else there (a folder) is a one-line error, not "none"."""
+    if p.is_file():
+        return True
+    if p.exists():
+        raise PredictionsError(f"{p}: is a folder (or not a regular file), not a COCO results file")
+    return False
+
+
 def predictions_file(pred_dir: Path, split: Split, category: Category) -> Path | None:
     """``PRED_DIR/<split>/<category>.json``; the split folder may use either spelling."""
     for name in (split.value, split.display):
         p = Path(pred_dir) / name / f"{category.value}.json"
-        if p.is_file():
+        if _file(p):
             return p
     return None
 
@@ -109,7 +127,7 @@ def paired_files(pred_dir: Path, split: Split, category: Category) -> tuple[Path
     """``<category>.bbox.json`` and ``<category>.segm.json`` (both, or ``None``)."""
     for name in (split.value, split.display):
         b, m = (Path(pred_dir) / name / f"{category.value}{sfx}" for sfx in PAIR_SUFFIXES)
-        if b.is_file() and m.is_file():
+        if _file(b) and _file(m):
             return b, m
     return None
 
@@ -137,16 +155,22 @@ def load_predictions(
     heads: GroundTruthHeads | None = None,
     category_ids: CategoryIds = CategoryIds.ONE_BASED,
     decode_from: float = 0.0,
+    class_names: ModelClasses | None = None,
 ) -> Predictions:
     """Read and check the predictions files of ``pred_dir`` that exist for ``splits`` x ``categories``
     (``match_by``: how entries find their image; ``category_ids``: 0 for 0-based files;
-    ``decode_from``: the lowest score whose RLE counts are decoded, i.e. the lowest scored)."""
+    ``decode_from``: the lowest score whose RLE counts are decoded, i.e. the lowest scored;
+    ``class_names``: the model's own class list, its ids mapped to classes by name)."""
     pred_dir = Path(pred_dir)
     if not pred_dir.is_dir():
-        raise PredictionsError(f"{pred_dir}: predictions folder not found")
+        what = "is not a folder" if pred_dir.exists() else "predictions folder not found"
+        raise PredictionsError(f"{pred_dir}: {what}")
     heads = heads or GroundTruthHeads(root)
     out = Predictions(from_files=True, match_by=MatchBy(match_by), category_ids=CategoryIds(category_ids))
     cats = tuple(categories)
+    if class_names is not None:
+        out.class_names = class_names
+        out.tables = {c: class_names.table(c) for c in cats}
     for s in splits:
         for c in cats:
             f = predictions_file(pred_dir, s, c)
@@ -154,11 +178,15 @@ def load_predictions(
             if f is None and pair is None:
                 continue
             read = [f] if f is not None else list(pair)  # type: ignore[arg-type]
+            dropped: dict[str, int] = {}
             with gc_paused():
                 loaded = [
-                    read_results(p, heads.get(s, c), s, c, out.match_by, out.category_ids, decode_from)
-                    for p in read
-                ]
+                    read_results(p, heads.get(s, c), s, c, out.match_by, out.category_ids, decode_from,
+                                 out.tables.get(c), dropped if j == 0 else None)
+                    for j, p in enumerate(read)
+                ]  # fmt: skip
+            if dropped:
+                out.dropped[(s, c)] = dropped
             out.files[(s, c)] = read[0]
             if pair is None:
                 out.entries[(s, c)] = loaded[0]
@@ -190,9 +218,9 @@ def file_refs(preds: Predictions) -> dict[str, dict[str, dict[str, object]]]:
 
 def write_predictions(pred_dir: str | Path, preds: Predictions) -> list[Path]:
     """``PRED_DIR/<split>/<category>.json`` (COCO results), one file per (split, category)."""
-    paths = []
-    for (s, c), res in preds.entries.items():
-        p = Path(pred_dir) / s.value / f"{c.value}.json"
-        write_json_atomic(p, msgspec.to_builtins(res))
-        paths.append(p)
-    return paths
+    files = {
+        Path(pred_dir) / s.value / f"{c.value}.json": (dumps_json(msgspec.to_builtins(res)) + "\n").encode()
+        for (s, c), res in preds.entries.items()
+    }
+    write_files_atomic(files)  # all or none: a full disk leaves no partial predictions folder
+    return list(files)

@@ -137,18 +137,33 @@ class DatasetRef(msgspec.Struct):
     manifest_sha256: str | None
 
 
+class ClassNamesRef(msgspec.Struct):
+    """The model's own class list (``--class-names``): its ids mapped to classes by name."""
+
+    path: str
+    sha256: str
+    mapping: dict[str, dict[str, str]]  # category -> {"id 'name'": class} (ids not listed: dropped)
+    dropped: dict[str, dict[str, dict[str, int]]]  # split -> category -> {their name: entries left out}
+    not_evaluated: dict[str, list[str]]  # category -> the classes the list lacks
+
+
 class Provenance(msgspec.Struct):
     momaviz_version: str
     engine: str
     dataset: DatasetRef
     predictions: dict[str, dict[str, FileRef]]  # split -> category -> file
+    class_names: ClassNamesRef | UnsetType = UNSET
+    # split -> category -> {the file's id: the class its name gives}, where the ground truth's
+    # 'categories' give the taxonomy's classes other ids (scored by name)
+    ground_truth_class_ids: dict[str, dict[str, dict[str, str]]] | UnsetType = UNSET
 
 
-class NotEvaluated(msgspec.Struct):
+class NotEvaluated(msgspec.Struct, omit_defaults=True):
     split: str
     category: str
     iou_type: str | None
     reason: str
+    class_name: str | UnsetType = UNSET  # one class of the category (the others were scored)
 
 
 class InputWarning(msgspec.Struct):

@@ -5,6 +5,7 @@ COCO category ids are 1-based, YOLO class ids 0-based; both follow the class ord
 
 from __future__ import annotations
 
+import re
 from enum import StrEnum
 
 from .errors import UsageError
@@ -112,6 +113,22 @@ def coco_categories(category: Category) -> list[dict]:
     return [
         {"id": i + 1, "name": n, "supercategory": category.value} for i, n in enumerate(CLASSES[category])
     ]
+
+
+def normalise_name(name: str) -> str:
+    """A class name as the taxonomy spells it: lower case, runs of spaces and hyphens as ``_``
+    (``Adducted Thumb`` and ``prismatic-4-finger`` are ``adducted_thumb``, ``prismatic_4_finger``)."""
+    return re.sub(r"[\s\-]+", "_", name.strip().lower())
+
+
+def find_class(name: str, category: Category | None = None) -> tuple[Category, int] | None:
+    """(category, 0-based class) of ``name`` after ``normalise_name``, among ``category``'s classes
+    or all three categories' (class names are unique across them); ``None`` if no class has it."""
+    key = normalise_name(name)
+    for c in (category,) if category is not None else CATEGORIES:
+        if key in CLASSES[c]:
+            return c, CLASSES[c].index(key)
+    return None
 
 
 def as_dict() -> dict:

@@ -26,7 +26,7 @@ from pathlib import Path
 import msgspec
 import numpy as np
 
-from .dataset import GroundTruthHead, annotation_path, read_coco_file
+from .dataset import GroundTruthHead, annotation_path, class_ids_of, read_coco_file
 from .errors import DatasetError
 from .io import gc_paused
 from .rle import decode_runs as _decode_runs
@@ -56,6 +56,8 @@ class FindingKind(StrEnum):
     MALFORMED_RLE = "malformed_rle"
     DEGENERATE_POLYGON = "degenerate_polygon"
     UNKNOWN_CATEGORY = "unknown_category"
+    UNKNOWN_CLASS_NAME = "unknown_class_name"
+    CLASSES_REMAPPED = "classes_remapped"
     OUT_OF_BOUNDS = "out_of_bounds"
     BOX_MISMATCH = "box_mismatch"
     CROWD_REGION = "crowd_region"
@@ -77,6 +79,7 @@ WARNING_KINDS = frozenset(
         FindingKind.REGION_OUTSIDE_OBJECTS,
         FindingKind.OBJECT_WITHOUT_GRASP_TYPES,
         FindingKind.UNANNOTATED_IMAGE,
+        FindingKind.CLASSES_REMAPPED,
     }
 )
 
@@ -304,6 +307,12 @@ def validate_coco_file(path: Path, category: Category, split: Split, rel: str | 
 
     ims, anns = data.images, data.annotations
     k = len(CLASSES[category])
+    class_ids = class_ids_of([(c.id, c.name) for c in data.categories], category)
+    for problem in class_ids.problems:
+        add(FindingKind.UNKNOWN_CLASS_NAME, problem)
+    if class_ids.remap is not None:
+        add(FindingKind.CLASSES_REMAPPED, "'categories' give the taxonomy's classes other ids "
+            f"({class_ids.describe(category)}): annotations are scored by their class names")  # fmt: skip
     img_ids = np.fromiter((im.id for im in ims), np.int64, len(ims))
     widths = np.fromiter((im.width for im in ims), np.int64, len(ims))
     heights = np.fromiter((im.height for im in ims), np.int64, len(ims))
@@ -317,8 +326,9 @@ def validate_coco_file(path: Path, category: Category, split: Split, rel: str | 
     crowd = np.zeros(n, bool)
     n_gt = [0] * k
     if n:
-        ids, iid, cid, isc = (np.fromiter(map(attrgetter(f), anns), np.int64, n)
-                              for f in ("id", "image_id", "category_id", "iscrowd"))  # fmt: skip
+        ids, iid, raw_cid, isc = (np.fromiter(map(attrgetter(f), anns), np.int64, n)
+                                  for f in ("id", "image_id", "category_id", "iscrowd"))  # fmt: skip
+        cid = class_ids.lookup(raw_cid)  # the taxonomy's ids (0: not in the file's names)
         no_crowd_key = isc == -1
         crowd = isc == 1
         uniq, cnt = np.unique(ids, return_counts=True)
@@ -341,8 +351,12 @@ def validate_coco_file(path: Path, category: Category, split: Split, rel: str | 
         each(
             FindingKind.UNKNOWN_IMAGE_ID, ~known, lambda j: f"image id {anns[j].image_id} is not in 'images'"
         )
-        each(FindingKind.UNKNOWN_CATEGORY, (cid < 1) | (cid > k),
-             lambda j: f"category id {anns[j].category_id} is not a {category.value} class (expected 1..{k})")  # fmt: skip
+        if class_ids.remap is None:
+            each(FindingKind.UNKNOWN_CATEGORY, (cid < 1) | (cid > k),
+                 lambda j: f"category id {anns[j].category_id} is not a {category.value} class (expected 1..{k})")  # fmt: skip
+        else:
+            each(FindingKind.UNKNOWN_CATEGORY, cid == 0,
+                 lambda j: f"category id {anns[j].category_id} is not in the file's 'categories'")  # fmt: skip
         W = np.where(known, widths[row], 0)
         H = np.where(known, heights[row], 0)
         # segmentation
@@ -463,6 +477,7 @@ def validate_coco_file(path: Path, category: Category, split: Split, rel: str | 
         n_gt=tuple(n_gt),
         has_crowd=bool(crowd.any()),
         named=all(c.name for c in data.categories),
+        class_ids=class_ids,
     )
     sizes = {im.id: (im.width, im.height) for im in ims}
     return CocoFile(head, out, sizes)

@@ -157,3 +157,145 @@ def test_refusals_are_one_line_and_leave_nothing(tiny_root, tmp_path):
     code, _, err = run_cli("import", "coco", out, "--split", "val-s1", src, tiny_root / "val-s1" / "images")
     assert_one_line_error(code, err, 2, "does not pass check", "fewer than 3 points")
     assert not out.exists() and not list(tmp_path.glob(".m*"))
+
+
+# ------------------------------------------------------------------ real data: LabelMe and labelme2coco
+
+FIXTURES = Path(__file__).parent / "fixtures"
+SCENES = FIXTURES / "labelme-scenes"  # LabelMe JSON written by labelme 6.3.1 (see its README)
+SCENES_COCO = FIXTURES / "labelme-scenes-coco"  # labelme2coco.py's output of the same folder
+
+
+def _polygons(root: Path) -> dict:
+    """category -> sorted (image file, class, polygons) of a MOMA dataset's Test-I."""
+    out = {}
+    for c in CATEGORIES:
+        d = json.loads((root / "test-i" / "annotations" / f"{c.value}.json").read_text())
+        name = {im["id"]: im["file_name"] for im in d["images"]}
+        out[c.value] = sorted(
+            (name[a["image_id"]], a["category_id"], a["segmentation"]) for a in d["annotations"]
+        )
+    return out
+
+
+def test_labelme_scenes_and_their_labelme2coco_file_import_alike(tmp_path):
+    """The two routes of real annotations: LabelMe's JSON files and labelme2coco.py's COCO file of
+    them (ids from 0, a '_background_' category, 'JPEGImages/' in file names) give the same polygons
+    and classes for the classes kept."""
+    a, b = tmp_path / "a", tmp_path / "b"
+    code, out_a, err = run_cli("import", "labelme", a, SCENES, "--split", "test-i", "--other-classes", "drop")
+    assert code == 0, err
+    code, out_b, err = run_cli("import", "coco", b, "--split", "test-i", SCENES_COCO / "annotations.json",
+                               SCENES_COCO, "--other-classes", "drop")  # fmt: skip
+    assert code == 0, err
+    pa, pb = _polygons(a), _polygons(b)
+    assert pa == pb
+    assert len(pa["objects"]) == 8 and len(pa["grasp_types"]) == 17
+    assert any(len(seg) == 2 for _, _, seg in pa["objects"])  # the two pieces of one group_id: one instance
+    man_a = json.loads((a / "dataset.json").read_text())["import"]
+    man_b = json.loads((b / "dataset.json").read_text())["import"]
+    assert man_a["left_out"]["annotations_of_other_classes"] == {"test-i": {"__ignore__": 3, "person": 3}}
+    assert man_a["left_out"]["shapes"] == {"test-i": {"circle": 1, "line": 1, "point": 1}}
+    assert man_b["left_out"]["annotations_of_other_classes"] == {"test-i": {"person": 3}}
+    assert man_b["left_out"]["renumbered_image_ids"] == {"test-i": {"0": 1, "1": 2, "2": 3}}
+    assert man_a["renamed_classes"]["Lateral Tripod"] == "lateral_tripod"
+    assert "left out 6 annotations of other classes: __ignore__ 3, person 3" in out_a
+    assert "skipped shapes with no polygon: 1 circle, 1 line, 1 point" in out_a
+    for root in (a, b):
+        code, out, err = run_cli("check", root)
+        assert code == 0, out
+    # the embedded image (scene_3 has no file beside it) was written out whole
+    assert (a / "test-i" / "images" / "scene_3.jpg").stat().st_size > 1000
+    assert not (a / "test-i" / "images" / "scene_3.jpg").is_symlink()
+
+
+def test_labelme_refuses_other_classes_unless_asked_and_can_drop_empty_images(tmp_path):
+    code, _, err = run_cli("import", "labelme", tmp_path / "x", SCENES, "--split", "test-i")
+    assert_one_line_error(code, err, 2, "scene_1.json", "'person'", "--other-classes drop")
+    assert not (tmp_path / "x").exists()
+    src = tmp_path / "src"
+    src.mkdir()
+    for f in SCENES.glob("scene_*"):
+        (src / f.name).write_bytes(f.read_bytes())
+    d = json.loads((src / "scene_2.json").read_text())
+    d["shapes"] = [s for s in d["shapes"] if s["label"] == "person"]  # nothing MOMA's left on it
+    (src / "scene_2.json").write_text(json.dumps(d))
+    cmap = tmp_path / "map.json"
+    cmap.write_text(json.dumps({"person": None, "__ignore__": None, "Cup": "cup"}))
+    code, out, err = run_cli(
+        "import", "labelme", tmp_path / "y", src, "--split", "test-i", "--class-map", cmap
+    )
+    assert code == 0, err  # null entries leave those classes out, no --other-classes needed
+    assert (
+        json.loads((tmp_path / "y" / "test-i" / "annotations" / "objects.json").read_text())["images"][1][
+            "file_name"
+        ]
+        == "scene_2.jpg"
+    )
+    code, out, err = run_cli("import", "labelme", tmp_path / "z", src, "--split", "test-i", "--class-map", cmap,
+                             "--drop-empty-images")  # fmt: skip
+    assert code == 0, err
+    assert "left out 1 images without annotations" in out
+    names = [
+        im["file_name"]
+        for im in json.loads((tmp_path / "z" / "test-i" / "annotations" / "objects.json").read_text())[
+            "images"
+        ]
+    ]
+    assert names == ["scene_1.jpg", "scene_3.jpg"]
+    assert json.loads((tmp_path / "z" / "dataset.json").read_text())["import"]["left_out"][
+        "empty_images"
+    ] == {"test-i": 1}
+
+
+def test_labelme_category_and_bad_files(tmp_path):
+    code, out, err = run_cli("import", "labelme", tmp_path / "g", SCENES, "--split", "test-i", "--category",
+                             "grasp_types", "--other-classes", "drop")  # fmt: skip
+    assert code == 0, err
+    data = load_split(tmp_path / "g", Split.TEST_I)
+    assert sum(len(r.of(Category.OBJECTS)) for r in data.images) == 0
+    assert sum(len(r.of(Category.GRASP_TYPES)) for r in data.images) == 17
+    src = tmp_path / "bad"
+    src.mkdir()
+    (src / "a.json").write_text("{not json")
+    code, _, err = run_cli("import", "labelme", tmp_path / "o", src, "--split", "test-i")
+    assert_one_line_error(code, err, 2, "a.json")
+    (src / "a.json").write_text(json.dumps({"shapes": [], "imagePath": "nowhere.jpg"}))
+    code, _, err = run_cli("import", "labelme", tmp_path / "o", src, "--split", "test-i")
+    assert_one_line_error(code, err, 2, "a.json", "'nowhere.jpg' not found", "imageData")
+    d = json.loads((SCENES / "scene_1.json").read_text())
+    (src / "scene_1.jpg").write_bytes((SCENES / "scene_1.jpg").read_bytes())
+    d["shapes"] = [{"label": "cup", "points": [[1, 1], [5, 5]], "shape_type": "polygon", "group_id": None}]
+    (src / "a.json").write_text(json.dumps(d))
+    code, _, err = run_cli("import", "labelme", tmp_path / "o", src, "--split", "test-i")
+    assert_one_line_error(code, err, 2, "a.json", "shapes[0]", "2 points")
+    d["imageWidth"] = 999
+    d["shapes"] = []
+    (src / "a.json").write_text(json.dumps(d))
+    code, _, err = run_cli("import", "labelme", tmp_path / "o", src, "--split", "test-i")
+    assert_one_line_error(code, err, 2, "a.json", "999x135")
+    code, _, err = run_cli("import", "labelme", tmp_path / "o", tmp_path / "nope", "--split", "test-i")
+    assert_one_line_error(code, err, 2, "nope", "not found")
+    assert not (tmp_path / "o").exists() and not list(tmp_path.glob(".o*"))
+
+
+def test_import_coco_keeps_moma_classes_of_a_foreign_file(tiny_root, tmp_path):
+    """A COCO file with other classes beside MOMA's: with --other-classes drop, MOMA's annotations
+    stay exactly, the others are counted per class, and it scores as the trimmed file."""
+    src = tmp_path / "all.json"
+    merged_coco(tiny_root, "val-s1", src, spell=lambda n: n)
+    d = json.loads(src.read_text())
+    d["categories"] = [{"id": 0, "name": "_background_"}, {"id": 99, "name": "person"}, *d["categories"]]
+    n_person = 5
+    for i in range(n_person):
+        d["annotations"].append({**d["annotations"][i], "id": 1000 + i, "category_id": 99})
+    src.write_text(json.dumps(d))
+    code, out, err = run_cli("import", "coco", tmp_path / "m", "--split", "val-s1", src,
+                             tiny_root / "val-s1" / "images", "--other-classes", "drop")  # fmt: skip
+    assert code == 0, err
+    assert f"left out {n_person} annotations of other classes: person {n_person}" in out
+    a, b = load_split(tiny_root, Split.VAL_S1), load_split(tmp_path / "m", Split.VAL_S1)
+    for c in CATEGORIES:
+        assert [[(i.class_id, len(i.polygons)) for i in r.of(c)] for r in a.images] == [
+            [(i.class_id, len(i.polygons)) for i in r.of(c)] for r in b.images
+        ]

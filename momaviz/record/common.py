@@ -18,7 +18,7 @@ import rerun.blueprint as rrb
 from .. import fills
 from ..dataset import ImageRecord, Instance, SplitData
 from ..detections import rle_for_pycocotools
-from ..errors import UsageError
+from ..errors import OutputError, UsageError
 from ..io import atomic_path
 from ..taxonomy import CATEGORIES, CLASSES, COLORS, Category, Split
 
@@ -662,10 +662,25 @@ def _save(
                 )
             tabs.active_tab = names.index(part)  # type: ignore[union-attr]
             tabs = tabs.contents[names.index(part)]  # type: ignore[union-attr]
-    with atomic_path(path) as tmp:
-        rec.save(str(tmp), default_blueprint=bp)
-        frames = Frames(rec)
-        fill(rec, frames)
-        frames.flush()
-        rec.flush()
-        rec.disconnect()
+    with atomic_path(path, "the recording") as tmp:
+        try:
+            rec.save(str(tmp), default_blueprint=bp)
+            frames = Frames(rec)
+            fill(rec, frames)
+            frames.flush()
+            rec.flush()
+            rec.disconnect()
+        except RuntimeError as e:  # Rust's file writer stopped; it does not say why: ask the disk
+            raise _writer_failed(Path(path), tmp, e) from None
+
+
+def _writer_failed(path: Path, tmp: Path, e: RuntimeError) -> OutputError:
+    """The one line for a recording whose file writer stopped (a full disk, as a rule)."""
+    import shutil
+
+    try:
+        full = shutil.disk_usage(tmp.parent).free < (1 << 20)
+    except OSError:
+        full = False
+    reason = "no space left on device" if full else f"the file writer stopped ({e})"
+    return OutputError(f"{path}: cannot write the recording: {reason}")

@@ -54,7 +54,8 @@ def results_text(doc: ResultsDoc) -> str:
     for ne in doc.not_evaluated:
         lines.append(
             f"not evaluated: {Split(ne.split).display} {ne.category}"
-            f"{' ' + ne.iou_type if ne.iou_type else ''} ({ne.reason})"
+            f"{' ' + ne.iou_type if ne.iou_type else ''}"
+            f"{' ' + ne.class_name if isinstance(ne.class_name, str) else ''} ({ne.reason})"
         )
     lines += semantic_lines(doc)
     lines += warnings_lines(doc)

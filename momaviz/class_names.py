@@ -1,0 +1,132 @@
+"""A model's own class list (``--class-names FILE``): which of its class ids is which MOMA class.
+
+A model trained by another tool on the user's own ``data.yaml`` numbers its classes in that file's
+order, not the taxonomy's; a COCO-trained model numbers COCO's 80. ``read_class_names`` reads:
+
+- a YOLO ``data.yaml`` (``names`` as a list or as ``{index: name}``): the results' id of a class is
+  its index + the ``--category-ids`` base (1 as Ultralytics writes results for a non-COCO dataset,
+  0 for YOLOv5's ``segment/val.py``);
+- a COCO JSON (a dataset file or a bare list: ``categories`` of ``{id, name}``): the ids as they
+  are (Detectron2, MMDetection and YOLACT write the dataset's ids);
+- a plain list, one name per line (``classes.txt``; blank lines and ``#`` comments skipped), ids as
+  for ``data.yaml``.
+
+Names match the taxonomy after ``taxonomy.normalise_name`` (case, spaces, hyphens). ``ClassTable``
+is the result for one category: each id's MOMA class, or 0 where the name is no class of that
+category (a COCO model's 77 others: dropped and counted, never scored), and the category's classes
+the list lacks (reported "not evaluated", never scored as misses).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from .errors import UsageError
+from .taxonomy import CLASSES, Category, find_class
+
+
+@dataclass(frozen=True)
+class ModelClasses:
+    """A model's classes: ``names[id]`` for every id its results may carry; ``path`` the file."""
+
+    path: Path
+    names: dict[int, str]
+
+    def table(self, category: Category) -> ClassTable:
+        """Its ids mapped to ``category``'s 1-based taxonomy ids (0: not a class of ``category``)."""
+        ids: dict[int, int] = {}
+        seen: dict[int, int] = {}
+        for i, name in self.names.items():
+            found = find_class(name, category)
+            ours = found[1] + 1 if found is not None else 0
+            if ours and ours in seen:
+                raise UsageError(
+                    f"{self.path}: class ids {seen[ours]} and {i} both name {CLASSES[category][ours - 1]!r}"
+                )
+            if ours:
+                seen[ours] = i
+            ids[i] = ours
+        missing = tuple(c for c in range(len(CLASSES[category])) if c + 1 not in seen)
+        return ClassTable(str(self.path), ids, dict(self.names), missing)
+
+
+@dataclass(frozen=True)
+class ClassTable:
+    """One category's view of a model's classes. ``ids``: the model's id -> the taxonomy's 1-based
+    id, 0 for a class that is not one of the category's (dropped); ``missing``: the category's
+    0-based classes the model does not have (not evaluated)."""
+
+    source: str
+    ids: dict[int, int]
+    names: dict[int, str]
+    missing: tuple[int, ...]
+
+    def mapping(self, category: Category) -> dict[str, str | None]:
+        """``{"model id 'name'": class}`` of the ids that map, for the provenance (the others dropped)."""
+        return {f"{i} {self.names[i]!r}": CLASSES[category][t - 1] for i, t in self.ids.items() if t}
+
+
+def _from_list(path: Path, names: list, base: int) -> dict[int, str]:
+    out = {}
+    for j, n in enumerate(names):
+        if not isinstance(n, str) or not n.strip():
+            raise UsageError(f"{path}: class {j} is {n!r}, not a name")
+        out[j + base] = n.strip()
+    return out
+
+
+def read_class_names(path: str | Path, base: int = 1) -> ModelClasses:
+    """Read a class list (see the module's docstring); ``base``: the results' id of the first class
+    of a ``data.yaml`` or a plain list. One-line ``UsageError`` naming the file for anything else."""
+    path = Path(path)
+    if path.is_dir():
+        raise UsageError(
+            f"{path}: is a folder; --class-names takes a data.yaml, a COCO JSON or a classes.txt"
+        )
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise UsageError(f"{path}: class names file not found") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise UsageError(f"{path}: cannot read the class names ({e.__class__.__name__})") from None
+    suffix = path.suffix.lower()
+    if suffix == ".json":
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as e:
+            raise UsageError(f"{path}: malformed JSON at line {e.lineno} column {e.colno}: {e.msg}") from None
+        cats = data.get("categories") if isinstance(data, dict) else data
+        if not isinstance(cats, list) or not cats:
+            raise UsageError(f"{path}: no 'categories' list of {{id, name}}")
+        names: dict[int, str] = {}
+        for j, c in enumerate(cats):
+            if not isinstance(c, dict) or type(c.get("id")) is not int or not isinstance(c.get("name"), str):
+                raise UsageError(f"{path}: categories[{j}] needs an integer 'id' and a 'name'")
+            if c["id"] in names:
+                raise UsageError(f"{path}: categories[{j}]: id {c['id']} appears twice")
+            names[c["id"]] = c["name"]
+        return ModelClasses(path, names)
+    if suffix in (".yaml", ".yml"):
+        import yaml
+
+        try:
+            data = yaml.safe_load(text)
+        except yaml.YAMLError as e:
+            raise UsageError(f"{path}: not a YAML file ({str(e).splitlines()[0]})") from None
+        raw = data.get("names") if isinstance(data, dict) else None
+        if isinstance(raw, dict):
+            if not all(type(k) is int for k in raw):
+                raise UsageError(f"{path}: 'names' keys must be class indices 0, 1, ...")
+            if sorted(raw) != list(range(len(raw))):
+                raise UsageError(f"{path}: 'names' indices must be 0..{len(raw) - 1}, got {sorted(raw)}")
+            raw = [raw[i] for i in range(len(raw))]
+        if not isinstance(raw, list) or not raw:
+            raise UsageError(f"{path}: no 'names' (a list, or {{index: name}})")
+        return ModelClasses(path, _from_list(path, raw, base))
+    lines = [ln.strip() for ln in text.splitlines()]
+    names_ = [ln for ln in lines if ln and not ln.startswith("#")]
+    if not names_:
+        raise UsageError(f"{path}: no class names (one per line)")
+    return ModelClasses(path, _from_list(path, names_, base))
