@@ -15,7 +15,7 @@ demo: $(STAMP)
 	$(BIN)/momaviz demo
 
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest --durations=10
 
 lint: $(STAMP)
 	$(BIN)/ruff check momaviz tests scripts

@@ -1,5 +1,5 @@
 """``python -m momaviz`` (also what ``torchrun -m momaviz train ...`` runs)."""
 
-from .cli import main
+from .entry import run
 
-main()
+run()

@@ -170,19 +170,34 @@ def _resolve_rows(
             problems.append((b, f"unknown image id {ids[b]} (not in {split.display})"))
         return rows, problems, match_by
     by_name: dict[str | int, int] = {}
+    owners: dict[str | int, list[int]] = {}  # stem -> the images that have it
     for j, name in enumerate(gt.file_names):
         stem = _stem(name)
         if match_by is MatchBy.FILE_NAME:
             by_name[name] = j
-        by_name.setdefault(stem, j)
-        if stem.isdigit():
-            by_name.setdefault(int(stem), j)
+        for key in (stem, int(stem)) if stem.isdigit() else (stem,):
+            by_name.setdefault(key, j)
+            owners.setdefault(key, []).append(j)
     if match_by is MatchBy.FILE_NAME:
         keys: list = [it.file_name if it.file_name is not None else it.image_id for it in items]
         what = "file name"
+        exact = set(gt.file_names)
     else:
         keys = [it.image_id for it in items]
         what = "image stem"
+        exact = set()
+    shared = {k for k, js in owners.items() if len(js) > 1}
+    if shared:  # 0001.jpg and 0001.png: an entry keyed "0001" would be a guess
+        b = next((i for i, k in enumerate(keys) if k in shared and k not in exact), None)
+        if b is not None:
+            names = " and ".join(gt.file_names[j] for j in owners[keys[b]][:2])
+            problems.append(
+                (
+                    b,
+                    f"{what} {keys[b]!r} is ambiguous: {names} share it; key the entries by file name "
+                    "('file_name', --match-by file_name) or by the ground truth's ids (--match-by image_id)",
+                )
+            )
     rows = np.array([by_name.get(k, -1) for k in keys], dtype=np.int64)
     b = _first(rows < 0)
     if b is not None:

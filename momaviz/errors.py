@@ -46,3 +46,9 @@ class OutputError(MomavizError):
     def __init__(self, message: str, reason: str = "") -> None:
         super().__init__(message)
         self.reason = reason
+
+
+class Interrupted(MomavizError):
+    """Ctrl+C, with what was kept (a training run's last complete checkpoint). Exit 130."""
+
+    exit_code = 130

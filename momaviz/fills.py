@@ -421,8 +421,8 @@ class _Painters:
         try:
             while True:
                 answers.put(pickle.load(proc.stdout))  # type: ignore[arg-type]
-        except (EOFError, OSError, pickle.UnpicklingError):
-            answers.put(None)  # the process ended
+        except Exception:  # noqa: BLE001  (EOF, a closed pipe after kill: the process ended)
+            answers.put(None)
 
     def send(self, k: int, fs: Sequence[Fill | None]) -> None:
         pickle.dump(list(fs), self.procs[k].stdin, pickle.HIGHEST_PROTOCOL)  # type: ignore[arg-type]
@@ -440,15 +440,28 @@ class _Painters:
         return value
 
     def close(self) -> None:
+        """End of input: each process finishes what it was sent and exits."""
         for p in self.procs:
-            with contextlib.suppress(OSError):
-                p.stdin.close()  # type: ignore[union-attr]  (end of input: the process exits)
+            with contextlib.suppress(OSError, ValueError):
+                p.stdin.close()  # type: ignore[union-attr]
         for p in self.procs:
             try:
                 p.wait(timeout=10)
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
+
+    def kill(self) -> None:
+        """Stop now (Ctrl+C, or the consumer failed): kill the processes first, so that closing
+        their input cannot block on a full pipe or leave half a job for them to choke on."""
+        for p in self.procs:
+            with contextlib.suppress(OSError):
+                p.kill()
+        for p in self.procs:
+            p.wait()
+            for f in (p.stdin, p.stdout):
+                with contextlib.suppress(OSError, ValueError):
+                    f.close()  # type: ignore[union-attr]
 
 
 def render_stream(
@@ -473,8 +486,10 @@ def render_stream(
         while ahead:
             k, w = ahead.popleft()
             yield k, painters.receive(w)
-    finally:
-        painters.close()
+    except BaseException:  # Ctrl+C (wherever it landed: a half-sent job too), an error, or the
+        painters.kill()  # consumer stopped early (GeneratorExit): the painters' work is not wanted
+        raise
+    painters.close()
 
 
 def _serve() -> None:
@@ -485,8 +500,8 @@ def _serve() -> None:
         while True:
             try:
                 fs = pickle.load(inp)
-            except EOFError:
-                return
+            except (EOFError, pickle.UnpicklingError):
+                return  # end of input, or half a job: the parent was interrupted mid-send
             try:
                 answer: tuple[bool, object] = (True, render_all(fs))
             except Exception as e:  # noqa: BLE001  (reported to the parent, which raises)

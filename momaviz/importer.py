@@ -40,10 +40,10 @@ import numpy as np
 
 from . import __version__, taxonomy
 from .dataset import FORMAT_VERSION, MANIFEST, annotation_path, load_split
-from .errors import DatasetError, UsageError
+from .errors import DatasetError, OutputError, UsageError
 from .export import LinkMode, place
 from .geometry import polygon_area, polygons_bbox_xywh
-from .io import atomic_dir, read_json, sha256_file, write_json_atomic
+from .io import atomic_dir, cannot_write, read_json, sha256_file, write_json_atomic
 from .taxonomy import CATEGORIES, CLASSES, Category, Split
 from .twins import split_statistics
 from .validate import Severity, validate_split
@@ -541,8 +541,10 @@ def _labelme_image(path: Path, data: dict, folder: Path, tmp_images: Path) -> Pa
         sfx = ".jpg" if fmt == "jpeg" else f".{fmt}"
         name = Path(ip).stem if isinstance(ip, str) and ip else path.stem
         out = tmp_images / f"{name}{sfx}"
-        tmp_images.mkdir(parents=True, exist_ok=True)
-        out.write_bytes(blob)
+        try:
+            out.write_bytes(blob)
+        except OSError as e:
+            raise cannot_write(out, e, "the embedded image") from None
         return out
     raise DatasetError(f"{path}: image {ip!r} not found beside it and no 'imageData'")
 
@@ -622,12 +624,20 @@ def import_labelme(
     images: list[dict] = []
     anns: dict[Category, list[dict]] = {c: [] for c in CATEGORIES}
     sources: dict[int, Path] = {}
-    with tempfile.TemporaryDirectory(prefix=".momaviz-labelme-") as embedded:
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        embedded_dir = tempfile.TemporaryDirectory(prefix=f".{out.name}.embedded-", dir=out.parent)
+    except OSError as e:
+        raise cannot_write(out, e) from None
+    with embedded_dir as embedded:
         for i, f in enumerate(files, 1):
             data = read_json(f, DatasetError, "LabelMe file")
             if not isinstance(data, dict) or "shapes" not in data:
                 raise DatasetError(f"{f}: not a LabelMe file (no 'shapes')")
-            img = _labelme_image(f, data, folder, Path(embedded))
+            try:
+                img = _labelme_image(f, data, folder, Path(embedded))
+            except OutputError as e:  # the copy of an embedded image, beside OUT: name OUT
+                raise cannot_write(out, e) from None
             w, h = _size(img)
             jw, jh = data.get("imageWidth"), data.get("imageHeight")
             if isinstance(jw, int) and isinstance(jh, int) and (jw, jh) != (w, h):

@@ -17,7 +17,7 @@ import torch
 from torch.utils.data import DataLoader
 
 from .dataset import available_splits, load_split
-from .errors import DatasetError, UsageError
+from .errors import DatasetError, Interrupted, OutputError, UsageError
 from .models.build import build_model
 from .models.checkpoint import load_checkpoint, save_checkpoint
 from .models.config import ModelConfig, ModelKind
@@ -135,6 +135,7 @@ class TrainState:
     iteration: int = 0
     seconds: float = 0.0
     history: list = field(default_factory=list)
+    saved: str | None = None  # what the last checkpoint this run wrote holds ("epoch 2, iteration 20")
 
 
 @dataclass
@@ -338,6 +339,7 @@ def run_epochs(
         state.seconds = time.perf_counter() - t_start
         if where.rank == 0:
             save_checkpoint(out, model, cfg, _meta(opts, state, where, per_epoch, prov), optimizer)
+            state.saved = f"epoch {state.epoch}, iteration {state.iteration}"
         if stop:
             break
     state.seconds = time.perf_counter() - t_start
@@ -367,9 +369,15 @@ def train(
     model = wrap_distributed(model, cfg, where)
     if where.device.type == "cuda":
         torch.cuda.reset_peak_memory_stats(where.device)
-    stopped_by, per_epoch = run_epochs(
-        model, optimizer, cfg, opts, loaders, state, where, out, progress, prov
-    )
+    had = f"epoch {state.epoch}, iteration {state.iteration}" if resume and out.is_file() else None
+    try:
+        stopped_by, per_epoch = run_epochs(
+            model, optimizer, cfg, opts, loaders, state, where, out, progress, prov
+        )
+    except KeyboardInterrupt:
+        raise Interrupted(interrupted_text(out, state.saved, had)) from None
+    except OutputError as e:  # a full disk at an epoch's checkpoint: the one before it stays
+        raise OutputError(f"{e}{kept_text(out, state.saved, had)}", e.reason) from None
     if where.distributed:  # batch-norm statistics: rank 0's are authoritative (as DDP broadcasts them)
         import torch.distributed as dist
 
@@ -379,13 +387,34 @@ def train(
     meta["weights_sha256"] = weights_digest(model)
     meta["stopped_by"] = stopped_by
     if where.rank == 0:
-        save_checkpoint(out, model, cfg, meta, optimizer)
+        try:
+            save_checkpoint(out, model, cfg, meta, optimizer)
+        except OutputError as e:
+            raise OutputError(f"{e}{kept_text(out, state.saved, had)}", e.reason) from None
     if where.distributed:
         import torch.distributed as dist
 
         dist.barrier()
         dist.destroy_process_group()
     return meta
+
+
+def kept_text(out: Path, saved: str | None, had: str | None) -> str:
+    """``; OUT holds the last complete checkpoint (epoch N, iteration M)`` when one of this run
+    (or the one it resumed from) is there, else nothing."""
+    held = saved if saved is not None else had
+    return "" if held is None else f"; {out} holds the last complete checkpoint ({held})"
+
+
+def interrupted_text(out: Path, saved: str | None, had: str | None) -> str:
+    """What a Ctrl+C kept: the last checkpoint this run completed (or the one it resumed from)."""
+    if saved is None and had is None:
+        return "interrupted before the first epoch ended: no checkpoint written"
+    held = saved if saved is not None else had
+    return (
+        f"interrupted; {out} holds the last complete checkpoint ({held}): "
+        "the same command with --resume goes on from it"
+    )
 
 
 def make_optimizer(params: list[torch.nn.Parameter], opts: TrainOptions) -> torch.optim.Optimizer:

@@ -283,10 +283,26 @@ def test_a_failing_painting_process_is_reported():
         list(fills.render_stream(iter([(0, [fills.Fill(40, 40, many)])]), workers=1))
 
 
+def _children(pid: int) -> list[int]:
+    """Processes whose parent is ``pid`` (Linux /proc)."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                stat = (d / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(d.name))
+    return out
+
+
 def test_ctrl_c_stops_the_painting_processes_quietly(tmp_path):
     """Ctrl+C (SIGINT to the terminal's process group) reaches the parent alone: it stops, its
-    painting processes end with their input, and only the parent's interruption is reported."""
+    painting processes are killed (not left half a job to choke on), and only the parent's
+    interruption is reported. Every wait is bounded: a hang fails the test, never the suite."""
     import os
+    import select
     import signal
     import subprocess
     import sys
@@ -294,11 +310,12 @@ def test_ctrl_c_stops_the_painting_processes_quietly(tmp_path):
 
     script = tmp_path / "long.py"
     script.write_text(
+        "import os\n"
         "from momaviz import fills\n"
         "from tests.test_fills import _fills_job\n"
         "for i, _ in fills.render_stream(((i, _fills_job(i % 7)) for i in range(10**6)), workers=2):\n"
         "    if i == 20:\n"
-        "        print('painting', flush=True)\n"
+        "        print('painting', os.getpid(), flush=True)\n"
     )
     root = str(Path(fills.__file__).resolve().parent.parent)
     p = subprocess.Popen(
@@ -308,9 +325,22 @@ def test_ctrl_c_stops_the_painting_processes_quietly(tmp_path):
         env={**os.environ, "PYTHONPATH": root},
         start_new_session=True,  # its own process group, as a terminal's foreground job
     )
-    assert p.stdout.readline() == b"painting\n"
-    time.sleep(0.5)
-    os.killpg(p.pid, signal.SIGINT)
-    _, err = p.communicate(timeout=60)
+    try:
+        ready, _, _ = select.select([p.stdout], [], [], 120)
+        assert ready, "the script did not start painting within 120 s"
+        assert p.stdout.readline().startswith(b"painting")
+        painters = _children(p.pid)
+        assert len(painters) == 2
+        time.sleep(0.5)
+        os.killpg(p.pid, signal.SIGINT)
+        t0 = time.monotonic()
+        _, err = p.communicate(timeout=60)
+        took = time.monotonic() - t0
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
     assert p.returncode != 0
     assert err.count(b"Traceback") == 1 and b"KeyboardInterrupt" in err, err.decode()
+    assert took < 10, took  # 2 s is the aim; a loaded machine gets room
+    assert not [q for q in painters if Path(f"/proc/{q}").exists()]  # no painter outlives it

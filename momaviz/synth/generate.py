@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import multiprocessing as mp
+import signal
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
 from enum import StrEnum
@@ -148,6 +149,13 @@ class SynthConfig:
 _STATE: dict = {}
 
 
+def _init_pool_worker(cfg: SynthConfig, out_dir: str) -> None:
+    """A pool process: Ctrl+C reaches the whole process group, and the parent alone answers it (it
+    ends the pool and removes the partial folder); a worker's own traceback would only be noise."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _init_worker(cfg, out_dir)
+
+
 def _init_worker(cfg: SynthConfig, out_dir: str) -> None:
     cv2.setNumThreads(1)
     src: ForegroundSource
@@ -240,7 +248,7 @@ def _run(cfg: SynthConfig, out_dir: Path, jobs: list) -> Iterator[tuple[str, int
             yield _make_image(j)
         return
     ctx = mp.get_context("spawn")
-    with ctx.Pool(cfg.workers, initializer=_init_worker, initargs=(cfg, str(out_dir))) as pool:
+    with ctx.Pool(cfg.workers, initializer=_init_pool_worker, initargs=(cfg, str(out_dir))) as pool:
         yield from pool.imap(_make_image, jobs, chunksize=4)
 
 

@@ -26,7 +26,7 @@ import numpy as np
 
 from ..errors import DatasetError
 from ..geometry import mask_to_polygons, rasterize
-from ..io import read_json, write_bytes_atomic, write_json_atomic
+from ..io import atomic_dir, read_json, write_bytes_atomic, write_json_atomic
 from ..labels import labelme_dict, read_labelme
 from ..taxonomy import CATEGORIES, CLASSES, Category, Split
 from .foreground import Foreground
@@ -171,9 +171,14 @@ def load_labelme_foreground(png: Path, resolution: float = 1.0, object_id: str |
     return Foreground(oid, f"{oid}/{png.stem}", "standard", rgba, layers)
 
 
-def export_builtin(out: Path, seed: int = 0, resolution: float = 1.0) -> int:
-    """Write the built-in library in the folder layout above; returns the number of foreground images."""
-    out = Path(out)
+def export_builtin(out: Path, seed: int = 0, resolution: float = 1.0, overwrite: bool = False) -> int:
+    """Write the built-in library in the folder layout above; returns the number of foreground
+    images. Written in a temporary folder renamed onto ``out`` at the end (all or nothing)."""
+    with atomic_dir(Path(out), overwrite) as tmp:
+        return _export_builtin(tmp, seed, resolution)
+
+
+def _export_builtin(out: Path, seed: int, resolution: float) -> int:
     src = BuiltinSource(seed, resolution)
     objects = []
     n = 0
