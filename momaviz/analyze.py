@@ -17,7 +17,7 @@ from .dataset import ImageRecord, SplitData, annotation_path, load_split
 from .detections import Result, rle_for_pycocotools
 from .evaluate import Protocol, _gt_dict, prepare_dets
 from .geometry import polygons_to_rle
-from .matching import match_image
+from .matching import match_image, match_one
 from .predictions import Predictions
 from .protocol import ANALYSIS_THRESHOLDS, MATCH_IOU, THESIS_SCORE
 from .taxonomy import CATEGORIES, CLASSES, Category, Split
@@ -64,16 +64,40 @@ def error_breakdown(
     }
 
 
+def coco_ignored(data: SplitData, dets: Sequence[Result], c: Category) -> set[int]:
+    """Indices of ``dets`` that COCO's evaluation ignores (``matching.match_image``, box IoU): on a
+    crowd region of their class, or past the 100 best of their class on their image."""
+    by_img: dict[int, list[int]] = {}
+    for i, d in enumerate(dets):
+        by_img.setdefault(int(d.image_id), []).append(i)
+    recs = data.by_id()
+    out: set[int] = set()
+    for iid, idx in by_img.items():
+        if iid not in recs:
+            continue
+        m = match_one(recs[iid], c, [dets[i] for i in idx])
+        _, ign, _ = m.outcome("bbox")
+        out.update(i for i, flag in zip(idx, ign, strict=True) if flag)
+    return out
+
+
 def confusion(
     gt_path: Path,
     entries: Sequence[Result],
     c: Category,
     score_threshold: float = THESIS_SCORE,
     drop: Sequence[int] = (),
+    data: SplitData | None = None,
 ) -> dict:
     """Rows = ground-truth class (+ background), columns = predicted class (+ background), IoU 0.5
-    (``drop``: classes whose ground truth is left out)."""
-    dets = [d for d in prepare_dets(entries, "bbox", Protocol.THESIS) if d.score >= score_threshold]
+    (``drop``: classes whose ground truth is left out). With ``data`` the detections COCO ignores
+    (``coco_ignored``: on a crowd region, past the 100 best) are left out, as ``eval`` leaves them
+    out of TP and FP; the engine's matrix would count them as background false positives."""
+    kept = [e for e in entries if e.score >= score_threshold]
+    if data is not None:
+        ign = coco_ignored(data, kept, c)
+        kept = [e for i, e in enumerate(kept) if i not in ign]
+    dets = prepare_dets(kept, "bbox", Protocol.THESIS)
     _, _, ev = _hotcoco_eval(gt_path, dets, c, "bbox", drop)
     cm = ev.confusion_matrix(iou_thr=MATCH_IOU)
     names = [*CLASSES[c], "background"]
@@ -124,7 +148,7 @@ def twin_recall(
         dets = by_img.get(rec.id, [])
         for t in thresholds:
             ds = [d for d in dets if d.score >= t and d.segmentation is not None]
-            _, matched = match_image(
+            matched = match_image(
                 np.zeros((len(inst), 4)),
                 gl,
                 crowd,
@@ -133,7 +157,7 @@ def twin_recall(
                 np.array([d.score for d in ds]),
                 gt_rles=rles,
                 det_rles=[d.segmentation for d in ds],
-            )
+            ).gt_matched
             a = acc[t]
             for k, g in enumerate(inst):
                 if g.class_id in drop:
@@ -362,7 +386,7 @@ def analyze(
             drop = preds.not_evaluated_classes(c)
             sb[c.value] = {
                 "errors": {t: error_breakdown(gt, entries, c, t, drop=drop) for t in ("bbox", "segm")},
-                "confusion": confusion(gt, entries, c, drop=drop),
+                "confusion": confusion(gt, entries, c, drop=drop, data=data),
                 "twins": twin_recall(data, entries, c, drop=drop) if c is not Category.OBJECTS else None,
             }
             if sb[c.value]["twins"] is not None:

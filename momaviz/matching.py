@@ -15,8 +15,24 @@ from .detections import Result, rle_for_pycocotools
 from .errors import UsageError
 from .geometry import polygons_to_rle
 from .predictions import Predictions
-from .protocol import MATCH_IOU, IouType, Order
+from .protocol import MATCH_IOU, MAX_DETECTIONS, IouType, Order
 from .taxonomy import CATEGORIES, Category, Split
+
+
+@dataclass(frozen=True, eq=False)
+class Matched:
+    """One image's matching (all classes) by COCO's rules. ``det_tp`` / ``det_ignored`` (D,) bool:
+    a detection is a true positive, ignored (it matched a crowd region, or it is past the
+    ``max_dets`` best of its class on the image, which COCO does not evaluate), or else a false
+    positive; ``gt_matched`` (G,) bool (a crowd region is never matched nor missed)."""
+
+    det_tp: np.ndarray
+    det_ignored: np.ndarray
+    gt_matched: np.ndarray
+
+    @property
+    def det_fp(self) -> np.ndarray:
+        return ~self.det_tp & ~self.det_ignored
 
 
 def match_image(
@@ -29,35 +45,63 @@ def match_image(
     iou_threshold: float = 0.5,
     gt_rles: list | None = None,
     det_rles: list | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
-    """COCO-style greedy matching on one image (per class, detections by descending score).
+    max_dets: int = MAX_DETECTIONS,
+) -> Matched:
+    """COCO's per-image matching (pycocotools' ``evaluateImg`` at one IoU threshold, area "all"),
+    per class: detections by descending score (a stable sort: ties keep their order), the first
+    ``max_dets`` evaluated; ground truth with crowd regions last; each detection takes the unmatched
+    instance of highest IoU >= the threshold, the *last* of equal IoUs (COCO updates on >=), a
+    crowd region only when no instance qualifies, and a detection on a crowd region is ignored.
 
-    Boxes are xywh; with ``gt_rles``/``det_rles`` the IoU is mask IoU. Returns (det_tp (D,) bool,
-    gt_matched (G,) bool). Crowd ground truth is never counted as matched or missed.
-    """
+    Boxes are xywh; with ``gt_rles``/``det_rles`` the IoU is mask IoU (with a crowd region: the
+    intersection over the detection's area, as COCO computes it)."""
     nd, ng = len(det_labels), len(gt_labels)
     det_tp = np.zeros(nd, bool)
+    ignored = np.zeros(nd, bool)
     gt_matched = np.zeros(ng, bool)
-    if nd == 0 or ng == 0:
-        return det_tp, gt_matched
-    if gt_rles is not None and det_rles is not None:
-        iou = mask_utils.iou(
-            [rle_for_pycocotools(r) for r in det_rles], list(gt_rles), [int(c) for c in gt_crowd]
-        )
+    crowd = np.asarray(gt_crowd, bool).reshape(ng)
+    labels_d = np.asarray(det_labels).reshape(nd)
+    labels_g = np.asarray(gt_labels).reshape(ng)
+    scores = np.asarray(det_scores, np.float64).reshape(nd)
+    if nd and ng:
+        if gt_rles is not None and det_rles is not None:
+            iou = mask_utils.iou(
+                [rle_for_pycocotools(r) for r in det_rles], list(gt_rles), [int(c) for c in crowd]
+            )
+        else:
+            iou = mask_utils.iou(
+                np.asarray(det_boxes_xywh, np.float64).reshape(nd, 4).tolist(),
+                np.asarray(gt_boxes_xywh, np.float64).reshape(ng, 4).tolist(),
+                [int(c) for c in crowd],
+            )
+        iou = np.asarray(iou, dtype=np.float64).reshape(nd, ng)
     else:
-        iou = mask_utils.iou(
-            det_boxes_xywh.astype(np.float64).tolist(),
-            gt_boxes_xywh.astype(np.float64).tolist(),
-            [int(c) for c in gt_crowd],
-        )
-    iou = np.asarray(iou, dtype=np.float64).reshape(nd, ng)
-    for d in np.argsort(-det_scores, kind="stable"):
-        cand = (gt_labels == det_labels[d]) & ~gt_matched & ~gt_crowd.astype(bool) & (iou[d] >= iou_threshold)
-        if cand.any():
-            g = int(np.argmax(np.where(cand, iou[d], -1.0)))
-            gt_matched[g] = True
-            det_tp[d] = True
-    return det_tp, gt_matched
+        iou = np.zeros((nd, ng))
+    thr = min(iou_threshold, 1 - 1e-10)
+    for cls in np.unique(labels_d):
+        di = np.flatnonzero(labels_d == cls)
+        di = di[np.argsort(-scores[di], kind="mergesort")]
+        ignored[di[max_dets:]] = True  # not evaluated at all
+        gi = np.flatnonzero(labels_g == cls)
+        gi = gi[np.argsort(crowd[gi], kind="mergesort")]  # instances first, crowd regions last
+        for d in di[:max_dets]:
+            best, m = thr, -1
+            for g in gi:
+                if gt_matched[g] and not crowd[g]:
+                    continue
+                if m > -1 and not crowd[m] and crowd[g]:
+                    break  # an instance matched: a crowd region cannot take the detection
+                if iou[d, g] < best:
+                    continue
+                best, m = iou[d, g], g
+            if m == -1:
+                continue
+            if crowd[m]:
+                ignored[d] = True
+            else:
+                det_tp[d] = True
+                gt_matched[m] = True
+    return Matched(det_tp, ignored, gt_matched)
 
 
 def result_box_xywh(r: Result) -> tuple[float, float, float, float]:
@@ -71,10 +115,12 @@ def result_box_xywh(r: Result) -> tuple[float, float, float, float]:
 
 @dataclass(frozen=True, eq=False)
 class ImageMatch:
-    """One image x category at the operating point. ``detections``: the results kept (score >= the
-    threshold) in file order; ``det_tp`` (D,) bool and ``gt_matched`` (G,) bool (``img.of(category)``
-    order; crowd regions are never matched) under box IoU; ``det_tp_mask`` / ``gt_matched_mask`` the
-    same under mask IoU, None when the detections carry no masks."""
+    """One image x category at the operating point, by COCO's rules (``match_image``).
+    ``detections``: the results kept (score >= the threshold) in file order; ``det_tp``,
+    ``det_ignored`` (D,) bool and ``gt_matched`` (G,) bool (``img.of(category)`` order; crowd regions
+    are never matched) under box IoU; ``det_tp_mask``, ``det_ignored_mask``, ``gt_matched_mask`` the
+    same under mask IoU, None when the detections carry no masks. A detection neither TP nor
+    ignored is a false positive; an ignored one is on a crowd region or past the 100 best."""
 
     detections: tuple[Result, ...]
     det_boxes_xywh: np.ndarray  # (D, 4) float64
@@ -83,13 +129,26 @@ class ImageMatch:
     gt_crowd: np.ndarray  # (G,) bool
     det_tp_mask: np.ndarray | None = None
     gt_matched_mask: np.ndarray | None = None
+    det_ignored: np.ndarray | None = None  # None: none ignored
+    det_ignored_mask: np.ndarray | None = None
+
+    def outcome(self, iou_type: IouType = "bbox") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(det_tp, det_ignored, gt_matched) under ``iou_type`` (box where there are no masks)."""
+        if iou_type == "segm" and self.det_tp_mask is not None and self.gt_matched_mask is not None:
+            ign = self.det_ignored_mask
+            return (
+                self.det_tp_mask,
+                np.zeros_like(self.det_tp_mask) if ign is None else ign,
+                self.gt_matched_mask,
+            )
+        ign = self.det_ignored
+        return self.det_tp, np.zeros_like(self.det_tp) if ign is None else ign, self.gt_matched
 
     def errors(self, iou_type: IouType = "bbox") -> tuple[int, int, int]:
-        """(TP, FP, FN) under ``iou_type`` (mask counts fall back to box counts without masks)."""
-        tp, gm = self.det_tp, self.gt_matched
-        if iou_type == "segm" and self.det_tp_mask is not None and self.gt_matched_mask is not None:
-            tp, gm = self.det_tp_mask, self.gt_matched_mask
-        return int(tp.sum()), int((~tp).sum()), int((~gm & ~self.gt_crowd).sum())
+        """(TP, FP, FN) under ``iou_type`` (mask counts fall back to box counts without masks);
+        ignored detections are neither."""
+        tp, ign, gm = self.outcome(iou_type)
+        return int(tp.sum()), int((~tp & ~ign).sum()), int((~gm & ~self.gt_crowd).sum())
 
 
 @dataclass(frozen=True, eq=False)
@@ -123,16 +182,20 @@ def match_one(img: ImageRecord, category: Category, dets: Sequence[Result]) -> I
         np.array([d.category_id - 1 for d in dets]),
         np.array([d.score for d in dets]),
     )
-    tp, matched = match_image(*args, iou_threshold=MATCH_IOU)
-    tp_m = matched_m = None
+    box = match_image(*args, iou_threshold=MATCH_IOU)
+    mask = None
     if all(d.segmentation is not None for d in dets):
-        tp_m, matched_m = match_image(
+        mask = match_image(
             *args,
             iou_threshold=MATCH_IOU,
             gt_rles=[_gt_rle(img, g) for g in gts] if dets else [],
             det_rles=[d.segmentation for d in dets],
         )
-    return ImageMatch(tuple(dets), boxes, tp, matched, args[2], tp_m, matched_m)
+    return ImageMatch(
+        tuple(dets), boxes, box.det_tp, box.gt_matched, args[2],
+        None if mask is None else mask.det_tp, None if mask is None else mask.gt_matched,
+        box.det_ignored, None if mask is None else mask.det_ignored,
+    )  # fmt: skip
 
 
 def image_errors(sm: SplitMatches, img: ImageRecord, categories: Sequence[Category]) -> int:

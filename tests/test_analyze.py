@@ -202,3 +202,38 @@ def test_twin_verdict_mild_deficit():
     from momaviz.analyze import twin_verdict
 
     assert "mild twin deficit" in twin_verdict(_tw((66, 14, 22), (55, 9, 38)))
+
+
+def test_a_detection_on_a_crowd_region_is_no_background_error_in_the_confusion(tiny_copy, tmp_path):
+    """eval ignores a detection on a crowd region (COCO); the confusion matrix did count it as a
+    background false positive. Now both leave it out."""
+    import json
+
+    from momaviz.analyze import confusion
+    from momaviz.dataset import annotation_path, load_split
+    from momaviz.detections import Result
+    from momaviz.taxonomy import Category, Split
+
+    from .conftest import run_cli
+
+    p = annotation_path(tiny_copy, Split.VAL_S1, Category.OBJECTS)
+    d = json.loads(p.read_text())
+    a = d["annotations"][0]
+    a["iscrowd"] = 1
+    p.write_text(json.dumps(d))
+    det = Result(image_id=a["image_id"], category_id=a["category_id"], score=0.9, bbox=list(a["bbox"]))
+    data = load_split(tiny_copy, Split.VAL_S1)
+    bg = len(d["categories"])  # the background row
+    engine = confusion(p, [det], Category.OBJECTS)["matrix"]
+    ours = confusion(p, [det], Category.OBJECTS, data=data)["matrix"]
+    assert engine[bg][a["category_id"] - 1] == 1  # what the engine's matrix alone says
+    assert ours[bg][a["category_id"] - 1] == 0
+    pred = tmp_path / "p" / "val-s1"
+    pred.mkdir(parents=True)
+    entry = {"image_id": det.image_id, "category_id": det.category_id, "score": 0.9, "bbox": det.bbox}
+    (pred / "objects.json").write_text(json.dumps([entry]))
+    code, _, err = run_cli("eval", tiny_copy, "--predictions", tmp_path / "p", "--split", "val-s1", "--category",
+                           "objects", "-o", tmp_path / "r.json")  # fmt: skip
+    assert code == 0, err
+    r = json.loads((tmp_path / "r.json").read_text())
+    assert sum(r["splits"]["val-s1"]["objects"]["bbox"]["fp"].values()) == 0

@@ -81,6 +81,56 @@ def test_weighted_ap_equals_pycocotools_on_the_resampled_set(seed):
     assert np.allclose(got, ref, atol=1e-9, equal_nan=True)
 
 
+def _explicit(gt: dict, dets: list, w: np.ndarray) -> tuple[dict, list]:
+    """The resampled set written out: image j ``w[j]`` times, its copies given consecutive new ids
+    in image order, scores exactly as they were (ties and all)."""
+    images, anns, rdets = [], [], []
+    for j, im in enumerate(gt["images"]):
+        for _ in range(int(w[j])):
+            nid = len(images) + 1
+            images.append({**im, "id": nid})
+            anns += [{**a, "image_id": nid} for a in gt["annotations"] if a["image_id"] == im["id"]]
+            rdets += [{**d, "image_id": nid} for d in dets if d["image_id"] == im["id"]]
+    for n, a in enumerate(anns, 1):
+        a["id"] = n
+    return {**gt, "images": images, "annotations": anns}, rdets
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_weighted_ap_is_exact_with_tied_scores_inside_images(seed):
+    """Scores rounded to one decimal (as quantising detectors give them): tied runs on one image
+    with true and false positives mixed. Still pycocotools' AP of the explicitly resampled set."""
+    gt, dets = _problem(seed)
+    dets = [{**d, "score": round(d["score"], 1)} for d in dets]
+    ev, ap = _coco(gt, dets)
+    rec = records_from_evalimgs(ev.evalImgs, [im["id"] for im in gt["images"]], K, 1, 0)
+    rng = np.random.default_rng(seed + 7)
+    for _ in range(4):
+        w = rng.integers(0, 4, 12)
+        _, ref = _coco(*_explicit(gt, dets, w))
+        got = ap_of_weights(rec, w[None, :].astype(float), RECALL_THRESHOLDS)[0]
+        assert np.allclose(got, ref, atol=1e-9, equal_nan=True), (w, got, ref)
+
+
+def test_the_issue_case_two_images_weights_2_and_0():
+    """One image with two detections of one score, a true and a false positive, drawn twice."""
+    gt = {"images": [{"id": 1, "width": 100, "height": 100}, {"id": 2, "width": 100, "height": 100}],
+          "annotations": [{"id": 1, "image_id": 1, "category_id": 1, "bbox": [0, 0, 20, 20], "area": 400.0,
+                           "iscrowd": 0},
+                          {"id": 2, "image_id": 2, "category_id": 1, "bbox": [0, 0, 20, 20], "area": 400.0,
+                           "iscrowd": 0}],
+          "categories": [{"id": c} for c in range(1, K + 1)]}  # fmt: skip
+    dets = [{"image_id": 1, "category_id": 1, "bbox": [60, 60, 20, 20], "score": 0.8},
+            {"image_id": 1, "category_id": 1, "bbox": [0, 0, 20, 20], "score": 0.8},
+            {"image_id": 2, "category_id": 1, "bbox": [0, 0, 20, 20], "score": 0.9}]  # fmt: skip
+    ev, _ = _coco(gt, dets)
+    rec = records_from_evalimgs(ev.evalImgs, [1, 2], K, 1, 0)
+    w = np.array([2, 0])
+    _, ref = _coco(*_explicit(gt, dets, w))
+    got = ap_of_weights(rec, w[None, :].astype(float), RECALL_THRESHOLDS)[0]
+    assert got[0] == pytest.approx(ref[0], abs=1e-9) and ref[0] < 1.0
+
+
 def test_interval_covers_the_estimate_and_is_seeded():
     gt, dets = _problem(7, n_images=40)
     ev, ap = _coco(gt, dets)

@@ -106,17 +106,30 @@ def drawn_ground_truth(img: ImageRecord, c: Category, m: ImageMatch) -> list[Dra
     return out
 
 
+def _det_code(tp: bool, ignored: bool) -> Code:
+    return Code.TP if tp else Code.PLAIN if ignored else Code.FP
+
+
+IGNORED = "ignored (on a crowd region, or past the 100 best of its class: COCO does not count it)"
+
+
 def drawn_predictions(img: ImageRecord, c: Category, m: ImageMatch) -> list[Drawn]:
     """The kept detections coded by ``m``: TP white, FP magenta, box and mask each by its own match;
-    the score is in every one's details and drawn only on false positives."""
-    tp_mask = m.det_tp_mask if m.det_tp_mask is not None else m.det_tp
+    one COCO ignores (a crowd region's, or past the 100 best) plain in its class colour. The score
+    is in every one's details and drawn only on false positives."""
+    tp_box, ign_box, _ = m.outcome("bbox")
+    tp_mask, ign_mask, _ = m.outcome("segm")
     out = []
-    for r, box, ok_box, ok_mask in zip(m.detections, m.det_boxes_xywh, m.det_tp, tp_mask, strict=True):
+    for r, box, tb, ib, tm, im in zip(m.detections, m.det_boxes_xywh, tp_box, ign_box, tp_mask, ign_mask,
+                                      strict=True):  # fmt: skip
         shape = rle_for_pycocotools(r.segmentation) if r.segmentation is not None else None
-        bc, mc = _code(bool(ok_box), Code.FP), _code(bool(ok_mask), Code.FP)
+        bc, mc = _det_code(bool(tb), bool(ib)), _det_code(bool(tm), bool(im))
         x, y, w, h = (float(v) for v in box)
-        detail = f"{r.score:.2f}" + ("" if ok_mask else " (mask FP)")  # the class: from the context
-        shown = None if ok_box else f"FP {r.score:.2f}"  # an FP under mask IoU only: the magenta outline
+        detail = f"{r.score:.2f}" + ("" if tm or im else " (mask FP)")  # the class: from the context
+        if ib:
+            detail += f" {IGNORED}"
+        fp = not tb and not ib
+        shown = f"FP {r.score:.2f}" if fp else None  # an FP under mask IoU only: the magenta outline
         out.append(Drawn(r.category_id - 1, (x, y, x + w, y + h), shape, bc, mc, detail, shown, r.score))
     return out
 
