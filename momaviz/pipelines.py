@@ -215,7 +215,8 @@ def record_eval(
     thr = Protocol(doc.protocol.name).operating_threshold
     matches = match_splits(datas, preds, thr, limit, order, worst_by, errors_only)
     bar = stage("recording", sum(len(m.images) for m in matches))
-    return record_evaluation(out, doc, matches, results_markdown(doc) + tables_md, limit, bar.update, tab)
+    return record_evaluation(out, doc, matches, results_markdown(doc) + tables_md, limit, bar.update, tab,
+                             ranked=order is not Order.ID)  # fmt: skip
 
 
 def semantic_section(
@@ -463,7 +464,9 @@ def run_compare(job: CompareJob, stage: Stage = silent) -> CompareOutcome:
     )
     tables_md = build_tables([], "thesis", docs=docs)
     bar = stage("recording", sum(len(cs.images) for cs in compared))
-    n = record_comparison(job.output, docs, compared, tables_md, bar.update, job.tab)
+    n = record_comparison(
+        job.output, docs, compared, tables_md, bar.update, job.tab, ranked=job.order is not Order.ID
+    )
     return CompareOutcome(docs, job.output, n)
 
 

@@ -512,8 +512,8 @@ def test_eval_recording_codes_tp_fp_fn_by_box_and_by_mask(tiny_root, tmp_path):
     assert [(t, c, r) for t, c, r, _ in gt if t] == [("FN", Code.FN.color, -2.0)]  # the news: labelled
     assert {(c, r) for t, c, r, _ in gt if not t} == {(Code.TP.color, -1.0)}  # quiet, unlabelled
     pred = _drawn(out, "/objects/pred/boxes")
-    assert [(t, c, r) for t, c, r, _ in pred if t] == [("FP 0.70", Code.FP.color, -2.0)]
-    assert pred[-1][0] == "FP 0.70"  # labelled boxes last: drawn on top
+    assert [(t, c, r) for t, c, r, _ in pred if t] == [("FP bottle 0.70", Code.FP.color, -2.0)]  # what it says
+    assert pred[-1][0] == "FP bottle 0.70"  # labelled boxes last: drawn on top
     quiet = [(c, d) for t, c, _, d in pred if not t]
     assert {c for c, _ in quiet} == {Code.TP.color}
     assert sum(d.endswith("(mask FP)") for _, d in quiet) == 1  # box TP, mask FP: said in its details
@@ -619,3 +619,32 @@ def test_a_label_without_room_is_not_drawn_and_leads_the_details():
     # eval's image views: 640 x 276 px each in a 1600 x 1000 viewer
     assert ImageGrid(6, 2, (4, 1)).scale(480, 270) == pytest.approx(276 / 270)
     assert ImageGrid(6, 2, (4, 1)).scale(1920, 270) == pytest.approx(640 / 1920)
+
+
+@pytest.mark.parametrize("command", ["eval", "compare"])
+def test_a_ranked_recording_opens_on_its_first_image(tiny_root, oracle_dir, tmp_path, command):
+    """The viewer opens a recording on its timeline's last frame: in worst (and disagree) order the
+    image with the most errors is logged there, the rest going back in time in rank order."""
+    import re
+
+    out = tmp_path / "r.rrd"
+    if command == "eval":
+        args = ["eval", tiny_root, "--predictions", oracle_dir, "-o", tmp_path / "r.json", "--rrd", out,
+                "--rrd-order", "worst", "--split", "val-s1,test-i"]  # fmt: skip
+    else:
+        args = ["compare", tiny_root, "--predictions", oracle_dir, "--predictions", oracle_dir, "--name", "a",
+                "--name", "b", "--order", "worst", "--split", "val-s1,test-i", "-o", out]  # fmt: skip
+    code, _, err = run_cli(*args)
+    assert code == 0, err
+    texts = [t[0] for t in _column(out, "/info", "TextDocument:text")]  # timeline order
+    ranks = [int(re.search(r"\*\*#(\d+) of", t).group(1)) for t in texts]
+    assert ranks == list(range(len(texts), 0, -1))  # the last frame, where the viewer opens, is #1
+    if command == "eval":
+        errors = [int(re.search(r"\*\*(\d+) errors?\*\*", t).group(1)) for t in texts]
+        n_val = len(json.loads((tiny_root / "val-s1/annotations/objects.json").read_text())["images"])
+        first = errors[-n_val:]  # Val-S1's images, worst at the end
+        assert first == sorted(first) and errors[-1] == max(first)
+    code, _, err = run_cli("eval", tiny_root, "--predictions", oracle_dir, "-o", tmp_path / "i.json",
+                           "--rrd", tmp_path / "i.rrd", "--split", "val-s1")  # fmt: skip
+    assert code == 0, err
+    assert "**#" not in repr(_column(tmp_path / "i.rrd", "/info", "TextDocument:text"))  # id order: as it was

@@ -517,14 +517,21 @@ def log_frames(
     items: Iterable[Frame],
     workers: int = 0,
     progress: Callable[[int], None] | None = None,
+    opens_on_first: int | None = None,
 ) -> int:
     """Log ``items`` at frames 0, 1, ... with their layers' fills painted (``fills.render_stream``:
-    in ``workers`` processes, or in line for 0); returns the images logged."""
+    in ``workers`` processes, or in line for 0); returns the images logged.
+
+    The viewer opens a recording on the last frame of its timeline. With ``opens_on_first`` (the
+    number of items) they are logged the other way round, the first item at the last frame: the
+    image an order puts first (the most errors) is the one the viewer opens on, and stepping back
+    through the timeline reads the order on from there."""
     n = 0
     for fr, pngs in fills.render_stream(((f, [la.fill for la in f.layers]) for f in items), workers):
-        frames.image(n, fr.contents, fr.info_md)
+        at = n if opens_on_first is None else opens_on_first - 1 - n
+        frames.image(at, fr.contents, fr.info_md)
         for layer, png in zip(fr.layers, pngs, strict=True):
-            frames.layer(n, layer, png)
+            frames.layer(at, layer, png)
         frames.next_frame()
         n += 1
         if progress:

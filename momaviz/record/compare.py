@@ -160,9 +160,11 @@ def record_comparison(
     tables_md: str,
     progress: Callable[[int], None] | None = None,
     tab: str | None = None,
+    ranked: bool = False,
 ) -> int:
     """Comparison recording of ``docs`` (one per model, in the order of ``ComparedSplit.models``) on
-    the images of ``compared``, in the order given; returns the images logged."""
+    the images of ``compared``, in the order given; returns the images logged. ``ranked``: the
+    order is a ranking (disagreements, errors): the viewer opens on its first image."""
     names = [d.model.name for d in docs]
     root = Path(compared[0].data.root) if compared else Path(".")
     splits = [cs.split for cs in compared]
@@ -186,8 +188,9 @@ def record_comparison(
         rec.log(TABLES, rr.TextDocument(tables_md, media_type=rr.MediaType.MARKDOWN), static=True)
         jobs = [(cs, img) for cs in compared for img in cs.images]
 
-        def frame(job: tuple[ComparedSplit, ImageRecord]) -> Frame:
-            cs, img = job
+        def frame(job: tuple[int, tuple[ComparedSplit, ImageRecord]]) -> Frame:
+            k0, (cs, img) = job
+            rank = f"**#{k0 + 1} of {len(jobs)}** (back in time: the next)\n\n" if ranked else ""
             layers = []
             scale = image_grid(len(names)).scale(img.width, img.height)
             for c in CATEGORIES:
@@ -197,10 +200,13 @@ def record_comparison(
                     drawn = drawn_model(img, c, m[(img.id, c)])
                     layers.append(make_layer(model_path(k, c), c, img.width, img.height, drawn, scale=scale))
             return Frame(
-                read_image(cs.data, img), image_md(cs.split, img, compare_summary(cs, img, names)), layers
+                read_image(cs.data, img),
+                rank + image_md(cs.split, img, compare_summary(cs, img, names)),
+                layers,
             )
 
-        n = log_frames(frames, map(frame, jobs), fills.workers_for(len(jobs)), progress)
+        n = log_frames(frames, map(frame, enumerate(jobs)), fills.workers_for(len(jobs)), progress,
+                       len(jobs) if ranked else None)  # fmt: skip
 
     _save(Path(out), rec, compare_blueprint(names, pr, loss), fill, tab)
     return n

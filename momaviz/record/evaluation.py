@@ -16,7 +16,7 @@ from ..detections import rle_for_pycocotools
 from ..matching import ImageMatch, SplitMatches, image_errors
 from ..protocol import IOU_TYPES
 from ..results import ResultsDoc
-from ..taxonomy import CATEGORIES, Category
+from ..taxonomy import CATEGORIES, CLASSES, Category
 from .common import (
     _PANELS,
     INFO,
@@ -129,7 +129,8 @@ def drawn_predictions(img: ImageRecord, c: Category, m: ImageMatch) -> list[Draw
         if ib:
             detail += f" {IGNORED}"
         fp = not tb and not ib
-        shown = f"FP {r.score:.2f}" if fp else None  # an FP under mask IoU only: the magenta outline
+        # what was predicted, named: the box's colour says it only to who knows the palette
+        shown = f"FP {CLASSES[c][r.category_id - 1]} {r.score:.2f}" if fp else None
         out.append(Drawn(r.category_id - 1, (x, y, x + w, y + h), shape, bc, mc, detail, shown, r.score))
     return out
 
@@ -162,9 +163,11 @@ def record_evaluation(
     limit: int,
     progress: Callable[[int], None] | None = None,
     tab: str | None = None,
+    ranked: bool = False,
 ) -> int:
     """Evaluation recording: GT | predictions per category coded by ``matches`` (the images in the
-    order given), the PR curves of ``doc`` and ``tables_md``; returns the images logged."""
+    order given), the PR curves of ``doc`` and ``tables_md``; returns the images logged. ``ranked``:
+    the order is a ranking (worst first): the viewer opens on its first image (``log_frames``)."""
     root = Path(matches[0].data.root) if matches else Path(".")
     splits = [m.split for m in matches]
     rec = new_recording("eval", f"{root.resolve()}|{doc.model.name}|{limit}")
@@ -184,8 +187,9 @@ def record_evaluation(
         rec.log(TABLES, rr.TextDocument(tables_md, media_type=rr.MediaType.MARKDOWN), static=True)
         jobs = [(sm, img) for sm in matches for img in sm.images]
 
-        def frame(job: tuple[SplitMatches, ImageRecord]) -> Frame:
-            sm, img = job
+        def frame(job: tuple[int, tuple[SplitMatches, ImageRecord]]) -> Frame:
+            k, (sm, img) = job
+            rank = f"**#{k + 1} of {len(jobs)}** by errors (back in time: the next)\n\n" if ranked else ""
             layers = []
             scale = IMAGE_GRID.scale(img.width, img.height)
             for c in CATEGORIES:
@@ -193,9 +197,12 @@ def record_evaluation(
                 gt, pred = drawn_ground_truth(img, c, m), drawn_predictions(img, c, m)
                 layers.append(make_layer(gt_path(c), c, img.width, img.height, gt, scale=scale))
                 layers.append(make_layer(pred_path(c), c, img.width, img.height, pred, scale=scale))
-            return Frame(read_image(sm.data, img), image_md(sm.split, img, image_summary(sm, img)), layers)
+            return Frame(
+                read_image(sm.data, img), rank + image_md(sm.split, img, image_summary(sm, img)), layers
+            )
 
-        n = log_frames(frames, map(frame, jobs), fills.workers_for(len(jobs)), progress)
+        n = log_frames(frames, map(frame, enumerate(jobs)), fills.workers_for(len(jobs)), progress,
+                       len(jobs) if ranked else None)  # fmt: skip
 
     _save(Path(out), rec, eval_blueprint(box, mask, loss), fill, tab)
     return n
