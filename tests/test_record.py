@@ -512,7 +512,9 @@ def test_eval_recording_codes_tp_fp_fn_by_box_and_by_mask(tiny_root, tmp_path):
     assert [(t, c, r) for t, c, r, _ in gt if t] == [("FN", Code.FN.color, -2.0)]  # the news: labelled
     assert {(c, r) for t, c, r, _ in gt if not t} == {(Code.TP.color, -1.0)}  # quiet, unlabelled
     pred = _drawn(out, "/objects/pred/boxes")
-    assert [(t, c, r) for t, c, r, _ in pred if t] == [("FP bottle 0.70", Code.FP.color, -2.0)]  # what it says
+    assert [(t, c, r) for t, c, r, _ in pred if t] == [
+        ("FP bottle 0.70", Code.FP.color, -2.0)
+    ]  # what it says
     assert pred[-1][0] == "FP bottle 0.70"  # labelled boxes last: drawn on top
     quiet = [(c, d) for t, c, _, d in pred if not t]
     assert {c for c, _ in quiet} == {Code.TP.color}
