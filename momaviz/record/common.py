@@ -675,19 +675,48 @@ def _save(
             frames = Frames(rec)
             fill(rec, frames)
             frames.flush()
-            rec.flush()
+            _flush(rec, tmp)
             rec.disconnect()
         except RuntimeError as e:  # Rust's file writer stopped; it does not say why: ask the disk
+            rr.unregister_shutdown()  # its at-exit flush of this stream would wait for ever too
             raise _writer_failed(Path(path), tmp, e) from None
+
+
+FLUSH_STEP = 1.0  # s: rerun's flush is asked this long at a time
+FLUSH_STALL = 60.0  # s of flushing without the file growing: its writer is gone
+
+
+def _disk_full(tmp: Path) -> bool:
+    import shutil
+
+    try:
+        return shutil.disk_usage(tmp.parent).free < (1 << 20)
+    except OSError:
+        return False
+
+
+def _flush(rec: rr.RecordingStream, tmp: Path) -> None:
+    """``rec.flush()`` with a bound. Once rerun's file writer has died (a full disk) its flush can
+    wait for ever (seen in a test process, racing with the writer's end); so it is asked a second
+    at a time, and a full disk, or a minute without the file growing, ends it (``RuntimeError``)."""
+    import time
+
+    last, since = -1, time.monotonic()
+    while True:
+        try:
+            rec.flush(timeout_sec=FLUSH_STEP)
+            return
+        except Exception as e:  # noqa: BLE001  (a timeout, or the writer stopped: rerun's own errors)
+            if "shut down" in str(e) or _disk_full(tmp):
+                raise RuntimeError(str(e)) from None
+            size = tmp.stat().st_size if tmp.exists() else -1
+            if size != last:
+                last, since = size, time.monotonic()
+            elif time.monotonic() - since > FLUSH_STALL:
+                raise RuntimeError("its file writer stopped writing") from None
 
 
 def _writer_failed(path: Path, tmp: Path, e: RuntimeError) -> OutputError:
     """The one line for a recording whose file writer stopped (a full disk, as a rule)."""
-    import shutil
-
-    try:
-        full = shutil.disk_usage(tmp.parent).free < (1 << 20)
-    except OSError:
-        full = False
-    reason = "no space left on device" if full else f"the file writer stopped ({e})"
+    reason = "no space left on device" if _disk_full(tmp) else f"the file writer stopped ({e})"
     return OutputError(f"{path}: cannot write the recording: {reason}")
