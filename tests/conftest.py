@@ -85,3 +85,21 @@ def oracle_dir(tiny_root, tmp_path_factory):
     d = tmp_path_factory.mktemp("pred")
     write_oracle_predictions(d, {s: load_split(tiny_root, s) for s in EVAL_SPLITS})
     return d
+
+
+def press_ctrl_c(p, timeout: float = 60) -> tuple[bytes, float]:
+    """SIGINT to ``p``'s process group (a terminal's Ctrl+C), then wait at most ``timeout`` s for it
+    to end; (its stderr, seconds from the signal to its end). It is killed if it outlives the wait."""
+    import os
+    import signal
+    import time
+
+    try:
+        os.killpg(p.pid, signal.SIGINT)
+        t0 = time.monotonic()
+        _, err = p.communicate(timeout=timeout)
+        return err, time.monotonic() - t0
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from .conftest import TINY_TRAIN, assert_one_line_error, run_cli
+from .conftest import TINY_TRAIN, assert_one_line_error, press_ctrl_c, run_cli
 
 SCENES = Path(__file__).parent / "fixtures" / "labelme-scenes"
 
@@ -201,14 +201,11 @@ def _interrupted(args: list, ready, cwd: Path, wait: float = 0.3) -> tuple[int, 
             assert time.monotonic() < deadline, "its work never began"
             time.sleep(0.05)
         time.sleep(wait)
-        os.killpg(p.pid, signal.SIGINT)
-        t0 = time.monotonic()
-        _, err = p.communicate(timeout=60)
-        took = time.monotonic() - t0
-    finally:
-        if p.poll() is None:
-            os.killpg(p.pid, signal.SIGKILL)
-            p.wait()
+    except BaseException:
+        os.killpg(p.pid, signal.SIGKILL)
+        p.wait()
+        raise
+    err, took = press_ctrl_c(p)
     return p.returncode, err.decode(errors="replace"), took
 
 

@@ -303,10 +303,11 @@ def test_ctrl_c_stops_the_painting_processes_quietly(tmp_path):
     interruption is reported. Every wait is bounded: a hang fails the test, never the suite."""
     import os
     import select
-    import signal
     import subprocess
     import sys
     import time
+
+    from .conftest import press_ctrl_c
 
     script = tmp_path / "long.py"
     script.write_text(
@@ -332,14 +333,11 @@ def test_ctrl_c_stops_the_painting_processes_quietly(tmp_path):
         painters = _children(p.pid)
         assert len(painters) == 2
         time.sleep(0.5)
-        os.killpg(p.pid, signal.SIGINT)
-        t0 = time.monotonic()
-        _, err = p.communicate(timeout=60)
-        took = time.monotonic() - t0
-    finally:
-        if p.poll() is None:
-            p.kill()
-            p.wait()
+    except BaseException:
+        p.kill()
+        p.wait()
+        raise
+    err, took = press_ctrl_c(p)
     assert p.returncode != 0
     assert err.count(b"Traceback") == 1 and b"KeyboardInterrupt" in err, err.decode()
     assert took < 10, took  # 2 s is the aim; a loaded machine gets room
