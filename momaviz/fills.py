@@ -14,6 +14,7 @@ it (``render_stream``: in line, or in worker processes for long recordings) and 
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import functools
 import io
@@ -24,6 +25,7 @@ import struct
 import subprocess
 import sys
 import threading
+import weakref
 import zlib
 from collections import deque
 from collections.abc import Iterable, Iterator, Sequence
@@ -393,6 +395,7 @@ class _Painters:
     of the caller's main module (a user's unguarded script works)."""
 
     def __init__(self, n: int) -> None:
+        _LIVE.add(self)
         pkg_root = str(Path(__file__).resolve().parent.parent)
         env = {
             **os.environ,
@@ -462,6 +465,20 @@ class _Painters:
             for f in (p.stdin, p.stdout):
                 with contextlib.suppress(OSError, ValueError):
                     f.close()  # type: ignore[union-attr]
+
+
+_LIVE: weakref.WeakSet[_Painters] = weakref.WeakSet()
+
+
+@atexit.register
+def _kill_live() -> None:
+    """At exit, painters still running are killed. A Ctrl+C that lands outside ``render_stream``'s
+    frame (in the consumer's loop body) leaves the generator, and so its painters, alive until the
+    interpreter tears down; there, closing a painter's answer pipe while its reader thread waits on
+    it deadlocked the exit (seen under load: the script never ended). Killing them first ends the
+    reads, so the exit goes through."""
+    for painters in list(_LIVE):
+        painters.kill()
 
 
 def render_stream(
