@@ -511,7 +511,7 @@ def import_yolo(
 LABELME_SKIPPED = ("point", "points", "line", "linestrip", "circle", "mask")  # no polygon to score
 
 
-def _labelme_image(path: Path, data: dict, folder: Path, tmp_images: Path) -> Path:
+def _labelme_image(path: Path, data: dict, tmp_images: Path) -> Path:
     """The image a LabelMe file annotates: ``imagePath`` beside the JSON (or the JSON's stem with an
     image suffix), else the embedded ``imageData`` written to ``tmp_images``."""
     ip = data.get("imagePath")
@@ -635,7 +635,7 @@ def import_labelme(
             if not isinstance(data, dict) or "shapes" not in data:
                 raise DatasetError(f"{f}: not a LabelMe file (no 'shapes')")
             try:
-                img = _labelme_image(f, data, folder, Path(embedded))
+                img = _labelme_image(f, data, Path(embedded))
             except OutputError as e:  # the copy of an embedded image, beside OUT: name OUT
                 raise cannot_write(out, e) from None
             w, h = _size(img)
