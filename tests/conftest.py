@@ -87,6 +87,17 @@ def oracle_dir(tiny_root, tmp_path_factory):
     return d
 
 
+def as_a_terminal_job() -> None:
+    """``preexec_fn`` for a process a test will interrupt: Ctrl+C's signal back to its default, as a
+    terminal's foreground job has it. A suite started in the background (``make test &`` in a script,
+    ``nohup``) inherits SIGINT ignored, and so would every process it starts: Python then installs
+    no KeyboardInterrupt handler, the test's Ctrl+C is lost and its wait times out (the painting
+    test's hang in whole-suite runs, reproduced with ``trap '' INT``)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def press_ctrl_c(p, timeout: float = 60) -> tuple[bytes, float]:
     """SIGINT to ``p``'s process group (a terminal's Ctrl+C), then wait at most ``timeout`` s for it
     to end; (its stderr, seconds from the signal to its end). It is killed if it outlives the wait."""

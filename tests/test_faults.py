@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from .conftest import TINY_TRAIN, assert_one_line_error, press_ctrl_c, run_cli
+from .conftest import TINY_TRAIN, as_a_terminal_job, assert_one_line_error, press_ctrl_c, run_cli
 
 SCENES = Path(__file__).parent / "fixtures" / "labelme-scenes"
 
@@ -192,7 +192,7 @@ def _interrupted(args: list, ready, cwd: Path, wait: float = 0.3) -> tuple[int, 
     from Ctrl+C to its end). Every wait is bounded."""
     p = subprocess.Popen(
         [sys.executable, "-m", "momaviz", *map(str, args)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-        cwd=cwd, start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        cwd=cwd, start_new_session=True, preexec_fn=as_a_terminal_job,
     )  # fmt: skip
     try:
         deadline = time.monotonic() + 180

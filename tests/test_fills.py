@@ -307,7 +307,7 @@ def test_ctrl_c_stops_the_painting_processes_quietly(tmp_path):
     import sys
     import time
 
-    from .conftest import press_ctrl_c
+    from .conftest import as_a_terminal_job, press_ctrl_c
 
     script = tmp_path / "long.py"
     script.write_text(
@@ -325,6 +325,7 @@ def test_ctrl_c_stops_the_painting_processes_quietly(tmp_path):
         stderr=subprocess.PIPE,
         env={**os.environ, "PYTHONPATH": root},
         start_new_session=True,  # its own process group, as a terminal's foreground job
+        preexec_fn=as_a_terminal_job,  # and Ctrl+C's default, whatever the suite was started with
     )
     try:
         ready, _, _ = select.select([p.stdout], [], [], 120)
