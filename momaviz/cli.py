@@ -597,6 +597,7 @@ def predict_cmd(
 @click.option("-o", "--output", type=PathType, required=True, help="Analysis JSON (a .md goes beside).")
 @click.option("--rrd", type=PathType, help="Also write a recording: grasp menus, report.")
 @rrd_limit_option()
+@click.option("--open-tab", "rrd_tab", help="The recording's tab the viewer opens on (default: the first).")
 @handle_errors
 def analyze_cmd(root: Path, splits: tuple[str, ...], **kw: Any) -> None:
     """Why a model fails, and its grasp menu.

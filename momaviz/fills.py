@@ -38,8 +38,14 @@ import numpy as np
 
 from .rle import rle_runs, rle_runs_flat
 
-FILL_SCALE = 0.5  # fills are painted at half the image's resolution (measured: 2 KiB for 3 per image)
-FILL_ALPHA = 0.45  # opacity of one instance's fill
+FILL_SCALE = 0.5  # a large image's fills are painted at half its resolution (measured: 2 KiB for 3 per image)
+SMALL_IMAGE = 640 * 480  # pixels up to which an image's fills are painted at its own resolution: at
+# half of it a 480x270 image's outlines are 2-pixel steps that poke outside their own boxes (seen)
+FILL_ALPHA = 0.25  # opacity of one instance's fill: the picture stays the same photo under it. The
+# mean colour change of a filled pixel (``colour_change``) on the mini Test-I set's ground truth is
+# 23 of 255 a channel at 0.25 (39 at the former 0.45, where a yellow hammer looked brown); the tests
+# bound it (``FILL_CHANGE_BOUND``)
+FILL_CHANGE_BOUND = 30.0  # most mean change (0-255, a channel) of a filled pixel an image's fills may make
 RGB = tuple[int, int, int]
 Shape = tuple[np.ndarray, ...] | dict
 """An instance's mask as drawn: its polygons ((N, 2) float xy in image pixels), or a COCO RLE in
@@ -64,12 +70,20 @@ class Stamp:
     width: int = 1
 
 
-def canvas_size(width: int, height: int) -> tuple[int, int]:
-    """(w, h) of the fill canvas of a ``width`` x ``height`` image."""
-    return max(1, round(width * FILL_SCALE)), max(1, round(height * FILL_SCALE))
+def scale_for(width: int, height: int) -> float:
+    """The fill scale of a ``width`` x ``height`` image: 1 up to ``SMALL_IMAGE`` pixels (outlines at
+    the image's resolution), else ``FILL_SCALE``."""
+    return 1.0 if width * height <= SMALL_IMAGE else FILL_SCALE
 
 
-def polygon_crops(shapes: Sequence[Sequence[np.ndarray]], width: int, height: int) -> list[Crop | None]:
+def canvas_size(width: int, height: int, scale: float = FILL_SCALE) -> tuple[int, int]:
+    """(w, h) of the fill canvas of a ``width`` x ``height`` image at ``scale`` (1 or 1/k)."""
+    return max(1, round(width * scale)), max(1, round(height * scale))
+
+
+def polygon_crops(
+    shapes: Sequence[Sequence[np.ndarray]], width: int, height: int, scale: float = FILL_SCALE
+) -> list[Crop | None]:
     """The fill-scale crop (mask, x0, y0) of each shape's polygons, given in image pixels as (N, 2)
     xy (polygons of fewer than 3 points are ignored); None for a shape with nothing on the canvas.
     The points of all shapes are scaled, bounded and rounded together (per-shape numpy calls were
@@ -84,13 +98,13 @@ def polygon_crops(shapes: Sequence[Sequence[np.ndarray]], width: int, height: in
     if not polys:
         return out
     lens = np.array([len(p) for p in polys], np.int64)
-    pts = np.concatenate(polys).astype(np.float64, copy=False) * FILL_SCALE
+    pts = np.concatenate(polys).astype(np.float64, copy=False) * scale
     starts = np.cumsum(lens) - lens
     own = np.array(owner, np.int64)
     first = np.flatnonzero(np.r_[True, own[1:] != own[:-1]])  # each shape's first polygon
     at = starts[first]  # its first point
     lo, hi = np.minimum.reduceat(pts, at), np.maximum.reduceat(pts, at)
-    cw, ch = canvas_size(width, height)
+    cw, ch = canvas_size(width, height, scale)
     x0 = np.maximum(0, np.floor(lo[:, 0])).astype(np.int64)
     y0 = np.maximum(0, np.floor(lo[:, 1])).astype(np.int64)
     x1 = np.minimum(cw, np.ceil(hi[:, 0]) + 1).astype(np.int64)
@@ -107,9 +121,11 @@ def polygon_crops(shapes: Sequence[Sequence[np.ndarray]], width: int, height: in
     return out
 
 
-def polygon_crop(polys: Sequence[np.ndarray], width: int, height: int) -> Crop | None:
+def polygon_crop(
+    polys: Sequence[np.ndarray], width: int, height: int, scale: float = FILL_SCALE
+) -> Crop | None:
     """``polygon_crops`` of one shape."""
-    return polygon_crops([polys], width, height)[0]
+    return polygon_crops([polys], width, height, scale)[0]
 
 
 def rle_counts(rle: dict) -> np.ndarray:
@@ -121,7 +137,7 @@ def rle_counts(rle: dict) -> np.ndarray:
     return rle_runs(counts)
 
 
-def rle_crops(rles: Sequence[dict], width: int, height: int) -> list[Crop | None]:
+def rle_crops(rles: Sequence[dict], width: int, height: int, scale: float = FILL_SCALE) -> list[Crop | None]:
     """The fill-scale crop of each COCO RLE (compressed or not; column-major runs starting with 0s)
     of a ``width`` x ``height`` image, decoded only at the fill pixels inside the mask's box; None
     for an empty mask. All masks are decoded together (the per-mask numpy calls were the cost,
@@ -138,8 +154,8 @@ def rle_crops(rles: Sequence[dict], width: int, height: int) -> list[Crop | None
         ]
         cat, lens = np.concatenate(runs), np.array([len(c) for c in runs], np.int64)
     hs = np.array([int(r["size"][0]) for r in rles], np.int64)
-    step = round(1 / FILL_SCALE)
-    cw, ch = canvas_size(width, height)
+    step = round(1 / scale)
+    cw, ch = canvas_size(width, height, scale)
     gend = np.cumsum(cat)  # run ends, every mask's positions after the previous mask's
     first = np.cumsum(lens) - lens
     offset = np.where(first > 0, gend[np.maximum(first - 1, 0)], 0)
@@ -199,9 +215,9 @@ def rle_crops(rles: Sequence[dict], width: int, height: int) -> list[Crop | None
     return out
 
 
-def rle_crop(rle: dict, width: int, height: int) -> Crop | None:
+def rle_crop(rle: dict, width: int, height: int, scale: float = FILL_SCALE) -> Crop | None:
     """``rle_crops`` of one RLE."""
-    return rle_crops([rle], width, height)[0]
+    return rle_crops([rle], width, height, scale)[0]
 
 
 def _edge(mask: np.ndarray, width: int) -> np.ndarray:
@@ -220,7 +236,7 @@ MAX_COLORS = 13  # fill colours one canvas can mix (a category has at most 8 cla
 _BYTE_COLORS = 6  # up to this many fill colours, a pixel's key (class bits << 2 | coverage) is a byte
 
 
-def paint(width: int, height: int, stamps: Sequence[Stamp]) -> bytes:
+def paint(width: int, height: int, stamps: Sequence[Stamp], scale: float = FILL_SCALE) -> bytes:
     """The PNG of ``stamps`` on a transparent canvas of the image's fill size. A pixel covered by
     instances of classes K, n times, is the mean colour of K at opacity 1 - (1 - FILL_ALPHA)^n (n
     capped at 3); outlines are opaque on top, a later stamp's over an earlier one's.
@@ -228,7 +244,7 @@ def paint(width: int, height: int, stamps: Sequence[Stamp]) -> bytes:
     Each pixel gets a key (its classes as bits, then its coverage); the palette is the keys present
     (index 0: the empty key, transparent), then the outline colours. With at most ``_BYTE_COLORS``
     classes the key is a byte and OpenCV's histogram and table lookup do the indexing."""
-    cw, ch = canvas_size(width, height)
+    cw, ch = canvas_size(width, height, scale)
     colors: list[RGB] = list(dict.fromkeys(s.color for s in stamps))
     if len(colors) > MAX_COLORS:
         raise ValueError(f"fills.paint mixes at most {MAX_COLORS} fill colours")
@@ -338,18 +354,20 @@ def _png(index: np.ndarray, pal: np.ndarray) -> bytes:
 @dataclass(frozen=True, eq=False)
 class Fill:
     """What one layer's fill PNG shows: ``items`` are (shape, fill colour, outline colour, outline
-    width in fill pixels) of each instance, painted in order on a ``width`` x ``height`` image's canvas.
-    Plain data: it crosses to the painting processes (``render_stream``) by pickle."""
+    width in fill pixels) of each instance, painted in order on a ``width`` x ``height`` image's canvas
+    at ``scale`` of its resolution (``scale_for``). Plain data: it crosses to the painting processes
+    (``render_stream``) by pickle."""
 
     width: int
     height: int
     items: tuple[tuple[Shape, RGB, RGB, int], ...]
+    scale: float = FILL_SCALE
 
 
-def crops(shapes: Sequence[Shape], width: int, height: int) -> list[Crop | None]:
+def crops(shapes: Sequence[Shape], width: int, height: int, scale: float = FILL_SCALE) -> list[Crop | None]:
     """The fill-scale crop of each shape (``polygon_crops`` / ``rle_crops``: each kind in one pass)."""
-    rles = iter(rle_crops([s for s in shapes if isinstance(s, dict)], width, height))
-    polys = iter(polygon_crops([s for s in shapes if not isinstance(s, dict)], width, height))
+    rles = iter(rle_crops([s for s in shapes if isinstance(s, dict)], width, height, scale))
+    polys = iter(polygon_crops([s for s in shapes if not isinstance(s, dict)], width, height, scale))
     return [next(rles) if isinstance(s, dict) else next(polys) for s in shapes]
 
 
@@ -358,21 +376,43 @@ def render(fill: Fill | None, cropped: Sequence[Crop | None] | None = None) -> b
     ``cropped``: its shapes' crops, if already made."""
     if fill is None:
         return None
-    cs = crops([it[0] for it in fill.items], fill.width, fill.height) if cropped is None else cropped
+    cs = (
+        crops([it[0] for it in fill.items], fill.width, fill.height, fill.scale)
+        if cropped is None
+        else cropped
+    )
     stamps = [
         Stamp(*c, color=col, edge=e, width=w) for c, (_, col, e, w) in zip(cs, fill.items, strict=True) if c
     ]
-    return paint(fill.width, fill.height, stamps) if stamps else None
+    return paint(fill.width, fill.height, stamps, fill.scale) if stamps else None
 
 
 def render_all(fills: Sequence[Fill | None]) -> list[bytes | None]:
     """``render`` of each (one image's layers: the unit of work of a painting process); the shapes
     of fills of one size are cropped together (one RLE decode for all the image's masks)."""
     given = [f for f in fills if f is not None]
-    if len({(f.width, f.height) for f in given}) != 1:
+    if len({(f.width, f.height, f.scale) for f in given}) != 1:
         return [render(f) for f in fills]
-    cs = iter(crops([it[0] for f in given for it in f.items], given[0].width, given[0].height))
+    g = given[0]
+    cs = iter(crops([it[0] for f in given for it in f.items], g.width, g.height, g.scale))
     return [None if f is None else render(f, [next(cs) for _ in f.items]) for f in fills]
+
+
+def colour_change(image: np.ndarray, png: bytes) -> float:
+    """How much a fill changes the picture: the mean absolute change (0-255, averaged over the
+    channels) of the pixels of ``image`` ((H, W, 3) uint8 RGB) its fill ``png`` covers translucently
+    (outlines, opaque, left out), the PNG scaled up to the image as the viewer does (nearest); 0.0
+    when it covers none."""
+    from PIL import Image  # only here: the painting processes start without it
+
+    h, w = image.shape[:2]
+    f = np.asarray(Image.open(io.BytesIO(png)).convert("RGBA").resize((w, h), Image.NEAREST), np.float64)
+    a = f[..., 3:] / 255
+    sel = (f[..., 3] > 0) & (f[..., 3] < 255)
+    if not sel.any():
+        return 0.0
+    im = image.astype(np.float64)
+    return float(np.abs((f[..., :3] - im) * a)[sel].mean())
 
 
 K = TypeVar("K")

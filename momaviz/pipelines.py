@@ -488,6 +488,7 @@ class AnalysisJob:
     device: str = "cpu"
     rrd: Path | None = None
     rrd_limit: int = 20
+    rrd_tab: str | None = None  # the tab the viewer opens on
     min_size: int | None = None
     max_size: int | None = None
 
@@ -546,7 +547,11 @@ def run_analysis(job: AnalysisJob, stage: Stage = silent) -> AnalysisOutcome:
             from .record import record_analysis
 
             written.append(job.rrd)
-            record_analysis(job.rrd, root, doc, md, job.splits)
+            # the objects coded as eval codes them, at its operating point (every image: the menus
+            # kept are the first of each split's file)
+            datas = [load_split(root, s) for s in job.splits]
+            matches = match_splits(datas, preds, Protocol.THESIS.operating_threshold, None)
+            record_analysis(job.rrd, root, doc, md, job.splits, matches, tab=job.rrd_tab)
             for sb in doc["splits"].values():
                 sb.get("grasp_menu", {}).pop("menus", None)
             out.outputs.append(job.rrd)

@@ -102,6 +102,11 @@ def main() -> None:
                 None,
             ),  # fmt: skip
         }
+        shots["analyze"] = (
+            ["analyze", root, "--predictions", d / "oracle-a", "-o", d / "a.json", "--splits", "test-i",
+             "--rrd-limit", "5", "--rrd"],
+            None,
+        )  # fmt: skip
         shots["compare-pr"] = (
             shots["compare"][0],
             "PR curves per class (box): one line per model/grasp_types",
@@ -151,7 +156,7 @@ def main() -> None:
             if a.only and name not in a.only:
                 continue
             rrd = d / f"{name}.rrd"
-            out_flag = ["-o", rrd] if args[0] != "eval" else [rrd]
+            out_flag = [rrd] if args[-1] == "--rrd" else ["-o", rrd]
             open_tab = ["--open-tab", tab] if tab else []
             subprocess.run([*CLI, *map(str, args), *map(str, out_flag), *open_tab], stdout=subprocess.DEVNULL)
             shoot(a.tool, rrd, a.out / f"recording-{name}.png", a.wait)

@@ -154,26 +154,63 @@ def test_analyze_cli(tiny_root, tmp_path):
     assert len(b["grasp_types"]["confusion"]["matrix"]) == 8
     assert "verdict" in b["task_regions"]["twins"]
     assert 0 <= b["grasp_menu"]["precision"] <= 1
-    # each object labelled "class score" on the image, its menu in its details: as the panel lists them
-    from .test_record import _column
+    # as eval draws them: the objects' ground truth coded TP / FN beside the detections coded TP / FP;
+    # each detection with a menu numbered as in the menu list, its menu in its details
+    from momaviz.record.common import Code
 
+    from .test_record import _blueprint_text, _column, _rgba
+
+    assert "/objects/gt/boxes" in summary and "objects: ground truth" in _blueprint_text(rrd)
     labels = _column(rrd, "/objects/pred/boxes", "Boxes2D:labels")
     details = _column(rrd, "/objects/pred/boxes", "detail")
+    colors = _column(rrd, "/objects/pred/boxes", "Boxes2D:colors")
+    moved = _column(rrd, "/objects/pred/labels", "Points2D:labels") or [[]] * len(labels)
     panels = [t[0] for t in _column(rrd, "/info", "TextDocument:text")]
     assert len(labels) == len(details) == len(panels) == 3
-    for ls, ds, md in zip(labels, details, panels, strict=True):
-        objs = re.findall(r"^- \*\*(\w+)\*\* \((\d\.\d\d)\)((?:\n  - .*)*)", md, re.M)
-        assert ls == [f"{o} {sc}" for o, sc, _ in objs]
-        menus = [
-            [
-                (t, re.sub(r" \d\.\d\d", "", g))
-                for t, g in re.findall(r"\n  - (\w+): (.*)", sub)
-                if g != "none"
-            ]
-            for _, _, sub in objs
-        ]
-        assert ds == [" | ".join(f"{t}: {g}" for t, g in m) or "no menu" for m in menus]
-    assert any(d != "no menu" for row in details for d in row)
+    numbered = 0
+    for ls, ds, cs, mv, md in zip(labels, details, colors, moved, panels, strict=True):
+        listed = {
+            int(k): (name, score, code, sub)
+            for k, name, score, code, sub in re.findall(
+                r"^- \*\*#(\d+) (\w+)\*\* \((\d\.\d\d)\)( TP| FP)?((?:\n  - .*)*)", md, re.M
+            )
+        }
+        assert sorted(listed) == list(range(1, len(listed) + 1))
+        said = list(mv)  # labels drawn above their boxes (under them would leave the image)
+        for lab, det, c in zip(ls or [""] * len(ds), ds, cs, strict=True):
+            lead = det.split(" | ")[0]
+            if lab or re.match(r"(FP )?#\d", lead):  # on the image, or (no room) leading its details
+                said.append(lab or lead)
+                assert _rgba(c)[:3] == (Code.FP.color if (lab or lead).startswith("FP") else Code.TP.color)
+        for t in said:
+            fp, k, name, score = re.fullmatch(r"(FP )?#(\d+) (\w+) (\d\.\d\d)", t).groups()
+            assert listed[int(k)][:3] == (name, score, " FP" if fp else " TP")  # the number ties them
+            numbered += 1
+        assert sorted(int(t.split("#")[1].split()[0]) for t in said) == sorted(listed)
+        # each numbered box's details end with its menu, as the list gives it
+        menus = set()
+        for _, _, _, sub in listed.values():
+            opts = [(t, re.sub(r" \d\.\d\d", "", g)) for t, g in re.findall(r"\n  - (\w+): (.*)", sub)]
+            menus.add(" | ".join(f"{t}: {g}" for t, g in opts if g != "none") or "no menu")
+        tails = set()
+        for d in ds:
+            if d.startswith(("#", "FP #")):
+                d = d.split(" | ", 1)[1]  # a label without room leads its details
+            if " | " in d:
+                tails.add(d.split(" | ", 1)[1])  # after the score: the menu
+        assert tails and tails <= menus
+    assert numbered > 0
+    # it takes --open-tab
+    code, _, err = run_cli(
+        "analyze", tiny_root, "--predictions", pred, "--splits", "val-s1", "-o", out, "--rrd", rrd,
+        "--rrd-limit", "1", "--open-tab", "Report",
+    )  # fmt: skip
+    assert code == 0, err
+    code, _, err = run_cli(
+        "analyze", tiny_root, "--predictions", pred, "--splits", "val-s1", "-o", out, "--rrd", rrd,
+        "--rrd-limit", "1", "--open-tab", "nope",
+    )  # fmt: skip
+    assert_one_line_error(code, err, 2, "no tab 'nope'")
     assert out.with_suffix(".md").is_file() and "Twin instances" in stdout
     code, _, err = run_cli("analyze", tiny_root, "--predictions", tmp_path / "nope", "-o", out)
     assert_one_line_error(code, err, 1, "nope", "not found")

@@ -154,3 +154,48 @@ def test_compare_opens_on_a_tab_inside_a_tab(tiny_root, two_models, tmp_path):
     code, _, err = run_cli(*args, "-o", bad, "--open-tab", f"{outer}/hooks")
     assert_one_line_error(code, err, 2, "no tab 'hooks'", "'grasp_types'")
     assert not bad.exists()
+
+
+def test_compare_marks_misses_on_the_ground_truth_naming_whose(tiny_root, two_models, tmp_path):
+    """As ``eval``: a missed instance is drawn on the ground truth's panel (black), saying which
+    model missed it; the models' panels show their detections only. The per-image panel names the
+    models whole."""
+    from .test_record import _rgba
+
+    a, b = two_models
+    out = tmp_path / "c.rrd"
+    names = ("oracle with a long name", "B")
+    code, _, err = run_cli(
+        "compare", tiny_root, "--predictions", a, "--predictions", b, "--name", names[0], "--name", names[1],
+        "--split", "val-s1", "--order", "disagree", "--limit", "1", "-o", out,
+    )  # fmt: skip
+    assert code == 0, err
+    datas = [load_split(tiny_root, Split.VAL_S1)]
+    preds = [load_predictions(tiny_root, p, (Split.VAL_S1,), CATEGORIES) for p in two_models]
+    cs = match_models(datas, preds, 0.5, 1, Order.DISAGREE)[0]
+    img, misses = cs.images[0], 0
+    for c in CATEGORIES:
+        ma, mb = cs.models[0][(img.id, c)], cs.models[1][(img.id, c)]
+        want = []
+        for x, y, crowd in zip(ma.gt_matched, mb.gt_matched, ma.gt_crowd, strict=True):
+            if not crowd and not (x and y):
+                who = "all" if not x and not y else names[0] if not x else names[1]
+                want.append(f"FN {who}")
+        gt = f"/{c.value}/gt/boxes"
+        colors = [_rgba(v)[:3] for v in _column(out, gt, "Boxes2D:colors")[0]]
+        labels = _column(out, gt, "Boxes2D:labels")[0] or [""] * len(colors)
+        details = _column(out, gt, "detail")[0] or [""] * len(colors)
+        moved = _column(out, f"/{c.value}/gt/labels", "Points2D:labels")
+        moved = moved[0] if moved else []  # labels drawn above their box (it is at the image's bottom)
+        # each miss says whose: in its label (under or above its box), or (no room) leading its details
+        said = [t for t in labels if t] + moved
+        said += [d for t, d, col in zip(labels, details, colors, strict=True) if col == (0, 0, 0) and not t]
+        said = [t.split(" | ")[0] for t in said]
+        assert sorted(t for t in said if t.startswith("FN")) == sorted(want)
+        misses += len(want)
+        for k in (0, 1):
+            labels = _column(out, f"/model{k}/{c.value}/pred/boxes", "Boxes2D:labels")
+            assert not any(t.startswith("FN") for row in labels for t in row)
+    assert misses > 0  # the image the viewer opens on has disagreements
+    info = _column(out, "/info", "TextDocument:text")[0][0]
+    assert f"**{names[0]}**" in info and f"**{names[1]}**" in info

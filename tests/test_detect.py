@@ -87,27 +87,36 @@ def test_detect_command_records_all_heads_and_menus(trained, photos, tmp_path):
     labels = _column(out, "/objects/pred/boxes", "Boxes2D:labels")
     details = _column(out, "/objects/pred/boxes", "detail")
     colors = _column(out, "/objects/pred/boxes", "Boxes2D:colors")
+    moved = _column(out, "/objects/pred/labels", "Points2D:labels") or [[]] * len(labels)
     info = _column(out, "/info", "TextDocument:text")
     names = "|".join(CLASSES[Category.OBJECTS])
     menu = r"(no menu|\w+: [\w, ]+( \| \w+: [\w, ]+)*)"
-    rows = list(zip(labels, details, colors, info, strict=True))
+    short = rf"#(\d+) ({names}) ([01]\.\d\d)"  # numbered as in the menu list
+    rows = list(zip(labels, details, colors, moved, info, strict=True))
     drawn = hidden = 0
-    for ls, ds, cs, (md,) in rows:
+    for ls, ds, cs, mv, (md,) in rows:
+        said = []
         for lab, det, c in zip(ls, ds, cs, strict=True):
             if lab:  # a short label on the image, the menu in the details (and in the panel)
                 drawn += 1
-                assert re.fullmatch(rf"({names}) [01]\.\d\d", lab), lab
+                assert re.fullmatch(short, lab), lab
                 assert re.fullmatch(menu, det), det
-                cls = CLASSES[Category.OBJECTS].index(lab.split()[0])
+                cls = CLASSES[Category.OBJECTS].index(lab.split()[1])
                 # in its class colour's readable shade (the label takes the box's colour)
                 assert _rgba(c)[:3] == label_color(COLORS[Category.OBJECTS][cls])
-            else:  # a label with no room (it would overlap a higher-scoring one's): it leads the details
+                said.append(lab)
+            elif det.startswith(
+                "#"
+            ):  # no room (it would overlap a higher-scoring one's): it leads the details
                 hidden += 1
                 lab, _, rest = det.partition(" | ")
-                assert re.fullmatch(rf"({names}) [01]\.\d\d", lab) and re.fullmatch(
-                    menu, rest or "no menu"
-                ), det
-            assert f"**{lab.split()[0]}** ({lab.split()[1]})" in md
+                assert re.fullmatch(short, lab) and re.fullmatch(menu, rest or "no menu"), det
+                said.append(lab)
+        said += mv  # drawn above its box: under it would leave the image
+        for lab in said:
+            k, name, score = re.fullmatch(short, lab).groups()
+            assert f"**#{k} {name}** ({score})" in md  # the same number in the menu list
+        assert sorted(int(re.fullmatch(short, t).group(1)) for t in said) == list(range(1, len(said) + 1))
     assert drawn and hidden  # --score 0 on these photos: some labels would overlap
     assert "clip.avi#4" in info[-1][0]
 

@@ -267,7 +267,7 @@ def _grid_cells(path, entity):
             right = [
                 i
                 for i, (x, y) in enumerate(pos)
-                if s[1][0] < x < s[1][0] + 60 and s[0][1] - 20 < y <= s[0][1]
+                if s[1][0] < x < s[1][0] + 150 and s[0][1] - 20 < y <= s[0][1]
             ]
             key.append((s[0][1], texts[min(right, key=lambda i: (round(pos[i][0], 3), -pos[i][1]))], c))
         cells[title] = (curves, [(t, c) for _, t, c in sorted(key)])
@@ -300,11 +300,14 @@ def test_view_fills_legend_and_instance_counts(tiny_root, tmp_path):
     # the fill of the first image covers its objects' polygons, in their class colours
     img = load_split(tiny_root, Split.VAL_S1).images[0]
     im = _png(out, "/fill/objects/gt")
-    w, h = fills.canvas_size(img.width, img.height)
+    k = fills.scale_for(img.width, img.height)
+    w, h = fills.canvas_size(img.width, img.height, k)
     assert im.shape == (h, w, 4)
+    # a small image's fills are at its own resolution, and /fill's transform at its frame says so
+    assert k == 1.0 and _column(out, "/fill", "Transform3D:scale")[0] == [[1.0, 1.0, 1.0]]
     ref = np.zeros((h, w), bool)
     for inst in img.of(CATEGORIES[0]):
-        ref |= rasterize([p * fills.FILL_SCALE for p in inst.polygons], h, w).astype(bool)
+        ref |= rasterize([p * k for p in inst.polygons], h, w).astype(bool)
     drawn = im[..., 3] > 0
     assert (drawn & ref).sum() / (drawn | ref).sum() > 0.9
     palette = {tuple(c) for c in COLORS[CATEGORIES[0]]}
@@ -320,25 +323,25 @@ def test_view_fills_legend_and_instance_counts(tiny_root, tmp_path):
     legend = {t for t, (x, _) in zip(names, points, strict=True) if x == 2 * CELL + LEGEND_GAP}
     for c in CATEGORIES:
         assert set(CLASSES[c]) <= legend
-    assert Code.FP.value not in names and "/legend" not in _summary(out)
-    # bars: per split and category, one per class, its count in the COCO file written under it
-    # (grey text); then the legend's swatches: a grey frame each, then the class colours
-    from momaviz.record.plots import BAR_LABEL_DY
-
+    assert Code.FP.value not in names
+    # the class colours' legend beside the images too (one colour stands for a class in each
+    # category), without the problem style: no finding to explain
+    beside = _static(out, "/legend", "Points2D:labels")[0][1]
+    assert Code.PROBLEM.value not in beside and all(set(CLASSES[c]) <= set(beside) for c in CATEGORIES)
+    # bars: per split and category, one per class with instances, horizontal and solid (an outline as
+    # thick as the box it rings: the swatches' way), the class named left of its row in the first
+    # column (so twice in the labels with the legend's), its count in the COCO file after it
     n_swatches = sum(len(v) for v in CLASSES.values())
-    xywh = _column(out, "/counts", "Boxes2D:half_sizes")[0]
-    centers = _column(out, "/counts", "Boxes2D:centers")[0]
-    pts = np.array(points, np.float64)
-    bars = []
-    for (cx, cy), (_, hy) in list(zip(centers, xywh, strict=True))[: -2 * n_swatches]:
-        d = np.hypot(*(pts - (cx, cy + hy + BAR_LABEL_DY)).T)  # the text under the bar's bottom edge
-        assert d.min() < 1e-3
-        bars.append(names[int(d.argmin())])
+    halves = _column(out, "/counts", "Boxes2D:half_sizes")[0][: -2 * n_swatches]
+    radii = _column(out, "/counts", "Boxes2D:radii")[0][: -2 * n_swatches]
+    assert all(hx > hy and r == pytest.approx(hy) for (hx, hy), r in zip(halves, radii, strict=True))
+    for c in CATEGORIES:
+        assert all(names.count(n) == 2 for n in CLASSES[c])
     colors = [_rgba(v)[:3] for v in _column(out, "/counts", "Boxes2D:colors")[0]]
     assert colors[-n_swatches:] == [tuple(c) for cat in CATEGORIES for c in COLORS[cat]]
     assert set(colors[-2 * n_swatches : -n_swatches]) == {SWATCH_RING}
     assert {_rgba(v)[:3] for v in _column(out, "/counts", "Points2D:colors")[0]} == {LABEL_TEXT}
-    expect = []
+    expect, bar_colors = [], []
     for c in CATEGORIES:
         for s in ("val-s1", "test-i"):
             coco = json.loads((tiny_root / s / "annotations" / f"{c.value}.json").read_text())
@@ -346,11 +349,13 @@ def test_view_fills_legend_and_instance_counts(tiny_root, tmp_path):
             for a in coco["annotations"]:
                 if not a.get("iscrowd"):
                     n[a["category_id"] - 1] += 1
-            expect += [str(v) for v in n]
-    assert bars == expect
+            expect += ["0"] + [str(v) for v in n]  # the x axis's 0 tick, then the bars' counts
+            bar_colors += [tuple(COLORS[c][i]) for i, v in enumerate(n) if v]
+    assert colors[: -2 * n_swatches] == bar_colors  # a bar for each class with instances, none for 0
+    assert [t for t in names if t.isdigit()] == expect  # the grid's only numeric labels
     bp = _blueprint_text(out)
     assert "'/counts'" in bp and "Instances per class" in bp and "BarChartView" not in bp
-    assert "'legend'" not in bp  # without --check no legend beside the images: the counts tab has it
+    assert "'legend'" in bp
 
 
 def test_view_check_draws_problems_in_the_problem_style(tiny_copy, tmp_path):
@@ -411,9 +416,18 @@ def test_eval_recording_has_gt_pred_pr_curves_and_tables(tiny_root, tmp_path):
         for s in EVAL_SPLITS
         for c in CATEGORIES
     )
-    assert len(labels) == n and all(len(s) == 101 for s in lines)
+    assert len(labels) == n and all(1 <= len(s) <= 102 for s in lines)
     ap = doc["splits"]["val-s1"]["objects"]["bbox"]["ap"]["bottle"]
     assert f"bottle AP {ap:.3f}" in labels  # in the details: the curves' labels are not drawn
+    # a curve is drawn up to the last recall with precision above 0, then straight down: COCO's 0s
+    # beyond the recall reached are not drawn along the axis (every class's tail piled up there)
+    p = np.array(doc["splits"]["val-s1"]["objects"]["bbox"]["precision"]["bottle"])
+    k = int(np.flatnonzero(p > 0)[-1]) + 1
+    line = np.array(lines[labels.index(f"bottle AP {ap:.3f}")])
+    assert len(line) == (k + 1 if k < 101 else 101)
+    np.testing.assert_allclose(line[:k, 1], 100 - 100 * p[:k], atol=1e-3)  # y down, 0..100 a plot
+    if k < 101:
+        assert line[-1, 1] == pytest.approx(100) and line[-1, 0] == pytest.approx(line[k - 1, 0])
     assert _column(out, "/pr/bbox", "LineStrips2D:show_labels")[0] == [False]
     # each cell's key: the APs of its curves in class order, each after a stroke of its curve's colour
     from momaviz.taxonomy import COLORS
@@ -424,7 +438,9 @@ def test_eval_recording_has_gt_pred_pr_curves_and_tables(tiny_root, tmp_path):
         for c in CATEGORIES:
             curves, key = cells[f"{c.value} {s.display}"]
             aps = doc["splits"][s.value][c.value]["bbox"]["ap"]
-            want = [(f"{aps[n]:.3f}", COLORS[c][i]) for i, n in enumerate(CLASSES[c]) if aps[n] is not None]
+            want = [
+                (f"{n} {aps[n]:.3f}", COLORS[c][i]) for i, n in enumerate(CLASSES[c]) if aps[n] is not None
+            ]  # the key names its classes
             assert key == want and [col for _, col in curves] == [col for _, col in want]
     # the class colours' legend right of the grid: every class named
     names = set(_column(out, "/pr/bbox", "Points2D:labels")[0])
@@ -590,8 +606,12 @@ def test_view_bad_arguments(tiny_root, tmp_path, args):
 def test_a_label_without_room_is_not_drawn_and_leads_the_details():
     from dataclasses import replace
 
-    from momaviz.record.common import SHOWN_RADIUS, Code, Drawn, ImageGrid, label_room, make_layer
+    from momaviz.record.common import SHOWN_RADIUS, Code, Drawn, ImageGrid, Place, make_layer
+    from momaviz.record.common import label_room as room
     from momaviz.taxonomy import Category
+
+    def label_room(*a):
+        return [p is not Place.NONE for p in room(*a)]
 
     same = (0.0, 0.0, 10.0, 10.0)
     far = (200.0, 0.0, 210.0, 10.0)
@@ -623,6 +643,38 @@ def test_a_label_without_room_is_not_drawn_and_leads_the_details():
     assert ImageGrid(6, 2, (4, 1)).scale(1920, 270) == pytest.approx(640 / 1920)
 
 
+def test_a_label_that_would_hang_below_the_image_is_drawn_above_or_inside_its_box():
+    """The viewer draws a box's label under it; under a box at the image's bottom edge that is past
+    the image (cut off by the panel, seen): it goes above the box, or inside it where the box also
+    reaches the top, as text at a point (``Boxes.moved``), in the box's colour."""
+    from momaviz.record.common import LABEL_GAP_PX, LABEL_PX, Code, Drawn, Place, label_room, make_layer
+    from momaviz.taxonomy import Category
+
+    bottom, tall, free = (10.0, 60.0, 50.0, 98.0), (60.0, 2.0, 90.0, 99.0), (10.0, 5.0, 50.0, 15.0)
+    assert label_room([(bottom, "FN"), (tall, "FN"), (free, "FN")], 1.0, 100) == [
+        Place.ABOVE, Place.INSIDE, Place.BELOW
+    ]  # fmt: skip
+    assert label_room([(bottom, "FN")], 1.0) == [Place.BELOW]  # no height given: as the viewer does
+    # a moved label still competes for room: one above the bottom box clashes with one under ``up``
+    up = (10.0, 20.0, 50.0, 40.0)
+    assert label_room([(up, "FN"), (bottom, "FN")], 1.0, 100) == [Place.BELOW, Place.NONE]
+    items = [
+        Drawn(0, bottom, None, Code.FN, Code.FN, "", "FN"),
+        Drawn(1, tall, None, Code.FP, Code.FP, "0.7", "FP cup 0.70"),
+        Drawn(2, free, None, Code.TP, Code.TP, "0.9"),
+    ]
+    b = make_layer("objects/gt", Category.OBJECTS, 100, 100, items, scale=1.0).boxes
+    assert b.labels is None  # neither hangs under its box
+    assert b.label_path == "objects/gt/labels"
+    (t0, (x0, y0), c0), (t1, (x1, y1), c1) = b.moved
+    one = LABEL_PX + LABEL_GAP_PX
+    assert (t0, x0) == ("FN", 30.0) and y0 < bottom[1] - one  # its label ends above the box's top
+    assert (t1, x1) == ("FP cup 0.70", 75.0) and tall[3] - one - 5 < y1 < tall[
+        3
+    ] - one  # inside, at the bottom
+    assert c0 == Code.FN.color and c1 == Code.FP.color
+
+
 @pytest.mark.parametrize("command", ["eval", "compare"])
 def test_a_ranked_recording_opens_on_its_first_image(tiny_root, oracle_dir, tmp_path, command):
     """The viewer opens a recording on its timeline's last frame: in worst (and disagree) order the
@@ -650,3 +702,25 @@ def test_a_ranked_recording_opens_on_its_first_image(tiny_root, oracle_dir, tmp_
                            "--rrd", tmp_path / "i.rrd", "--split", "val-s1")  # fmt: skip
     assert code == 0, err
     assert "**#" not in repr(_column(tmp_path / "i.rrd", "/info", "TextDocument:text"))  # id order: as it was
+
+
+def test_fills_leave_the_photo_recognisable(tiny_root):
+    """A filled pixel changes, on average over the images, by at most ``FILL_CHANGE_BOUND`` (of 255,
+    a channel): the ground truth's and a model's panels show the same photo (at the former opacity,
+    0.45, the mean was about 39 and a yellow hammer looked brown). Outlines stay opaque."""
+    from PIL import Image
+
+    from momaviz import fills
+    from momaviz.record.common import drawn_from_instance, gt_path, make_layer
+
+    data = load_split(tiny_root, Split.VAL_S1)
+    changes = []
+    for img in data.images:
+        photo = np.asarray(Image.open(data.image_path(img)).convert("RGB"))
+        for c in CATEGORIES:
+            drawn = [drawn_from_instance(c, i, img.width, img.height) for i in img.of(c)]
+            png = fills.render(make_layer(gt_path(c), c, img.width, img.height, drawn).fill)
+            if png is not None:
+                changes.append(fills.colour_change(photo, png))
+    assert len(changes) >= 6
+    assert 5 < np.mean(changes) <= fills.FILL_CHANGE_BOUND  # visible, and not a different photo

@@ -3,32 +3,42 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import rerun as rr
 import rerun.blueprint as rrb
 
-from ..dataset import load_split
+from ..dataset import ImageRecord, load_split
+from ..detections import Result
+from ..matching import ImageMatch, SplitMatches
 from ..taxonomy import CLASSES, Category, Split
 from .common import (
     _PANELS,
     INFO,
     TABLES,
+    Code,
     Drawn,
     Frame,
     Frames,
     ImageGrid,
     _save,
+    gt_path,
     image_md,
+    layer_contents,
+    legend_rows,
+    legend_view,
     log_contexts,
     log_frames,
+    log_legend,
     make_layer,
     new_recording,
     pred_path,
     read_image,
 )
+from .evaluation import EVAL_CODES, drawn_ground_truth, drawn_predictions
 
-IMAGE_GRID = ImageGrid(views=1, columns=1, shares=(3, 1))
+IMAGE_GRID = ImageGrid(views=2, columns=2, shares=(4, 1))
 
 
 def menu_label(o: dict) -> str:
@@ -45,17 +55,85 @@ def menu_detail(o: dict) -> str:
     return " | ".join(parts) if parts else "no menu"
 
 
-def menu_drawn(o: dict) -> Drawn:
-    """A detected object as a box labelled ``class score``, its grasp menu in its details."""
-    x, y, w, h = o["bbox_xywh"]
-    return Drawn(
-        CLASSES[Category.OBJECTS].index(o["object"]),
-        (x, y, x + w, y + h),
-        None,
-        detail=menu_detail(o),
-        shown=menu_label(o),
-        rank=o["score"],
-    )
+def numbered(k: int, o: dict) -> str:
+    """An object's number and name as the image and the menu list both show it: ``#2 hammer``."""
+    return f"#{k} {o['object']}"
+
+
+def menus_md(objs: Sequence[dict], codes: Sequence[str] = ()) -> str:
+    """The menu list: each object numbered as on the image (``numbered``), with its score, its
+    standing (``TP`` / ``FP``, where known) and, per task, its grasps with their scores."""
+    lines = []
+    for k, o in enumerate(objs, 1):
+        code = f" {codes[k - 1]}" if k - 1 < len(codes) and codes[k - 1] else ""
+        lines.append(f"- **{numbered(k, o)}** ({o['score']:.2f}){code}")
+        for t, opts in o["menu"].items():
+            grasps = ", ".join(g["grasp"] + " " + format(g["score"], ".2f") for g in opts) or "none"
+            lines.append(f"  - {t}: {grasps}")
+    return "\n".join(lines) or "no object detected"
+
+
+def _menu_index(objs: Sequence[dict], r: Result) -> int | None:
+    """The menu entry (0-based) of detection ``r``: the object of its class and score (the menus are
+    built from the same detections, their scores rounded to 4 places)."""
+    name = CLASSES[Category.OBJECTS][r.category_id - 1]
+    for k, o in enumerate(objs):
+        if o["object"] == name and abs(o["score"] - r.score) <= 5e-5 + 1e-9:
+            return k
+    return None
+
+
+def menu_drawn(objs: Sequence[dict], m: ImageMatch | None, img: ImageRecord) -> tuple[list[Drawn], list[str]]:
+    """The detected objects to draw, and each menu entry's standing. With matches ``m`` (a dataset
+    with ground truth): the detections coded as ``eval`` codes them (TP white, FP magenta), those
+    with a menu labelled with their number (``#2 hammer 0.91``, ``FP #3 cup 0.52``); without: the
+    menu's objects as boxes labelled so, in their class colours."""
+    obj = Category.OBJECTS
+    if m is None:
+        drawn = []
+        for k, o in enumerate(objs, 1):
+            x, y, w, h = o["bbox_xywh"]
+            drawn.append(
+                Drawn(CLASSES[obj].index(o["object"]), (x, y, x + w, y + h), None, detail=menu_detail(o),
+                      shown=f"{numbered(k, o)} {o['score']:.2f}", rank=o["score"])
+            )  # fmt: skip
+        return drawn, []
+    codes = [""] * len(objs)
+    out = []
+    for d, r in zip(drawn_predictions(img, obj, m), m.detections, strict=True):
+        k = _menu_index(objs, r)
+        if k is None:
+            out.append(d)
+            continue
+        fp = d.box_code is Code.FP
+        codes[k] = "FP" if fp else "TP" if d.box_code is Code.TP else ""
+        label = f"{'FP ' if fp else ''}{numbered(k + 1, objs[k])} {r.score:.2f}"
+        out.append(replace(d, shown=label, detail=f"{d.detail} | {menu_detail(objs[k])}"))
+    return out, codes
+
+
+def analysis_blueprint() -> rrb.Blueprint:
+    """Tabs: the grasp menus (the objects' ground truth coded TP / FN, the detections coded TP / FP
+    and numbered as in the menu list beside them, with the legend), and the report."""
+    obj = Category.OBJECTS
+    return rrb.Blueprint(
+        rrb.Tabs(
+            rrb.Horizontal(
+                rrb.Spatial2DView(name="objects: ground truth", origin="/", contents=layer_contents(gt_path(obj))),
+                rrb.Spatial2DView(name="objects: detected, numbered as in the menus", origin="/",
+                                  contents=layer_contents(pred_path(obj))),
+                rrb.Vertical(
+                    rrb.TextDocumentView(origin=f"/{INFO}", name="menus"),
+                    legend_view(legend_rows(EVAL_CODES)),
+                    row_shares=[2, 1],
+                ),
+                column_shares=list(IMAGE_GRID.shares),
+                name="Grasp menus",
+            ),
+            rrb.TextDocumentView(origin=f"/{TABLES}", name="Report"),
+        ),
+        *_PANELS,
+    )  # fmt: skip
 
 
 def record_analysis(
@@ -64,59 +142,46 @@ def record_analysis(
     doc: dict,
     report_md: str,
     splits: Sequence[Split],
+    matches: Sequence[SplitMatches] = (),
     progress: Callable[[int], None] | None = None,
+    tab: str | None = None,
 ) -> int:
-    """Analysis recording: per image the detected objects labelled with their grasp menus, and the
-    report (error breakdown, confusion matrices, twins) as a document. Needs ``analyze(keep_menus=N)``."""
+    """Analysis recording: per image the objects' ground truth and detections, coded by ``matches``
+    (``matching.match_splits``, as ``eval --rrd`` draws them), the detections with a grasp menu
+    numbered as in the menu list beside; and the report (error breakdown, confusion matrices, twins)
+    as a document. Needs ``analyze(keep_menus=N)``. ``tab``: the tab the viewer opens on."""
     root = Path(root)
     rec = new_recording("analysis", f"{root.resolve()}|{doc.get('model')}")
     n = 0
     obj = Category.OBJECTS
+    by_split = {sm.split: sm for sm in matches}
 
     def items() -> Iterator[Frame]:
         for s in splits:
             menus = doc["splits"].get(s.value, {}).get("grasp_menu", {}).get("menus", {})
             if not menus:
                 continue
-            data = load_split(root, s)
+            sm = by_split.get(s)
+            data = sm.data if sm is not None else load_split(root, s)
             by_id = data.by_id()
             for iid, objs in menus.items():
                 img = by_id[int(iid)]
-                md = (
-                    "\n".join(
-                        f"- **{o['object']}** ({o['score']:.2f})"
-                        + "".join(
-                            f"\n  - {t}: {', '.join(g['grasp'] + ' ' + format(g['score'], '.2f') for g in opts) or 'none'}"
-                            for t, opts in o["menu"].items()
-                        )
-                        for o in objs
-                    )
-                    or "no object detected"
-                )
-                drawn = [menu_drawn(o) for o in objs]
+                m = sm.matches.get((img.id, obj)) if sm is not None else None
+                drawn, codes = menu_drawn(objs, m, img)
                 scale = IMAGE_GRID.scale(img.width, img.height)
-                layer = make_layer(pred_path(obj), obj, img.width, img.height, drawn, scale=scale)
-                yield Frame(read_image(data, img), image_md(s, img, "\n### Grasp menus\n" + md), [layer])
+                layers = [make_layer(pred_path(obj), obj, img.width, img.height, drawn, scale=scale)]
+                if m is not None:
+                    gt = drawn_ground_truth(img, obj, m)
+                    layers.insert(0, make_layer(gt_path(obj), obj, img.width, img.height, gt, scale=scale))
+                md = "\n### Grasp menus\n" + menus_md(objs, codes)
+                yield Frame(read_image(data, img), image_md(s, img, md), layers)
 
     def fill(rec: rr.RecordingStream, frames: Frames) -> None:
         nonlocal n
         log_contexts(rec)
+        log_legend(rec, EVAL_CODES)
         rec.log(TABLES, rr.TextDocument(report_md, media_type=rr.MediaType.MARKDOWN), static=True)
-        n = log_frames(frames, items(), 0, progress)  # boxes only: nothing to paint
+        n = log_frames(frames, items(), 0, progress)  # a few images: painted in line
 
-    bp = rrb.Blueprint(
-        rrb.Tabs(
-            rrb.Horizontal(
-                rrb.Spatial2DView(
-                    name="grasp menus", origin="/", contents=["/image", f"/{obj.value}/pred/**"]
-                ),
-                rrb.TextDocumentView(origin=f"/{INFO}", name="menus"),
-                column_shares=list(IMAGE_GRID.shares),
-                name="Grasp menus",
-            ),
-            rrb.TextDocumentView(origin=f"/{TABLES}", name="Report"),
-        ),
-        *_PANELS,
-    )
-    _save(Path(out), rec, bp, fill)
+    _save(Path(out), rec, analysis_blueprint(), fill, tab)
     return n

@@ -211,13 +211,10 @@ def label_color(rgb: tuple[int, int, int]) -> tuple[int, int, int]:
 
 
 def fill_path(path: str) -> str:
-    """Where the fills of layer ``path`` live: under ``/fill``, whose one static transform scales
-    the fill canvas back to image pixels (``fill_path("objects/gt")`` is ``fill/objects/gt``)."""
+    """Where the fills of layer ``path`` live: under ``/fill``, whose transform (one per image,
+    ``Frames.fill_scale``) scales the fill canvas back to image pixels (``fill_path("objects/gt")``
+    is ``fill/objects/gt``)."""
     return f"{FILL_ROOT}/{path}"
-
-
-def log_fill_transform(rec: rr.RecordingStream) -> None:
-    rec.log(FILL_ROOT, rr.Transform3D(scale=[1 / fills.FILL_SCALE, 1 / fills.FILL_SCALE, 1.0]), static=True)
 
 
 def layer_contents(path: str) -> list[str]:
@@ -230,8 +227,10 @@ class Boxes:
     """One row of a layer's boxes entity: ``xyxy`` (N, 4) float32 in image pixels, ``class_ids``
     (N,) uint16 (``recording_class_id``), ``radii`` (N,) float32 line radii in UI points,
     ``colors`` (N, 3) uint8 or None (the annotation context's class colours), ``labels`` N strings
-    drawn on the image ("" draws none) or None (no labels on this row), ``details`` N strings
-    shown in the details only (selected, not drawn) or None."""
+    drawn on the image under their boxes ("" draws none) or None (no labels on this row),
+    ``details`` N strings shown in the details only (selected, not drawn) or None. ``moved``: labels
+    that would hang below the image, drawn above their box (or inside it) instead, as text at
+    points: (text, (x, y) of the point its label hangs from, colour) each (``label_path``)."""
 
     path: str
     xyxy: np.ndarray
@@ -240,6 +239,12 @@ class Boxes:
     colors: np.ndarray | None
     labels: list[str] | None
     details: list[str] | None
+    moved: tuple[tuple[str, tuple[float, float], tuple[int, int, int]], ...] = ()
+
+    @property
+    def label_path(self) -> str:
+        """The entity of the ``moved`` labels: beside the boxes (``layer/labels``)."""
+        return self.path.rsplit("/", 1)[0] + "/labels"
 
 
 @dataclass(frozen=True, eq=False)
@@ -290,26 +295,52 @@ class ImageGrid:
         return min(vw / max(width, 1), vh / max(height, 1))
 
 
-def label_room(items: Sequence[tuple[tuple[float, float, float, float], str]], scale: float) -> list[bool]:
-    """Which of ``items`` ((box xyxy in image px, label), in priority order) keep their label drawn
-    in a view at ``scale`` screen px per image px: a label whose place (centred under its box's
-    bottom edge, wrapped to the box's width) overlaps, with ``LABEL_GAP_PX`` to spare, one kept
-    before it is not drawn (its text goes to the instance's details). Overlapping labels could not
-    be read anyway; the boxes stay, heavier and coded."""
+class Place(Enum):
+    """Where a box's label is drawn: under the box (the viewer's own place for it), or, where that
+    would leave the image, above the box, or inside it along its bottom edge; or not at all (no room)."""
+
+    BELOW = "below"
+    ABOVE = "above"
+    INSIDE = "inside"
+    NONE = "none"
+
+
+def label_room(
+    items: Sequence[tuple[tuple[float, float, float, float], str]],
+    scale: float,
+    height: float | None = None,
+) -> list[Place]:
+    """Where each of ``items`` ((box xyxy in image px, label), in priority order) has its label
+    drawn in a view at ``scale`` screen px per image px. Its place is under its box's bottom edge,
+    centred and wrapped to the box's width; where that would reach below an image ``height`` px
+    high, above the box (a point label, not wrapped), or where that would leave the image's top,
+    inside the box along its bottom edge. A label whose place overlaps, with ``LABEL_GAP_PX`` to
+    spare, one kept before it is not drawn (``Place.NONE``: its text goes to the instance's
+    details). Overlapping labels could not be read anyway; the boxes stay, heavier and coded."""
     kept: list[tuple[float, float, float, float]] = []
     out = []
-    for (x0, _y0, x1, y1), text in items:
+    for (x0, y0, x1, y1), text in items:
         wrap = max((x1 - x0) * scale - 4, WRAP_MIN_PX)
         lines = max(1, math.ceil((label_px(text) - LABEL_PAD_PX) / wrap))
         half = (min(label_px(text), wrap + LABEL_PAD_PX) + LABEL_GAP_PX) / 2 / scale
         high = (LABEL_PX + LINE_PX * (lines - 1) + LABEL_GAP_PX) / scale
         cx = (x0 + x1) / 2
-        r = (cx - half, y1, cx + half, y1 + high)
+        place, top = Place.BELOW, y1
+        if height is not None and y1 + high > height:
+            one = (LABEL_PX + LABEL_GAP_PX) / scale  # a point label: one line
+            half = (label_px(text) + LABEL_GAP_PX) / 2 / scale
+            place, top, high = (
+                (Place.ABOVE, y0 - one, one) if y0 - one >= 0 else (Place.INSIDE, y1 - one, one)
+            )
+        r = (cx - half, top, cx + half, top + high)
         free = all(r[0] >= k[2] or r[2] <= k[0] or r[1] >= k[3] or r[3] <= k[1] for k in kept)
         if free:
             kept.append(r)
-        out.append(free)
+        out.append(place if free else Place.NONE)
     return out
+
+
+POINT_LABEL_DROP_PX = 3.0  # a point's label hangs about this far below the point (screenshots)
 
 
 def make_layer(
@@ -335,19 +366,25 @@ def make_layer(
             continue
         col = _color(category, d.class_id)
         shaped.append((d.shape, col, d.mask_code.color or col, d.mask_code.width))
-    fill = fills.Fill(width, height, tuple(shaped)) if shaped else None
+    fill = fills.Fill(width, height, tuple(shaped), fills.scale_for(width, height)) if shaped else None
+    moved: list[Drawn] = []
+    places: dict[int, Place] = {}
     if labelled and scale is not None:
         wanted = sorted((d for d in items if d.shown), key=lambda d: -d.rank)  # stable: ties as given
-        fits = label_room([(d.box_xyxy, d.shown or "") for d in wanted], scale)
+        fits = label_room([(d.box_xyxy, d.shown or "") for d in wanted], scale, height)
         room = {id(d): ok for d, ok in zip(wanted, fits, strict=True)}
-        items = [
-            d
-            if room.get(id(d), True)
-            else replace(d, detail=_lead(d.shown or "", d.detail), shown="")  # heavier, unlabelled
-            for d in items
-        ]
+        out = []
+        for d in items:
+            at = room.get(id(d), Place.BELOW)
+            if at is Place.NONE:
+                d = replace(d, detail=_lead(d.shown or "", d.detail), shown="")  # heavier, unlabelled
+            elif at is not Place.BELOW:
+                moved.append(d)
+                places[id(d)] = at
+            out.append(d)
+        items = out
     its = sorted(items, key=lambda d: labelled and d.shown is not None)  # stable: quiet, then shown
-    shown = [(d.shown or "") if labelled else "" for d in its]
+    shown = [(d.shown or "") if labelled and id(d) not in places else "" for d in its]
 
     def box_color(d: Drawn, label: str) -> tuple[int, int, int]:
         # a label in the class colour is drawn in its readable shade, and so is its box
@@ -356,7 +393,23 @@ def make_layer(
         col = _color(category, d.class_id)
         return label_color(col) if label else col
 
-    colors = [box_color(d, t) for d, t in zip(its, shown, strict=True)]
+    colors = [
+        box_color(d, t or (d.shown if id(d) in places else "")) for d, t in zip(its, shown, strict=True)
+    ]
+    lift = POINT_LABEL_DROP_PX / scale if scale else 0.0
+    moved_labels = tuple(
+        (
+            d.shown or "",
+            (
+                (d.box_xyxy[0] + d.box_xyxy[2]) / 2,
+                (d.box_xyxy[1] if places[id(d)] is Place.ABOVE else d.box_xyxy[3])
+                - (LABEL_PX + LABEL_GAP_PX) / (scale or 1.0)
+                - lift,
+            ),
+            colors[its.index(d)],
+        )
+        for d in moved
+    )
     # a code's colour is never a class colour: any box not in its class colour needs the column
     coded = any(c != _color(category, d.class_id) for d, c in zip(its, colors, strict=True))
     boxes = Boxes(
@@ -370,6 +423,7 @@ def make_layer(
         np.array(colors, np.uint8).reshape(-1, 3) if coded else None,
         shown if any(shown) else None,
         [d.detail for d in its] if any(d.detail for d in its) else None,
+        moved_labels,
     )
     return Layer(path, fill, boxes)
 
@@ -408,6 +462,7 @@ class Frames:
         self._blobs: dict[str, list[tuple[int, bytes | None, float | None]]] = {}
         self._texts: dict[str, list[tuple[int, str]]] = {}
         self._boxes: dict[str, list[tuple[int, Boxes]]] = {}
+        self._scales: list[tuple[int, float]] = []
         self._had: set[tuple[str, str]] = set()  # (entity, optional component) sent so far
         self._pending = 0
 
@@ -425,6 +480,11 @@ class Frames:
         those), and its info panel."""
         self.blob(frame, IMAGE, contents, IMAGE_DRAW_ORDER)
         self.text(frame, INFO, info_md)
+
+    def fill_scale(self, frame: int, scale: float) -> None:
+        """The scale of ``frame``'s fill canvases (``fills.scale_for`` of its image): ``/fill``'s
+        transform at that frame scales them back to image pixels."""
+        self._scales.append((frame, scale))
 
     def layer(self, frame: int, layer: Layer, png: bytes | None) -> None:
         """A layer's fill (``png``, painted from ``layer.fill``) and boxes at ``frame``."""
@@ -449,6 +509,9 @@ class Frames:
 
     def flush(self) -> None:
         """Send every buffered row."""
+        if self._scales:
+            cols = rr.Transform3D.columns(scale=[(1 / k, 1 / k, 1.0) for _, k in self._scales])
+            self._send(FILL_ROOT, [f for f, _ in self._scales], cols)
         for path, rows in self._blobs.items():
             full = [r for r in rows if r[1] is not None]
             if full:
@@ -493,8 +556,27 @@ class Frames:
                     _lengths(n, [b.details for b in bs])
                 )
             self._send(path, [f for f, _ in brows], cols)
-        self._blobs, self._texts, self._boxes = {}, {}, {}
+            self._moved(bs[0].label_path, [f for f, _ in brows], [b.moved for b in bs])
+        self._blobs, self._texts, self._boxes, self._scales = {}, {}, {}, []
         self._pending = 0
+
+    def _moved(self, path: str, frames: Sequence[int], rows: Sequence[tuple]) -> None:
+        """The labels drawn above (or inside) their boxes (``Boxes.moved``) as text at invisible
+        points, once the entity has had any (a row with none then says so: an empty list)."""
+        if not self._has(path, "points", [r or None for r in rows]):
+            return
+        n = [len(r) for r in rows]
+        flat = [m for r in rows for m in r]
+        cols = list(
+            rr.Points2D.columns(
+                positions=np.array([xy for _, xy, _ in flat], np.float32).reshape(-1, 2),
+                labels=[t for t, _, _ in flat],
+                colors=np.array([c for _, _, c in flat], np.uint8).reshape(-1, 3),
+                radii=np.full(len(flat), 0.01, np.float32),  # the point itself: not seen
+            ).partition(n)
+        )
+        cols += rr.Points2D.columns(show_labels=np.ones(len(rows), bool))
+        self._send(path, frames, cols)
 
 
 def _lengths(n: Sequence[int], parts: Sequence[object | None]) -> list[int]:
@@ -530,6 +612,9 @@ def log_frames(
     for fr, pngs in fills.render_stream(((f, [la.fill for la in f.layers]) for f in items), workers):
         at = n if opens_on_first is None else opens_on_first - 1 - n
         frames.image(at, fr.contents, fr.info_md)
+        scale = next((la.fill.scale for la in fr.layers if la.fill is not None), None)
+        if scale is not None:  # (a frame without fills has nothing to scale)
+            frames.fill_scale(at, scale)
         for layer, png in zip(fr.layers, pngs, strict=True):
             frames.layer(at, layer, png)
         frames.next_frame()
@@ -578,10 +663,17 @@ LegendEntry = tuple[str, tuple[int, int, int] | None]
 """A legend row: its name and its swatch's colour (None: a heading, no swatch)."""
 
 
+CODE_PARTS = ("box colour: box IoU", "outline: mask IoU", "fill: its class")
+"""What each part of a drawn instance is coloured by, in an evaluation's legend (a white box with a
+magenta outline: a box match whose mask is a false positive)."""
+
+
 def legend_entries(codes: Sequence[Code]) -> list[LegendEntry]:
-    """The legend of ``codes`` and the class colours: the codes, then each category's heading and
-    classes."""
+    """The legend of ``codes`` and the class colours: the codes (after the match codes, what the box,
+    outline and fill each show: ``CODE_PARTS``), then each category's heading and classes."""
     rows: list[LegendEntry] = [(c.value, c.color or (200, 200, 200)) for c in codes]
+    if {Code.TP, Code.FP, Code.FN} & set(codes):  # a box and its outline are coded apart
+        rows += [(n, None) for n in CODE_PARTS]
     for cat in CATEGORIES:
         rows.append((cat.value.upper().replace("_", " "), None))
         rows += [(n, COLORS[cat][i]) for i, n in enumerate(CLASSES[cat])]

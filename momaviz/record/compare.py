@@ -5,6 +5,7 @@ row. Takes computed data only."""
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +35,6 @@ from .common import (
     legend_rows,
     legend_view,
     log_contexts,
-    log_fill_transform,
     log_frames,
     log_legend,
     make_layer,
@@ -42,7 +42,7 @@ from .common import (
     read_image,
 )
 from .evaluation import EVAL_CODES, drawn_predictions
-from .plots import MODEL_COLORS, Cell, Grid, ap_text, log_grid, loss_grid, pr_root, pr_y_ticks
+from .plots import MODEL_COLORS, Cell, Grid, ap_text, fill_columns, log_grid, loss_grid, pr_line, pr_root
 
 
 def model_root(k: int) -> str:
@@ -98,16 +98,18 @@ def compare_blueprint(
 
 
 def compare_pr_grids(docs: Sequence[ResultsDoc], iou_type: str, splits: Sequence[Split]) -> list[Grid]:
-    """A grid per category at ``/pr/<iou_type>/<category>``: one cell per split (row) x class
-    (column), a line per model in its colour with its AP in the cell's key, the models' names and
-    colours as the legend; a cell without curves says why (no ground truth, or not evaluated)."""
+    """A grid per category at ``/pr/<iou_type>/<category>``: a cell per split and class, in that
+    order, laid out in as many columns as fill the view best (``fill_columns``: one split's 7 classes
+    in 4 x 2, not 7 x 1), a line per model in its colour with its AP in the cell's key, the models'
+    names and colours as the legend; a cell without curves says why (no ground truth, or not
+    evaluated)."""
     grids = []
     legend = tuple((d.model.name, MODEL_COLORS[k % len(MODEL_COLORS)]) for k, d in enumerate(docs))
     for c in CATEGORIES:
         cells = []
-        for row, s in enumerate(splits):
-            for col, name in enumerate(CLASSES[c]):
-                cell = Cell(row, col, f"{name} {s.display}", y_ticks=pr_y_ticks(col))
+        for s in splits:
+            for name in CLASSES[c]:
+                cell = Cell(0, 0, f"{name} {s.display}")
                 for k, doc in enumerate(docs):
                     block = doc.block(s, c, iou_type)  # type: ignore[arg-type]
                     p = None if block is None else block.precision.get(name)
@@ -117,39 +119,58 @@ def compare_pr_grids(docs: Sequence[ResultsDoc], iou_type: str, splits: Sequence
                     ap = block.ap[name]  # type: ignore[union-attr]
                     text = ap_text(ap)
                     color = MODEL_COLORS[k % len(MODEL_COLORS)]
-                    cell.lines.append((f"{doc.model.name} AP {text}", color, recall, np.array(p)))
+                    cell.lines.append((f"{doc.model.name} AP {text}", color, *pr_line(recall, np.array(p))))
                     cell.key.append((text, color))
                 if not cell.lines:  # say which (the longer note ran into the y ticks at this zoom)
                     evaluated = any(d.block(s, c, iou_type) is not None for d in docs)  # type: ignore[arg-type]
                     cell.note = "no ground truth" if evaluated else "not evaluated"
                 cells.append(cell)
-        grids.append(Grid(f"{pr_root(iou_type)}/{c.value}", tuple(cells), legend))
+        grids.append(fill_columns(f"{pr_root(iou_type)}/{c.value}", cells, legend))
     return grids
 
 
-def drawn_model(img: ImageRecord, c: Category, m: ImageMatch) -> list[Drawn]:
-    """A model's detections coded by its matches, and the ground truth it missed (black, "FN")."""
-    missed = [
-        drawn_from_instance(c, g, img.width, img.height, Code.FN, Code.FN, "FN")
-        for g, ok, crowd in zip(img.of(c), m.gt_matched, m.gt_crowd, strict=True)
-        if not ok and not crowd
-    ]
-    return drawn_predictions(img, c, m) + missed
+def drawn_compared_truth(
+    img: ImageRecord, c: Category, ms: Sequence[ImageMatch], names: Sequence[str]
+) -> list[Drawn]:
+    """``img``'s ground truth of ``c`` as ``eval`` codes it, against every model at once: found by
+    all white; missed by any black, labelled with who missed it (``FN oracle-b``, or ``FN all``);
+    the outline by the mask matches likewise (crowd plain)."""
+    out = []
+    for j, g in enumerate(img.of(c)):
+        if g.iscrowd:
+            out.append(drawn_from_instance(c, g, img.width, img.height))
+            continue
+        missed = [n for n, m in zip(names, ms, strict=True) if not m.gt_matched[j]]
+        masks = [m.gt_matched_mask if m.gt_matched_mask is not None else m.gt_matched for m in ms]
+        box = Code.FN if missed else Code.TP
+        mask = Code.FN if not all(gm[j] for gm in masks) else Code.TP
+        who = "all" if len(missed) == len(names) and len(names) > 1 else ", ".join(missed)
+        shown = f"FN {who}" if missed else None
+        detail = f"missed by {', '.join(missed)}" if missed else "found by every model"
+        d = drawn_from_instance(c, g, img.width, img.height, box, mask, shown)
+        out.append(replace(d, detail=_join(d.detail, detail)))
+    return out
+
+
+def _join(*parts: str) -> str:
+    return "; ".join(p for p in parts if p)
 
 
 def compare_summary(cs: ComparedSplit, img: ImageRecord, names: Sequence[str]) -> str:
-    """The per-image panel: box TP / FP / FN per model and category, and the disagreements."""
-    head = "| | " + " | ".join(names) + " |\n" + "|---" * (len(names) + 1) + "|\n"
-    rows = []
-    for c in CATEGORIES:
+    """The per-image panel: the disagreements, then box TP / FP / FN per model (a line each, its
+    name whole) and category."""
+    lines = []
+    for k, name in enumerate(names):
         cells = [
-            "/".join(str(v) for v in cs.models[k][(img.id, c)].errors("bbox")) for k in range(len(names))
+            f"{c.value} {'/'.join(str(v) for v in cs.models[k][(img.id, c)].errors('bbox'))}"
+            for c in CATEGORIES
         ]
-        rows.append(f"| {c.value} | " + " | ".join(cells) + " |")
+        lines.append(f"- **{name}**: " + " · ".join(cells))
     d = disagreements(cs.models, img, CATEGORIES)
     return (
         f"\n**{d} disagreement{'s' if d != 1 else ''}**: ground-truth instances one model finds and "
-        "another misses (box IoU 0.5, operating point)\n\n" + head + "\n".join(rows) + "\n\nbox TP/FP/FN"
+        "another misses (box IoU 0.5, operating point); on the ground truth's panel each miss says "
+        "whose it is\n\nbox TP/FP/FN per model:\n\n" + "\n".join(lines)
     )
 
 
@@ -181,7 +202,6 @@ def record_comparison(
     def fill(rec: rr.RecordingStream, frames: Frames) -> None:
         nonlocal n
         log_contexts(rec)
-        log_fill_transform(rec)
         log_legend(rec, EVAL_CODES)
         for g in [*pr["bbox"], *pr["segm"], *([loss] if loss is not None else [])]:
             log_grid(rec, g)
@@ -194,10 +214,11 @@ def record_comparison(
             layers = []
             scale = image_grid(len(names)).scale(img.width, img.height)
             for c in CATEGORIES:
-                gt = [drawn_from_instance(c, g, img.width, img.height) for g in img.of(c)]
-                layers.append(make_layer(gt_path(c), c, img.width, img.height, gt, labelled=False))
-                for k, m in enumerate(cs.models):
-                    drawn = drawn_model(img, c, m[(img.id, c)])
+                ms = [m[(img.id, c)] for m in cs.models]
+                gt = drawn_compared_truth(img, c, ms, names)
+                layers.append(make_layer(gt_path(c), c, img.width, img.height, gt, scale=scale))
+                for k, m in enumerate(ms):
+                    drawn = drawn_predictions(img, c, m)
                     layers.append(make_layer(model_path(k, c), c, img.width, img.height, drawn, scale=scale))
             return Frame(
                 read_image(cs.data, img),

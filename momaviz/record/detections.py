@@ -12,7 +12,7 @@ import rerun.blueprint as rrb
 from ..detect import FrameDetections
 from ..detections import Result, rle_for_pycocotools
 from ..taxonomy import CATEGORIES, Category
-from .analysis import menu_detail, menu_label
+from .analysis import menu_detail, menu_label, menus_md
 from .common import (
     _PANELS,
     INFO,
@@ -25,7 +25,6 @@ from .common import (
     legend_rows,
     legend_view,
     log_contexts,
-    log_fill_transform,
     log_frames,
     log_legend,
     make_layer,
@@ -34,7 +33,7 @@ from .common import (
 )
 
 LEGEND_ROWS = legend_rows(())
-IMAGE_GRID = ImageGrid(views=len(CATEGORIES), columns=2, shares=(4, 1))
+IMAGE_GRID = ImageGrid(views=len(CATEGORIES) + 1, columns=2, shares=(1, 0))  # the menus: a fourth view
 
 
 def detect_blueprint() -> rrb.Blueprint:
@@ -46,43 +45,35 @@ def detect_blueprint() -> rrb.Blueprint:
         )
         for c in CATEGORIES
     ]
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Grid(*views, grid_columns=IMAGE_GRID.columns),
-            rrb.Vertical(
-                rrb.TextDocumentView(origin=f"/{INFO}", name="grasp menus"), legend_view(LEGEND_ROWS)
-            ),
-            column_shares=list(IMAGE_GRID.shares),
-        ),
-        *_PANELS,
+    side = rrb.Horizontal(
+        rrb.TextDocumentView(origin=f"/{INFO}", name="grasp menus"), legend_view(LEGEND_ROWS)
     )
+    return rrb.Blueprint(rrb.Grid(*views, side, grid_columns=IMAGE_GRID.columns), *_PANELS)
 
 
-def _drawn(r: Result, menu: dict | None) -> Drawn:
-    """A detection ready to draw: an object with its menu is labelled ``class score`` with the menu
-    in its details (shown when selected); anything else has its score there."""
+def _drawn(r: Result, menu: dict | None, k: int = 0) -> Drawn:
+    """A detection ready to draw: an object with its menu, ``k``-th in the menu list, is labelled
+    ``#k class score`` with the menu in its details (shown when selected); anything else has its
+    score there."""
     x, y, bw, bh = r.bbox or (0.0, 0.0, 0.0, 0.0)
     shape = rle_for_pycocotools(r.segmentation) if r.segmentation is not None else None
     box = (x, y, x + bw, y + bh)
     if menu is None:
         return Drawn(r.category_id - 1, box, shape, detail=f"{r.score:.2f}", rank=r.score)
     return Drawn(
-        r.category_id - 1, box, shape, detail=menu_detail(menu), shown=menu_label(menu), rank=r.score
+        r.category_id - 1,
+        box,
+        shape,
+        detail=menu_detail(menu),
+        shown=f"#{k} {menu_label(menu)}",
+        rank=r.score,
     )
 
 
 def menus_markdown(fd: FrameDetections) -> str:
     counts = " | ".join(f"{c.value}: {len(fd.results.get(c, []))}" for c in CATEGORIES)
-    lines = [f"`{fd.frame.name}` ({fd.frame.rgb.shape[1]}x{fd.frame.rgb.shape[0]})", "", counts, ""]
-    for o in fd.menus:
-        lines.append(f"- **{o['object']}** ({o['score']:.2f})")
-        for t, opts in o["menu"].items():
-            lines.append(
-                f"  - {t}: {', '.join(g['grasp'] + ' ' + format(g['score'], '.2f') for g in opts) or 'none'}"
-            )
-    if not fd.menus:
-        lines.append("no object detected")
-    return "\n".join(lines)
+    head = [f"`{fd.frame.name}` ({fd.frame.rgb.shape[1]}x{fd.frame.rgb.shape[0]})", "", counts, ""]
+    return "\n".join(head) + "\n" + menus_md(fd.menus)
 
 
 def record_detections(
@@ -101,11 +92,12 @@ def record_detections(
     def frame(fd: FrameDetections) -> Frame:
         h, w = fd.frame.rgb.shape[:2]
         objs = [r for r in fd.results.get(Category.OBJECTS, []) if r.segmentation is not None]
-        menus = {id(r): m for r, m in zip(objs, fd.menus, strict=True)}
+        menus = {id(r): (m, k) for k, (r, m) in enumerate(zip(objs, fd.menus, strict=True), 1)}
         scale = IMAGE_GRID.scale(w, h)
         layers = [
             make_layer(
-                pred_path(c), c, w, h, [_drawn(r, menus.get(id(r))) for r in fd.results.get(c, [])],
+                pred_path(c), c, w, h,
+                [_drawn(r, *menus.get(id(r), (None, 0))) for r in fd.results.get(c, [])],
                 labelled=c is Category.OBJECTS, scale=scale,
             )
             for c in CATEGORIES
@@ -115,7 +107,6 @@ def record_detections(
     def fill(rec: rr.RecordingStream, rows: Frames) -> None:
         nonlocal n
         log_contexts(rec)
-        log_fill_transform(rec)
         log_legend(rec, ())
         n = log_frames(rows, map(frame, frames), 0, progress)  # a stream: painted in line
 

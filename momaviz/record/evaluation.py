@@ -34,7 +34,6 @@ from .common import (
     legend_rows,
     legend_view,
     log_contexts,
-    log_fill_transform,
     log_frames,
     log_legend,
     make_layer,
@@ -179,7 +178,6 @@ def record_evaluation(
     def fill(rec: rr.RecordingStream, frames: Frames) -> None:
         nonlocal n
         log_contexts(rec)
-        log_fill_transform(rec)
         log_legend(rec, EVAL_CODES)
         for g in (box, mask, loss):
             if g is not None:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import rerun as rr
@@ -64,8 +64,10 @@ def pr_y_ticks(col: int) -> tuple[str, str, str]:
 class Cell:
     """One plot at grid position (``row``, ``col``). ``lines``: (label, colour, x (N,), y (N,)) in
     0..1 data units, y up (the label is in its details, not drawn); ``key``: (text, colour) rows
-    listed right of the plot, each after a stroke of its line's colour (e.g. each line's AP);
-    ``bars``: (label, colour, height 0..1); ``note`` replaces the data."""
+    listed right of the plot, each after a stroke of its line's colour (e.g. each line's class and
+    AP); ``bars``: (label, colour, length 0..1), horizontal, solid, one a row from the top, the
+    label after the bar's end; ``row_names``: a name left of each bar's row, drawn in the first
+    column only (a grid row shares them); ``note`` replaces the data."""
 
     row: int
     col: int
@@ -73,6 +75,7 @@ class Cell:
     lines: list[tuple[str, RGB, np.ndarray, np.ndarray]] = field(default_factory=list)
     key: list[tuple[str, RGB]] = field(default_factory=list)
     bars: list[tuple[str, RGB, float]] = field(default_factory=list)
+    row_names: tuple[str, ...] = ()
     note: str | None = None
     x_ticks: tuple[str, str, str] = ("0", "0.5", "recall 1")
     y_ticks: tuple[str, str, str] = ("0", "0.5", "precision 1")
@@ -88,7 +91,8 @@ class Cell:
 
 
 LEGEND_GAP = 30.0  # from the last column's cell pitch to the names of a grid's legend
-BAR_LABEL_DY = 1.5  # a bar's count is written this far under its bottom edge (a label hangs below its point)
+BAR_FILL = 0.7  # a bar's thickness, of its row's height
+BAR_LABEL_DX = 3.0  # a bar's count is written this far after its end
 TITLE_DY = 16.0  # a cell's title is at least this far above its plot
 # Labels keep their screen size while the view zooms the scene to fit it: a grid is laid out for
 # the zoom at which it fills a grid tab of a 1600 x 1000 px viewer (``VIEW_PX``), with labels
@@ -188,13 +192,27 @@ class Grid:
         x1, y1 = self.cols * f.pitch, self.rows * CELL
         if self.legend:
             x1, y1 = self.legend_x + (f.swatch_x + 10) * f.scale, max(y1, len(self.legend) * 10 * f.scale)
-        ticks = [t for c in self.cells if c.col == 0 for t in c.y_ticks]
+        ticks = [t for c in self.cells if c.col == 0 for t in (*c.y_ticks, *c.row_names)]
         x0 = max([X_MARGIN] + [6 + 2 * f.half(t) for t in ticks])  # the first column's y tick labels
         return rrb.Spatial2DView(
             name=name,
             origin=f"/{self.path}",
             visual_bounds=rrb.VisualBounds2D(x_range=[-x0, x1], y_range=[-Y_MARGIN, y1]),
         )
+
+
+def fill_columns(path: str, cells: Sequence[Cell], legend: Sequence[LegendEntry] = ()) -> Grid:
+    """``cells`` in reading order, in the number of columns whose grid the view shows largest (the
+    least scene units a screen pixel, ``Grid.fit``); y axes named in the first column."""
+    best: Grid | None = None
+    for cols in range(1, len(cells) + 1):
+        placed = tuple(
+            replace(c, row=i // cols, col=i % cols, y_ticks=pr_y_ticks(i % cols)) for i, c in enumerate(cells)
+        )
+        g = Grid(path, placed, tuple(legend))
+        if best is None or g.fit.units_per_px < best.fit.units_per_px:
+            best = g
+    return best or Grid(path, (), tuple(legend))
 
 
 def log_grid(rec: rr.RecordingStream, grid: Grid) -> None:
@@ -244,16 +262,22 @@ def log_grid(rec: rr.RecordingStream, grid: Grid) -> None:
             strip(np.array([[x, y], [x + KEY_STROKE, y]]), col, 2.0)
             pts.append((x + KEY_STROKE + KEY_TEXT_GAP + f.half(text), y - LABEL_DROP_PX * f.units_per_px))
             labels.append(text)
-        w = PLOT / max(1, len(c.bars))
-        for k, (lab, col, h) in enumerate(c.bars):
-            top = Cell.to_scene((ox, oy), np.array([0.0]), np.array([h]))[0, 1]
-            boxes.append((ox + k * w + 0.1 * w, top, 0.8 * w, oy + PLOT - top))
-            bcol.append(col)
-            brad.append(3.0)  # its count: grey text under it (a yellow label is unreadable on light grey)
-            pts.append((ox + (k + 0.5) * w, oy + PLOT + BAR_LABEL_DY))
+        rh = PLOT / max(1, len(c.bars), len(c.row_names))
+        for k, name in enumerate(c.row_names if c.col == 0 else ()):
+            pts.append((grid.y_tick_x(c, name), oy + (k + 0.5) * rh - LABEL_DROP_PX * f.units_per_px))
+            labels.append(name)
+        for k, (lab, col, length) in enumerate(c.bars):
+            y, half = oy + (k + 0.5) * rh, BAR_FILL * rh / 2
+            end = ox + max(0.0, min(length, 1.0)) * PLOT
+            if end - ox > half:  # solid: a box of half the bar's half height, outlined that thick
+                boxes.append((ox + half / 2, y - half / 2, end - ox - half, half))
+                bcol.append(col)
+                brad.append(half / 2)
+            # its count: grey text after it (a yellow label is unreadable on light grey)
+            pts.append((end + BAR_LABEL_DX + f.half(lab), y - LABEL_DROP_PX * f.units_per_px))
             labels.append(lab)
     bxy = np.array(boxes, np.float32).reshape(-1, 4)
-    bradius = rr.Radius.ui_points(np.array(brad, np.float32))  # bars: outlines of constant screen width
+    bradius = np.array(brad, np.float32)  # bars and swatches: scene units
     if grid.legend:
         k = f.scale
         m = legend_marks(grid.legend, grid.legend_x, k, f.swatch_x)
@@ -294,12 +318,25 @@ def pr_grid(doc: ResultsDoc, iou_type: str, splits: Sequence[Split]) -> Grid:
                     if p is None:
                         continue
                     ap = block.ap[name]
-                    cell.lines.append(
-                        (f"{name} AP {ap_text(ap)}", COLORS[c][i], recall, np.array(p, np.float64))
-                    )
-                    cell.key.append((ap_text(ap), COLORS[c][i]))
+                    x, y = pr_line(recall, np.array(p, np.float64))
+                    cell.lines.append((f"{name} AP {ap_text(ap)}", COLORS[c][i], x, y))
+                    cell.key.append((f"{name} {ap_text(ap)}", COLORS[c][i]))
             cells.append(cell)
     return Grid(pr_root(iou_type), tuple(cells), tuple(legend_entries(())))
+
+
+def pr_line(recall: np.ndarray, precision: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A PR curve as drawn: the 101-point precision (N,) at ``recall`` (N,) up to the last recall
+    with precision above 0, then straight down to 0 there (COCO's curve is 0 beyond the recall a
+    model reaches: drawn along the axis, every class's tail piled on the others'). A curve that is
+    0 throughout is one point at the origin."""
+    pos = np.flatnonzero(precision > 0)
+    if not len(pos):
+        return np.zeros(1), np.zeros(1)
+    k = int(pos[-1]) + 1
+    if k == len(recall):
+        return recall, precision
+    return np.r_[recall[:k], recall[k - 1]], np.r_[precision[:k], 0.0]
 
 
 def ap_text(ap: float | None) -> str:
@@ -308,9 +345,9 @@ def ap_text(ap: float | None) -> str:
 
 
 def count_grid(path: str, counts: dict[Split, dict[Category, list[int]]]) -> Grid:
-    """Instance counts (Fig. 3.18) at ``path``: one cell per category (row) x split (column), a bar
-    per class in class colours and order, labelled with its count, bars sharing a scale along a
-    row; the class colours' legend right of the grid."""
+    """Instance counts (Fig. 3.18) at ``path``: one cell per category (row) x split (column), a
+    horizontal bar per class in class colours and order, its class named left of the row and its
+    count after it, bars sharing a scale along a row; the class colours' legend right of the grid."""
     cells = []
     splits = list(counts)
     for r, c in enumerate(CATEGORIES):
@@ -323,8 +360,9 @@ def count_grid(path: str, counts: dict[Split, dict[Category, list[int]]]) -> Gri
                     k,
                     f"{c.value} {s.display}",
                     bars=bars,
-                    x_ticks=("", "", ""),
-                    y_ticks=("0", "", str(top)),
+                    row_names=tuple(CLASSES[c]),
+                    x_ticks=("0", "", f"{top} instances"),
+                    y_ticks=("", "", ""),
                 )
             )
     return Grid(path, tuple(cells), tuple(legend_entries(())))
@@ -347,10 +385,10 @@ def loss_cells(curves: Sequence[LossCurve], colors: Sequence[RGB]) -> list[Cell]
     ``colors``, on one scale (0 to ``nice_top`` of the largest loss) and one epoch axis (0 to the
     last epoch)."""
     last = max([max(c.epochs, default=0) for c in curves] + [1])
+    last = math.ceil(last)  # epochs are whole on the axis (a run stopped mid-epoch ends inside it)
     top = nice_top(max([v for c in curves for v in (*c.train, *c.val) if v is not None] + [1e-9]))
-    ticks = dict(
-        x_ticks=("0", f"epoch {last / 2:g}", f"epoch {last}"), y_ticks=("0", f"{top / 2:.3g}", f"{top:.3g}")
-    )
+    mid = f"{last // 2}" if last % 2 == 0 else ""  # ticks at whole epochs only
+    ticks = dict(x_ticks=("0", mid, f"{last} epochs"), y_ticks=("0", f"{top / 2:.3g}", f"loss {top:.3g}"))
     train, val = Cell(0, 0, "train loss per epoch", **ticks), Cell(0, 1, "Val-S1 loss per epoch", **ticks)  # type: ignore[arg-type]
     for c, col in zip(curves, colors, strict=False):
         x = np.array(c.epochs, np.float64) / last

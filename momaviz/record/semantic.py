@@ -25,7 +25,6 @@ from .common import (
     image_md,
     legend_rows,
     legend_view,
-    log_fill_transform,
     log_legend,
     new_recording,
     read_image,
@@ -49,14 +48,15 @@ class MapFrame:
 
 def maps_png(category: Category, maps: np.ndarray) -> bytes:
     """The fill PNG of (C, H, W) maps: one stamp per class with pixels, in its class colour."""
-    step = round(1 / fills.FILL_SCALE)
-    cw, ch = fills.canvas_size(maps.shape[2], maps.shape[1])
+    scale = fills.scale_for(maps.shape[2], maps.shape[1])
+    step = round(1 / scale)
+    cw, ch = fills.canvas_size(maps.shape[2], maps.shape[1], scale)
     stamps = [
         fills.Stamp(m[::step, ::step][:ch, :cw], 0, 0, COLORS[category][c], COLORS[category][c])
         for c, m in enumerate(maps)
         if m.any()
     ]
-    return fills.paint(maps.shape[2], maps.shape[1], stamps)
+    return fills.paint(maps.shape[2], maps.shape[1], stamps, scale)
 
 
 def record_semantic(
@@ -73,7 +73,6 @@ def record_semantic(
 
     def fill(rec: rr.RecordingStream, rows: Frames) -> None:
         nonlocal n
-        log_fill_transform(rec)
         log_legend(rec, ())
         rec.log(TABLES, rr.TextDocument(tables_md, media_type=rr.MediaType.MARKDOWN), static=True)
         for f in frames:
@@ -84,6 +83,7 @@ def record_semantic(
                 f"{sc['pixel_accuracy']:.3f}"
             )
             rows.image(n, read_image(f.data, f.image), image_md(f.split, f.image, md))
+            rows.fill_scale(n, fills.scale_for(f.image.width, f.image.height))
             for path, maps in ((GT_MAPS, f.gt), (PRED_MAPS, f.pred)):
                 rows.blob(n, fill_path(path), maps_png(category, maps))
             rows.next_frame()

@@ -30,7 +30,6 @@ from .common import (
     legend_rows,
     legend_view,
     log_contexts,
-    log_fill_transform,
     log_frames,
     log_legend,
     make_layer,
@@ -79,16 +78,16 @@ IMAGE_GRID = ImageGrid(views=len(CATEGORIES) + 1, columns=2, shares=(1, 0))  # t
 
 
 def view_blueprint(check: bool, counts: Grid) -> rrb.Blueprint:
-    """Tabs: the annotations (a view per category, the image panel beside; with ``check``, the
-    legend of the problem style and the class colours), the instance counts with the class colours'
+    """Tabs: the annotations (a view per category, the image panel and the class colours' legend
+    beside, with ``check`` the problem style's too), the instance counts with the class colours'
     legend (logged with the bars: one entity), and with ``check`` the findings."""
     views = [
         rrb.Spatial2DView(name=c.value, origin="/", contents=layer_contents(gt_path(c))) for c in CATEGORIES
     ]
     info = rrb.TextDocumentView(origin=f"/{INFO}", name="image")
-    # the legend beside the images only to explain the problem style: without --check it would
-    # repeat the counts tab's (measured: 11 KB, 0.018x the mini set's JPEGs)
-    side = rrb.Horizontal(info, legend_view(legend_rows(VIEW_CODES))) if check else info
+    # the class colours beside the images (one colour stands for a class in each category), and
+    # with --check the problem style
+    side = rrb.Horizontal(info, legend_view(legend_rows(VIEW_CODES if check else ())))
     tabs: list = [
         rrb.Grid(*views, side, grid_columns=IMAGE_GRID.columns, name="Annotations"),
         counts.view("Instances per class"),
@@ -121,9 +120,7 @@ def record_view(
     def fill(rec: rr.RecordingStream, frames: Frames) -> None:
         nonlocal n
         log_contexts(rec)
-        log_fill_transform(rec)
-        if findings is not None:
-            log_legend(rec, VIEW_CODES)
+        log_legend(rec, VIEW_CODES if findings is not None else ())
         log_grid(rec, counts)
         by_img: dict[tuple[str, int], list] = {}
         for f in findings or []:
