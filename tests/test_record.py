@@ -328,13 +328,13 @@ def test_view_fills_legend_and_instance_counts(tiny_root, tmp_path):
     # category), without the problem style: no finding to explain
     beside = _static(out, "/legend", "Points2D:labels")[0][1]
     assert Code.PROBLEM.value not in beside and all(set(CLASSES[c]) <= set(beside) for c in CATEGORIES)
-    # bars: per split and category, one per class with instances, horizontal and solid (an outline as
-    # thick as the box it rings: the swatches' way), the class named left of its row in the first
+    # bars: per split and category, one per class with instances, horizontal and solid (an outline thicker
+    # than the box it rings is high), the class named left of its row in the first
     # column (so twice in the labels with the legend's), its count in the COCO file after it
     n_swatches = sum(len(v) for v in CLASSES.values())
     halves = _column(out, "/counts", "Boxes2D:half_sizes")[0][: -2 * n_swatches]
     radii = _column(out, "/counts", "Boxes2D:radii")[0][: -2 * n_swatches]
-    assert all(hx > hy and r == pytest.approx(hy) for (hx, hy), r in zip(halves, radii, strict=True))
+    assert all(hx > hy and r > hy for (hx, hy), r in zip(halves, radii, strict=True))
     for c in CATEGORIES:
         assert all(names.count(n) == 2 for n in CLASSES[c])
     colors = [_rgba(v)[:3] for v in _column(out, "/counts", "Boxes2D:colors")[0]]

@@ -123,11 +123,9 @@ def analysis_blueprint() -> rrb.Blueprint:
                 rrb.Spatial2DView(name="objects: detected, numbered as in the menus", origin="/",
                                   contents=layer_contents(pred_path(obj))),
                 rrb.Vertical(
-                    rrb.TextDocumentView(origin=f"/{INFO}", name="menus"),
-                    legend_view(legend_rows(EVAL_CODES)),
-                    row_shares=[2, 1],
+                    rrb.TextDocumentView(origin=f"/{INFO}", name="menus"), legend_view(legend_rows(EVAL_CODES))
                 ),
-                column_shares=list(IMAGE_GRID.shares),
+                column_shares=[IMAGE_GRID.shares[0] / 2] * 2 + [IMAGE_GRID.shares[1]],  # two views, the panel
                 name="Grasp menus",
             ),
             rrb.TextDocumentView(origin=f"/{TABLES}", name="Report"),

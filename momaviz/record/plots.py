@@ -105,6 +105,8 @@ KEY_ROW_PX = 24.0  # a key's rows (closer where they would not fit beside the pl
 # sets it level with its swatch or stroke
 LABEL_DROP_PX = LEGEND_LABEL_DROP * LEGEND_ROW_PX / 10
 KEY_GAP, KEY_STROKE, KEY_TEXT_GAP = 6.0, 8.0, 3.0  # a key row: plot to stroke, the stroke, stroke to text
+KEY_SLACK = 1.15  # a key's text is placed and room made for it as if this much wider than ``label_px``
+# says: a class name with its AP ran over its stroke (seen), the estimate is for short labels
 X_MARGIN, Y_MARGIN = 45.0, 28.0  # least room left of and above the first cell (y ticks' labels, titles)
 
 
@@ -154,7 +156,7 @@ class Grid:
         for _ in range(6):
             pitch = CELL
             if keys:
-                right = KEY_GAP + KEY_STROKE + KEY_TEXT_GAP + 2 * max(f.half(t) for t in keys) + 4
+                right = KEY_GAP + KEY_STROKE + KEY_TEXT_GAP + 2 * KEY_SLACK * max(f.half(t) for t in keys) + 4
                 left = 4 + 2 * max([f.half(t) for t in ticks], default=0)
                 pitch = max(CELL, PLOT + right + left)
             w = self.cols * pitch + X_MARGIN
@@ -260,7 +262,8 @@ def log_grid(rec: rr.RecordingStream, grid: Grid) -> None:
             y = oy + (i + 0.5) * row
             x = ox + PLOT + KEY_GAP
             strip(np.array([[x, y], [x + KEY_STROKE, y]]), col, 2.0)
-            pts.append((x + KEY_STROKE + KEY_TEXT_GAP + f.half(text), y - LABEL_DROP_PX * f.units_per_px))
+            at = x + KEY_STROKE + KEY_TEXT_GAP + KEY_SLACK * f.half(text)
+            pts.append((at, y - LABEL_DROP_PX * f.units_per_px))
             labels.append(text)
         rh = PLOT / max(1, len(c.bars), len(c.row_names))
         for k, name in enumerate(c.row_names if c.col == 0 else ()):
@@ -269,10 +272,13 @@ def log_grid(rec: rr.RecordingStream, grid: Grid) -> None:
         for k, (lab, col, length) in enumerate(c.bars):
             y, half = oy + (k + 0.5) * rh, BAR_FILL * rh / 2
             end = ox + max(0.0, min(length, 1.0)) * PLOT
-            if end - ox > half:  # solid: a box of half the bar's half height, outlined that thick
-                boxes.append((ox + half / 2, y - half / 2, end - ox - half, half))
+            # solid: a thin box outlined thicker than it is high (an outline no thicker left a seam
+            # of background along the bar's middle, seen)
+            r, b = 0.6 * half, 0.4 * half
+            if end - ox > 2 * r:
+                boxes.append((ox + r, y - b, end - ox - 2 * r, 2 * b))
                 bcol.append(col)
-                brad.append(half / 2)
+                brad.append(r)
             # its count: grey text after it (a yellow label is unreadable on light grey)
             pts.append((end + BAR_LABEL_DX + f.half(lab), y - LABEL_DROP_PX * f.units_per_px))
             labels.append(lab)
