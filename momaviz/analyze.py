@@ -20,6 +20,7 @@ from .geometry import polygons_to_rle
 from .matching import match_image, match_one
 from .predictions import Predictions
 from .protocol import ANALYSIS_THRESHOLDS, MATCH_IOU, THESIS_SCORE
+from .slices import slice_section
 from .taxonomy import CATEGORIES, CLASSES, Category, Split
 from .twins import TWIN_IOU, twin_pairs
 
@@ -388,6 +389,7 @@ def analyze(
                 "errors": {t: error_breakdown(gt, entries, c, t, drop=drop) for t in ("bbox", "segm")},
                 "confusion": confusion(gt, entries, c, drop=drop, data=data),
                 "twins": twin_recall(data, entries, c, drop=drop) if c is not Category.OBJECTS else None,
+                "slices": slice_section(gt, annotation_path(root, s, Category.OBJECTS), entries, c),
             }
             if sb[c.value]["twins"] is not None:
                 sb[c.value]["twins"]["verdict"] = twin_verdict(sb[c.value]["twins"])

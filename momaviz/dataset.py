@@ -34,7 +34,7 @@ class Instance:
     ``class_id`` is 0-based (YOLO order; COCO id = class_id + 1). ``polygons`` are float64 arrays of
     shape (N, 2) in pixel xy; ``rle`` holds a COCO RLE instead for crowd / mask annotations.
     ``bbox_xywh`` and ``area`` default to the tight box and the polygon area. ``source`` is written to
-    COCO as the extra key ``foreground``.
+    COCO as the extra key ``foreground``, ``visible`` as ``visible``.
     """
 
     class_id: int
@@ -45,6 +45,9 @@ class Instance:
     bbox_xywh: tuple[float, float, float, float] | None = None
     area: float | None = None
     source: str | None = None  # synthesized data: the foreground (object/pose) it was pasted from
+    visible: float | None = (
+        None  # synthesized data: the share of its pasted area left visible (COCO key "visible")
+    )
 
     def __post_init__(self) -> None:
         polys = tuple(np.asarray(p, dtype=np.float64).reshape(-1, 2) for p in self.polygons)
@@ -307,6 +310,7 @@ def _instance_from_coco(a: dict) -> Instance:
         bbox_xywh=tuple(bbox) if ok_box else None,  # type: ignore[arg-type]
         area=float(a["area"]) if isinstance(a.get("area"), int | float) else None,
         source=a.get("foreground") if isinstance(a.get("foreground"), str) else None,
+        visible=float(a["visible"]) if isinstance(a.get("visible"), int | float) else None,
     )
 
 
@@ -403,6 +407,8 @@ def to_coco(images: Iterable[ImageRecord], category: Category) -> dict:
             )
             if inst.source is not None:
                 anns[-1]["foreground"] = inst.source
+            if inst.visible is not None:
+                anns[-1]["visible"] = inst.visible
             next_id += 1
     return {
         "info": {"description": f"MOMA {category.value}", "version": "1.0"},

@@ -176,8 +176,10 @@ def run_engine(
     exact_counts: bool = False,
     records: bool = False,
     cache: EngineCache | None = None,
+    area_rng: tuple[float, float] = (0.0, 1e10),
 ) -> ClassCurves:
-    """Evaluate prepared ``dets`` against ground truth (a COCO dict or file).
+    """Evaluate prepared ``dets`` against ground truth (a COCO dict or file), ground truth and
+    unmatched detections outside ``area_rng`` (pixels, both ends in) ignored as COCO's area ranges.
 
     TP/FP at IoU 0.5 come from the engine's recall and the per-image detection counts when the
     ground truth has no crowd regions (then no detection is ignored), else, or with
@@ -230,7 +232,7 @@ def run_engine(
     ev.params.catIds = list(range(1, k + 1))
     ev.params.iouThrs = set_thr
     ev.params.maxDets = [1, 10, 100]
-    ev.params.areaRng = [[0.0, 1e10]]
+    ev.params.areaRng = [[float(area_rng[0]), float(area_rng[1])]]
     ev.params.areaRngLbl = ["all"]
     # pycocotools prints its progress; hotcoco prints nothing (and redirecting sys.stdout is not
     # thread-safe: evaluate runs hotcoco on two threads)

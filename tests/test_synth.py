@@ -82,17 +82,19 @@ def test_visible_area_clipping_on_two_overlapping_objects():
     assert (img[10, 5] == (200, 0, 0)).all() and (img[10, 30] == (0, 200, 0)).all()
     objs = inst[Category.OBJECTS]
     assert len(objs) == 2
-    area = [sum(polygon_area(p) for p in polys) for _, polys, _ in objs]
+    area = [sum(polygon_area(p) for p in polys) for _, polys, _, _ in objs]
     assert area[0] == pytest.approx(20 * 40 - 40, rel=0.1)  # a keeps x 0..20 (contour area ~ 19 x 39)
     assert area[1] == pytest.approx(39 * 39, rel=0.05)
     xs = np.concatenate(objs[0][1])[:, 0]
     assert xs.max() < 20
+    # each keeps its visible share of the pasted area: a about half, b all of it
+    assert objs[0][3] == pytest.approx(0.5, abs=0.05) and objs[1][3] == 1.0
     # all of a's layers are clipped to its visible half
     parts_a = [p for p in inst[Category.GRASP_TYPES] if p[2] == "a/pose-00"]
-    assert len(parts_a) == 2 and all(np.concatenate(polys)[:, 0].max() < 20 for _, polys, _ in parts_a)
+    assert len(parts_a) == 2 and all(np.concatenate(polys)[:, 0].max() < 20 for _, polys, _, _ in parts_a)
     # with a threshold above a's visible share (0.5), a and all its layers are dropped
     _, inst2 = composite(bg, [Placement(a, 1.0, 0, 0), Placement(b, 1.0, 20, 0)], min_visible=0.6)
-    assert [s for c in CATEGORIES for _, _, s in inst2[c]] == ["b/pose-00"] * 4
+    assert [s for c in CATEGORIES for _, _, s, _ in inst2[c]] == ["b/pose-00"] * 4
 
 
 def _digest(root):

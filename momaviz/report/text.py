@@ -10,6 +10,7 @@ from msgspec import UNSET
 from ..analyze import ERROR_TYPES
 from ..protocol import IOU_TYPES
 from ..results import ResultsDoc
+from ..slices import FEW
 from ..taxonomy import CATEGORIES, CLASSES, Category, Split
 
 IOU_LABEL = {"bbox": "box", "segm": "mask"}
@@ -179,6 +180,38 @@ def demo_text(r: dict) -> str:
     return "\n".join(parts)
 
 
+def slices_markdown(slices: dict, category: Category) -> list[str]:
+    """AP at IoU 0.5 by slice (boxes / masks), a table per slice kind: a row per slice, a column per
+    class with its instances in the slice; ``*``: fewer than ``slices.FEW`` instances."""
+    out: list[str] = []
+    names = CLASSES[category]
+    for kind, block in slices.items():
+        title = {"area": "instance area (px)", "part_area": "part area (px)", "visible": "visible share",
+                 "crowding": "objects in the image"}.get(kind, kind)  # fmt: skip
+        if not isinstance(block, dict):
+            out += ["", f"AP by {title}: {block} (the files have no such key)."]
+            continue
+        out += [
+            "",
+            f"AP by {title} (IoU 0.5, box / mask; n: instances in the slice; * fewer than {FEW}):",
+            "",
+            "| slice | all | " + " | ".join(names) + " |",
+            "|---" * (len(names) + 2) + "|",
+        ]
+        for name, per in block.items():
+            b, m = per["bbox"], per["segm"]
+
+            def f(v: float | None) -> str:
+                return "-" if v is None else f"{v:.3f}"
+
+            cells = [
+                f"{f(b['ap'][n])} / {f(m['ap'][n])} (n {b['instances'][n]}{'*' if n in b['few'] else ''})"
+                for n in names
+            ]
+            out.append(f"| {name} | {f(b['all'])} / {f(m['all'])} | " + " | ".join(cells) + " |")
+    return out
+
+
 def analysis_markdown(doc: dict, name: str) -> str:
     """``momaviz analyze``'s report: error breakdown, confusion, twins and grasp menu per split."""
     lines = [f"# Analysis: {name}\n"]
@@ -208,6 +241,7 @@ def analysis_markdown(doc: dict, name: str) -> str:
                 f"| {cm['labels'][i]} | " + " | ".join(str(v) for v in row) + " |"
                 for i, row in enumerate(cm["matrix"])
             ]
+            lines += slices_markdown(b.get("slices") or {}, c)
             tw = b.get("twins")
             if tw:
                 lines += [

@@ -22,9 +22,9 @@ class Placement:
     ty: int
 
 
-VisibleInstance = tuple[
-    int, list[np.ndarray], str
-]  # (0-based class id, polygons (N, 2) in pixels, foreground id)
+VisibleInstance = tuple[int, list[np.ndarray], str, float]
+"""(0-based class id, polygons (N, 2) in pixels, foreground id, the share of its pasted area left
+visible, 4 places)."""
 
 
 def scaled_size(fg: Foreground, scale: float) -> tuple[int, int]:
@@ -95,5 +95,5 @@ def composite(
             (Category.GRASP_TYPES, parts),
             (Category.TASK_REGIONS, tasks),
         ):
-            out[c].extend((cid, polys, p.fg.pose_id) for cid, polys, _, _ in items)
+            out[c].extend((cid, polys, p.fg.pose_id, round(vis, 4)) for cid, polys, vis, _ in items)
     return canvas, out

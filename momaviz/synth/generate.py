@@ -256,8 +256,10 @@ def _record(image_id: int, name: str, w: int, h: int, background: str, inst: dic
     per = {}
     for c in CATEGORIES:
         per[c] = tuple(
-            Instance(class_id=k, polygons=tuple(np.asarray(p) for p in polys), id=j + 1, source=src)
-            for j, (k, polys, src) in enumerate(inst[c.value])
+            Instance(
+                class_id=k, polygons=tuple(np.asarray(p) for p in polys), id=j + 1, source=src, visible=vis
+            )
+            for j, (k, polys, src, vis) in enumerate(inst[c.value])
         )
     return ImageRecord(id=image_id, file_name=name, width=w, height=h, instances=per, background=background)
 

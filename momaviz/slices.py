@@ -1,0 +1,181 @@
+"""AP by slice: where a model fails, split by what the instances are.
+
+A slice is a part of the ground truth: instance area (COCO's small / medium / large, and bins for
+parts), the visible share of the instance (synthesized data writes it: COCO key ``visible``), and
+scene crowding (objects in the image). Each slice is scored as COCO scores its area ranges: ground
+truth outside the slice is ignored (a detection matched to it counts neither way), and so is a
+detection outside it that matches nothing where the slice has a rule for detections (area; an
+image's crowding takes its detections with it); a detection matches ground truth in the slice by
+the engine's own rules. Area slices use the engine's area range; a visible-share slice marks the
+ground truth outside it by an area beyond the range (the engine's only ignore for non-crowd
+instances); a crowding slice evaluates the images in it alone.
+
+Computation only: ``slice_section`` returns the analysis document's ``slices`` block.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Sequence
+from dataclasses import dataclass
+from enum import StrEnum
+from pathlib import Path
+
+from .detections import Result
+from .evaluate import _gt_dict, prepare_dets, run_engine
+from .protocol import IOU_TYPES, Protocol
+from .taxonomy import CLASSES, Category
+
+FEW = 10  # a slice with fewer ground-truth instances of a class is marked: its AP means little
+OUTSIDE = 1e12  # the area given to ground truth outside a visible-share slice: beyond every range
+
+
+class SliceKind(StrEnum):
+    AREA = "area"  # COCO's small / medium / large (pixels at the dataset's resolution)
+    PART_AREA = "part_area"  # finer bins for the small parts (grasp types, task regions)
+    VISIBLE = "visible"  # the share of the pasted area left visible (synthesized data)
+    CROWDING = "crowding"  # objects (non-crowd) in the image
+
+
+@dataclass(frozen=True)
+class Slice:
+    """One slice: ``kind``, a ``name`` for tables, and its range [``lo``, ``hi``) (area in pixels,
+    visible share 0-1, objects per image)."""
+
+    kind: SliceKind
+    name: str
+    lo: float
+    hi: float
+
+
+SLICES: dict[SliceKind, tuple[Slice, ...]] = {
+    SliceKind.AREA: (
+        Slice(SliceKind.AREA, "small (< 32²)", 0, 32**2),
+        Slice(SliceKind.AREA, "medium (32²-96²)", 32**2, 96**2),
+        Slice(SliceKind.AREA, "large (> 96²)", 96**2, 1e10),
+    ),
+    SliceKind.PART_AREA: (
+        Slice(SliceKind.PART_AREA, "< 16²", 0, 16**2),
+        Slice(SliceKind.PART_AREA, "16²-32²", 16**2, 32**2),
+        Slice(SliceKind.PART_AREA, "32²-64²", 32**2, 64**2),
+        Slice(SliceKind.PART_AREA, "> 64²", 64**2, 1e10),
+    ),
+    SliceKind.VISIBLE: (
+        Slice(SliceKind.VISIBLE, "visible < 0.5", 0, 0.5),
+        Slice(SliceKind.VISIBLE, "visible 0.5-0.75", 0.5, 0.75),
+        Slice(SliceKind.VISIBLE, "visible >= 0.75", 0.75, 1.0 + 1e-9),
+    ),
+    SliceKind.CROWDING: (
+        Slice(SliceKind.CROWDING, "1-2 objects", 1, 3),
+        Slice(SliceKind.CROWDING, "3-4 objects", 3, 5),
+        Slice(SliceKind.CROWDING, "5+ objects", 5, 1e9),
+    ),
+}
+
+
+def _objects_per_image(objects_gt: dict) -> dict[int, int]:
+    n = {im["id"]: 0 for im in objects_gt["images"]}
+    for a in objects_gt["annotations"]:
+        if not a.get("iscrowd", 0) and a["image_id"] in n:
+            n[a["image_id"]] += 1
+    return n
+
+
+def slice_problem(
+    gt: dict, entries: Sequence[Result], sl: Slice, objects_gt: dict | None = None
+) -> tuple[dict, list[Result], tuple[float, float], list[int]] | None:
+    """The ground truth, detections and engine area range that score ``sl``, and the in-slice
+    non-crowd instances per class (K,); None where the data cannot say (no ``visible`` key)."""
+    k = len({c["id"] for c in gt["categories"]})
+    if sl.kind in (SliceKind.AREA, SliceKind.PART_AREA):
+        inside = [a for a in gt["annotations"] if sl.lo <= a.get("area", 0) <= sl.hi]  # COCO's bounds
+        g, dets, rng = gt, list(entries), (sl.lo, sl.hi)
+    elif sl.kind is SliceKind.VISIBLE:
+        anns = gt["annotations"]
+        if not anns or any(
+            not isinstance(a.get("visible"), int | float) for a in anns if not a.get("iscrowd", 0)
+        ):
+            return None
+        g = copy.deepcopy(gt)
+        inside = []
+        for a in g["annotations"]:
+            if sl.lo <= a.get("visible", 1.0) < sl.hi:
+                inside.append(a)
+            else:
+                a["area"] = OUTSIDE
+        dets, rng = list(entries), (0.0, 1e10)
+    else:
+        per = _objects_per_image(objects_gt or gt)
+        keep = {i for i, n in per.items() if sl.lo <= n < sl.hi}
+        g = {
+            **gt,
+            "images": [im for im in gt["images"] if im["id"] in keep],
+            "annotations": [a for a in gt["annotations"] if a["image_id"] in keep],
+        }
+        inside = g["annotations"]
+        dets, rng = [e for e in entries if e.image_id in keep], (0.0, 1e10)
+    n = [0] * k
+    for a in inside:
+        if not a.get("iscrowd", 0) and 1 <= a["category_id"] <= k:
+            n[a["category_id"] - 1] += 1
+    return g, dets, rng, n
+
+
+def slice_ap(
+    gt: dict,
+    entries: Sequence[Result],
+    category: Category,
+    sl: Slice,
+    iou_type: str,
+    protocol: Protocol = Protocol.THESIS,
+    objects_gt: dict | None = None,
+) -> dict | None:
+    """AP at IoU 0.5 per class of ``category`` in slice ``sl`` (None: no instance of the class in
+    it), their mean over the classes with instances ("all"), the instances per class, and the
+    classes with fewer than ``FEW`` (``few``); None where the data has no such slice."""
+    prob = slice_problem(gt, entries, sl, objects_gt)
+    if prob is None:
+        return None
+    g, dets, rng, n = prob
+    names = CLASSES[category]
+    if not g["images"] or not any(n):
+        return {
+            "ap": dict.fromkeys(names),
+            "all": None,
+            "instances": dict(zip(names, n, strict=True)),
+            "few": [],
+        }
+    curves = run_engine(g, prepare_dets(dets, iou_type, protocol), category, iou_type, protocol, area_rng=rng)  # type: ignore[arg-type]
+    ap = {name: (curves.ap50[i] if n[i] else None) for i, name in enumerate(names)}
+    vals = [v for v in ap.values() if v is not None]
+    return {
+        "ap": {k: (None if v is None else round(v, 6)) for k, v in ap.items()},
+        "all": round(sum(vals) / len(vals), 6) if vals else None,
+        "instances": dict(zip(names, n, strict=True)),
+        "few": [name for name, m in zip(names, n, strict=True) if 0 < m < FEW],
+    }
+
+
+def kinds_for(category: Category) -> tuple[SliceKind, ...]:
+    """The slice kinds of a category: parts get the finer area bins."""
+    if category is Category.OBJECTS:
+        return (SliceKind.AREA, SliceKind.VISIBLE, SliceKind.CROWDING)
+    return (SliceKind.AREA, SliceKind.PART_AREA, SliceKind.VISIBLE, SliceKind.CROWDING)
+
+
+def slice_section(gt_path: Path, objects_path: Path, entries: Sequence[Result], category: Category) -> dict:
+    """The ``slices`` block of one split and category: per slice kind, per slice, per IoU type,
+    ``slice_ap``'s result (a kind the data cannot slice: ``"not available"``)."""
+    gt = _gt_dict(gt_path, category)
+    objects_gt = _gt_dict(objects_path, Category.OBJECTS)
+    out: dict = {}
+    for kind in kinds_for(category):
+        block: dict = {}
+        for sl in SLICES[kind]:
+            per = {t: slice_ap(gt, entries, category, sl, t, objects_gt=objects_gt) for t in IOU_TYPES}
+            if any(v is None for v in per.values()):
+                block = "not available"  # type: ignore[assignment]
+                break
+            block[sl.name] = per
+        out[kind.value] = block
+    return out

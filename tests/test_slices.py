@@ -1,0 +1,170 @@
+"""AP by slice against pycocotools: COCO's area ranges, and a visible-share slice as the same
+ground truth with the instances outside it ignored (COCO's own mechanism, through their area)."""
+
+import contextlib
+import copy
+import io
+
+import numpy as np
+import pytest
+from pycocotools.coco import COCO
+from pycocotools.cocoeval import COCOeval
+
+from momaviz.detections import Result
+from momaviz.protocol import THESIS_SCORE
+from momaviz.slices import OUTSIDE, SLICES, SliceKind, slice_ap, slice_section
+from momaviz.taxonomy import CLASSES, Category, Split
+
+K = len(CLASSES[Category.OBJECTS])
+
+
+def _problem(seed: int, images: int = 6) -> tuple[dict, list[Result]]:
+    """Random boxes of every size (some small, some large), visible shares, and detections near
+    them or anywhere, with random scores."""
+    rng = np.random.default_rng(seed)
+    anns, dets, aid = [], [], 1
+    for im in range(1, images + 1):
+        for _ in range(int(rng.integers(1, 7))):
+            w, h = (float(v) for v in rng.uniform(4, 160, 2))
+            x, y = (float(v) for v in rng.uniform(0, 300, 2))
+            c = int(rng.integers(1, K + 1))
+            anns.append(
+                {"id": aid, "image_id": im, "category_id": c, "bbox": [x, y, w, h], "area": w * h,
+                 "segmentation": [[x, y, x + w, y, x + w, y + h, x, y + h]],
+                 "iscrowd": 0, "visible": round(float(rng.uniform(0.25, 1)), 4)}
+            )  # fmt: skip
+            aid += 1
+            if rng.random() < 0.8:  # found, more or less well, sometimes as another class
+                j = rng.normal(0, 0.15 * min(w, h), 4)
+                cc = c if rng.random() < 0.85 else int(rng.integers(1, K + 1))
+                dets.append(
+                    Result(
+                        im,
+                        cc,
+                        float(rng.random()),
+                        [float(v) for v in (x + j[0], y + j[1], w + j[2], h + j[3])],
+                    )
+                )
+        for _ in range(int(rng.integers(0, 3))):  # false positives anywhere
+            w, h = (float(v) for v in rng.uniform(4, 160, 2))
+            x, y = (float(v) for v in rng.uniform(0, 300, 2))
+            dets.append(Result(im, int(rng.integers(1, K + 1)), float(rng.random()), [x, y, w, h]))
+    gt = {
+        "images": [
+            {"id": i, "file_name": f"{i:06d}.jpg", "width": 480, "height": 480} for i in range(1, images + 1)
+        ],
+        "annotations": anns,
+        "categories": [{"id": i + 1, "name": n} for i, n in enumerate(CLASSES[Category.OBJECTS])],
+    }
+    return gt, dets
+
+
+def _reference(gt: dict, dets: list[Result], area: tuple[float, float]) -> list[float | None]:
+    """pycocotools' box AP at IoU 0.5 per class, over the area range given, of the detections the
+    thesis protocol keeps (score >= 0.5)."""
+    dets = [d for d in dets if d.score >= THESIS_SCORE]
+    with contextlib.redirect_stdout(io.StringIO()):
+        g = COCO()
+        g.dataset = copy.deepcopy(gt)
+        g.createIndex()
+        d = g.loadRes([{"image_id": r.image_id, "category_id": r.category_id, "score": r.score,
+                        "bbox": list(r.bbox)} for r in dets])  # fmt: skip
+        ev = COCOeval(g, d, "bbox")
+        ev.params.iouThrs = np.array([0.5])
+        ev.params.areaRng = [list(area)]
+        ev.params.areaRngLbl = ["slice"]
+        ev.params.maxDets = [100]
+        ev.evaluate()
+        ev.accumulate()
+    p = ev.eval["precision"][0, :, :, 0, 0]  # [R, K]
+    return [None if (p[:, k] < 0).all() else float(p[:, k].mean()) for k in range(K)]
+
+
+def _ours(gt, dets, sl):
+    r = slice_ap(gt, dets, Category.OBJECTS, sl, "bbox")
+    return [r["ap"][n] for n in CLASSES[Category.OBJECTS]], r
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_an_area_slice_is_cocos_area_range(seed):
+    gt, dets = _problem(seed)
+    for sl in (*SLICES[SliceKind.AREA], *SLICES[SliceKind.PART_AREA]):
+        ours, r = _ours(gt, dets, sl)
+        want = _reference(gt, dets, (sl.lo, sl.hi))
+        assert ours == pytest.approx(want, abs=1e-6), sl.name
+        n = [sum(1 for a in gt["annotations"] if a["category_id"] == k + 1 and sl.lo <= a["area"] <= sl.hi)
+             for k in range(K)]  # fmt: skip
+        assert list(r["instances"].values()) == n
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_a_visible_share_slice_ignores_the_instances_outside_it(seed):
+    gt, dets = _problem(seed)
+    for sl in SLICES[SliceKind.VISIBLE]:
+        ours, r = _ours(gt, dets, sl)
+        marked = copy.deepcopy(gt)
+        for a in marked["annotations"]:
+            if not sl.lo <= a["visible"] < sl.hi:
+                a["area"] = OUTSIDE  # outside the range: ignored, as COCO ignores out-of-range areas
+        assert ours == pytest.approx(_reference(marked, dets, (0, 1e10)), abs=1e-6), sl.name
+        vals = [v for v in ours if v is not None]
+        assert r["all"] == (pytest.approx(sum(vals) / len(vals), abs=1e-6) if vals else None)
+        assert r["few"] == [n for n, m in r["instances"].items() if 0 < m < 10]
+
+
+def test_a_crowding_slice_evaluates_its_images_alone():
+    gt, dets = _problem(3, images=10)
+    per = {im["id"]: 0 for im in gt["images"]}
+    for a in gt["annotations"]:
+        per[a["image_id"]] += 1
+    for sl in SLICES[SliceKind.CROWDING]:
+        keep = {i for i, n in per.items() if sl.lo <= n < sl.hi}
+        sub = {**gt, "images": [im for im in gt["images"] if im["id"] in keep],
+               "annotations": [a for a in gt["annotations"] if a["image_id"] in keep]}  # fmt: skip
+        ours, _ = _ours(gt, dets, sl)
+        if not keep:
+            assert all(v is None for v in ours)
+            continue
+        assert ours == pytest.approx(
+            _reference(sub, [d for d in dets if d.image_id in keep], (0, 1e10)), abs=1e-6
+        )
+
+
+def test_data_without_the_visible_key_has_no_such_slice(tmp_path):
+    import json
+
+    gt, dets = _problem(1)
+    for a in gt["annotations"]:
+        del a["visible"]
+    f = tmp_path / "objects.json"
+    f.write_text(json.dumps(gt))
+    out = slice_section(f, f, dets, Category.OBJECTS)
+    assert out["visible"] == "not available"  # never a guess
+    assert set(out["area"]) == {s.name for s in SLICES[SliceKind.AREA]}
+
+
+def test_synthesized_files_carry_the_visible_share_and_analyze_slices_by_it(tiny_root, tmp_path):
+    """synth writes each annotation's visible share (COCO key ``visible``: objects at or above
+    ``--min-visible``); analyze then has the slice, and its report the table."""
+    import json
+
+    from momaviz.dataset import load_split
+    from momaviz.oracle import write_oracle_predictions
+    from momaviz.taxonomy import EVAL_SPLITS
+
+    from .conftest import run_cli
+
+    coco = json.loads((tiny_root / "val-s1" / "annotations" / "objects.json").read_text())
+    vis = [a["visible"] for a in coco["annotations"]]
+    assert vis and all(0.25 <= v <= 1 for v in vis)
+    assert load_split(tiny_root, Split.VAL_S1).images[0].of(Category.OBJECTS)[0].visible == vis[0]
+    pred = tmp_path / "pred"
+    write_oracle_predictions(pred, {s: load_split(tiny_root, s) for s in EVAL_SPLITS})
+    out = tmp_path / "a.json"
+    code, _, err = run_cli("analyze", tiny_root, "--predictions", pred, "--splits", "val-s1", "-o", out)
+    assert code == 0, err
+    sl = json.loads(out.read_text())["splits"]["val-s1"]["objects"]["slices"]
+    assert set(sl["visible"]) == {s.name for s in SLICES[SliceKind.VISIBLE]}
+    n = sum(sum(v["bbox"]["instances"].values()) for v in sl["visible"].values())
+    assert n == sum(not a.get("iscrowd", 0) for a in coco["annotations"])  # a partition
+    assert "AP by visible share" in out.with_suffix(".md").read_text()
