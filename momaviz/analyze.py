@@ -389,7 +389,7 @@ def analyze(
                 "errors": {t: error_breakdown(gt, entries, c, t, drop=drop) for t in ("bbox", "segm")},
                 "confusion": confusion(gt, entries, c, drop=drop, data=data),
                 "twins": twin_recall(data, entries, c, drop=drop) if c is not Category.OBJECTS else None,
-                "slices": slice_section(gt, annotation_path(root, s, Category.OBJECTS), entries, c),
+                "slices": slice_section(gt, annotation_path(root, s, Category.OBJECTS), entries, c, data),
             }
             if sb[c.value]["twins"] is not None:
                 sb[c.value]["twins"]["verdict"] = twin_verdict(sb[c.value]["twins"])

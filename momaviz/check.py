@@ -8,19 +8,17 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 from PIL import Image
 
 from .dataset import (
     ImageRecord,
-    Instance,
     SplitData,
     annotation_path,
     available_splits,
     load_split,
+    share_inside,
 )
 from .errors import DatasetError
-from .geometry import rasterize
 from .taxonomy import CATEGORIES, Category, Split
 from .twins import split_statistics
 from .validate import Finding, FindingKind, Severity, validate_split
@@ -71,18 +69,6 @@ class CheckReport:
                 for s in self.splits
             ],
         }
-
-
-def _share_inside(region: Instance, objects: list[Instance]) -> list[float]:
-    """For each object, the share of ``region``'s pixels that lie inside it (on the region's box)."""
-    x, y, w, h = region.bbox_xywh  # type: ignore[misc]
-    x0, y0 = int(np.floor(x)), int(np.floor(y))
-    W, H = int(np.ceil(x + w)) - x0 + 1, int(np.ceil(y + h)) - y0 + 1
-    rm = rasterize(region.polygons, H, W, offset=(x0, y0))
-    total = int(rm.sum())
-    if total == 0:
-        return [0.0] * len(objects)
-    return [float((rm & rasterize(o.polygons, H, W, offset=(x0, y0))).sum()) / total for o in objects]
 
 
 def _record_checks(data: SplitData, rec: ImageRecord, sizes_checked: bool) -> list[Finding]:
@@ -143,7 +129,7 @@ def _record_checks(data: SplitData, rec: ImageRecord, sizes_checked: bool) -> li
         for inst in rec.of(c):
             if not inst.polygons or inst.area == 0:
                 continue
-            shares = _share_inside(inst, objects) if objects else []
+            shares = share_inside(inst, objects) if objects else []
             if not shares or max(shares) < INSIDE_SHARE:
                 out.append(
                     Finding(

@@ -351,13 +351,27 @@ def detect(sources: tuple[Path, ...], checkpoint: tuple[Path, ...], output: Path
 @click.option("--reference", type=click.Choice(["thesis"]), help="Add the thesis's rows.")
 @click.option("--format", "fmt", type=click.Choice(["md", "csv", "json"]), default="md", show_default=True)
 @click.option("-o", "--output", type=PathType, help="Write here (default: print).")
+@click.option(
+    "--slices", is_flag=True, help="AP by slice from analysis files (momaviz analyze -o), a row per model."
+)
 @handle_errors
-def tables(results: tuple[Path, ...], reference: str | None, fmt: str, output: Path | None) -> None:
-    """Build the thesis's Tables 4.1-4.9 from results files."""
+def tables(
+    results: tuple[Path, ...], reference: str | None, fmt: str, output: Path | None, slices: bool
+) -> None:
+    """Build the thesis's Tables 4.1-4.9 from results files (with --slices: AP by slice from analysis files)."""
     from .io import write_bytes_atomic
     from .report import build_tables
 
-    text = build_tables(list(results), reference, fmt)
+    if slices:
+        from .report.text import slices_tables
+
+        if reference is not None or fmt != "md":
+            raise click.UsageError(
+                "--slices writes markdown tables of analysis files: no --reference or --format"
+            )
+        text = slices_tables(list(results)) + "\n"
+    else:
+        text = build_tables(list(results), reference, fmt)
     if output:
         write_bytes_atomic(output, text.encode())
         click.echo(f"tables written to {output}")

@@ -19,7 +19,7 @@ import numpy as np
 
 from . import taxonomy
 from .errors import DatasetError
-from .geometry import polygon_area, polygons_bbox_xywh
+from .geometry import polygon_area, polygons_bbox_xywh, rasterize
 from .io import read_json
 from .taxonomy import CATEGORIES, CLASSES, Category, Split
 
@@ -312,6 +312,32 @@ def _instance_from_coco(a: dict) -> Instance:
         source=a.get("foreground") if isinstance(a.get("foreground"), str) else None,
         visible=float(a["visible"]) if isinstance(a.get("visible"), int | float) else None,
     )
+
+
+def share_inside(region: Instance, objects: Sequence[Instance]) -> list[float]:
+    """For each object, the share of ``region``'s polygon pixels that lie inside its polygons
+    (rasterised on the region's box); zeros for a region without pixels."""
+    x, y, w, h = region.bbox_xywh  # type: ignore[misc]
+    x0, y0 = int(np.floor(x)), int(np.floor(y))
+    W, H = int(np.ceil(x + w)) - x0 + 1, int(np.ceil(y + h)) - y0 + 1
+    rm = rasterize(region.polygons, H, W, offset=(x0, y0))
+    total = int(rm.sum())
+    if total == 0:
+        return [0.0] * len(objects)
+    return [float((rm & rasterize(o.polygons, H, W, offset=(x0, y0))).sum()) / total for o in objects]
+
+
+def parent_objects(data: SplitData, category: Category) -> dict[int, int | None]:
+    """Each annotation of ``category`` (by id) and the 0-based class of the object it lies on: the
+    one holding the most of its pixels, at least half (the grasp menu's rule); None for none."""
+    out: dict[int, int | None] = {}
+    for rec in data.images:
+        objs = [o for o in rec.of(Category.OBJECTS) if o.polygons and not o.iscrowd]
+        for inst in rec.of(category):
+            shares = share_inside(inst, objs) if objs and inst.polygons else []
+            best = max(range(len(shares)), key=shares.__getitem__, default=None)
+            out[inst.id] = objs[best].class_id if best is not None and shares[best] >= 0.5 else None
+    return out
 
 
 def load_split(root: str | Path, split: Split, strict: bool = True) -> SplitData:

@@ -2,7 +2,7 @@
 
 A slice is a part of the ground truth: instance area (COCO's small / medium / large, and bins for
 parts), the visible share of the instance (synthesized data writes it: COCO key ``visible``), and
-scene crowding (objects in the image). Each slice is scored as COCO scores its area ranges: ground
+scene crowding (objects in the image), and for grasp types and task regions the object they lie on. Each slice is scored as COCO scores its area ranges: ground
 truth outside the slice is ignored (a detection matched to it counts neither way), and so is a
 detection outside it that matches nothing where the slice has a rule for detections (area; an
 image's crowding takes its detections with it); a detection matches ground truth in the slice by
@@ -16,11 +16,12 @@ Computation only: ``slice_section`` returns the analysis document's ``slices`` b
 from __future__ import annotations
 
 import copy
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
 
+from .dataset import SplitData, parent_objects
 from .detections import Result
 from .evaluate import _gt_dict, prepare_dets, run_engine
 from .protocol import IOU_TYPES, Protocol
@@ -35,6 +36,7 @@ class SliceKind(StrEnum):
     PART_AREA = "part_area"  # finer bins for the small parts (grasp types, task regions)
     VISIBLE = "visible"  # the share of the pasted area left visible (synthesized data)
     CROWDING = "crowding"  # objects (non-crowd) in the image
+    PARENT = "parent"  # grasp types, task regions: the class of the object they lie on
 
 
 @dataclass(frozen=True)
@@ -70,6 +72,9 @@ SLICES: dict[SliceKind, tuple[Slice, ...]] = {
         Slice(SliceKind.CROWDING, "3-4 objects", 3, 5),
         Slice(SliceKind.CROWDING, "5+ objects", 5, 1e9),
     ),
+    SliceKind.PARENT: tuple(
+        Slice(SliceKind.PARENT, f"on a {name}", i, i + 1) for i, name in enumerate(CLASSES[Category.OBJECTS])
+    ),
 }
 
 
@@ -81,25 +86,43 @@ def _objects_per_image(objects_gt: dict) -> dict[int, int]:
     return n
 
 
+def _attribute(
+    gt: dict, kind: SliceKind, parents: dict[int, int | None] | None
+) -> Callable[[dict], float] | None:
+    """An annotation's value for an attribute slice (its visible share; its parent object's 0-based
+    class, -1 for none), or None where the data does not have it."""
+    if kind is SliceKind.VISIBLE:
+        anns = [a for a in gt["annotations"] if not a.get("iscrowd", 0)]
+        if not anns or any(not isinstance(a.get("visible"), int | float) for a in anns):
+            return None
+        return lambda a: float(a.get("visible", 1.0))
+    if parents is None:
+        return None
+    return lambda a: -1.0 if parents.get(a["id"]) is None else float(parents[a["id"]])  # type: ignore[arg-type]
+
+
 def slice_problem(
-    gt: dict, entries: Sequence[Result], sl: Slice, objects_gt: dict | None = None
+    gt: dict,
+    entries: Sequence[Result],
+    sl: Slice,
+    objects_gt: dict | None = None,
+    parents: dict[int, int | None] | None = None,
 ) -> tuple[dict, list[Result], tuple[float, float], list[int]] | None:
     """The ground truth, detections and engine area range that score ``sl``, and the in-slice
-    non-crowd instances per class (K,); None where the data cannot say (no ``visible`` key)."""
+    non-crowd instances per class (K,); None where the data cannot say (no ``visible`` key, no
+    ``parents``: annotation id -> 0-based object class, ``dataset.parent_objects``)."""
     k = len({c["id"] for c in gt["categories"]})
     if sl.kind in (SliceKind.AREA, SliceKind.PART_AREA):
         inside = [a for a in gt["annotations"] if sl.lo <= a.get("area", 0) <= sl.hi]  # COCO's bounds
         g, dets, rng = gt, list(entries), (sl.lo, sl.hi)
-    elif sl.kind is SliceKind.VISIBLE:
-        anns = gt["annotations"]
-        if not anns or any(
-            not isinstance(a.get("visible"), int | float) for a in anns if not a.get("iscrowd", 0)
-        ):
+    elif sl.kind in (SliceKind.VISIBLE, SliceKind.PARENT):
+        value = _attribute(gt, sl.kind, parents)
+        if value is None:
             return None
         g = copy.deepcopy(gt)
         inside = []
         for a in g["annotations"]:
-            if sl.lo <= a.get("visible", 1.0) < sl.hi:
+            if sl.lo <= value(a) < sl.hi:
                 inside.append(a)
             else:
                 a["area"] = OUTSIDE
@@ -129,11 +152,12 @@ def slice_ap(
     iou_type: str,
     protocol: Protocol = Protocol.THESIS,
     objects_gt: dict | None = None,
+    parents: dict[int, int | None] | None = None,
 ) -> dict | None:
     """AP at IoU 0.5 per class of ``category`` in slice ``sl`` (None: no instance of the class in
     it), their mean over the classes with instances ("all"), the instances per class, and the
     classes with fewer than ``FEW`` (``few``); None where the data has no such slice."""
-    prob = slice_problem(gt, entries, sl, objects_gt)
+    prob = slice_problem(gt, entries, sl, objects_gt, parents)
     if prob is None:
         return None
     g, dets, rng, n = prob
@@ -160,19 +184,32 @@ def kinds_for(category: Category) -> tuple[SliceKind, ...]:
     """The slice kinds of a category: parts get the finer area bins."""
     if category is Category.OBJECTS:
         return (SliceKind.AREA, SliceKind.VISIBLE, SliceKind.CROWDING)
-    return (SliceKind.AREA, SliceKind.PART_AREA, SliceKind.VISIBLE, SliceKind.CROWDING)
+    return (SliceKind.AREA, SliceKind.PART_AREA, SliceKind.VISIBLE, SliceKind.CROWDING, SliceKind.PARENT)
 
 
-def slice_section(gt_path: Path, objects_path: Path, entries: Sequence[Result], category: Category) -> dict:
+def slice_section(
+    gt_path: Path,
+    objects_path: Path,
+    entries: Sequence[Result],
+    category: Category,
+    data: SplitData | None = None,
+) -> dict:
     """The ``slices`` block of one split and category: per slice kind, per slice, per IoU type,
-    ``slice_ap``'s result (a kind the data cannot slice: ``"not available"``)."""
+    ``slice_ap``'s result (a kind the data cannot slice: ``"not available"``). ``data``: the split,
+    for the parent objects of grasp types and task regions."""
     gt = _gt_dict(gt_path, category)
     objects_gt = _gt_dict(objects_path, Category.OBJECTS)
+    parents = (
+        parent_objects(data, category) if data is not None and category is not Category.OBJECTS else None
+    )
     out: dict = {}
     for kind in kinds_for(category):
         block: dict = {}
         for sl in SLICES[kind]:
-            per = {t: slice_ap(gt, entries, category, sl, t, objects_gt=objects_gt) for t in IOU_TYPES}
+            per = {
+                t: slice_ap(gt, entries, category, sl, t, objects_gt=objects_gt, parents=parents)
+                for t in IOU_TYPES
+            }
             if any(v is None for v in per.values()):
                 block = "not available"  # type: ignore[assignment]
                 break

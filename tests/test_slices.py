@@ -168,3 +168,92 @@ def test_synthesized_files_carry_the_visible_share_and_analyze_slices_by_it(tiny
     n = sum(sum(v["bbox"]["instances"].values()) for v in sl["visible"].values())
     assert n == sum(not a.get("iscrowd", 0) for a in coco["annotations"])  # a partition
     assert "AP by visible share" in out.with_suffix(".md").read_text()
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_parent_object_slice_ignores_the_parts_on_other_objects(seed):
+    from momaviz.slices import slice_ap
+
+    gt, dets = _problem(seed)
+    rng = np.random.default_rng(seed)
+    parents = {a["id"]: (None if rng.random() < 0.1 else int(rng.integers(0, K))) for a in gt["annotations"]}
+    for sl in SLICES[SliceKind.PARENT]:
+        r = slice_ap(gt, dets, Category.OBJECTS, sl, "bbox", parents=parents)
+        marked = copy.deepcopy(gt)
+        for a in marked["annotations"]:
+            if parents[a["id"]] != sl.lo:
+                a["area"] = OUTSIDE
+        ours = [r["ap"][n] for n in CLASSES[Category.OBJECTS]]
+        assert ours == pytest.approx(_reference(marked, dets, (0, 1e10)), abs=1e-6), sl.name
+    assert (
+        slice_ap(gt, dets, Category.OBJECTS, SLICES[SliceKind.PARENT][0], "bbox") is None
+    )  # no parents: no slice
+
+
+def test_a_part_lies_on_the_object_it_was_pasted_with(tiny_root):
+    """dataset.parent_objects (the grasp menu's rule: at least half its pixels inside) finds, for
+    synthesized parts, the object of the same foreground."""
+    from momaviz.dataset import load_split, parent_objects
+
+    data = load_split(tiny_root, Split.VAL_S1)
+    parents = parent_objects(data, Category.GRASP_TYPES)
+    same = total = 0
+    for rec in data.images:
+        by_source = {o.source: o.class_id for o in rec.of(Category.OBJECTS)}
+        for g in rec.of(Category.GRASP_TYPES):
+            total += 1
+            same += parents[g.id] == by_source.get(g.source)
+    assert total and same / total > 0.9
+
+
+def test_tables_slices_compares_models_slice_by_slice_and_the_recording_plots_them(tiny_root, tmp_path):
+    import json
+
+    from momaviz.dataset import load_split
+    from momaviz.oracle import write_oracle_predictions
+    from momaviz.taxonomy import EVAL_SPLITS
+
+    from .conftest import assert_one_line_error, run_cli
+    from .test_record import _blueprint_text, _column
+
+    outs = []
+    for seed, name in ((1, "A"), (2, "B")):
+        pred = tmp_path / f"p{seed}"
+        write_oracle_predictions(pred, {s: load_split(tiny_root, s) for s in EVAL_SPLITS}, seed=seed)
+        out = tmp_path / f"{name}.json"
+        extra = ["--rrd", tmp_path / "a.rrd"] if name == "A" else []
+        code, _, err = run_cli(
+            "analyze",
+            tiny_root,
+            "--predictions",
+            pred,
+            "--splits",
+            "val-s1",
+            "-o",
+            out,
+            "--name",
+            name,
+            *extra,
+        )
+        assert code == 0, err
+        outs.append(out)
+    code, md, err = run_cli("tables", "--slices", *outs)
+    assert code == 0, err
+    doc = json.loads(outs[0].read_text())["splits"]["val-s1"]["objects"]["slices"]["area"]
+    small = next(iter(doc))
+    b, m = doc[small]["bbox"]["all"], doc[small]["segm"]["all"]
+    fmt = lambda v: "-" if v is None else f"{v:.3f}"  # noqa: E731
+    assert "## Val-S1 objects: by instance area (px)" in md
+    assert f"| A | {fmt(b)} / {fmt(m)}" in md and "| B | " in md
+    # a results file is not an analysis file: one line, exit 2
+    (tmp_path / "x.json").write_text("[1, 2]")
+    code, _, err = run_cli("tables", "--slices", tmp_path / "x.json")
+    assert_one_line_error(code, err, 2, "x.json", "not an analysis file")
+    # the analysis recording plots them: a tab per split, the slices named beside their bars
+    labels = _column(tmp_path / "a.rrd", "/slices/val-s1", "Points2D:labels")[0]
+    assert (
+        small in labels
+        and "on a hammer" in labels
+        and f"{fmt(b)} (n {sum(doc[small]['bbox']['instances'].values())})" in labels
+    )
+    assert "AP by slice (box)" in _blueprint_text(tmp_path / "a.rrd")

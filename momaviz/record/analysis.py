@@ -37,6 +37,7 @@ from .common import (
     read_image,
 )
 from .evaluation import EVAL_CODES, drawn_ground_truth, drawn_predictions
+from .plots import Grid, log_grid, slices_grid
 
 IMAGE_GRID = ImageGrid(views=2, columns=2, shares=(4, 1))
 
@@ -112,9 +113,10 @@ def menu_drawn(objs: Sequence[dict], m: ImageMatch | None, img: ImageRecord) -> 
     return out, codes
 
 
-def analysis_blueprint() -> rrb.Blueprint:
+def analysis_blueprint(slices: Sequence[tuple[Split, Grid]] = ()) -> rrb.Blueprint:
     """Tabs: the grasp menus (the objects' ground truth coded TP / FN, the detections coded TP / FP
-    and numbered as in the menu list beside them, with the legend), and the report."""
+    and numbered as in the menu list beside them, with the legend), AP by slice (a tab per split),
+    and the report."""
     obj = Category.OBJECTS
     return rrb.Blueprint(
         rrb.Tabs(
@@ -127,6 +129,11 @@ def analysis_blueprint() -> rrb.Blueprint:
                 ),
                 column_shares=[IMAGE_GRID.shares[0] / 2] * 2 + [IMAGE_GRID.shares[1]],  # two views, the panel
                 name="Grasp menus",
+            ),
+            *(
+                [rrb.Tabs(*(g.view(s.display) for s, g in slices), name="AP by slice (box)")]
+                if slices
+                else []
             ),
             rrb.TextDocumentView(origin=f"/{TABLES}", name="Report"),
         ),
@@ -153,6 +160,7 @@ def record_analysis(
     n = 0
     obj = Category.OBJECTS
     by_split = {sm.split: sm for sm in matches}
+    grids = [(s, g) for s in splits if (g := slices_grid(s, doc["splits"].get(s.value) or {})) is not None]
 
     def items() -> Iterator[Frame]:
         for s in splits:
@@ -179,7 +187,9 @@ def record_analysis(
         log_contexts(rec)
         log_legend(rec, EVAL_CODES)
         rec.log(TABLES, rr.TextDocument(report_md, media_type=rr.MediaType.MARKDOWN), static=True)
+        for _, g in grids:
+            log_grid(rec, g)
         n = log_frames(frames, items(), 0, progress)  # a few images: painted in line
 
-    _save(Path(out), rec, analysis_blueprint(), fill, tab)
+    _save(Path(out), rec, analysis_blueprint(grids), fill, tab)
     return n

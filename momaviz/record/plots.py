@@ -66,8 +66,8 @@ class Cell:
     0..1 data units, y up (the label is in its details, not drawn); ``key``: (text, colour) rows
     listed right of the plot, each after a stroke of its line's colour (e.g. each line's class and
     AP); ``bars``: (label, colour, length 0..1), horizontal, solid, one a row from the top, the
-    label after the bar's end; ``row_names``: a name left of each bar's row, drawn in the first
-    column only (a grid row shares them); ``note`` replaces the data."""
+    label after the bar's end; ``row_names``: a name left of each bar's row (where a grid row
+    shares them, given to its first column only); ``note`` replaces the data."""
 
     row: int
     col: int
@@ -150,13 +150,20 @@ class Grid:
         keyed grid's pitch holds the plot, its key (stroke, gap, text) and the next cell's y tick
         labels; any grid's is at least ``CELL``."""
         keys = [t for c in self.cells for t, _ in c.key]
-        ticks = [t for c in self.cells if c.col > 0 for t in c.y_ticks]
+        ticks = [t for c in self.cells if c.col > 0 for t in (*c.y_ticks, *c.row_names)]
+        named = any(c.row_names for c in self.cells if c.col > 0)  # bars with their names in every column
+        bar_labels = [t for c in self.cells for t, _, _ in c.bars]
         longest = max([n for n, _ in self.legend], key=len, default="")
         f = Fit(0.55, CELL, 2.0, 26.0)
         for _ in range(6):
             pitch = CELL
-            if keys:
-                right = KEY_GAP + KEY_STROKE + KEY_TEXT_GAP + 2 * KEY_SLACK * max(f.half(t) for t in keys) + 4
+            if keys or named:
+                if keys:
+                    right = (
+                        KEY_GAP + KEY_STROKE + KEY_TEXT_GAP + 2 * KEY_SLACK * max(f.half(t) for t in keys) + 4
+                    )
+                else:  # a full bar's label after it
+                    right = BAR_LABEL_DX + 2 * KEY_SLACK * max([f.half(t) for t in bar_labels], default=0) + 4
                 left = 4 + 2 * max([f.half(t) for t in ticks], default=0)
                 pitch = max(CELL, PLOT + right + left)
             w = self.cols * pitch + X_MARGIN
@@ -266,7 +273,7 @@ def log_grid(rec: rr.RecordingStream, grid: Grid) -> None:
             pts.append((at, y - LABEL_DROP_PX * f.units_per_px))
             labels.append(text)
         rh = PLOT / max(1, len(c.bars), len(c.row_names))
-        for k, name in enumerate(c.row_names if c.col == 0 else ()):
+        for k, name in enumerate(c.row_names):
             pts.append((grid.y_tick_x(c, name), oy + (k + 0.5) * rh - LABEL_DROP_PX * f.units_per_px))
             labels.append(name)
         for k, (lab, col, length) in enumerate(c.bars):
@@ -366,7 +373,7 @@ def count_grid(path: str, counts: dict[Split, dict[Category, list[int]]]) -> Gri
                     k,
                     f"{c.value} {s.display}",
                     bars=bars,
-                    row_names=tuple(CLASSES[c]),
+                    row_names=tuple(CLASSES[c]) if k == 0 else (),  # a row shares them
                     x_ticks=("0", "", f"{top} instances"),
                     y_ticks=("", "", ""),
                 )
@@ -412,3 +419,41 @@ def loss_grid(curves: Sequence[LossCurve], colors: Sequence[RGB]) -> Grid:
     """``loss_cells`` at ``/loss``, with the runs' names and colours as the legend."""
     legend = dict.fromkeys((c.name, col) for c, col in zip(curves, colors, strict=False))
     return Grid(LOSS_ROOT, tuple(loss_cells(curves, colors)), tuple(legend))
+
+
+SLICE_BAR = MODEL_COLORS[0]
+SLICES_ROOT = "slices"
+
+
+def slices_grid(split: Split, block: dict) -> Grid | None:
+    """AP by slice of one split (``analyze``'s ``slices`` blocks per category) at
+    ``/slices/<split>``: a row per slice kind, a column per category, a horizontal bar per slice
+    (its box AP "all" at IoU 0.5, with the slice's instances), the slices named left of their
+    bars; a kind the data does not have says so. None when the split has no slices."""
+    from ..slices import SliceKind
+
+    kinds = [k.value for k in SliceKind]
+    cells = []
+    for col, c in enumerate(CATEGORIES):
+        sl = (block.get(c.value) or {}).get("slices")
+        if not sl:
+            continue
+        for row, kind in enumerate(kinds):
+            if kind not in sl:
+                continue
+            b = sl[kind]
+            title = f"{c.value}: {kind.replace('_', ' ')}"
+            ticks = {"x_ticks": ("0", "0.5", "AP 1"), "y_ticks": ("", "", "")}
+            if not isinstance(b, dict):
+                cells.append(Cell(row, col, title, note=str(b), **ticks))  # type: ignore[arg-type]
+                continue
+            bars = []
+            for per in b.values():
+                ap, n = per["bbox"]["all"], sum(per["bbox"]["instances"].values())
+                bars.append((f"{ap_text(ap)} (n {n})", SLICE_BAR, ap or 0.0))
+            cells.append(Cell(row, col, title, bars=bars, row_names=tuple(b), **ticks))  # type: ignore[arg-type]
+    if not cells:
+        return None
+    rows = sorted({c.row for c in cells})  # no empty rows: kinds no category has
+    cells = [replace(c, row=rows.index(c.row)) for c in cells]
+    return Grid(f"{SLICES_ROOT}/{split.value}", tuple(cells))

@@ -3,11 +3,15 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 from msgspec import UNSET
 
 from ..analyze import ERROR_TYPES
+from ..errors import UsageError
+from ..io import read_json
 from ..protocol import IOU_TYPES
 from ..results import ResultsDoc
 from ..slices import FEW
@@ -186,8 +190,7 @@ def slices_markdown(slices: dict, category: Category) -> list[str]:
     out: list[str] = []
     names = CLASSES[category]
     for kind, block in slices.items():
-        title = {"area": "instance area (px)", "part_area": "part area (px)", "visible": "visible share",
-                 "crowding": "objects in the image"}.get(kind, kind)  # fmt: skip
+        title = _KIND_TITLES.get(kind, kind)
         if not isinstance(block, dict):
             out += ["", f"AP by {title}: {block} (the files have no such key)."]
             continue
@@ -267,3 +270,66 @@ def analysis_markdown(doc: dict, name: str) -> str:
                 "(task, grasp type) pairs.\n"
             )
     return "\n".join(lines) + "\n"
+
+
+def slices_tables(paths: Sequence[Path]) -> str:
+    """``momaviz tables --slices``: from ``analyze``'s JSON files, a table per split, category and
+    slice kind, a row per model and a column per slice ("all" AP at IoU 0.5, box / mask), so that
+    models compare slice by slice. A file that is not an analysis file is a ``UsageError``."""
+    docs = []
+    for p in paths:
+        doc = read_json(p, UsageError, "analysis file")
+        if not isinstance(doc, dict) or not isinstance(doc.get("splits"), dict):
+            raise UsageError(f"{p}: not an analysis file (momaviz analyze -o FILE writes one)")
+        docs.append((str(doc.get("model") or Path(p).stem), doc))
+    if not docs:
+        raise UsageError("give at least one analysis file (momaviz analyze -o FILE)")
+    lines = ["# AP by slice (IoU 0.5, box / mask; `all`: the mean over the classes with instances there)", ""]
+    found = False
+    for s in Split:
+        for c in CATEGORIES:
+            kinds: dict[str, list[str]] = {}
+            for _, doc in docs:
+                for kind, block in (
+                    ((doc["splits"].get(s.value) or {}).get(c.value) or {}).get("slices", {}).items()
+                ):
+                    if isinstance(block, dict):
+                        kinds.setdefault(kind, list(block))
+            for kind, names in kinds.items():
+                found = True
+                lines += [f"## {s.display} {c.value}: by {_KIND_TITLES.get(kind, kind)}", ""]
+                lines += ["| model | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
+                for model, doc in docs:
+                    block = (
+                        ((doc["splits"].get(s.value) or {}).get(c.value) or {}).get("slices", {}).get(kind)
+                    )
+                    if not isinstance(block, dict):
+                        lines.append(f"| {model} | " + " | ".join(["not available"] * len(names)) + " |")
+                        continue
+                    cells = []
+                    for n in names:
+                        per = block.get(n)
+                        if per is None:
+                            cells.append("-")
+                            continue
+                        b, m = per["bbox"]["all"], per["segm"]["all"]
+                        total = sum(per["bbox"]["instances"].values())
+                        cells.append(f"{_f(b)} / {_f(m)} (n {total})")
+                    lines.append(f"| {model} | " + " | ".join(cells) + " |")
+                lines.append("")
+    if not found:
+        raise UsageError("no slices in these files (analysis files of an older momaviz: run analyze again)")
+    return "\n".join(lines)
+
+
+def _f(v: float | None) -> str:
+    return "-" if v is None else f"{v:.3f}"
+
+
+_KIND_TITLES = {
+    "area": "instance area (px)",
+    "part_area": "part area (px)",
+    "visible": "visible share",
+    "crowding": "objects in the image",
+    "parent": "the object it lies on",
+}
