@@ -35,7 +35,9 @@ def main() -> None:
             times[label].append(time.perf_counter() - t0)
     analyze_mod.slice_section = real
     w, wo = (statistics.median(v) for v in times.values())
-    print(f"analyze {split.display}: with slices {w:.2f} s, without {wo:.2f} s (medians of {a.repeats}): {w / wo:.2f}x")
+    print(
+        f"analyze {split.display}: with slices {w:.2f} s, without {wo:.2f} s (medians of {a.repeats}): {w / wo:.2f}x"
+    )
 
 
 if __name__ == "__main__":
