@@ -396,6 +396,7 @@ def make_layer(
     colors = [
         box_color(d, t or (d.shown if id(d) in places else "")) for d, t in zip(its, shown, strict=True)
     ]
+    color_of = {id(d): c for d, c in zip(its, colors, strict=True)}
     lift = POINT_LABEL_DROP_PX / scale if scale else 0.0
     moved_labels = tuple(
         (
@@ -406,7 +407,7 @@ def make_layer(
                 - (LABEL_PX + LABEL_GAP_PX) / (scale or 1.0)
                 - lift,
             ),
-            colors[its.index(d)],
+            color_of[id(d)],
         )
         for d in moved
     )

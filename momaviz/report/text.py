@@ -203,10 +203,7 @@ def slices_markdown(slices: dict, category: Category) -> list[str]:
         ]
         for name, per in block.items():
             b, m = per["bbox"], per["segm"]
-
-            def f(v: float | None) -> str:
-                return "-" if v is None else f"{v:.3f}"
-
+            f = _f
             cells = [
                 f"{f(b['ap'][n])} / {f(m['ap'][n])} (n {b['instances'][n]}{'*' if n in b['few'] else ''})"
                 for n in names
