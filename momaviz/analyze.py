@@ -1,21 +1,38 @@
 """Why a model fails, and what it would offer a prosthesis: error breakdown, twins, confusion, grasp menu.
 
-All functions return data (dicts of plain values); ``report_markdown`` and ``record`` display them.
+All functions return data (the typed ``analysis_doc`` structs); the report and the recording display them.
 """
 
 from __future__ import annotations
 
 import contextlib
 import io
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 from pycocotools import mask as mask_utils
 
+from .analysis_doc import (
+    AnalysisDoc,
+    CategoryAnalysis,
+    ClassNamesInfo,
+    Confusion,
+    ErrorBreakdown,
+    Menu,
+    MenuExample,
+    MenuObject,
+    MenuOption,
+    MenuScores,
+    PairsFound,
+    Rate,
+    SplitAnalysis,
+    Twins,
+    TwinsAt,
+)
 from .dataset import ImageRecord, SplitData, annotation_path, load_split
 from .detections import Result, rle_for_pycocotools
-from .evaluate import Protocol, _gt_dict, prepare_dets
+from .engine import Protocol, gt_dict, prepare_dets
 from .geometry import polygons_to_rle
 from .matching import match_image, match_one
 from .predictions import Predictions
@@ -33,7 +50,7 @@ def _hotcoco_eval(gt_path: Path, dets: list, c: Category, iou_type: str, drop: S
     import hotcoco
     import msgspec
 
-    gt = _gt_dict(gt_path, c)
+    gt = gt_dict(gt_path, c)
     if drop:
         gt = {**gt, "annotations": [a for a in gt["annotations"] if a["category_id"] - 1 not in drop]}
     coco_gt = hotcoco.COCO(gt)
@@ -50,7 +67,7 @@ def error_breakdown(
     iou_type: str = "segm",
     score_threshold: float = THESIS_SCORE,
     drop: Sequence[int] = (),
-) -> dict:
+) -> ErrorBreakdown:
     """TIDE error types at IoU 0.5 (background below IoU 0.1): count of each and the AP each costs;
     ``drop``: 0-based classes whose ground truth is left out (not evaluated)."""
     dets = [d for d in prepare_dets(entries, iou_type, Protocol.THESIS) if d.score >= score_threshold]
@@ -58,11 +75,11 @@ def error_breakdown(
     with contextlib.redirect_stdout(io.StringIO()):
         ev.evaluate()
         t = ev.tide_errors(pos_thr=MATCH_IOU, bg_thr=0.1)
-    return {
-        "ap": t["ap_base"],
-        "counts": {k: int(t["counts"].get(k, 0)) for k in ERROR_TYPES},
-        "delta_ap": {k: float(t["delta_ap"].get(k, 0.0)) for k in (*ERROR_TYPES, "FP", "FN")},
-    }
+    return ErrorBreakdown(
+        t["ap_base"],
+        {k: int(t["counts"].get(k, 0)) for k in ERROR_TYPES},
+        {k: float(t["delta_ap"].get(k, 0.0)) for k in (*ERROR_TYPES, "FP", "FN")},
+    )
 
 
 def coco_ignored(data: SplitData, dets: Sequence[Result], c: Category) -> set[int]:
@@ -89,7 +106,7 @@ def confusion(
     score_threshold: float = THESIS_SCORE,
     drop: Sequence[int] = (),
     data: SplitData | None = None,
-) -> dict:
+) -> Confusion:
     """Rows = ground-truth class (+ background), columns = predicted class (+ background), IoU 0.5
     (``drop``: classes whose ground truth is left out). With ``data`` the detections COCO ignores
     (``coco_ignored``: on a crowd region, past the 100 best) are left out, as ``eval`` leaves them
@@ -102,7 +119,7 @@ def confusion(
     _, _, ev = _hotcoco_eval(gt_path, dets, c, "bbox", drop)
     cm = ev.confusion_matrix(iou_thr=MATCH_IOU)
     names = [*CLASSES[c], "background"]
-    return {"labels": names, "matrix": np.asarray(cm["matrix"]).astype(int).tolist()}
+    return Confusion(names, np.asarray(cm["matrix"]).astype(int).tolist())
 
 
 # -------------------------------------------------------------------------------------------- twins
@@ -119,7 +136,7 @@ def twin_recall(
     thresholds: Sequence[float] = THRESHOLDS,
     iou: float = TWIN_IOU,
     drop: Sequence[int] = (),
-) -> dict:
+) -> Twins:
     """Recall (mask IoU >= 0.5, same class) on twin instances vs the rest, per class and threshold,
     and per twin pair how many members are found; instances of ``drop`` (0-based classes the model
     lacks) are not counted."""
@@ -127,7 +144,7 @@ def twin_recall(
     by_img: dict[int, list[Result]] = {}
     for e in entries:
         by_img.setdefault(int(e.image_id), []).append(e)
-    out: dict = {"thresholds": list(thresholds), "pairs": 0, "per_threshold": {}}
+    out = Twins(list(thresholds), 0, {})
     acc = {
         t: {
             "twin": np.zeros((len(names), 2), int),
@@ -141,7 +158,7 @@ def twin_recall(
         if not inst:
             continue
         twins = twin_pairs(rec, c, iou)
-        out["pairs"] += len(twins)
+        out.pairs += len(twins)
         in_twin = {i for p in twins for i in p}
         rles = _gt_rles(rec, c)
         gl = np.array([i.class_id + 1 for i in inst])
@@ -170,32 +187,29 @@ def twin_recall(
                 a["pairs"][int(matched[i]) + int(matched[j])] += 1
     for t, a in acc.items():
 
-        def rate(arr: np.ndarray) -> dict:
+        def rate(arr: np.ndarray) -> Rate:
             per = {n: (float(arr[k, 1] / arr[k, 0]) if arr[k, 0] else None) for k, n in enumerate(names)}
             tot = arr.sum(0)
-            return {"per_class": per, "all": float(tot[1] / tot[0]) if tot[0] else None, "n": int(tot[0])}
+            return Rate(per, float(tot[1] / tot[0]) if tot[0] else None, int(tot[0]))
 
-        out["per_threshold"][str(t)] = {
-            "twin": rate(a["twin"]),
-            "rest": rate(a["rest"]),
-            "pairs_found": {"none": a["pairs"][0], "one": a["pairs"][1], "both": a["pairs"][2]},
-        }
+        out.per_threshold[str(t)] = TwinsAt(rate(a["twin"]), rate(a["rest"]), PairsFound(*a["pairs"]))
+    out.verdict = twin_verdict(out)
     return out
 
 
-def twin_verdict(tw: dict) -> str:
+def twin_verdict(tw: Twins) -> str:
     """Which explanation the numbers support, from the twin pairs with at least one member found:
     if both members are found much more often at a low score threshold than at the thesis's 0.5, the
     second detection exists with a split score (a softmax head shares one proposal's probability
     between the two classes); if not, it is never produced (e.g. dropped by NMS)."""
-    if tw["pairs"] == 0:
+    if tw.pairs == 0:
         return "no twin instances in these ground truths"
-    hi_t, lo_t = max(tw["thresholds"]), min(tw["thresholds"])
-    hi, lo = tw["per_threshold"][str(hi_t)]["pairs_found"], tw["per_threshold"][str(lo_t)]["pairs_found"]
+    hi_t, lo_t = max(tw.thresholds), min(tw.thresholds)
+    hi, lo = tw.per_threshold[str(hi_t)].pairs_found, tw.per_threshold[str(lo_t)].pairs_found
 
-    def both_share(f: dict) -> float | None:
-        found = f["one"] + f["both"]
-        return f["both"] / found if found else None
+    def both_share(f: PairsFound) -> float | None:
+        found = f.one + f.both
+        return f.both / found if found else None
 
     sh, sl = both_share(hi), both_share(lo)
     if sh is None:
@@ -238,10 +252,10 @@ def grasp_menu(
     grasps: list[tuple[int, float, dict]],
     tasks: list[tuple[int, float, dict]],
     max_grasps: int = 8,
-) -> list[dict]:
+) -> list[tuple[MenuObject, dict]]:
     """Per object (class id, score, RLE): for each task on it, the grasp types on it that lie in that
     task region, ranked by score (grasp score x task score); at most ``max_grasps`` distinct grasp
-    types per object (a commercial hand holds up to eight)."""
+    types per object (a commercial hand holds up to eight). Each with its RLE (its box is the RLE's)."""
     out = []
     for oc, os_, orle in objects:
         g_on = [(g, s, r) for g, s, r in grasps if _on(r, orle)]
@@ -264,17 +278,14 @@ def grasp_menu(
             for g, s in opts:
                 if g in allowed:
                     best[g] = max(best.get(g, 0.0), s)
-            final[task] = [
-                {"grasp": g, "score": round(s, 4)} for g, s in sorted(best.items(), key=lambda x: -x[1])
-            ]
-        out.append(
-            {"object": CLASSES[Category.OBJECTS][oc], "score": round(os_, 4), "rle": orle, "menu": final}
-        )
+            final[task] = [MenuOption(g, round(s, 4)) for g, s in sorted(best.items(), key=lambda x: -x[1])]
+        box = [float(v) for v in mask_utils.toBbox(orle)]
+        out.append((MenuObject(CLASSES[Category.OBJECTS][oc], round(os_, 4), final, box), orle))
     return out
 
 
-def _pairs(menu: dict) -> set[tuple[str, str]]:
-    return {(t, o["grasp"]) for t, opts in menu.items() for o in opts}
+def _pairs(menu: Menu) -> set[tuple[str, str]]:
+    return {(t, o.grasp) for t, opts in menu.items() for o in opts}
 
 
 def menu_scores(
@@ -283,9 +294,11 @@ def menu_scores(
     max_grasps: int = 8,
     score_threshold: float = THESIS_SCORE,
     keep_menus: int = 0,
-) -> dict:
+    first: Sequence[int] = (),
+) -> MenuScores:
     """Predicted menus against ground-truth menus: per object matched by class and mask IoU >= 0.5,
-    precision and recall of its (task, grasp type) pairs; unmatched objects count as 0."""
+    precision and recall of its (task, grasp type) pairs; unmatched objects count as 0. The menus of
+    ``keep_menus`` images are kept: those of ``first`` (image ids) first, then in file order."""
     by = {c: {} for c in CATEGORIES}
     for c in CATEGORIES:
         for e in preds.get(c, []):
@@ -293,8 +306,10 @@ def menu_scores(
                 by[c].setdefault(int(e.image_id), []).append(
                     (e.category_id - 1, e.score, rle_for_pycocotools(e.segmentation))
                 )
-    precs, recs, examples = [], [], []
-    kept: dict[int, list[dict]] = {}
+    precs: list[float] = []
+    recs: list[float] = []
+    examples: list[MenuExample] = []
+    kept: dict[int, list[MenuObject]] = {}
     for rec in data.images:
         gt = {
             c: [
@@ -308,54 +323,43 @@ def menu_scores(
             gt[Category.OBJECTS], gt[Category.GRASP_TYPES], gt[Category.TASK_REGIONS], max_grasps
         )
         pmenu = grasp_menu(*(by[c].get(rec.id, []) for c in CATEGORIES), max_grasps=max_grasps)
-        if len(kept) < keep_menus:
-            kept[rec.id] = [
-                {
-                    "object": p["object"],
-                    "score": p["score"],
-                    "menu": p["menu"],
-                    "bbox_xywh": [float(v) for v in mask_utils.toBbox(p["rle"])],
-                }
-                for p in pmenu
-            ]
+        if keep_menus:
+            kept[rec.id] = [p for p, _ in pmenu]
         used = set()
-        for g in gmenu:
+        for g, grle in gmenu:
             best, bi = 0.0, None
-            for k, p in enumerate(pmenu):
-                if k in used or p["object"] != g["object"]:
+            for k, (p, prle) in enumerate(pmenu):
+                if k in used or p.object != g.object:
                     continue
-                iou = float(np.asarray(mask_utils.iou([p["rle"]], [g["rle"]], [0]))[0, 0])
+                iou = float(np.asarray(mask_utils.iou([prle], [grle], [0]))[0, 0])
                 if iou > best:
                     best, bi = iou, k
-            gp = _pairs(g["menu"])
+            gp = _pairs(g.menu)
             if bi is not None and best >= MATCH_IOU:
                 used.add(bi)
-                pp = _pairs(pmenu[bi]["menu"])
+                pp = _pairs(pmenu[bi][0].menu)
                 tp = len(gp & pp)
                 precs.append(tp / len(pp) if pp else (1.0 if not gp else 0.0))
                 recs.append(tp / len(gp) if gp else 1.0)
                 if len(examples) < 20:
-                    examples.append(
-                        {
-                            "image_id": rec.id,
-                            "object": g["object"],
-                            "predicted": pmenu[bi]["menu"],
-                            "ground_truth": g["menu"],
-                        }
-                    )
+                    examples.append(MenuExample(rec.id, g.object, pmenu[bi][0].menu, g.menu))
             else:
                 recs.append(0.0 if gp else 1.0)
         precs.extend(0.0 for k in range(len(pmenu)) if k not in used)
-    out = {
-        "objects_gt": len(recs),
-        "precision": float(np.mean(precs)) if precs else None,
-        "recall": float(np.mean(recs)) if recs else None,
-        "max_grasps": max_grasps,
-        "examples": examples,
-    }
-    if keep_menus:
-        out["menus"] = kept  # image id -> predicted objects with their menus (for recordings)
-    return out
+    return MenuScores(
+        len(recs),
+        float(np.mean(precs)) if precs else None,
+        float(np.mean(recs)) if recs else None,
+        max_grasps,
+        examples,
+        _first(kept, first, keep_menus) if keep_menus else None,  # image id -> its objects and menus
+    )
+
+
+def _first(menus: dict[int, list[MenuObject]], first: Sequence[int], n: int) -> dict[int, list[MenuObject]]:
+    """``n`` of ``menus``: the images of ``first`` (in its order) first, then the rest in file order."""
+    order = [i for i in first if i in menus] + [i for i in menus if i not in set(first)]
+    return {i: menus[i] for i in order[:n]}
 
 
 # ------------------------------------------------------------------------------------------ driver
@@ -369,14 +373,20 @@ def analyze(
     progress: Callable[[str], None] | None = None,
     keep_menus: int = 0,
     name: str | None = None,
-) -> dict:
+    datas: Mapping[Split, SplitData] | None = None,
+    bootstrap: int = 0,
+    seed: int = 0,
+    first: Mapping[Split, Sequence[int]] | None = None,
+) -> AnalysisDoc:
     """The whole analysis document for one model's predictions (``keep_menus``: also keep the
-    predicted menus of that many images per split, for a recording; ``name``: the model's)."""
+    predicted menus of that many images per split, for a recording; ``name``: the model's; ``datas``:
+    the splits already loaded, else read here; ``bootstrap``, ``seed``: intervals of AP by slice;
+    ``first``: per split the images whose menus are kept first)."""
     root = Path(root)
-    doc: dict = {"schema_version": 1, "twin_iou": TWIN_IOU, "splits": {}}
+    doc = AnalysisDoc(TWIN_IOU, {}, model=name)
     for s in splits:
-        data = load_split(root, s)
-        sb: dict = {}
+        data = datas[s] if datas is not None and s in datas else load_split(root, s)
+        sb = SplitAnalysis()
         for c in CATEGORIES:
             entries = preds.get(s, c)
             if entries is None:
@@ -385,32 +395,26 @@ def analyze(
                 progress(f"{s.display} {c.value}")
             gt = annotation_path(root, s, c)
             drop = preds.not_evaluated_classes(c)
-            sb[c.value] = {
-                "errors": {t: error_breakdown(gt, entries, c, t, drop=drop) for t in ("bbox", "segm")},
-                "confusion": confusion(gt, entries, c, drop=drop, data=data),
-                "twins": twin_recall(data, entries, c, drop=drop) if c is not Category.OBJECTS else None,
-                "slices": slice_section(gt, annotation_path(root, s, Category.OBJECTS), entries, c, data),
-            }
-            if sb[c.value]["twins"] is not None:
-                sb[c.value]["twins"]["verdict"] = twin_verdict(sb[c.value]["twins"])
+            setattr(sb, c.value, CategoryAnalysis(
+                {t: error_breakdown(gt, entries, c, t, drop=drop) for t in ("bbox", "segm")},
+                confusion(gt, entries, c, drop=drop, data=data),
+                twin_recall(data, entries, c, drop=drop) if c is not Category.OBJECTS else None,
+                slice_section(gt, annotation_path(root, s, Category.OBJECTS), entries, c, data, bootstrap, seed),
+            ))  # fmt: skip
         if all((s, c) in preds for c in CATEGORIES):
-            m = menu_scores(
-                data, {c: preds.get(s, c) or [] for c in CATEGORIES}, max_grasps, keep_menus=keep_menus
-            )
-            for ex in m["examples"]:
-                ex.pop("rle", None)
-            sb["grasp_menu"] = m
-        doc["splits"][s.value] = sb
-    if name is not None:
-        doc["model"] = name
+            sb.grasp_menu = menu_scores(
+                data, {c: preds.get(s, c) or [] for c in CATEGORIES}, max_grasps, keep_menus=keep_menus,
+                first=(first or {}).get(s, ()),
+            )  # fmt: skip
+        doc.splits[s.value] = sb
     if preds.class_names is not None:  # the model's own class list: what was left out
-        doc["class_names"] = {
-            "path": str(preds.class_names.path),
-            "not_evaluated": {
+        doc.class_names = ClassNamesInfo(
+            str(preds.class_names.path),
+            {
                 c.value: [CLASSES[c][i] for i in t.missing]
                 for c, t in preds.tables.items()
                 if t.missing and any((s, c) in preds for s in splits)
             },
-            "dropped": {f"{s.value}/{c.value}": d for (s, c), d in preds.dropped.items()},
-        }
+            {f"{s.value}/{c.value}": d for (s, c), d in preds.dropped.items()},
+        )
     return doc

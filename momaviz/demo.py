@@ -23,12 +23,12 @@ from .train import TrainOptions, train
 
 log = logging.getLogger(__name__)
 
-# The light CPU configuration the demo trains (measured on a 2-core machine, see README).
+# The light CPU configuration the demo trains (measured on a 2-core machine, see docs/demo.md).
 DEMO_BACKBONE = "mobilenet_v3_large"
 DEMO_MODEL = dict(backbone=DEMO_BACKBONE, min_size=180, max_size=320)
 # AdamW with a cosine decay over the time budget. Measured on the mini set (object box AP50 on Val-S1,
 # 600 iterations, about 7.5 min): lr 3e-3 0.471 vs 1e-3 0.385 (2e-3 0.440, 4e-3 0.455, 6e-3 0.337);
-# SGD lr 0.02 at a constant rate gave 0.266 in 7.5 min (README, "The demo").
+# SGD lr 0.02 at a constant rate gave 0.266 in 7.5 min (docs/demo.md).
 DEMO_TRAIN = dict(
     batch_size=4, lr=3e-3, optimizer="adamw", schedule="cosine", weight_decay=0.05, epochs=1000, workers=1
 )
@@ -121,9 +121,10 @@ def run_demo(cfg: DemoConfig, stage: Stage = silent) -> dict:
     table_md = build_tables(paths, reference="thesis")
     write_bytes_atomic(cfg.tables, table_md.encode())
     doc, preds = first_preds  # type: ignore[misc]
-    record_eval(  # the worst images first: what a user opens the recording for
-        data, doc, preds, EVAL_SPLITS, cfg.recording, cfg.rrd_limit, "\n" + table_md, stage, Order.WORST
-    )
+    record_eval(  # opens on Val-S1's first image: how the model does, before its worst images
+        data, doc, preds, EVAL_SPLITS, cfg.recording, cfg.rrd_limit, "\n" + table_md, stage, Order.ID,
+        opens_on_first=True,
+    )  # fmt: skip
     secs["tables and recording"] = time.perf_counter() - t
     secs["total"] = time.perf_counter() - t0
     log.info("demo stages: %s", ", ".join(f"{k} {v:.0f} s" for k, v in secs.items()))

@@ -10,9 +10,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
+import msgspec
 import numpy as np
 import torch
 
+from .analysis_doc import MenuObject
 from .analyze import grasp_menu
 from .detections import Result, rle_for_pycocotools
 from .errors import DatasetError, UsageError
@@ -40,11 +42,11 @@ class Frame:
 @dataclass(frozen=True, eq=False)
 class FrameDetections:
     """A frame's detections at the score threshold, per category (COCO results, 1-based classes),
-    and its objects' grasp menus (``analyze.grasp_menu`` entries, with ``bbox_xywh`` added)."""
+    and its objects' grasp menus (each with its detection's box)."""
 
     frame: Frame
     results: dict[Category, list[Result]]
-    menus: list[dict]
+    menus: list[MenuObject]
 
 
 def list_sources(paths: Sequence[str | Path]) -> list[Path]:
@@ -104,7 +106,7 @@ def iter_frames(paths: Sequence[Path], every: int = 1) -> Iterator[Frame]:
         yield Frame(p.name, rgb, raw if p.suffix.lower() in (".jpg", ".jpeg", ".png") else _jpeg(rgb))
 
 
-def frame_menus(results: dict[Category, list[Result]], max_grasps: int = 8) -> list[dict]:
+def frame_menus(results: dict[Category, list[Result]], max_grasps: int = 8) -> list[MenuObject]:
     """Grasp menus of a frame's detected objects (a head without results gives empty menus)."""
 
     def triples(c: Category) -> list[tuple[int, float, dict]]:
@@ -118,10 +120,10 @@ def frame_menus(results: dict[Category, list[Result]], max_grasps: int = 8) -> l
     menus = grasp_menu(
         triples(Category.OBJECTS), triples(Category.GRASP_TYPES), triples(Category.TASK_REGIONS), max_grasps
     )
-    for m, r in zip(menus, objs, strict=True):
-        m["bbox_xywh"] = list(r.bbox or [0, 0, 0, 0])
-        m.pop("rle", None)
-    return menus
+    return [
+        msgspec.structs.replace(m, bbox_xywh=list(r.bbox or [0, 0, 0, 0]))
+        for (m, _), r in zip(menus, objs, strict=True)
+    ]
 
 
 def detect(

@@ -22,8 +22,8 @@ from .class_names import ClassTable
 from .dataset import GroundTruthHead
 from .errors import PredictionsError
 from .io import gc_paused
+from .rle import bad_rle_counts, rows_of
 from .taxonomy import CLASSES, Category, Split
-from .validate import bad_rle_counts, rows_of
 
 
 class MatchBy(StrEnum):

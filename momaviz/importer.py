@@ -27,10 +27,7 @@ where every file came from (path and sha256), the renamings and what was left ou
 
 from __future__ import annotations
 
-import base64
-import binascii
 import logging
-import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import StrEnum
@@ -40,15 +37,17 @@ import numpy as np
 
 from . import __version__, taxonomy
 from .dataset import FORMAT_VERSION, MANIFEST, annotation_path, load_split
-from .errors import DatasetError, OutputError, UsageError
+from .errors import DatasetError, UsageError
 from .export import LinkMode, place
 from .geometry import polygon_area, polygons_bbox_xywh
-from .io import atomic_dir, cannot_write, read_json, sha256_file, write_json_atomic
+from .io import atomic_dir, read_json, sha256_file, write_json_atomic
 from .taxonomy import CATEGORIES, CLASSES, Category, Split
 from .twins import split_statistics
 from .validate import Severity, validate_split
 
 log = logging.getLogger(__name__)
+
+
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
 
 
@@ -189,7 +188,7 @@ def _image_file(folder: Path, name: str, where: str) -> Path:
     return p
 
 
-def _size(path: Path) -> tuple[int, int]:
+def image_size(path: Path) -> tuple[int, int]:
     from PIL import Image
 
     try:
@@ -199,7 +198,7 @@ def _size(path: Path) -> tuple[int, int]:
         raise DatasetError(f"{path}: image cannot be read") from None
 
 
-def _box_area(seg: list[list[float]]) -> tuple[list[float], float]:
+def box_and_area(seg: list[list[float]]) -> tuple[list[float], float]:
     """The tight box (xywh) of the polygons and their area, as momaviz's own datasets give them."""
     polys = [np.asarray(p, np.float64).reshape(-1, 2) for p in seg]
     box = [round(float(v), 2) for v in polygons_bbox_xywh(polys)]
@@ -217,7 +216,7 @@ def _completed(a: dict, h: int, w: int) -> dict:
         and seg
         and all(isinstance(p, list) and len(p) >= 6 and len(p) % 2 == 0 for p in seg)
     ):
-        box, area = _box_area(seg)
+        box, area = box_and_area(seg)
         a.setdefault("bbox", box)
         a.setdefault("area", area)
     a.setdefault("iscrowd", 0)
@@ -242,7 +241,7 @@ def _write_split(tmp: Path, p: Prepared, link: LinkMode, progress: Callable[[int
         )
 
 
-def _write(out: Path, prepared: list[Prepared], report: ImportReport, mapper: ClassMapper,
+def write_import(out: Path, prepared: list[Prepared], report: ImportReport, mapper: ClassMapper,
            opts: ImportOptions, provenance: dict, progress: Callable[[int], None] | None) -> ImportReport:  # fmt: skip
     """Settle and write every split into a temporary folder, validate it (``validate``'s rules),
     write the manifest, and rename it onto ``out``."""
@@ -285,7 +284,7 @@ def _finish(tmp: Path, splits: list[Split], report: ImportReport, provenance: di
     write_json_atomic(tmp / MANIFEST, manifest, indent=1)
 
 
-def _count(per: dict[str, int], name: str) -> None:
+def count_in(per: dict[str, int], name: str) -> None:
     per[name] = per.get(name, 0) + 1
 
 
@@ -351,7 +350,7 @@ def import_coco(
                 src_file = _find_image(src.images, im["file_name"], f"{f}: images[{j}]")
                 w, h = im.get("width"), im.get("height")
                 if not (isinstance(w, int) and isinstance(h, int)):
-                    w, h = _size(src_file)
+                    w, h = image_size(src_file)
                 entry = {"id": im["id"], "file_name": Path(im["file_name"]).name, "width": w, "height": h}
                 if im["id"] in images and images[im["id"]] != entry:
                     raise DatasetError(
@@ -369,7 +368,7 @@ def import_coco(
                     )
                 mapped = cmap[a["category_id"]]
                 if mapped is None:
-                    _count(left, names[a["category_id"]])
+                    count_in(left, names[a["category_id"]])
                     continue
                 c, k = mapped
                 im = images[a["image_id"]]
@@ -381,295 +380,4 @@ def import_coco(
             "annotations": [{"path": str(f), "sha256": sha256_file(f)} for f in src.files],
             "images": str(src.images),
         }
-    return _write(out, prepared, report, mapper, opts, prov, progress)
-
-
-# -------------------------------------------------------------------------------------------- YOLO
-
-
-def _yaml_split_dirs(data: dict, base: Path, where: Path) -> dict[str, Path]:
-    out = {}
-    for key in ("train", "val", "test"):
-        v = data.get(key)
-        if v is None:
-            continue
-        if not isinstance(v, str):
-            raise DatasetError(
-                f"{where}: '{key}' must be a folder (lists of folders or .txt lists are not read)"
-            )
-        p = Path(v) if Path(v).is_absolute() else base / v
-        out[key] = p.resolve()  # as the YOLO tools do
-    return out
-
-
-def _img2label(path: Path) -> Path:
-    s, sa, sb = str(path), f"{os.sep}images{os.sep}", f"{os.sep}labels{os.sep}"
-    return Path(sb.join(s.rsplit(sa, 1)).rsplit(".", 1)[0] + ".txt")
-
-
-def _yolo_polygon_annotation(line: str, w: int, h: int, where: str, n_classes: int) -> dict:
-    parts = line.split()
-    try:
-        cls = int(parts[0])
-        vals = np.array([float(v) for v in parts[1:]], np.float64)
-    except (ValueError, IndexError):
-        raise DatasetError(f"{where}: not a YOLO segment line (class x1 y1 ... xn yn)") from None
-    if not 0 <= cls < n_classes:
-        raise DatasetError(f"{where}: class {cls} is not in 'names' (0..{n_classes - 1})")
-    if len(vals) < 6 or len(vals) % 2:
-        raise DatasetError(f"{where}: a polygon needs at least 3 x y pairs")
-    poly = np.round(vals.reshape(-1, 2) * (w, h), 2).reshape(-1).tolist()
-    box, area = _box_area([poly])
-    return {
-        "image_id": 0,
-        "category_id": cls,
-        "segmentation": [poly],
-        "area": area,
-        "bbox": box,
-        "iscrowd": 0,
-    }
-
-
-def import_yolo(
-    out: str | Path,
-    data_yaml: str | Path,
-    category: Category,
-    split_map: dict[str, Split] | None = None,
-    opts: ImportOptions | None = None,
-    progress: Callable[[int], None] | None = None,
-) -> ImportReport:
-    """A YOLO segment dataset of ``category`` -> a MOMA dataset (``split_map``: yaml key -> split)."""
-    import cv2
-    import yaml
-
-    out, data_yaml, opts = Path(out), Path(data_yaml), opts or ImportOptions()
-    if not data_yaml.is_file():
-        raise DatasetError(f"{data_yaml}: data.yaml not found")
-    try:
-        data = yaml.safe_load(data_yaml.read_text())
-    except yaml.YAMLError as e:
-        raise DatasetError(f"{data_yaml}: not a YAML file ({str(e).splitlines()[0]})") from None
-    if not isinstance(data, dict) or "names" not in data:
-        raise DatasetError(f"{data_yaml}: not a YOLO data.yaml (no 'names')")
-    names = data["names"]
-    names = [names[i] for i in sorted(names)] if isinstance(names, dict) else list(names)
-    mapper = ClassMapper(opts.class_map, opts.other_classes)
-    ours = [mapper(str(n), f"{data_yaml}: names[{i}]", category) for i, n in enumerate(names)]
-    base = Path(data.get("path") or data_yaml.parent)
-    if not base.is_absolute():
-        base = data_yaml.parent / base
-    dirs = _yaml_split_dirs(data, base, data_yaml)
-    if split_map is None:
-        split_map = {k: v for k, v in DEFAULT_YOLO_SPLITS.items() if k in dirs}
-    if len(set(split_map.values())) != len(split_map):
-        raise UsageError("--split-map sends two yaml folders to one split")
-    for key in split_map:
-        if key not in dirs:
-            raise UsageError(f"{data_yaml}: no '{key}' folder for --split-map {key}={split_map[key].value}")
-    report = ImportReport(out)
-    prov: dict = {"tool": "momaviz import yolo", "data_yaml": str(data_yaml), "sha256": sha256_file(data_yaml),
-                  "category": category.value, "splits": {}}  # fmt: skip
-    prepared = []
-    for key, split in split_map.items():
-        folder = dirs[key]
-        if not folder.is_dir():
-            raise DatasetError(f"{data_yaml}: '{key}' folder {folder} not found")
-        files = sorted(p for p in folder.rglob("*") if p.suffix.lower() in IMAGE_SUFFIXES)
-        images, anns, sources = [], {c: [] for c in CATEGORIES}, {}
-        left = report.left_out.setdefault(split, {})
-        for i, p in enumerate(files, 1):
-            img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
-            if img is None:
-                raise DatasetError(f"{p}: image cannot be read")
-            h, w = img.shape[:2]
-            images.append({"id": i, "file_name": p.name, "width": int(w), "height": int(h)})
-            sources[i] = p
-            label = _img2label(p)
-            if label.is_file():
-                for ln, line in enumerate(label.read_text().splitlines(), 1):
-                    if line.strip():
-                        a = _yolo_polygon_annotation(line, w, h, f"{label}:{ln}", len(names))
-                        mapped = ours[a["category_id"]]
-                        if mapped is None:
-                            _count(left, str(names[a["category_id"]]))
-                            continue
-                        a["image_id"], a["category_id"] = i, mapped[1] + 1
-                        anns[category].append(a)
-        if len({im["file_name"] for im in images}) != len(images):
-            raise DatasetError(f"{folder}: two images share a file name in different subfolders")
-        prepared.append(Prepared(split, images, anns, sources))
-        prov["splits"][split.value] = {
-            "images": str(folder),
-            "yaml_key": key,
-            "labels": str(_img2label(folder / "x.jpg").parent),
-        }
-    return _write(out, prepared, report, mapper, opts, prov, progress)
-
-
-# ----------------------------------------------------------------------------------------- LabelMe
-
-LABELME_SKIPPED = ("point", "points", "line", "linestrip", "circle", "mask")  # no polygon to score
-
-
-def _labelme_image(path: Path, data: dict, tmp_images: Path) -> Path:
-    """The image a LabelMe file annotates: ``imagePath`` beside the JSON (or the JSON's stem with an
-    image suffix), else the embedded ``imageData`` written to ``tmp_images``."""
-    ip = data.get("imagePath")
-    if isinstance(ip, str) and ip:
-        cand = (path.parent / ip.replace("\\", "/")).resolve()
-        if cand.is_file():
-            return cand
-    for sfx in IMAGE_SUFFIXES:
-        cand = path.with_suffix(sfx)
-        if cand.is_file():
-            return cand
-    raw = data.get("imageData")
-    if isinstance(raw, str) and raw:
-        try:
-            blob = base64.b64decode(raw, validate=False)
-        except (binascii.Error, ValueError):
-            raise DatasetError(f"{path}: 'imageData' is not base64") from None
-        from io import BytesIO
-
-        from PIL import Image
-
-        try:
-            with Image.open(BytesIO(blob)) as im:
-                fmt = (im.format or "PNG").lower()
-        except Exception:
-            raise DatasetError(f"{path}: 'imageData' is not an image") from None
-        sfx = ".jpg" if fmt == "jpeg" else f".{fmt}"
-        name = Path(ip).stem if isinstance(ip, str) and ip else path.stem
-        out = tmp_images / f"{name}{sfx}"
-        try:
-            out.write_bytes(blob)
-        except OSError as e:
-            raise cannot_write(out, e, "the embedded image") from None
-        return out
-    raise DatasetError(f"{path}: image {ip!r} not found beside it and no 'imageData'")
-
-
-def _labelme_instances(path: Path, data: dict, mapper: ClassMapper, category: Category | None,
-                       left: dict[str, int], skipped: dict[str, int]) -> dict[Category, list[dict]]:  # fmt: skip
-    """One LabelMe file's shapes as COCO annotations per category (taxonomy ids, no image id yet):
-    polygons and rectangles; pieces with one label and one ``group_id`` are one instance."""
-    shapes = data.get("shapes")
-    if not isinstance(shapes, list):
-        raise DatasetError(f"{path}: not a LabelMe file (no 'shapes' list)")
-    groups: dict[tuple, list[list[float]]] = {}
-    for i, sh in enumerate(shapes):
-        if (
-            not isinstance(sh, dict)
-            or not isinstance(sh.get("label"), str)
-            or not isinstance(sh.get("points"), list)
-        ):
-            raise DatasetError(f"{path}: shapes[{i}] needs a 'label' and 'points'")
-        kind = sh.get("shape_type") or "polygon"
-        if kind in LABELME_SKIPPED:
-            _count(skipped, kind)
-            continue
-        try:
-            pts = np.asarray(sh["points"], np.float64).reshape(-1, 2)
-        except (TypeError, ValueError):
-            raise DatasetError(f"{path}: shapes[{i}] points are not [[x, y], ...]") from None
-        if kind == "rectangle":
-            if len(pts) != 2:
-                raise DatasetError(f"{path}: shapes[{i}] is a rectangle with {len(pts)} points, not 2")
-            (x1, x2), (y1, y2) = sorted(pts[:, 0]), sorted(pts[:, 1])
-            pts = np.array([[x1, y1], [x2, y1], [x2, y2], [x1, y2]])
-        elif kind != "polygon":
-            raise DatasetError(f"{path}: shapes[{i}] has shape_type {kind!r}, which LabelMe does not write")
-        if len(pts) < 3:
-            raise DatasetError(
-                f"{path}: shapes[{i}] ({sh['label']!r}) has {len(pts)} points, a polygon needs 3"
-            )
-        gid = sh.get("group_id")
-        key = (sh["label"], gid) if gid is not None else (sh["label"], None, i)
-        groups.setdefault(key, []).append(pts.reshape(-1).tolist())
-    out: dict[Category, list[dict]] = {c: [] for c in CATEGORIES}
-    for key, seg in groups.items():
-        mapped = mapper(key[0], f"{path}: label {key[0]!r}", category)
-        if mapped is None:
-            _count(left, key[0])
-            continue
-        c, k = mapped
-        box, area = _box_area(seg)
-        out[c].append({"image_id": 0, "category_id": k + 1, "segmentation": seg, "area": area, "bbox": box,
-                       "iscrowd": 0})  # fmt: skip
-    return out
-
-
-def import_labelme(
-    out: str | Path,
-    folder: str | Path,
-    split: Split,
-    category: Category | None = None,
-    opts: ImportOptions | None = None,
-    progress: Callable[[int], None] | None = None,
-) -> ImportReport:
-    """A folder of LabelMe JSON files (one per image, the image beside it or embedded) -> a MOMA
-    dataset at ``out`` with one split; ``category`` restricts the classes to one category's."""
-    import tempfile
-
-    out, folder, opts = Path(out), Path(folder), opts or ImportOptions()
-    if not folder.is_dir():
-        raise DatasetError(f"{folder}: {'is not a folder' if folder.exists() else 'folder not found'}")
-    files = sorted(folder.glob("*.json"))
-    if not files:
-        raise DatasetError(f"{folder}: no LabelMe JSON files (*.json) in it")
-    mapper = ClassMapper(opts.class_map, opts.other_classes)
-    report = ImportReport(out)
-    left = report.left_out.setdefault(split, {})
-    skipped = report.shapes_skipped.setdefault(split, {})
-    images: list[dict] = []
-    anns: dict[Category, list[dict]] = {c: [] for c in CATEGORIES}
-    sources: dict[int, Path] = {}
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        embedded_dir = tempfile.TemporaryDirectory(prefix=f".{out.name}.embedded-", dir=out.parent)
-    except OSError as e:
-        raise cannot_write(out, e) from None
-    with embedded_dir as embedded:
-        for i, f in enumerate(files, 1):
-            data = read_json(f, DatasetError, "LabelMe file")
-            if not isinstance(data, dict) or "shapes" not in data:
-                raise DatasetError(f"{f}: not a LabelMe file (no 'shapes')")
-            try:
-                img = _labelme_image(f, data, Path(embedded))
-            except OutputError as e:  # the copy of an embedded image, beside OUT: name OUT
-                raise cannot_write(out, e) from None
-            w, h = _size(img)
-            jw, jh = data.get("imageWidth"), data.get("imageHeight")
-            if isinstance(jw, int) and isinstance(jh, int) and (jw, jh) != (w, h):
-                raise DatasetError(
-                    f"{f}: 'imageWidth' x 'imageHeight' is {jw}x{jh}, the image {img.name} is {w}x{h}"
-                )
-            images.append({"id": i, "file_name": img.name, "width": w, "height": h})
-            sources[i] = img
-            for c, v in _labelme_instances(f, data, mapper, category, left, skipped).items():
-                anns[c] += [{**a, "image_id": i} for a in v]
-        if len({im["file_name"] for im in images}) != len(images):
-            raise DatasetError(f"{folder}: two LabelMe files name images with the same file name")
-        prov = {"tool": "momaviz import labelme", "category": category.value if category else None,
-                "splits": {split.value: {"folder": str(folder),
-                                         "files": [{"path": str(f), "sha256": sha256_file(f)} for f in files]}}}  # fmt: skip
-        owned = frozenset(p for p in sources.values() if p.parent == Path(embedded))
-        return _write(
-            out, [Prepared(split, images, anns, sources, owned)], report, mapper, opts, prov, progress
-        )
-
-
-def parse_split_map(values: tuple[str, ...], default: dict[str, Split]) -> dict[str, Split]:
-    """``train=train-s`` pairs (yaml key = split)."""
-    if not values:
-        return default
-    out = {}
-    for v in values:
-        key, _, split = v.partition("=")
-        if not split:
-            raise UsageError(f"--split-map takes KEY=SPLIT (e.g. val=val-s1), got {v!r}")
-        out[key.strip()] = taxonomy.parse_split(split)
-    return out
-
-
-DEFAULT_YOLO_SPLITS = {"train": Split.TRAIN_S, "val": Split.VAL_S1, "test": Split.TEST_S}  # where present
+    return write_import(out, prepared, report, mapper, opts, prov, progress)

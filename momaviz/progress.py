@@ -14,6 +14,10 @@ class Tracker(Protocol):
 
     def update(self, n: int = 1) -> object: ...
 
+    def set_postfix_str(self, s: str) -> object:
+        """A short running note beside the bar (the training loss)."""
+        ...
+
 
 Stage = Callable[[str, int], Tracker]  # (stage name, total units or 0 if not known yet) -> tracker
 
@@ -22,6 +26,9 @@ class _Silent:
     total: int | float | None = None
 
     def update(self, n: int = 1) -> None:
+        return None
+
+    def set_postfix_str(self, s: str) -> None:
         return None
 
 

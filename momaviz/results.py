@@ -1,7 +1,7 @@
 """The results document (``momaviz eval``'s output, ``schema_version`` 1) as typed structs.
 
 ``evaluate`` builds a ``ResultsDoc``; ``report``, ``record`` and the CLI read it. On disk it is the
-JSON the README's "Results file" section describes; fields that are ``UNSET`` are left out of the
+JSON docs/evaluation.md's "Results file" section describes; fields that are ``UNSET`` are left out of the
 file, so optional blocks (the COCO protocol's AP@[.5:.95], warnings, timing) appear only when filled.
 Wall times and memory sit in ``model.training`` and ``timing``, apart from the scores: the same
 command writes the same scores, and a comparison of two runs masks those two blocks only.

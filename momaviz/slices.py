@@ -21,11 +21,13 @@ from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
 
+from .analysis_doc import NOT_AVAILABLE, SliceAP, SliceKindBlock
 from .dataset import SplitData, parent_objects
 from .detections import Result
-from .evaluate import _gt_dict, prepare_dets, run_engine
-from .protocol import IOU_TYPES, Protocol
-from .taxonomy import CLASSES, Category
+from .engine import gt_dict, prepare_dets, run_engine
+from .errors import UsageError
+from .protocol import IOU_TYPES, RECALL_THRESHOLDS, Protocol
+from .taxonomy import CATEGORIES, CLASSES, Category
 
 FEW = 10  # a slice with fewer ground-truth instances of a class is marked: its AP means little
 OUTSIDE = 1e12  # the area given to ground truth outside a visible-share slice: beyond every range
@@ -76,6 +78,58 @@ SLICES: dict[SliceKind, tuple[Slice, ...]] = {
         Slice(SliceKind.PARENT, f"on a {name}", i, i + 1) for i, name in enumerate(CLASSES[Category.OBJECTS])
     ),
 }
+
+
+def find_slice(spec: str) -> Slice:
+    """A slice by ``KIND:NAME`` (``area:small``, ``part_area:< 16²``, ``parent:hammer``,
+    ``crowding:5+``): NAME is matched against the start of the slice names (``on a `` may be left
+    out); a ``UsageError`` lists the choices."""
+    kind_s, _, name = spec.partition(":")
+    try:
+        kind = SliceKind(kind_s.strip().lower())
+    except ValueError:
+        raise UsageError(
+            f"--rrd-slice {spec!r}: no slice kind {kind_s!r}; the kinds are {', '.join(k.value for k in SliceKind)}"
+        ) from None
+    want = name.strip().lower()
+    found = [
+        s for s in SLICES[kind] if s.name.lower().removeprefix("on a ").startswith(want.removeprefix("on a "))
+    ]
+    if not want or len(found) != 1:
+        names = ", ".join(repr(s.name) for s in SLICES[kind])
+        raise UsageError(f"--rrd-slice {spec!r}: give one of the {kind.value} slices {names}")
+    return found[0]
+
+
+def slice_images(data: SplitData, sl: Slice) -> list[int]:
+    """The images (ids, file order) with an instance in ``sl``: of its categories (``kinds_for``)
+    a non-crowd instance whose area, visible share or parent object is in it; for crowding, the
+    images with that many objects."""
+    cats = [c for c in CATEGORIES if sl.kind in kinds_for(c)]
+    parents = {c: parent_objects(data, c) for c in cats} if sl.kind is SliceKind.PARENT else {}
+    out = []
+    for img in data.images:
+        if sl.kind is SliceKind.CROWDING:
+            n = sum(1 for o in img.of(Category.OBJECTS) if not o.iscrowd)
+            hit = sl.lo <= n < sl.hi
+        else:
+            hit = False
+            for c in cats:
+                for inst in img.of(c):
+                    if inst.iscrowd:
+                        continue
+                    if sl.kind in (SliceKind.AREA, SliceKind.PART_AREA):
+                        v: float | None = inst.area
+                    elif sl.kind is SliceKind.VISIBLE:
+                        v = inst.visible
+                    else:
+                        p = parents[c].get(inst.id)
+                        v = None if p is None else float(p)
+                    if v is not None and sl.lo <= v < sl.hi:
+                        hit = True
+        if hit:
+            out.append(img.id)
+    return out
 
 
 def _objects_per_image(objects_gt: dict) -> dict[int, int]:
@@ -153,31 +207,41 @@ def slice_ap(
     protocol: Protocol = Protocol.THESIS,
     objects_gt: dict | None = None,
     parents: dict[int, int | None] | None = None,
-) -> dict | None:
+    bootstrap: int = 0,
+    seed: int = 0,
+) -> SliceAP | None:
     """AP at IoU 0.5 per class of ``category`` in slice ``sl`` (None: no instance of the class in
     it), their mean over the classes with instances ("all"), the instances per class, and the
-    classes with fewer than ``FEW`` (``few``); None where the data has no such slice."""
+    classes with fewer than ``FEW`` (``few``); None where the data has no such slice. With
+    ``bootstrap`` resamples of the split's images (``bootstrap.bootstrap``, seeded with ``seed``),
+    95% intervals of each class's AP and of "all" in the slice."""
     prob = slice_problem(gt, entries, sl, objects_gt, parents)
     if prob is None:
         return None
     g, dets, rng, n = prob
     names = CLASSES[category]
     if not g["images"] or not any(n):
-        return {
-            "ap": dict.fromkeys(names),
-            "all": None,
-            "instances": dict(zip(names, n, strict=True)),
-            "few": [],
-        }
-    curves = run_engine(g, prepare_dets(dets, iou_type, protocol), category, iou_type, protocol, area_rng=rng)  # type: ignore[arg-type]
+        return SliceAP(dict.fromkeys(names), None, dict(zip(names, n, strict=True)), [])
+    curves = run_engine(g, prepare_dets(dets, iou_type, protocol), category, iou_type, protocol,  # type: ignore[arg-type]
+                        area_rng=rng, records=bootstrap > 0)  # fmt: skip
     ap = {name: (curves.ap50[i] if n[i] else None) for i, name in enumerate(names)}
     vals = [v for v in ap.values() if v is not None]
-    return {
-        "ap": {k: (None if v is None else round(v, 6)) for k, v in ap.items()},
-        "all": round(sum(vals) / len(vals), 6) if vals else None,
-        "instances": dict(zip(names, n, strict=True)),
-        "few": [name for name, m in zip(names, n, strict=True) if 0 < m < FEW],
-    }
+    out = SliceAP(
+        {k: (None if v is None else round(v, 6)) for k, v in ap.items()},
+        round(sum(vals) / len(vals), 6) if vals else None,
+        dict(zip(names, n, strict=True)),
+        [name for name, m in zip(names, n, strict=True) if 0 < m < FEW],
+    )
+    if bootstrap and curves.records is not None:
+        from .bootstrap import bootstrap as resample
+        from .bootstrap import interval
+
+        ap_b, all_b = resample(curves.records, RECALL_THRESHOLDS, bootstrap, seed)
+        out.ap_ci95 = {
+            name: interval(ap_b[:, i]) if ap[name] is not None else None for i, name in enumerate(names)
+        }
+        out.all_ci95 = interval(all_b) if out.all is not None else None
+    return out
 
 
 def kinds_for(category: Category) -> tuple[SliceKind, ...]:
@@ -193,25 +257,37 @@ def slice_section(
     entries: Sequence[Result],
     category: Category,
     data: SplitData | None = None,
-) -> dict:
+    bootstrap: int = 0,
+    seed: int = 0,
+) -> dict[str, SliceKindBlock]:
     """The ``slices`` block of one split and category: per slice kind, per slice, per IoU type,
     ``slice_ap``'s result (a kind the data cannot slice: ``"not available"``). ``data``: the split,
-    for the parent objects of grasp types and task regions."""
-    gt = _gt_dict(gt_path, category)
-    objects_gt = _gt_dict(objects_path, Category.OBJECTS)
+    for the parent objects of grasp types and task regions; ``bootstrap``, ``seed``: ``slice_ap``'s."""
+    gt = gt_dict(gt_path, category)
+    objects_gt = gt_dict(objects_path, Category.OBJECTS)
     parents = (
         parent_objects(data, category) if data is not None and category is not Category.OBJECTS else None
     )
     out: dict = {}
     for kind in kinds_for(category):
-        block: dict = {}
+        block: SliceKindBlock = {}
         for sl in SLICES[kind]:
             per = {
-                t: slice_ap(gt, entries, category, sl, t, objects_gt=objects_gt, parents=parents)
+                t: slice_ap(
+                    gt,
+                    entries,
+                    category,
+                    sl,
+                    t,
+                    objects_gt=objects_gt,
+                    parents=parents,
+                    bootstrap=bootstrap,
+                    seed=seed,
+                )  # fmt: skip
                 for t in IOU_TYPES
             }
             if any(v is None for v in per.values()):
-                block = "not available"  # type: ignore[assignment]
+                block = NOT_AVAILABLE
                 break
             block[sl.name] = per
         out[kind.value] = block

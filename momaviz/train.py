@@ -10,7 +10,7 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from enum import StrEnum
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, Protocol
 
 import numpy as np
 import torch
@@ -20,7 +20,7 @@ from .dataset import available_splits, load_split
 from .errors import DatasetError, Interrupted, OutputError, UsageError
 from .models.build import build_model
 from .models.checkpoint import load_checkpoint, save_checkpoint
-from .models.config import ModelConfig, ModelKind
+from .models.config import ModelConfig, ModelKind, resolve_device
 from .models.weights import load_pretrained
 from .taxonomy import Split
 from .train_data import DetectionDataset, EpochSampler, collate
@@ -36,7 +36,7 @@ class TrainOptions:
     momentum: float = 0.9
     weight_decay: float = 1e-4
     warmup_iters: int = 100
-    device: str = "cpu"
+    device: str = "auto"  # resolve_device: cuda where there is one
     seed: int = 0
     max_iters: int | None = None
     minutes: float | None = None
@@ -53,6 +53,7 @@ class TrainOptions:
     schedule: Literal["constant", "cosine"] = "constant"  # cosine: decay to 0 over the budget
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "device", resolve_device(self.device))
         for name in ("epochs", "batch_size"):
             if getattr(self, name) < 1:
                 raise UsageError(f"--{name.replace('_', '-')} must be at least 1")
@@ -74,7 +75,7 @@ class TrainOptions:
 
 class Recipe(StrEnum):
     """``default``: momaviz's (warm-up, clipping, weight decay: stable from random weights on a CPU);
-    ``thesis``: the thesis's Sec. 3.4 settings (README, "Training recipes")."""
+    ``thesis``: the thesis's Sec. 3.4 settings (docs/models.md, "Training recipes")."""
 
     DEFAULT = "default"
     THESIS = "thesis"
@@ -106,6 +107,19 @@ def apply_recipe(
     m = {**model, **{k: v for k, v in THESIS_RECIPE["model"].items() if k not in given}}
     o = {**options, **{k: v for k, v in THESIS_RECIPE["options"].items() if k not in given}}
     return m, o
+
+
+class TrainObserver(Protocol):
+    """What watches a training run (rank 0): ``step`` after every optimizer step (1-based
+    ``iteration``, the 0-based ``epoch`` it is in, the loss terms with their sum as ``loss``, the
+    learning rate), ``epoch_end`` after each epoch's entry of the loss history (with the model
+    afterwards, for predictions)."""
+
+    def step(
+        self, iteration: int, epoch: int, losses: dict[str, float], lr: float, model: torch.nn.Module
+    ) -> None: ...
+
+    def epoch_end(self, entry: dict[str, Any], model: torch.nn.Module) -> None: ...
 
 
 def _to_device(targets: list[dict], kind: ModelKind, device: torch.device) -> list[dict]:
@@ -287,6 +301,7 @@ def run_epochs(
     out: Path,
     progress: Callable[[int, int, dict[str, float]], None] | None,
     prov: dict[str, Any] | None = None,
+    observer: TrainObserver | None = None,
 ) -> tuple[str, int]:
     """The epoch loop (a checkpoint after every epoch, ``prov`` in its metadata); returns (which
     budget ended the run: "epochs", "max_iters" or "minutes"; iterations per epoch)."""
@@ -318,18 +333,20 @@ def run_epochs(
             state.iteration += 1
             run += float(loss.detach())
             n += 1
-            if progress and where.rank == 0:
-                progress(
-                    state.iteration,
-                    total,
-                    {"loss": float(loss.detach()), **{k: float(v.detach()) for k, v in losses.items()}},
-                )
+            if where.rank == 0 and (progress or observer):
+                terms = {"loss": float(loss.detach()), **{k: float(v.detach()) for k, v in losses.items()}}
+                if progress:
+                    progress(state.iteration, total, terms)
+                if observer:
+                    observer.step(state.iteration, state.epoch, terms, lr, model)
         if n == 0:
             break
         entry = {"epoch": state.epoch + 1, "iterations": state.iteration, "train_loss": run / n}
         if loaders.val is not None:
             entry["val_s1_loss"] = _val_loss(model, loaders.val, cfg.kind, where.device)
         state.history.append(entry)
+        if observer and where.rank == 0:
+            observer.epoch_end(entry, model)
         log.info(
             "epoch %d: %s",
             entry["epoch"],
@@ -355,9 +372,11 @@ def train(
     weights: str | Path | None = None,
     progress: Callable[[int, int, dict[str, float]], None] | None = None,
     recipe: Recipe = Recipe.DEFAULT,
+    observer: TrainObserver | None = None,
 ) -> dict:
     """Train on Train-S of ``root``; writes the checkpoint ``out`` (after every epoch and at the end)
-    and returns its metadata. ``progress(iteration, total_iterations, losses)`` after each step."""
+    and returns its metadata. ``progress(iteration, total_iterations, losses)`` after each step;
+    ``observer`` (rank 0 only) sees every step and every epoch's end (a training recording)."""
     root, out = Path(root), Path(out)
     prov: dict[str, Any] = {"recipe": Recipe(recipe).value, "pretrained": str(weights) if weights else None}
     if weights is None and Recipe(recipe) is Recipe.THESIS:
@@ -372,7 +391,7 @@ def train(
     had = f"epoch {state.epoch}, iteration {state.iteration}" if resume and out.is_file() else None
     try:
         stopped_by, per_epoch = run_epochs(
-            model, optimizer, cfg, opts, loaders, state, where, out, progress, prov
+            model, optimizer, cfg, opts, loaders, state, where, out, progress, prov, observer
         )
     except KeyboardInterrupt:
         raise Interrupted(interrupted_text(out, state.saved, had)) from None

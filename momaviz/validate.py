@@ -14,9 +14,7 @@ no ``iscrowd`` key, and ``check``'s MOMA-specific findings such as regions outsi
 
 from __future__ import annotations
 
-import os
 import re
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from enum import StrEnum
 from itertools import chain, repeat
@@ -29,7 +27,7 @@ import numpy as np
 from .dataset import GroundTruthHead, annotation_path, class_ids_of, read_coco_file
 from .errors import DatasetError
 from .io import gc_paused
-from .rle import decode_runs as _decode_runs
+from .rle import bad_rle_counts, bad_rle_lists, rows_of
 from .taxonomy import CATEGORIES, CLASSES, Category, Split
 
 
@@ -111,9 +109,6 @@ class Finding:
         return d
 
 
-# ------------------------------------------------------------------------------ typed decoding
-
-
 class _Image(msgspec.Struct, gc=False):
     id: int
     file_name: str
@@ -148,6 +143,8 @@ class _Coco(msgspec.Struct, gc=False):
 
 
 _DECODER = msgspec.json.Decoder(_Coco)
+
+
 _AT = re.compile(r" - at `\$\.(\w+)\[(\d+)\](?:\.(\w+))?")
 
 
@@ -173,77 +170,6 @@ def _decode(path: Path) -> _Coco:
     except msgspec.DecodeError:
         read_coco_file(path)  # raises the precise malformed-JSON message (line, column)
         raise DatasetError(f"{path}: malformed JSON") from None
-
-
-# ------------------------------------------------------------------------------------ RLE counts
-
-
-def rows_of(ids: np.ndarray, table: np.ndarray) -> np.ndarray:
-    """(N,) int64: the row of each of ``ids`` in ``table`` (the first, if ``table`` repeats an id),
-    -1 where it is not there. One sorted search, no per-entry Python."""
-    if not table.size:
-        return np.full(ids.size, -1, np.int64)
-    order = np.argsort(table, kind="stable")
-    at = np.minimum(np.searchsorted(table, ids, sorter=order), table.size - 1)
-    row = order[at]
-    return np.where(table[row] == ids, row, -1).astype(np.int64)
-
-
-def _rle_chunk(counts: list[str], areas: np.ndarray) -> np.ndarray:
-    n = len(counts)
-    lens = np.fromiter(map(len, counts), np.int64, n)
-    bad = lens == 0
-    nz = ~bad
-    if not nz.any():
-        return bad
-    text = "".join(counts)
-    if not text.isascii():
-        bad |= np.fromiter((not s.isascii() for s in counts), bool, n)
-        text = text.encode("ascii", errors="replace").decode()  # '?' would be valid: marked above
-    c = np.frombuffer(text.encode("ascii"), np.uint8)
-    badch = (c < 48) | (c > 111)
-    cnts, first, per, nlen, more, ends = _decode_runs(c - np.uint8(48), lens[nz])
-    starts = ends - lens[nz] + 1
-    badnum = (cnts < 0) | (cnts >= 2**32) | (nlen > 7)
-    sub = np.logical_or.reduceat(badch, starts) | more[ends] | np.logical_or.reduceat(badnum, first)
-    sub |= np.add.reduceat(cnts, first) != areas[nz]
-    bad[nz] |= sub
-    return bad
-
-
-def bad_rle_counts(counts: list[str], areas: np.ndarray, chunk_chars: int = 1 << 18) -> np.ndarray:
-    """(N,) bool: True where a compressed COCO RLE ``counts`` string is not a valid RLE of
-    ``areas[i]`` (= h * w) pixels: a character outside '0'..'o', a number cut off at the end, a
-    negative or oversized run, or runs that do not add up to h * w. Vectorised (numpy), in chunks
-    of about ``chunk_chars`` characters, whose arrays stay in cache (measured: 256K characters
-    decode 1.6x faster than 860K), on two threads (numpy releases the GIL)."""
-    areas = np.asarray(areas, dtype=np.int64)
-    n = len(counts)
-    if not n:
-        return np.zeros(0, bool)
-    chars = np.cumsum(np.fromiter(map(len, counts), np.int64, n))
-    cuts = np.searchsorted(chars, np.arange(chunk_chars, int(chars[-1]), chunk_chars), side="right")
-    bounds = np.unique(np.r_[0, cuts, n]).tolist()
-    spans = list(zip(bounds[:-1], bounds[1:], strict=True))
-
-    def one(span: tuple[int, int]) -> np.ndarray:
-        a, b = span
-        return _rle_chunk(counts[a:b], areas[a:b])
-
-    if len(spans) > 1 and (os.cpu_count() or 1) > 1:
-        with ThreadPoolExecutor(2) as pool:
-            out = list(pool.map(one, spans))
-    else:
-        out = [one(sp) for sp in spans]
-    return np.concatenate(out)
-
-
-def _bad_rle_lists(counts: list[list[int]], areas: np.ndarray) -> np.ndarray:
-    """Uncompressed RLE (a list of runs, as crowd regions are written): runs >= 0 summing to h * w."""
-    return np.array([min(c, default=0) < 0 or sum(c) != a for c, a in zip(counts, areas, strict=True)], bool)
-
-
-# ------------------------------------------------------------------------------- the validator
 
 
 @dataclass
@@ -395,7 +321,7 @@ def validate_coco_file(path: Path, category: Category, split: Split, rel: str | 
             if strs:
                 bad[strs] = bad_rle_counts([anns[j].segmentation.counts for j in strs], (H * W)[strs])  # type: ignore[union-attr]
             if lists:
-                bad[lists] = _bad_rle_lists([anns[j].segmentation.counts for j in lists], (H * W)[lists])  # type: ignore[union-attr]
+                bad[lists] = bad_rle_lists([anns[j].segmentation.counts for j in lists], (H * W)[lists])  # type: ignore[union-attr]
             each(
                 FindingKind.MALFORMED_RLE, bad, "RLE 'counts' is not a valid RLE of the image's h * w pixels"
             )

@@ -1,5 +1,6 @@
 """The golden pipeline: synth -> a few training iterations -> predict -> eval -> tables -> analyze ->
-recordings, through the CLI, on a tiny set with fixed seeds.
+recordings (view, eval, analyze, compare, detect, curves) -> export and import, through the CLI, on
+a tiny set with fixed seeds.
 
 ``run(tmp)`` returns {name: text} for every output (JSON and markdown with wall times and temporary
 paths masked; recordings as a digest of their content without Rerun's time-based row ids). The
@@ -51,6 +52,47 @@ def recording_digest(path: Path) -> str:
     return h.hexdigest() + "\n"
 
 
+def recording_shape(path: Path) -> str:
+    """Every entity of a recording with its rows and columns: what a model's floating point cannot
+    change (``detect`` and ``curves`` draw what a trained model computed; their values are not
+    compared, their layout is)."""
+    from rerun.chunk import RrdReader
+
+    rows: dict[str, int] = {}
+    cols: dict[str, set[str]] = {}
+    for ch in RrdReader(path).store().stream().to_chunks():
+        e = str(ch.entity_path)
+        rows[e] = rows.get(e, 0) + ch.num_rows
+        cols.setdefault(e, set()).update(n for n in ch.to_record_batch().schema.names if "RowId" not in n)
+    return "".join(f"{e} rows={rows[e]} columns={sorted(cols[e])}\n" for e in sorted(rows))
+
+
+def _mask_yaml_digests(obj: object) -> object:
+    """A provenance entry of a YAML file holds the file's sha256, and a data.yaml holds its absolute
+    (temporary) path: that digest is masked, the path already is."""
+    if isinstance(obj, dict):
+        if str(obj.get("path", obj.get("data_yaml", ""))).endswith(".yaml") and "sha256" in obj:
+            obj = {**obj, "sha256": "<masked>"}
+        return {k: _mask_yaml_digests(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_mask_yaml_digests(v) for v in obj]
+    return obj
+
+
+def files_digest(root: Path, tmp: str) -> str:
+    """Every file under ``root`` (path and sha256; JSON with temporary paths and times masked)."""
+    lines = []
+    for p in sorted(q for q in root.rglob("*") if q.is_file()):
+        data = p.read_bytes()
+        if p.suffix in (".json", ".yaml"):
+            text = data.decode().replace(tmp, "<TMP>")
+            if p.suffix == ".json":
+                text = json.dumps(_mask_yaml_digests(_mask(json.loads(text), tmp)), sort_keys=False)
+            data = text.encode()
+        lines.append(f"{p.relative_to(root)} {hashlib.sha256(data).hexdigest()}\n")
+    return "".join(lines)
+
+
 def run(tmp: Path) -> dict[str, str]:
     from click.testing import CliRunner
 
@@ -89,11 +131,32 @@ def run(tmp: Path) -> dict[str, str]:
     cli("analyze", d, "--predictions", oracle, "--name", "oracle", "-o", tmp / "a.json",
         "--rrd", tmp / "a.rrd", "--rrd-limit", "3")  # fmt: skip
     cli("view", d, "--split", "val-s1", "--limit", "3", "--check", "-o", tmp / "v.rrd")
+    oracle2 = tmp / "oracle2"
+    write_oracle_predictions(oracle2, {s: load_split(d, s) for s in EVAL_SPLITS}, seed=2)
+    stdout = cli("compare", d, "--predictions", oracle, "--predictions", oracle2, "--name", "oracle",
+                 "--name", "oracle2", "--splits", "val-s1", "--limit", "3", "-o", tmp / "c.rrd")  # fmt: skip
+    out["compare_stdout.txt"] = stdout.replace(str(tmp), "<TMP>")
+    stdout = cli("detect", d / "val-s1" / "images", "--checkpoint", ck, "--min-size", "64", "--max-size", "96",
+                 "-o", tmp / "d.rrd")  # fmt: skip
+    out["detect_stdout.txt"] = stdout.replace(str(tmp), "<TMP>")
+    cli("curves", ck, "-o", tmp / "k.rrd")
+    for n in ("d", "k"):
+        out[f"{n}.rrd.shape"] = recording_shape(tmp / f"{n}.rrd")
+    cli("export", "yolo", d, tmp / "yolo", "--category", "grasp_types", "--split", "val-s1", "--link", "copy")
+    out["export_yolo.files"] = files_digest(tmp / "yolo", str(tmp))
+    ann = d / "val-s1" / "annotations"
+    cli("import", "coco", tmp / "from_coco", "--split", "val-s1",
+        ",".join(str(ann / f"{c}.json") for c in ("objects", "grasp_types", "task_regions")),
+        d / "val-s1" / "images", "--link", "copy")  # fmt: skip
+    out["import_coco.files"] = files_digest(tmp / "from_coco", str(tmp))
+    cli("import", "yolo", tmp / "from_yolo", "--data", tmp / "yolo" / "data.yaml", "--category", "grasp_types",
+        "--link", "copy")  # fmt: skip
+    out["import_yolo.files"] = files_digest(tmp / "from_yolo", str(tmp))
     for n in ("r_trained", "r_ckpt", "r_oracle", "a"):
         out[f"{n}.json"] = _json_text(tmp / f"{n}.json", str(tmp))
     out["tables.md"] = (tmp / "tables.md").read_text().replace(str(tmp), "<TMP>")
     out["a.md"] = (tmp / "a.md").read_text()
-    for n in ("e", "a", "v"):
+    for n in ("e", "a", "v", "c"):
         out[f"{n}.rrd.sha256"] = recording_digest(tmp / f"{n}.rrd")
     return out
 

@@ -65,9 +65,9 @@ PLANTS = {
 def test_one_planted_error_gives_exactly_that_type(tmp_path, kind):
     gt = _gt_file(tmp_path, [(1, 10, 10), (2, 100, 100)])
     e = error_breakdown(gt, PLANTS[kind], Category.OBJECTS, "bbox")
-    assert e["counts"][kind] == 1, e["counts"]
-    assert all(e["counts"][k] == 0 for k in ERROR_TYPES if k != kind), e["counts"]
-    assert e["delta_ap"][kind] >= 0
+    assert e.counts[kind] == 1, e.counts
+    assert all(e.counts[k] == 0 for k in ERROR_TYPES if k != kind), e.counts
+    assert e.delta_ap[kind] >= 0
 
 
 def _rec(insts):
@@ -99,8 +99,8 @@ def test_menu_of_perfect_prediction_equals_ground_truth_menu(tiny_root):
         for c in CATEGORIES
     }
     m = menu_scores(data, perfect)
-    assert m["objects_gt"] > 0
-    assert m["precision"] == pytest.approx(1.0) and m["recall"] == pytest.approx(1.0)
+    assert m.objects_gt > 0
+    assert m.precision == pytest.approx(1.0) and m.recall == pytest.approx(1.0)
 
 
 def test_grasp_menu_is_capped_and_ranked():
@@ -116,11 +116,11 @@ def test_grasp_menu_is_capped_and_ranked():
         (2, 0.8, rle(60, 90)),
     ]  # cylindrical, light_tool, hook
     tasks = [(0, 0.9, rle(0, 60)), (1, 0.7, rle(60, 90))]  # carry over the handle, handover over the head
-    menu = grasp_menu(obj, grasps, tasks, max_grasps=2)[0]["menu"]
-    assert [o["grasp"] for o in menu["carry"]] == ["cylindrical", "light_tool"]
+    menu = grasp_menu(obj, grasps, tasks, max_grasps=2)[0][0].menu
+    assert [o.grasp for o in menu["carry"]] == ["cylindrical", "light_tool"]
     assert menu["handover"] == []  # the cap (2 grasps) is used up by the carry options
-    full = grasp_menu(obj, grasps, tasks, max_grasps=8)[0]["menu"]
-    assert [o["grasp"] for o in full["handover"]] == ["hook"]
+    full = grasp_menu(obj, grasps, tasks, max_grasps=8)[0][0].menu
+    assert [o.grasp for o in full["handover"]] == ["hook"]
 
 
 def test_analyze_cli(tiny_root, tmp_path):
@@ -156,7 +156,7 @@ def test_analyze_cli(tiny_root, tmp_path):
     assert 0 <= b["grasp_menu"]["precision"] <= 1
     # as eval draws them: the objects' ground truth coded TP / FN beside the detections coded TP / FP;
     # each detection with a menu numbered as in the menu list, its menu in its details
-    from momaviz.record.common import Code
+    from momaviz.record.style import Code
 
     from .test_record import _blueprint_text, _column, _rgba
 
@@ -217,11 +217,11 @@ def test_analyze_cli(tiny_root, tmp_path):
 
 
 def _tw(hi, lo):
-    per = {
-        "0.5": {"pairs_found": dict(zip(("none", "one", "both"), hi, strict=True))},
-        "0.1": {"pairs_found": dict(zip(("none", "one", "both"), lo, strict=True))},
-    }
-    return {"pairs": sum(hi), "thresholds": [0.5, 0.1], "per_threshold": per}
+    from momaviz.analysis_doc import PairsFound, Rate, Twins, TwinsAt
+
+    r = Rate({}, None, 0)
+    per = {"0.5": TwinsAt(r, r, PairsFound(*hi)), "0.1": TwinsAt(r, r, PairsFound(*lo))}
+    return Twins([0.5, 0.1], sum(hi), per)
 
 
 def test_twin_verdict_tells_score_splitting_from_suppression():
@@ -232,7 +232,9 @@ def test_twin_verdict_tells_score_splitting_from_suppression():
     )  # the second twin appears at low scores
     assert "suppressed" in twin_verdict(_tw((10, 30, 5), (8, 31, 6)))  # it does not
     assert "no twin problem" in twin_verdict(_tw((5, 2, 38), (5, 2, 38)))
-    assert "no twin instances" in twin_verdict({"pairs": 0, "thresholds": [0.5], "per_threshold": {}})
+    from momaviz.analysis_doc import Twins
+
+    assert "no twin instances" in twin_verdict(Twins([0.5], 0, {}))
 
 
 def test_twin_verdict_mild_deficit():
@@ -261,8 +263,8 @@ def test_a_detection_on_a_crowd_region_is_no_background_error_in_the_confusion(t
     det = Result(image_id=a["image_id"], category_id=a["category_id"], score=0.9, bbox=list(a["bbox"]))
     data = load_split(tiny_copy, Split.VAL_S1)
     bg = len(d["categories"])  # the background row
-    engine = confusion(p, [det], Category.OBJECTS)["matrix"]
-    ours = confusion(p, [det], Category.OBJECTS, data=data)["matrix"]
+    engine = confusion(p, [det], Category.OBJECTS).matrix
+    ours = confusion(p, [det], Category.OBJECTS, data=data).matrix
     assert engine[bg][a["category_id"] - 1] == 1  # what the engine's matrix alone says
     assert ours[bg][a["category_id"] - 1] == 0
     pred = tmp_path / "p" / "val-s1"

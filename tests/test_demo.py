@@ -46,3 +46,22 @@ def test_shrunken_demo_end_to_end(tmp_path):
     assert len(RrdReader(cfg.recording).blueprints()) == 1
     assert r["seconds"]["total"] > 0
     json.dumps({k: str(v) for k, v in r["outputs"].items()})
+    # the viewer opens on the last frame: the demo puts Val-S1's first image there, not its worst
+    texts = {}
+    for ch in RrdReader(cfg.recording).stream().filter(content="/info").to_chunks():
+        rb = ch.to_record_batch()
+        for t, doc in zip(
+            rb.column("image").to_pylist(), rb.column("TextDocument:text").to_pylist(), strict=True
+        ):
+            texts[t] = doc[0] if isinstance(doc, list) else doc
+    from momaviz.dataset import load_split
+    from momaviz.taxonomy import Split
+
+    first = load_split(cfg.out / "data", Split.VAL_S1).images[0]
+    assert texts[max(texts)].startswith("**Val-S1**") and f"`{first.file_name}`" in texts[max(texts)]
+    from momaviz.report.text import demo_text
+
+    text = demo_text(r)
+    assert (
+        text.startswith(f"recording:   {cfg.recording}") and text.count("\nclass ") == 3
+    )  # one model's table

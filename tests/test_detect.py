@@ -3,6 +3,7 @@
 import re
 
 import cv2
+import msgspec
 import numpy as np
 import pytest
 from pycocotools import mask as mask_utils
@@ -10,7 +11,7 @@ from pycocotools import mask as mask_utils
 from momaviz.detect import frame_menus, iter_frames, list_sources
 from momaviz.detections import Result, Rle
 from momaviz.errors import UsageError
-from momaviz.record.common import label_color
+from momaviz.record.style import label_color
 from momaviz.taxonomy import CLASSES, COLORS, Category
 
 from .conftest import assert_one_line_error, run_cli
@@ -35,10 +36,10 @@ def test_menu_of_a_hand_made_frame():
     menus = frame_menus(
         {Category.OBJECTS: [obj], Category.GRASP_TYPES: [grasp, far], Category.TASK_REGIONS: [carry]}
     )
-    assert len(menus) == 1 and menus[0]["object"] == "hammer"
-    assert menus[0]["menu"] == {"carry": [{"grasp": "cylindrical", "score": 0.4}]}
-    assert menus[0]["bbox_xywh"] == [10, 10, 60, 20]
-    assert frame_menus({Category.OBJECTS: [obj]})[0]["menu"] == {}  # no grasp head: an empty menu
+    assert len(menus) == 1 and menus[0].object == "hammer"
+    assert msgspec.to_builtins(menus[0].menu) == {"carry": [{"grasp": "cylindrical", "score": 0.4}]}
+    assert menus[0].bbox_xywh == [10, 10, 60, 20]
+    assert frame_menus({Category.OBJECTS: [obj]})[0].menu == {}  # no grasp head: an empty menu
 
 
 @pytest.fixture

@@ -12,7 +12,7 @@ from pycocotools.coco import COCO
 from pycocotools.cocoeval import COCOeval
 
 from momaviz.dataset import load_split
-from momaviz.evaluate import Engine, Protocol, prepare_dets, run_engine
+from momaviz.engine import Engine, Protocol, prepare_dets, run_engine
 from momaviz.oracle import oracle_results, write_oracle_predictions
 from momaviz.pipelines import evaluate_dir
 from momaviz.results import NotEvaluated, load_results_file
@@ -203,7 +203,7 @@ def test_cli_eval_writes_results_and_matches_pycocotools(tiny_root, oracle_dir, 
     out = tmp_path / "r.json"
     code, stdout, err = run_cli("eval", tiny_root, "--predictions", oracle_dir, "--name", "oracle", "-o", out)
     assert code == 0, err
-    assert "Average mAP" in stdout and "objects (box)" in stdout
+    assert "Average mAP" in stdout and "\nobjects\nclass " in stdout and "prismatic_4_finger " in stdout
     doc = load_results_file(out)
     assert doc.schema_version == 1 and doc.model.name == "oracle"
     assert doc.provenance.predictions["val-s1"]["objects"].sha256

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from momaviz import fills
+from momaviz import fills, painters
 from momaviz.geometry import rasterize
 
 RED, BLUE, WHITE = (230, 25, 75), (0, 130, 200), (255, 255, 255)
@@ -236,8 +236,8 @@ def _fills_job(seed: int) -> list:
 
 def test_render_stream_in_processes_equals_in_line():
     jobs = [(f"key{i}", _fills_job(i)) for i in range(12)]
-    inline = list(fills.render_stream(iter(jobs), workers=0))
-    parallel = list(fills.render_stream(iter(jobs), workers=2))
+    inline = list(painters.render_stream(iter(jobs), workers=0))
+    parallel = list(painters.render_stream(iter(jobs), workers=2))
     assert [k for k, _ in parallel] == [k for k, _ in jobs]
     assert parallel == inline
     assert all(pngs[1] is None and pngs[0] and pngs[2] for _, pngs in inline)
@@ -254,11 +254,11 @@ def test_painting_processes_work_from_an_unguarded_script(tmp_path):
     script = tmp_path / "user_script.py"
     script.write_text(
         "import hashlib\n"
-        "from momaviz import fills\n"
+        "from momaviz import fills, painters\n"
         "from tests.test_fills import _fills_job\n"
         "jobs = [(i, _fills_job(i)) for i in range(6)]\n"
         "h = hashlib.sha256()\n"
-        "for _, pngs in fills.render_stream(iter(jobs), workers=2):\n"
+        "for _, pngs in painters.render_stream(iter(jobs), workers=2):\n"
         "    for p in pngs:\n"
         "        h.update(p or b'-')\n"
         "print(h.hexdigest())\n"
@@ -268,7 +268,7 @@ def test_painting_processes_work_from_an_unguarded_script(tmp_path):
     r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=env, timeout=120)
     assert r.returncode == 0, r.stderr
     h = hashlib.sha256()
-    for _, pngs in fills.render_stream(((i, _fills_job(i)) for i in range(6)), workers=0):
+    for _, pngs in painters.render_stream(((i, _fills_job(i)) for i in range(6)), workers=0):
         for p in pngs:
             h.update(p or b"-")
     assert r.stdout.strip() == h.hexdigest()
@@ -280,7 +280,7 @@ def test_a_failing_painting_process_is_reported():
         for i in range(fills.MAX_COLORS + 1)
     )
     with pytest.raises(RuntimeError, match="fill painting failed: ValueError: fills.paint mixes at most"):
-        list(fills.render_stream(iter([(0, [fills.Fill(40, 40, many)])]), workers=1))
+        list(painters.render_stream(iter([(0, [fills.Fill(40, 40, many)])]), workers=1))
 
 
 def _children(pid: int) -> list[int]:
@@ -312,9 +312,9 @@ def test_ctrl_c_stops_the_painting_processes_quietly(tmp_path):
     script = tmp_path / "long.py"
     script.write_text(
         "import os\n"
-        "from momaviz import fills\n"
+        "from momaviz import fills, painters\n"
         "from tests.test_fills import _fills_job\n"
-        "for i, _ in fills.render_stream(((i, _fills_job(i % 7)) for i in range(10**6)), workers=2):\n"
+        "for i, _ in painters.render_stream(((i, _fills_job(i % 7)) for i in range(10**6)), workers=2):\n"
         "    if i == 20:\n"
         "        print('painting', os.getpid(), flush=True)\n"
     )

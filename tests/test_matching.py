@@ -4,7 +4,7 @@ from hypothesis import strategies as st
 
 from momaviz.dataset import ImageRecord, Instance
 from momaviz.detections import Result, Rle
-from momaviz.evaluate import Engine, Protocol, prepare_dets, run_engine
+from momaviz.engine import Engine, Protocol, prepare_dets, run_engine
 from momaviz.matching import match_image, match_one, result_box_xywh
 from momaviz.taxonomy import Category
 

@@ -3,7 +3,7 @@ their screen size, so their extent in scene units is their pixel width times the
 
 import pytest
 
-from momaviz.record.common import LEGEND_SWATCH_HALF, legend_entries
+from momaviz.record.legend import LEGEND_SWATCH_HALF, legend_entries
 from momaviz.record.plots import (
     CELL,
     KEY_GAP,

@@ -11,7 +11,7 @@ from momaviz.oracle import write_oracle_predictions
 from momaviz.pipelines import evaluate_dir
 from momaviz.predictions import load_predictions
 from momaviz.record import record_evaluation, record_view
-from momaviz.record.common import LABEL_TEXT, SWATCH_RING, label_color
+from momaviz.record.style import LABEL_TEXT, SWATCH_RING, label_color
 from momaviz.taxonomy import CATEGORIES, CLASSES, COLORS, EVAL_SPLITS, Split
 
 from .conftest import assert_one_line_error, run_cli
@@ -173,7 +173,9 @@ def test_a_row_without_labels_or_colours_does_not_inherit_the_previous_ones(tmp_
     import numpy as np
     import rerun.blueprint as rrb
 
-    from momaviz.record.common import Boxes, Frames, Layer, _save, new_recording
+    from momaviz.record.frames import Frames
+    from momaviz.record.layout import Boxes, Layer
+    from momaviz.record.save import new_recording, save
 
     def boxes(n, colors, labels, details=None):
         xyxy = np.tile(np.array([[1, 1, 5, 5]], np.float32), (n, 1))
@@ -197,7 +199,7 @@ def test_a_row_without_labels_or_colours_does_not_inherit_the_previous_ones(tmp_
             if t == 0:
                 rows.flush()  # frame 0 in a chunk of its own, before any labels
 
-    _save(out, new_recording("test", "rows"), rrb.Blueprint(), fill)
+    save(out, new_recording("test", "rows"), rrb.Blueprint(), fill)
     labels = _raw_rows(out, "/objects/gt/boxes", "Boxes2D:labels")
     assert labels == [(1, ["FP 0.40", ""]), (2, []), (3, [])]  # frame 0's chunk has no labels column
     show = _raw_rows(out, "/objects/gt/boxes", "Boxes2D:show_labels")
@@ -210,16 +212,16 @@ def test_a_row_without_labels_or_colours_does_not_inherit_the_previous_ones(tmp_
 
 
 def test_recording_painted_in_processes_equals_painted_in_line(tiny_root, tmp_path, monkeypatch):
-    """Long recordings paint their fills in worker processes (``fills.workers_for``): same content."""
+    """Long recordings paint their fills in worker processes (``painters.workers_for``): same content."""
     import os
 
-    from momaviz import fills
+    from momaviz import painters
 
-    assert fills.workers_for(None) == 0 and fills.workers_for(fills.PARALLEL_MIN - 1) == 0  # in line
-    assert fills.workers_for(fills.PARALLEL_MIN) == min(os.cpu_count() or 1, 4)
+    assert painters.workers_for(None) == 0 and painters.workers_for(painters.PARALLEL_MIN - 1) == 0  # in line
+    assert painters.workers_for(painters.PARALLEL_MIN) == min(os.cpu_count() or 1, 4)
     a, b = tmp_path / "a.rrd", tmp_path / "b.rrd"
     record_view(a, tiny_root, [Split.VAL_S1, Split.TEST_I], limit=4)
-    monkeypatch.setattr(fills, "workers_for", lambda n: 2)
+    monkeypatch.setattr(painters, "workers_for", lambda n: 2)
     record_view(b, tiny_root, [Split.VAL_S1, Split.TEST_I], limit=4)
     assert _content(a) == _content(b)
 
@@ -291,7 +293,7 @@ def test_view_fills_legend_and_instance_counts(tiny_root, tmp_path):
 
     from momaviz import fills
     from momaviz.geometry import rasterize
-    from momaviz.record.common import Code
+    from momaviz.record.style import Code
     from momaviz.taxonomy import CLASSES, COLORS
 
     out = tmp_path / "v.rrd"
@@ -361,7 +363,7 @@ def test_view_fills_legend_and_instance_counts(tiny_root, tmp_path):
 def test_view_check_draws_problems_in_the_problem_style(tiny_copy, tmp_path):
     import json
 
-    from momaviz.record.common import Code
+    from momaviz.record.style import Code
     from momaviz.taxonomy import COLORS
 
     f = tiny_copy / "val-s1" / "annotations" / "objects.json"
@@ -516,7 +518,7 @@ def test_worst_first_and_errors_only(tiny_root):
 
 def test_eval_recording_codes_tp_fp_fn_by_box_and_by_mask(tiny_root, tmp_path):
     from momaviz.protocol import Order
-    from momaviz.record.common import Code
+    from momaviz.record.style import Code
     from momaviz.taxonomy import Category
 
     data, preds, p = _planted(tiny_root)
@@ -606,8 +608,9 @@ def test_view_bad_arguments(tiny_root, tmp_path, args):
 def test_a_label_without_room_is_not_drawn_and_leads_the_details():
     from dataclasses import replace
 
-    from momaviz.record.common import SHOWN_RADIUS, Code, Drawn, ImageGrid, Place, make_layer
-    from momaviz.record.common import label_room as room
+    from momaviz.record.layout import SHOWN_RADIUS, Drawn, ImageGrid, Place, make_layer
+    from momaviz.record.layout import label_room as room
+    from momaviz.record.style import Code
     from momaviz.taxonomy import Category
 
     def label_room(*a):
@@ -647,7 +650,8 @@ def test_a_label_that_would_hang_below_the_image_is_drawn_above_or_inside_its_bo
     """The viewer draws a box's label under it; under a box at the image's bottom edge that is past
     the image (cut off by the panel, seen): it goes above the box, or inside it where the box also
     reaches the top, as text at a point (``Boxes.moved``), in the box's colour."""
-    from momaviz.record.common import LABEL_GAP_PX, LABEL_PX, Code, Drawn, Place, label_room, make_layer
+    from momaviz.record.layout import LABEL_GAP_PX, LABEL_PX, Drawn, Place, label_room, make_layer
+    from momaviz.record.style import Code
     from momaviz.taxonomy import Category
 
     bottom, tall, free = (10.0, 60.0, 50.0, 98.0), (60.0, 2.0, 90.0, 99.0), (10.0, 5.0, 50.0, 15.0)
@@ -711,7 +715,8 @@ def test_fills_leave_the_photo_recognisable(tiny_root):
     from PIL import Image
 
     from momaviz import fills
-    from momaviz.record.common import drawn_from_instance, gt_path, make_layer
+    from momaviz.record.layout import drawn_from_instance, make_layer
+    from momaviz.record.style import gt_path
 
     data = load_split(tiny_root, Split.VAL_S1)
     changes = []

@@ -38,7 +38,7 @@ def test_empty_strings_decode_to_no_runs():
 
 def test_painting_processes_import_no_validator_and_no_pil():
     # the fill painter starts in every painting process: it must stay light (numpy and OpenCV)
-    code = "import sys, momaviz.fills; print(sorted(m for m in ('PIL', 'msgspec', 'momaviz.validate') if m in sys.modules))"
+    code = "import sys, momaviz.painters; print(sorted(m for m in ('PIL', 'msgspec', 'momaviz.validate') if m in sys.modules))"
     out = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
     ).stdout

@@ -4,6 +4,8 @@ ground truth with the instances outside it ignored (COCO's own mechanism, throug
 import contextlib
 import copy
 import io
+import json
+import re
 
 import numpy as np
 import pytest
@@ -82,7 +84,7 @@ def _reference(gt: dict, dets: list[Result], area: tuple[float, float]) -> list[
 
 def _ours(gt, dets, sl):
     r = slice_ap(gt, dets, Category.OBJECTS, sl, "bbox")
-    return [r["ap"][n] for n in CLASSES[Category.OBJECTS]], r
+    return [r.ap[n] for n in CLASSES[Category.OBJECTS]], r
 
 
 @pytest.mark.parametrize("seed", range(8))
@@ -94,7 +96,7 @@ def test_an_area_slice_is_cocos_area_range(seed):
         assert ours == pytest.approx(want, abs=1e-6), sl.name
         n = [sum(1 for a in gt["annotations"] if a["category_id"] == k + 1 and sl.lo <= a["area"] <= sl.hi)
              for k in range(K)]  # fmt: skip
-        assert list(r["instances"].values()) == n
+        assert list(r.instances.values()) == n
 
 
 @pytest.mark.parametrize("seed", range(8))
@@ -108,8 +110,8 @@ def test_a_visible_share_slice_ignores_the_instances_outside_it(seed):
                 a["area"] = OUTSIDE  # outside the range: ignored, as COCO ignores out-of-range areas
         assert ours == pytest.approx(_reference(marked, dets, (0, 1e10)), abs=1e-6), sl.name
         vals = [v for v in ours if v is not None]
-        assert r["all"] == (pytest.approx(sum(vals) / len(vals), abs=1e-6) if vals else None)
-        assert r["few"] == [n for n, m in r["instances"].items() if 0 < m < 10]
+        assert r.all == (pytest.approx(sum(vals) / len(vals), abs=1e-6) if vals else None)
+        assert r.few == [n for n, m in r.instances.items() if 0 < m < 10]
 
 
 def test_a_crowding_slice_evaluates_its_images_alone():
@@ -183,7 +185,7 @@ def test_a_parent_object_slice_ignores_the_parts_on_other_objects(seed):
         for a in marked["annotations"]:
             if parents[a["id"]] != sl.lo:
                 a["area"] = OUTSIDE
-        ours = [r["ap"][n] for n in CLASSES[Category.OBJECTS]]
+        ours = [r.ap[n] for n in CLASSES[Category.OBJECTS]]
         assert ours == pytest.approx(_reference(marked, dets, (0, 1e10)), abs=1e-6), sl.name
     assert (
         slice_ap(gt, dets, Category.OBJECTS, SLICES[SliceKind.PARENT][0], "bbox") is None
@@ -257,3 +259,88 @@ def test_tables_slices_compares_models_slice_by_slice_and_the_recording_plots_th
         and f"{fmt(b)} (n {sum(doc[small]['bbox']['instances'].values())})" in labels
     )
     assert "AP by slice (box)" in _blueprint_text(tmp_path / "a.rrd")
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_slices_bootstrap_is_pycocotools_on_the_resampled_set_in_that_slice(seed):
+    """One resample's weights on an area slice's records give pycocotools' AP of the resampled
+    images written out, with the same area range: the interval is of the slice's AP."""
+    from momaviz.bootstrap import ap_of_weights
+    from momaviz.engine import prepare_dets, run_engine
+    from momaviz.protocol import RECALL_THRESHOLDS, Protocol
+
+    from .test_bootstrap import _explicit
+
+    gt, dets = _problem(seed, images=8)
+    sl = SLICES[SliceKind.AREA][1]  # medium: 32²-96²
+    kept = [d for d in dets if d.score >= THESIS_SCORE]
+    curves = run_engine(gt, prepare_dets(kept, "bbox", Protocol.THESIS), Category.OBJECTS, "bbox", Protocol.THESIS,
+                        area_rng=(sl.lo, sl.hi), records=True)  # fmt: skip
+    w = np.random.default_rng(seed).integers(0, 3, len(gt["images"])).astype(float)
+    w[0] = max(w[0], 1)
+    ours = ap_of_weights(curves.records, w[None, :], np.asarray(RECALL_THRESHOLDS))[0]
+    g2, d2 = _explicit(gt, [{"image_id": d.image_id, "category_id": d.category_id, "score": d.score,
+                             "bbox": list(d.bbox)} for d in kept], w)  # fmt: skip
+    ref = _reference(
+        g2, [Result(d["image_id"], d["category_id"], d["score"], d["bbox"]) for d in d2], (sl.lo, sl.hi)
+    )
+    for a, b in zip(ours, ref, strict=True):
+        assert (b is None and np.isnan(a)) or a == pytest.approx(b, abs=1e-9)
+
+
+def test_analyze_bootstrap_gives_each_slice_an_interval_around_its_ap(tiny_root, oracle_dir, tmp_path):
+    from .conftest import assert_one_line_error, run_cli
+
+    out = tmp_path / "a.json"
+    code, _, err = run_cli("analyze", tiny_root, "--predictions", oracle_dir, "--split", "val-s1", "-o", out,
+                           "--bootstrap", "50", "--seed", "4")  # fmt: skip
+    assert code == 0, err
+    area = json.loads(out.read_text())["splits"]["val-s1"]["objects"]["slices"]["area"]
+    seen = 0
+    for per in area.values():
+        b = per["bbox"]
+        if b["all"] is not None and b["all_ci95"] is not None:
+            lo, hi = b["all_ci95"]
+            assert lo - 1e-9 <= hi and lo <= 1 and hi >= 0
+            seen += 1
+    assert seen
+    md = (tmp_path / "a.md").read_text()
+    assert re.search(r"\| \d\.\d{3} \[\d\.\d\d, \d\.\d\d\] / ", md), md[:2000]
+    code, _, err = run_cli("analyze", tiny_root, "--predictions", oracle_dir, "-o", out, "--bootstrap", "1")
+    assert_one_line_error(code, err, 2, "--bootstrap must be 0 (none) or at least 2")
+
+
+def test_the_analysis_recording_shows_a_chosen_slices_images_first(tiny_root, oracle_dir, tmp_path):
+    from rerun.chunk import RrdReader
+
+    from momaviz.dataset import load_split
+    from momaviz.slices import find_slice, slice_images
+
+    from .conftest import assert_one_line_error, run_cli
+
+    data = load_split(tiny_root, Split.VAL_S1)
+    sl = find_slice("crowding:1-2")
+    want = slice_images(data, sl)
+    assert want == [
+        im.id for im in data.images if 1 <= sum(not o.iscrowd for o in im.of(Category.OBJECTS)) <= 2
+    ]
+    rrd = tmp_path / "a.rrd"
+    code, _, err = run_cli("analyze", tiny_root, "--predictions", oracle_dir, "--split", "val-s1",
+                           "-o", tmp_path / "a.json", "--rrd", rrd, "--rrd-limit", "3",
+                           "--rrd-slice", "crowding:1-2")  # fmt: skip
+    assert code == 0, err
+    texts = {}
+    for ch in RrdReader(rrd).stream().filter(content="/info").to_chunks():
+        rb = ch.to_record_batch()
+        for t, doc in zip(
+            rb.column("image").to_pylist(), rb.column("TextDocument:text").to_pylist(), strict=True
+        ):
+            texts[t] = doc[0] if isinstance(doc, list) else doc
+    order = [int(re.search(r"\(id (\d+),", texts[t]).group(1)) for t in sorted(texts, reverse=True)]
+    assert (
+        order == (want + [i.id for i in data.images if i.id not in want])[: len(order)]
+    )  # opens on the first
+    code, _, err = run_cli("analyze", tiny_root, "--predictions", oracle_dir, "-o", tmp_path / "b.json",
+                           "--rrd", tmp_path / "b.rrd", "--rrd-slice", "crowding:lots")  # fmt: skip
+    assert_one_line_error(code, err, 2, "give one of the crowding slices")
+    assert not (tmp_path / "b.json").exists()

@@ -124,6 +124,7 @@ def test_learning_rate_warms_up_then_follows_the_schedule():
         TrainOptions(optimizer="adam")
 
 
+@pytest.mark.timeout(240)
 def test_torchrun_two_cpu_processes_train_with_the_val_s1_loss(tiny_root, tmp_path):
     """The command line a user runs, `torchrun --nproc_per_node 2 -m momaviz train ...`, on CPU (gloo)."""
     import random
@@ -133,10 +134,20 @@ def test_torchrun_two_cpu_processes_train_with_the_val_s1_loss(tiny_root, tmp_pa
     out = tmp_path / "tr.pt"
     cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2",
            "--master_port", str(random.randint(29910, 29990)), "-m", "momaviz", "train", str(tiny_root),
-           *TINY_TRAIN, "--batch-size", "2", "--max-iters", "3", "-o", str(out)]  # fmt: skip
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=tmp_path)
+           *TINY_TRAIN, "--batch-size", "2", "--max-iters", "3", "-o", str(out),
+           "--rrd", str(tmp_path / "tr.rrd"), "--watch-every", "2"]  # fmt: skip
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=180, cwd=tmp_path)
     assert r.returncode == 0, r.stderr[-2000:]
     assert r.stdout.count("checkpoint written to") == 1  # rank 0 alone talks
+    assert r.stdout.count("recording written to") == 1  # and records
+    from rerun.chunk import RrdReader
+
+    its = sorted(
+        int(v)
+        for ch in RrdReader(tmp_path / "tr.rrd").stream().filter(content="/train/loss/loss").to_chunks()
+        for v in ch.to_record_batch().column("iteration").to_pylist()
+    )
+    assert its == [1, 2, 3]
     meta = load_checkpoint(out).meta
     assert meta["world_size"] == 2 and meta["batch_size"] == 4 and meta["iterations"] == 3
     (entry,) = meta["loss_history"]

@@ -23,8 +23,8 @@ from pycocotools import mask as mask_utils
 from pycocotools.coco import COCO
 from pycocotools.cocoeval import COCOeval
 
+from momaviz.rle import bad_rle_counts
 from momaviz.taxonomy import CATEGORIES, CLASSES, Category
-from momaviz.validate import bad_rle_counts
 from tests.conftest import assert_one_line_error, run_cli
 
 W, H = 64, 48

@@ -87,16 +87,21 @@ def save_checkpoint(
         torch.save(payload, tmp)
 
 
-def read_raw(path: Path) -> Any:
-    """The checkpoint file as stored (``weights_only``: a stranger's file cannot run code)."""
+def read_raw(path: Path, what: str = "checkpoint") -> Any:
+    """A checkpoint or weights file as stored: every kind momaviz reads (MAD-Net, Mask R-CNN and
+    FCN checkpoints, torchvision state dicts, ImageNet encoder weights) is read here, with one set
+    of messages (``what``: the file's name in them). ``weights_only``: a stranger's file cannot run
+    code."""
+    path = Path(path)
+    if path.is_dir():
+        raise CheckpointError(f"{path}: a folder, not a {what}")
     if not path.is_file():
-        raise CheckpointError(f"{path}: checkpoint not found")
+        raise CheckpointError(f"{path}: {what} not found")
     try:
         return torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # pickle errors, truncated files, foreign objects refused by weights_only
-        raise CheckpointError(
-            f"{path}: not a readable checkpoint ({type(e).__name__}: {str(e).splitlines()[0][:120]})"
-        ) from None
+        first = (str(e).splitlines() or [""])[0][:120]
+        raise CheckpointError(f"{path}: not a readable {what} ({type(e).__name__}: {first})") from None
 
 
 def _momaviz(path: Path, data: dict) -> Checkpoint:

@@ -12,6 +12,9 @@ from typing import Any
 from ..errors import UsageError
 from ..taxonomy import CATEGORIES, Category
 
+WATCH_IMAGES = 4  # train --rrd: the Val-S1 images its recording watches (--watch-images)
+WATCH_EVERY = 50  # train --rrd: iterations between two looks at them (--watch-every)
+
 BACKBONES = ("resnet50", "resnet18", "mobilenet_v3_large")
 
 
@@ -134,3 +137,21 @@ class ModelConfig:
 def default_norm(pretrained: bool) -> str:
     """FrozenBatchNorm for pretrained weights (their statistics are kept), GroupNorm from scratch."""
     return "frozen" if pretrained else "group"
+
+
+def resolve_device(name: str) -> str:
+    """``--device``: ``auto`` is ``cuda`` where a CUDA device is there, else ``cpu``; any other name
+    is checked (``cpu``, ``cuda``, ``cuda:1``, ``mps``). A bad one is a ``UsageError``."""
+    import torch
+
+    from ..errors import UsageError
+
+    if name == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    try:
+        dev = torch.device(name)
+    except (RuntimeError, TypeError):
+        raise UsageError(f"--device {name!r}: not a device (auto, cpu, cuda, cuda:N)") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise UsageError(f"--device {name}: this machine has no CUDA device (use --device cpu or auto)")
+    return name

@@ -84,11 +84,10 @@ class ResNet34FCN(nn.Module):
 
 def load_encoder_weights(model: ResNet34FCN, path: str | Path) -> int:
     """Copy a local torchvision ResNet-34 state dict (ImageNet classification) into the encoder."""
+    from .checkpoint import read_raw
+
     path = Path(path)
-    try:
-        sd = torch.load(path, map_location="cpu", weights_only=True)
-    except (OSError, RuntimeError, ValueError) as e:
-        raise CheckpointError(f"{path}: not a readable weights file ({type(e).__name__})") from None
+    sd = read_raw(path, "weights file")
     names = {"conv1.": "stem.0.", "bn1.": "stem.1."}
     own, copied = model.state_dict(), {}
     for k, v in sd.items() if isinstance(sd, dict) else []:
@@ -110,6 +109,16 @@ def save_fcn(path: str | Path, model: ResNet34FCN, cfg: FCNConfig, meta: dict[st
 
 def is_fcn_file(data: Any) -> bool:
     return isinstance(data, dict) and data.get("format") == FORMAT
+
+
+def fcn_checkpoint(paths: tuple[Path, ...]) -> dict | None:
+    """The loaded file when ``paths`` is one ResNet-34 FCN checkpoint (``train --model fcn``)."""
+    from .checkpoint import read_raw
+
+    if len(paths) != 1 or not Path(paths[0]).is_file():
+        return None
+    data = read_raw(Path(paths[0]))
+    return data if is_fcn_file(data) else None
 
 
 def fcn_from(data: dict, path: str | Path) -> tuple[ResNet34FCN, FCNConfig, dict[str, Any]]:

@@ -20,13 +20,10 @@ _SKIP = ("roi_heads.box_predictor.", "roi_heads.mask_predictor.mask_fcn_logits."
 def load_pretrained(model: nn.Module, cfg: ModelConfig, path: str | Path) -> int:
     """Copy backbone, FPN, RPN and the class-agnostic head layers from a Mask R-CNN state dict file
     (a torchvision ``.pth``, bare or under ``model``/``state_dict``/...); returns the tensors copied."""
+    from .checkpoint import read_raw
+
     path = Path(path)
-    if not path.is_file():
-        raise CheckpointError(f"{path}: weights file not found")
-    try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:
-        raise CheckpointError(f"{path}: not a readable weights file ({type(e).__name__})") from None
+    data = read_raw(path, "weights file")
     data, _ = find_state_dict(data, str(path))
     own = model.state_dict()
     mapped: dict[str, torch.Tensor] = {}

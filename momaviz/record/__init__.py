@@ -29,10 +29,10 @@ those ids only: the recording id, the timeline and every logged value are fixed.
 """
 
 from .analysis import menu_label, record_analysis
-from .common import new_recording
 from .compare import record_comparison
 from .detections import record_detections
 from .evaluation import record_evaluation
+from .save import new_recording
 from .training import record_curves
 from .view import record_view
 

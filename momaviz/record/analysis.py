@@ -9,82 +9,67 @@ from pathlib import Path
 import rerun as rr
 import rerun.blueprint as rrb
 
-from ..dataset import ImageRecord, load_split
+from ..analysis_doc import AnalysisDoc, MenuObject
+from ..dataset import ImageRecord
 from ..detections import Result
 from ..matching import ImageMatch, SplitMatches
 from ..taxonomy import CLASSES, Category, Split
-from .common import (
-    _PANELS,
-    INFO,
-    TABLES,
-    Code,
-    Drawn,
-    Frame,
-    Frames,
-    ImageGrid,
-    _save,
-    gt_path,
-    image_md,
-    layer_contents,
-    legend_rows,
-    legend_view,
-    log_contexts,
-    log_frames,
-    log_legend,
-    make_layer,
-    new_recording,
-    pred_path,
-    read_image,
-)
 from .evaluation import EVAL_CODES, drawn_ground_truth, drawn_predictions
+from .frames import Frame, Frames, log_frames, read_image
+from .layout import Drawn, ImageGrid, image_md, make_layer
+from .legend import legend_rows, legend_view, log_legend
 from .plots import Grid, log_grid, slices_grid
+from .save import PANELS, Destination, new_recording, save
+from .style import INFO, TABLES, Code, gt_path, layer_contents, log_contexts, pred_path
 
 IMAGE_GRID = ImageGrid(views=2, columns=2, shares=(4, 1))
 
 
-def menu_label(o: dict) -> str:
+def menu_label(o: MenuObject) -> str:
     """The short label drawn on a detected object: ``hammer 0.91``. Its grasp menu goes in its
     details (``menu_detail``) and in the panel: ten overlapping objects' menus drawn on the image
     buried it."""
-    return f"{o['object']} {o['score']:.2f}"
+    return f"{o.object} {o.score:.2f}"
 
 
-def menu_detail(o: dict) -> str:
+def menu_detail(o: MenuObject) -> str:
     """An object's grasp menu on one line, for its details:
     ``carry: cylindrical, light_tool | handover: hook``."""
-    parts = [f"{t}: {', '.join(g['grasp'] for g in opts)}" for t, opts in o["menu"].items() if opts]
+    parts = [f"{t}: {', '.join(g.grasp for g in opts)}" for t, opts in o.menu.items() if opts]
     return " | ".join(parts) if parts else "no menu"
 
 
-def numbered(k: int, o: dict) -> str:
+def numbered(k: int, o: MenuObject) -> str:
     """An object's number and name as the image and the menu list both show it: ``#2 hammer``."""
-    return f"#{k} {o['object']}"
+    return f"#{k} {o.object}"
 
 
-def menus_md(objs: Sequence[dict], codes: Sequence[str] = ()) -> str:
+def menus_md(objs: Sequence[MenuObject], codes: Sequence[str] = ()) -> str:
     """The menu list: each object numbered as on the image (``numbered``), with its score, its
     standing (``TP`` / ``FP``, where known) and, per task, its grasps with their scores."""
     lines = []
     for k, o in enumerate(objs, 1):
         code = f" {codes[k - 1]}" if k - 1 < len(codes) and codes[k - 1] else ""
-        lines.append(f"- **{numbered(k, o)}** ({o['score']:.2f}){code}")
-        for t, opts in o["menu"].items():
-            grasps = ", ".join(g["grasp"] + " " + format(g["score"], ".2f") for g in opts) or "none"
+        lines.append(f"- **{numbered(k, o)}** ({o.score:.2f}){code}")
+        for t, opts in o.menu.items():
+            grasps = ", ".join(g.grasp + " " + format(g.score, ".2f") for g in opts) or "none"
             lines.append(f"  - {t}: {grasps}")
     return "\n".join(lines) or "no object detected"
 
 
-def _menu_index(objs: Sequence[dict], r: Result) -> int | None:
+def _menu_index(objs: Sequence[MenuObject], r: Result) -> int | None:
     """The menu entry (0-based) of detection ``r``: the object of its class and score (the menus are
     built from the same detections, their scores rounded to 4 places)."""
     name = CLASSES[Category.OBJECTS][r.category_id - 1]
     for k, o in enumerate(objs):
-        if o["object"] == name and abs(o["score"] - r.score) <= 5e-5 + 1e-9:
+        if o.object == name and abs(o.score - r.score) <= 5e-5 + 1e-9:
             return k
     return None
 
 
-def menu_drawn(objs: Sequence[dict], m: ImageMatch | None, img: ImageRecord) -> tuple[list[Drawn], list[str]]:
+def menu_drawn(
+    objs: Sequence[MenuObject], m: ImageMatch | None, img: ImageRecord
+) -> tuple[list[Drawn], list[str]]:
     """The detected objects to draw, and each menu entry's standing. With matches ``m`` (a dataset
     with ground truth): the detections coded as ``eval`` codes them (TP white, FP magenta), those
     with a menu labelled with their number (``#2 hammer 0.91``, ``FP #3 cup 0.52``); without: the
@@ -93,10 +78,10 @@ def menu_drawn(objs: Sequence[dict], m: ImageMatch | None, img: ImageRecord) -> 
     if m is None:
         drawn = []
         for k, o in enumerate(objs, 1):
-            x, y, w, h = o["bbox_xywh"]
+            x, y, w, h = o.bbox_xywh
             drawn.append(
-                Drawn(CLASSES[obj].index(o["object"]), (x, y, x + w, y + h), None, detail=menu_detail(o),
-                      shown=f"{numbered(k, o)} {o['score']:.2f}", rank=o["score"])
+                Drawn(CLASSES[obj].index(o.object), (x, y, x + w, y + h), None, detail=menu_detail(o),
+                      shown=f"{numbered(k, o)} {o.score:.2f}", rank=o.score)
             )  # fmt: skip
         return drawn, []
     codes = [""] * len(objs)
@@ -137,42 +122,45 @@ def analysis_blueprint(slices: Sequence[tuple[Split, Grid]] = ()) -> rrb.Bluepri
             ),
             rrb.TextDocumentView(origin=f"/{TABLES}", name="Report"),
         ),
-        *_PANELS,
+        *PANELS,
     )  # fmt: skip
 
 
 def record_analysis(
-    out: str | Path,
-    root: str | Path,
-    doc: dict,
+    out: str | Path | Destination,
+    doc: AnalysisDoc,
     report_md: str,
-    splits: Sequence[Split],
-    matches: Sequence[SplitMatches] = (),
+    matches: Sequence[SplitMatches],
     progress: Callable[[int], None] | None = None,
     tab: str | None = None,
+    ranked: bool = False,
 ) -> int:
     """Analysis recording: per image the objects' ground truth and detections, coded by ``matches``
-    (``matching.match_splits``, as ``eval --rrd`` draws them), the detections with a grasp menu
-    numbered as in the menu list beside; and the report (error breakdown, confusion matrices, twins)
-    as a document. Needs ``analyze(keep_menus=N)``. ``tab``: the tab the viewer opens on."""
-    root = Path(root)
-    rec = new_recording("analysis", f"{root.resolve()}|{doc.get('model')}")
+    (``matching.match_splits`` of the loaded splits, as ``eval --rrd`` draws them), the detections
+    with a grasp menu numbered as in the menu list beside; AP by slice; and the report (error
+    breakdown, confusion matrices, twins) as a document. Needs ``analyze(keep_menus=N)``. ``tab``:
+    the tab the viewer opens on; ``ranked``: the menus' order matters (a chosen slice's images
+    first), so the viewer opens on the first."""
+    root = Path(matches[0].data.root) if matches else Path(".")
+    rec = new_recording("analysis", f"{root.resolve()}|{doc.model}")
     n = 0
     obj = Category.OBJECTS
-    by_split = {sm.split: sm for sm in matches}
-    grids = [(s, g) for s in splits if (g := slices_grid(s, doc["splits"].get(s.value) or {})) is not None]
+    grids = [
+        (sm.split, g)
+        for sm in matches
+        if (g := slices_grid(sm.split, doc.splits.get(sm.split.value))) is not None
+    ]
 
     def items() -> Iterator[Frame]:
-        for s in splits:
-            menus = doc["splits"].get(s.value, {}).get("grasp_menu", {}).get("menus", {})
+        for sm in matches:
+            sb = doc.splits.get(sm.split.value)
+            menus = sb.grasp_menu.menus if sb is not None and sb.grasp_menu is not None else None
             if not menus:
                 continue
-            sm = by_split.get(s)
-            data = sm.data if sm is not None else load_split(root, s)
-            by_id = data.by_id()
+            by_id = sm.data.by_id()
             for iid, objs in menus.items():
                 img = by_id[int(iid)]
-                m = sm.matches.get((img.id, obj)) if sm is not None else None
+                m = sm.matches.get((img.id, obj))
                 drawn, codes = menu_drawn(objs, m, img)
                 scale = IMAGE_GRID.scale(img.width, img.height)
                 layers = [make_layer(pred_path(obj), obj, img.width, img.height, drawn, scale=scale)]
@@ -180,7 +168,7 @@ def record_analysis(
                     gt = drawn_ground_truth(img, obj, m)
                     layers.insert(0, make_layer(gt_path(obj), obj, img.width, img.height, gt, scale=scale))
                 md = "\n### Grasp menus\n" + menus_md(objs, codes)
-                yield Frame(read_image(data, img), image_md(s, img, md), layers)
+                yield Frame(read_image(sm.data, img), image_md(sm.split, img, md), layers)
 
     def fill(rec: rr.RecordingStream, frames: Frames) -> None:
         nonlocal n
@@ -189,7 +177,8 @@ def record_analysis(
         rec.log(TABLES, rr.TextDocument(report_md, media_type=rr.MediaType.MARKDOWN), static=True)
         for _, g in grids:
             log_grid(rec, g)
-        n = log_frames(frames, items(), 0, progress)  # a few images: painted in line
+        total = sum(len(sb.grasp_menu.menus or {}) for sb in doc.splits.values() if sb.grasp_menu is not None)
+        n = log_frames(frames, items(), 0, progress, total if ranked else None)  # a few: painted in line
 
-    _save(Path(out), rec, analysis_blueprint(grids), fill, tab)
+    save(Destination.of(out), rec, analysis_blueprint(grids), fill, tab)
     return n

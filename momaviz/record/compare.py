@@ -12,37 +12,19 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from .. import fills
+from .. import painters
 from ..curves import curves_from_doc
 from ..dataset import ImageRecord
 from ..matching import ComparedSplit, ImageMatch, disagreements
 from ..results import ResultsDoc
 from ..taxonomy import CATEGORIES, CLASSES, Category, Split
-from .common import (
-    _PANELS,
-    INFO,
-    TABLES,
-    Code,
-    Drawn,
-    Frame,
-    Frames,
-    ImageGrid,
-    _save,
-    drawn_from_instance,
-    gt_path,
-    image_md,
-    layer_contents,
-    legend_rows,
-    legend_view,
-    log_contexts,
-    log_frames,
-    log_legend,
-    make_layer,
-    new_recording,
-    read_image,
-)
 from .evaluation import EVAL_CODES, drawn_predictions
+from .frames import Frame, Frames, log_frames, read_image
+from .layout import Drawn, ImageGrid, drawn_from_instance, image_md, make_layer
+from .legend import legend_rows, legend_view, log_legend
 from .plots import MODEL_COLORS, Cell, Grid, ap_text, fill_columns, log_grid, loss_grid, pr_line, pr_root
+from .save import PANELS, Destination, new_recording, save
+from .style import INFO, TABLES, Code, gt_path, layer_contents, log_contexts
 
 
 def model_root(k: int) -> str:
@@ -93,7 +75,7 @@ def compare_blueprint(
             rrb.TextDocumentView(origin=f"/{TABLES}", name="Tables"),
             *([loss.view("Training: loss per epoch")] if loss is not None else []),
         ),
-        *_PANELS,
+        *PANELS,
     )
 
 
@@ -175,7 +157,7 @@ def compare_summary(cs: ComparedSplit, img: ImageRecord, names: Sequence[str]) -
 
 
 def record_comparison(
-    out: str | Path,
+    out: str | Path | Destination,
     docs: Sequence[ResultsDoc],
     compared: Sequence[ComparedSplit],
     tables_md: str,
@@ -226,8 +208,8 @@ def record_comparison(
                 layers,
             )
 
-        n = log_frames(frames, map(frame, enumerate(jobs)), fills.workers_for(len(jobs)), progress,
+        n = log_frames(frames, map(frame, enumerate(jobs)), painters.workers_for(len(jobs)), progress,
                        len(jobs) if ranked else None)  # fmt: skip
 
-    _save(Path(out), rec, compare_blueprint(names, pr, loss), fill, tab)
+    save(Destination.of(out), rec, compare_blueprint(names, pr, loss), fill, tab)
     return n

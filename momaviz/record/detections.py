@@ -9,28 +9,16 @@ from pathlib import Path
 import rerun as rr
 import rerun.blueprint as rrb
 
+from ..analysis_doc import MenuObject
 from ..detect import FrameDetections
 from ..detections import Result, rle_for_pycocotools
 from ..taxonomy import CATEGORIES, Category
 from .analysis import menu_detail, menu_label, menus_md
-from .common import (
-    _PANELS,
-    INFO,
-    Drawn,
-    Frame,
-    Frames,
-    ImageGrid,
-    _save,
-    layer_contents,
-    legend_rows,
-    legend_view,
-    log_contexts,
-    log_frames,
-    log_legend,
-    make_layer,
-    new_recording,
-    pred_path,
-)
+from .frames import Frame, Frames, log_frames
+from .layout import Drawn, ImageGrid, make_layer
+from .legend import legend_rows, legend_view, log_legend
+from .save import PANELS, Destination, new_recording, save
+from .style import INFO, layer_contents, log_contexts, pred_path
 
 LEGEND_ROWS = legend_rows(())
 IMAGE_GRID = ImageGrid(views=len(CATEGORIES) + 1, columns=2, shares=(1, 0))  # the menus: a fourth view
@@ -48,10 +36,10 @@ def detect_blueprint() -> rrb.Blueprint:
     side = rrb.Horizontal(
         rrb.TextDocumentView(origin=f"/{INFO}", name="grasp menus"), legend_view(LEGEND_ROWS)
     )
-    return rrb.Blueprint(rrb.Grid(*views, side, grid_columns=IMAGE_GRID.columns), *_PANELS)
+    return rrb.Blueprint(rrb.Grid(*views, side, grid_columns=IMAGE_GRID.columns), *PANELS)
 
 
-def _drawn(r: Result, menu: dict | None, k: int = 0) -> Drawn:
+def _drawn(r: Result, menu: MenuObject | None, k: int = 0) -> Drawn:
     """A detection ready to draw: an object with its menu, ``k``-th in the menu list, is labelled
     ``#k class score`` with the menu in its details (shown when selected); anything else has its
     score there."""
@@ -77,7 +65,7 @@ def menus_markdown(fd: FrameDetections) -> str:
 
 
 def record_detections(
-    out: str | Path,
+    out: str | Path | Destination,
     frames: Iterable[FrameDetections],
     key: str,
     progress: Callable[[int], None] | None = None,
@@ -110,5 +98,5 @@ def record_detections(
         log_legend(rec, ())
         n = log_frames(rows, map(frame, frames), 0, progress)  # a stream: painted in line
 
-    _save(Path(out), rec, detect_blueprint(), fill)
+    save(Destination.of(out), rec, detect_blueprint(), fill)
     return n

@@ -9,7 +9,7 @@ from pathlib import Path
 import rerun as rr
 import rerun.blueprint as rrb
 
-from .. import fills
+from .. import painters
 from ..curves import curves_from_doc
 from ..dataset import ImageRecord
 from ..detections import rle_for_pycocotools
@@ -17,31 +17,12 @@ from ..matching import ImageMatch, SplitMatches, image_errors
 from ..protocol import IOU_TYPES
 from ..results import ResultsDoc
 from ..taxonomy import CATEGORIES, CLASSES, Category
-from .common import (
-    _PANELS,
-    INFO,
-    TABLES,
-    Code,
-    Drawn,
-    Frame,
-    Frames,
-    ImageGrid,
-    _save,
-    drawn_from_instance,
-    gt_path,
-    image_md,
-    layer_contents,
-    legend_rows,
-    legend_view,
-    log_contexts,
-    log_frames,
-    log_legend,
-    make_layer,
-    new_recording,
-    pred_path,
-    read_image,
-)
+from .frames import Frame, Frames, log_frames, read_image
+from .layout import Drawn, ImageGrid, drawn_from_instance, image_md, make_layer
+from .legend import legend_rows, legend_view, log_legend
 from .plots import MODEL_COLORS, Grid, log_grid, loss_grid, pr_grid
+from .save import PANELS, Destination, new_recording, save
+from .style import INFO, TABLES, Code, gt_path, layer_contents, log_contexts, pred_path
 
 IMAGE_GRID = ImageGrid(views=2 * len(CATEGORIES), columns=2, shares=(4, 1))
 
@@ -73,7 +54,7 @@ def eval_blueprint(box: Grid, mask: Grid, loss: Grid | None = None) -> rrb.Bluep
             rrb.TextDocumentView(origin=f"/{TABLES}", name="Tables"),
             *([loss.view("Training: loss per epoch")] if loss is not None else []),
         ),
-        *_PANELS,
+        *PANELS,
     )
 
 
@@ -155,7 +136,7 @@ EVAL_CODES = (Code.TP, Code.FP, Code.FN)
 
 
 def record_evaluation(
-    out: str | Path,
+    out: str | Path | Destination,
     doc: ResultsDoc,
     matches: Sequence[SplitMatches],
     tables_md: str,
@@ -163,10 +144,12 @@ def record_evaluation(
     progress: Callable[[int], None] | None = None,
     tab: str | None = None,
     ranked: bool = False,
+    opens_on_first: bool = False,
 ) -> int:
     """Evaluation recording: GT | predictions per category coded by ``matches`` (the images in the
     order given), the PR curves of ``doc`` and ``tables_md``; returns the images logged. ``ranked``:
-    the order is a ranking (worst first): the viewer opens on its first image (``log_frames``)."""
+    the order is a ranking (worst first): the viewer opens on its first image (``log_frames``), as
+    it does with ``opens_on_first`` for an order that is not one."""
     root = Path(matches[0].data.root) if matches else Path(".")
     splits = [m.split for m in matches]
     rec = new_recording("eval", f"{root.resolve()}|{doc.model.name}|{limit}")
@@ -199,8 +182,8 @@ def record_evaluation(
                 read_image(sm.data, img), rank + image_md(sm.split, img, image_summary(sm, img)), layers
             )
 
-        n = log_frames(frames, map(frame, enumerate(jobs)), fills.workers_for(len(jobs)), progress,
-                       len(jobs) if ranked else None)  # fmt: skip
+        n = log_frames(frames, map(frame, enumerate(jobs)), painters.workers_for(len(jobs)), progress,
+                       len(jobs) if ranked or opens_on_first else None)  # fmt: skip
 
-    _save(Path(out), rec, eval_blueprint(box, mask, loss), fill, tab)
+    save(Destination.of(out), rec, eval_blueprint(box, mask, loss), fill, tab)
     return n

@@ -18,20 +18,13 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from ..analysis_doc import SplitAnalysis
 from ..curves import LossCurve
 from ..results import ResultsDoc
 from ..taxonomy import CATEGORIES, CLASSES, COLORS, Category, Split
-from .common import (
-    LABEL_PX,
-    LABEL_TEXT,
-    LEGEND_LABEL_DROP,
-    LEGEND_SWATCH_HALF,
-    LegendEntry,
-    label_px,
-    legend_entries,
-    legend_marks,
-    swatch_boxes,
-)
+from .layout import LABEL_PX, label_px
+from .legend import LEGEND_SWATCH_HALF, LegendEntry, legend_entries, legend_marks, swatch_boxes
+from .style import LABEL_TEXT, LEGEND_LABEL_DROP
 
 PLOT = 100.0  # each cell's plot is a 0..100 square
 CELL = 150.0  # cell pitch: the plot plus room for the tick labels and the title
@@ -425,7 +418,7 @@ SLICE_BAR = MODEL_COLORS[0]
 SLICES_ROOT = "slices"
 
 
-def slices_grid(split: Split, block: dict) -> Grid | None:
+def slices_grid(split: Split, block: SplitAnalysis | None) -> Grid | None:
     """AP by slice of one split (``analyze``'s ``slices`` blocks per category) at
     ``/slices/<split>``: a row per slice kind, a column per category, a horizontal bar per slice
     (its box AP "all" at IoU 0.5, with the slice's instances), the slices named left of their
@@ -435,7 +428,8 @@ def slices_grid(split: Split, block: dict) -> Grid | None:
     kinds = [k.value for k in SliceKind]
     cells = []
     for col, c in enumerate(CATEGORIES):
-        sl = (block.get(c.value) or {}).get("slices")
+        ca = block.of(c) if block is not None else None
+        sl = ca.slices if ca is not None else None
         if not sl:
             continue
         for row, kind in enumerate(kinds):
@@ -449,7 +443,7 @@ def slices_grid(split: Split, block: dict) -> Grid | None:
                 continue
             bars = []
             for per in b.values():
-                ap, n = per["bbox"]["all"], sum(per["bbox"]["instances"].values())
+                ap, n = per["bbox"].all, sum(per["bbox"].instances.values())
                 bars.append((f"{ap_text(ap)} (n {n})", SLICE_BAR, ap or 0.0))
             cells.append(Cell(row, col, title, bars=bars, row_names=tuple(b), **ticks))  # type: ignore[arg-type]
     if not cells:

@@ -15,20 +15,11 @@ import rerun.blueprint as rrb
 from .. import fills
 from ..dataset import ImageRecord, SplitData
 from ..taxonomy import COLORS, Category, Split
-from .common import (
-    _PANELS,
-    INFO,
-    TABLES,
-    Frames,
-    _save,
-    fill_path,
-    image_md,
-    legend_rows,
-    legend_view,
-    log_legend,
-    new_recording,
-    read_image,
-)
+from .frames import Frames, read_image
+from .layout import image_md
+from .legend import legend_rows, legend_view, log_legend
+from .save import PANELS, Destination, new_recording, save
+from .style import INFO, TABLES, fill_path
 
 GT_MAPS = "maps/gt"
 PRED_MAPS = "maps/pred"
@@ -60,7 +51,7 @@ def maps_png(category: Category, maps: np.ndarray) -> bytes:
 
 
 def record_semantic(
-    out: str | Path,
+    out: str | Path | Destination,
     name: str,
     category: Category,
     frames: Sequence[MapFrame],
@@ -112,7 +103,7 @@ def record_semantic(
             ),  # fmt: skip
             rrb.TextDocumentView(origin=f"/{TABLES}", name="Tables"),
         ),
-        *_PANELS,
+        *PANELS,
     )
-    _save(Path(out), rec, bp, fill)
+    save(Destination.of(out), rec, bp, fill)
     return n

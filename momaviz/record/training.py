@@ -9,11 +9,12 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from ..curves import LossCurve
-from .common import _PANELS, Frames, _save, new_recording
+from .frames import Frames
 from .plots import MODEL_COLORS, log_grid, loss_grid
+from .save import PANELS, Destination, new_recording, save
 
 
-def record_curves(out: str | Path, curves: Sequence[LossCurve]) -> int:
+def record_curves(out: str | Path | Destination, curves: Sequence[LossCurve]) -> int:
     """Train and Val-S1 loss per epoch of ``curves``, one colour per run; returns the runs drawn."""
     rec = new_recording("curves", "|".join(c.name for c in curves))
     grid = loss_grid(curves, [MODEL_COLORS[k % len(MODEL_COLORS)] for k in range(len(curves))])
@@ -21,6 +22,6 @@ def record_curves(out: str | Path, curves: Sequence[LossCurve]) -> int:
     def fill(rec: rr.RecordingStream, frames: Frames) -> None:
         log_grid(rec, grid)
 
-    bp = rrb.Blueprint(grid.view("loss per epoch (Figs. 4.1-4.3)"), *_PANELS)
-    _save(Path(out), rec, bp, fill)
+    bp = rrb.Blueprint(grid.view("loss per epoch (Figs. 4.1-4.3)"), *PANELS)
+    save(Destination.of(out), rec, bp, fill)
     return len(curves)

@@ -9,34 +9,16 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from .. import fills
+from .. import painters
 from ..dataset import ImageRecord, SplitData, load_split
 from ..taxonomy import CATEGORIES, CLASSES, Category, Split
 from ..validate import Finding
-from .common import (
-    _PANELS,
-    FINDINGS,
-    INFO,
-    Code,
-    Drawn,
-    Frame,
-    Frames,
-    ImageGrid,
-    _save,
-    drawn_from_instance,
-    gt_path,
-    image_md,
-    layer_contents,
-    legend_rows,
-    legend_view,
-    log_contexts,
-    log_frames,
-    log_legend,
-    make_layer,
-    new_recording,
-    read_image,
-)
+from .frames import Frame, Frames, log_frames, read_image
+from .layout import Drawn, ImageGrid, drawn_from_instance, image_md, make_layer
+from .legend import legend_rows, legend_view, log_legend
 from .plots import Grid, count_grid, log_grid
+from .save import PANELS, Destination, new_recording, save
+from .style import FINDINGS, INFO, Code, gt_path, layer_contents, log_contexts
 
 
 def drawn_annotations(c: Category, img: ImageRecord, fs: Sequence[Finding]) -> list[Drawn]:
@@ -94,11 +76,11 @@ def view_blueprint(check: bool, counts: Grid) -> rrb.Blueprint:
     ]
     if check:
         tabs.append(rrb.TextDocumentView(origin=f"/{FINDINGS}", name="Findings"))
-    return rrb.Blueprint(rrb.Tabs(*tabs), *_PANELS)
+    return rrb.Blueprint(rrb.Tabs(*tabs), *PANELS)
 
 
 def record_view(
-    out: str | Path,
+    out: str | Path | Destination,
     root: str | Path,
     splits: Sequence[Split],
     limit: int | None = None,
@@ -151,7 +133,7 @@ def record_view(
             extra = "\n".join(f"- **{f.kind.value}**: {f.message}" for f in fs)
             return Frame(read_image(data, img), image_md(s, img, extra), layers)
 
-        n = log_frames(frames, map(frame, jobs), fills.workers_for(len(jobs)), progress)
+        n = log_frames(frames, map(frame, jobs), painters.workers_for(len(jobs)), progress)
 
-    _save(Path(out), rec, view_blueprint(findings is not None, counts), fill, tab)
+    save(Destination.of(out), rec, view_blueprint(findings is not None, counts), fill, tab)
     return n

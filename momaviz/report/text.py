@@ -9,9 +9,9 @@ from typing import Any
 
 from msgspec import UNSET
 
+from ..analysis_doc import AnalysisDoc, SliceKindBlock, read_analysis_file
 from ..analyze import ERROR_TYPES
 from ..errors import UsageError
-from ..io import read_json
 from ..protocol import IOU_TYPES
 from ..results import ResultsDoc
 from ..slices import FEW
@@ -43,19 +43,26 @@ def results_rows(doc: ResultsDoc, c: Category, iou_type: str) -> list[Row]:
 
 
 def results_text(doc: ResultsDoc) -> str:
-    """Compact terminal tables: per category, rows = splits, columns = classes + all (box | mask)."""
-    lines = [f"model {doc.model.name}  (protocol {doc.protocol.name}, AP at IoU 0.5)"]
+    """Terminal tables, one per category: a row per class (whole names) and "all", a column per
+    split and "Average mAP", each cell box / mask AP at IoU 0.5 (``-``: not evaluated). Under 100
+    columns for the four splits and the average (95)."""
+    lines = [f"model {doc.model.name}  (protocol {doc.protocol.name}, AP at IoU 0.5, box / mask)"]
     for c in CATEGORIES:
         names = (*CLASSES[c], "all")
-        if not any(sr.of(c) for sr in doc.splits.values()):
+        rows = {t: dict(results_rows(doc, c, t)) for t in IOU_TYPES}
+        sets = list(rows["bbox"])
+        if not sets:
             continue
-        head = " ".join(f"{n[:9]:>9}" for n in names)
-        for t in IOU_TYPES:
-            lines.append(f"\n{c.value} ({IOU_LABEL[t]})\n{'split':<13}{head}")
-            for label, vals in results_rows(doc, c, t):
-                cells = vals if vals is not None else [None] * len(names)
-                text = [("-" if vals is None else _f3(v)) for v in cells]
-                lines.append(f"{label:<13}" + " ".join(f"{x:>9}" for x in text))
+        width = max(len(n) for n in names) + 2
+        lines.append(f"\n{c.value}\n{'class':<{width}}" + "".join(f"{s:>15}" for s in sets))
+        for i, n in enumerate(names):
+            cells = []
+            for s in sets:
+                b, m = rows["bbox"].get(s), rows["segm"].get(s)
+                bv = "-" if b is None else _f3(b[i])
+                mv = "-" if m is None else _f3(m[i])
+                cells.append(f"{bv + ' / ' + mv:>15}")
+            lines.append(f"{n:<{width}}" + "".join(cells))
     for ne in doc.not_evaluated:
         lines.append(
             f"not evaluated: {Split(ne.split).display} {ne.category}"
@@ -155,6 +162,16 @@ def check_text(report: Any) -> str:
     return "\n".join(lines)
 
 
+def fcn_training_text(meta: dict, cfg: object, checkpoint: object) -> str:
+    """``momaviz train --model fcn``'s summary: iterations, epochs, the last train loss, where it went."""
+    last = meta["loss_history"][-1] if meta["loss_history"] else {}
+    return (
+        f"trained a ResNet-34 FCN ({cfg.category.value}, {cfg.size}x{cfg.size}): {meta['iterations']} "  # type: ignore[attr-defined]
+        f"iterations, {meta['epochs']} epochs, train loss {last.get('train_loss', float('nan')):.4f}\n"
+        f"checkpoint written to {checkpoint}"
+    )
+
+
 def training_text(meta: dict, checkpoint: object) -> str:
     """``momaviz train``'s summary: loss per epoch, then where the checkpoint went."""
     lines = []
@@ -170,21 +187,27 @@ def training_text(meta: dict, checkpoint: object) -> str:
 
 
 def demo_text(r: dict) -> str:
-    """``momaviz demo``'s summary: each model's AP tables, then every output and the stage times."""
+    """``momaviz demo``'s summary: where everything went and how long it took, then the first
+    model's AP table (the others and the thesis's rows are in the tables file), then what to do
+    next."""
     o = r["outputs"]
-    parts = [results_text(doc) + "\n" for doc in r["results"].values()]
-    parts += [
-        f"dataset:     {o['dataset']}  (momaviz check {o['dataset']})",
-        "checkpoints: " + ", ".join(str(p) for p in o["checkpoints"]),
-        "results:     " + ", ".join(str(p) for p in o["results"]),
-        f"tables:      {o['tables']}",
+    docs = list(r["results"].values())
+    parts = [
         f"recording:   {o['recording']}  (open it with: .venv/bin/rerun {o['recording']})",
+        f"tables:      {o['tables']}  (Tables 4.1-4.9, the thesis's rows beside)",
+        "results:     " + ", ".join(str(p) for p in o["results"]),
+        "checkpoints: " + ", ".join(str(p) for p in o["checkpoints"]),
+        f"dataset:     {o['dataset']}",
         "time:        " + ", ".join(f"{k} {v:.0f} s" for k, v in r["seconds"].items()),
+        "",
     ]
+    if docs:
+        parts.append(results_text(docs[0]))
+    parts += ["", f"next: momaviz analyze {o['dataset']} --checkpoint {o['checkpoints'][0]} -o analysis.json"]
     return "\n".join(parts)
 
 
-def slices_markdown(slices: dict, category: Category) -> list[str]:
+def slices_markdown(slices: dict[str, SliceKindBlock], category: Category) -> list[str]:
     """AP at IoU 0.5 by slice (boxes / masks), a table per slice kind: a row per slice, a column per
     class with its instances in the slice; ``*``: fewer than ``slices.FEW`` instances."""
     out: list[str] = []
@@ -205,65 +228,68 @@ def slices_markdown(slices: dict, category: Category) -> list[str]:
             b, m = per["bbox"], per["segm"]
             f = _f
             cells = [
-                f"{f(b['ap'][n])} / {f(m['ap'][n])} (n {b['instances'][n]}{'*' if n in b['few'] else ''})"
-                for n in names
+                f"{f(b.ap[n])} / {f(m.ap[n])} (n {b.instances[n]}{'*' if n in b.few else ''})" for n in names
             ]
-            out.append(f"| {name} | {f(b['all'])} / {f(m['all'])} | " + " | ".join(cells) + " |")
+            out.append(
+                f"| {name} | {f(b.all)}{_ci(b.all_ci95)} / {f(m.all)}{_ci(m.all_ci95)} | "
+                + " | ".join(cells)
+                + " |"
+            )
     return out
 
 
-def analysis_markdown(doc: dict, name: str) -> str:
+def analysis_markdown(doc: AnalysisDoc, name: str) -> str:
     """``momaviz analyze``'s report: error breakdown, confusion, twins and grasp menu per split."""
     lines = [f"# Analysis: {name}\n"]
-    for s, sb in doc["splits"].items():
+    for s, sb in doc.splits.items():
         lines.append(f"## {Split(s).display}\n")
         for c in CATEGORIES:
-            b = sb.get(c.value)
+            b = sb.of(c)
             if not b:
                 continue
-            e = b["errors"]["segm"]
+            e = b.errors["segm"]
             lines += [
                 f"### {c.value}\n",
-                "Errors (masks, IoU 0.5): AP {:.3f}\n".format(e["ap"]),
+                f"Errors (masks, IoU 0.5): AP {e.ap:.3f}\n",
                 "| error | count | AP gained if fixed |",
                 "|---|---:|---:|",
             ]
-            lines += [f"| {k} | {e['counts'][k]} | {e['delta_ap'][k]:.3f} |" for k in ERROR_TYPES]
-            cm = b["confusion"]
+            lines += [f"| {k} | {e.counts[k]} | {e.delta_ap[k]:.3f} |" for k in ERROR_TYPES]
+            cm = b.confusion
             lines += [
                 "",
                 "Confusion (rows ground truth, columns predicted, boxes at IoU 0.5):",
                 "",
-                "| | " + " | ".join(cm["labels"]) + " |",
-                "|---" * (len(cm["labels"]) + 1) + "|",
+                "| | " + " | ".join(cm.labels) + " |",
+                "|---" * (len(cm.labels) + 1) + "|",
             ]
             lines += [
-                f"| {cm['labels'][i]} | " + " | ".join(str(v) for v in row) + " |"
-                for i, row in enumerate(cm["matrix"])
+                f"| {cm.labels[i]} | " + " | ".join(str(v) for v in row) + " |"
+                for i, row in enumerate(cm.matrix)
             ]
-            lines += slices_markdown(b.get("slices") or {}, c)
-            tw = b.get("twins")
+            lines += slices_markdown(b.slices, c)
+            tw = b.twins
             if tw:
                 lines += [
                     "",
-                    f"Twin instances (mask IoU >= {doc['twin_iou']}): {tw['pairs']} pairs. {tw['verdict']}.",
+                    f"Twin instances (mask IoU >= {doc.twin_iou}): {tw.pairs} pairs. {tw.verdict}.",
                     "",
                     "| score >= | recall on twins | recall on the rest | pairs: none / one / both |",
                     "|---|---:|---:|---|",
                 ]
-                for t, r in tw["per_threshold"].items():
-                    f = r["pairs_found"]
+                for t, r in tw.per_threshold.items():
+                    f = r.pairs_found
                     fmt = lambda v: "n/a" if v is None else f"{v:.3f}"  # noqa: E731
                     lines.append(
-                        f"| {t} | {fmt(r['twin']['all'])} | {fmt(r['rest']['all'])} | {f['none']} / {f['one']} / {f['both']} |"
+                        f"| {t} | {fmt(r.twin.all)} | {fmt(r.rest.all)} | {f.none} / {f.one} / {f.both} |"
                     )
             lines.append("")
-        m = sb.get("grasp_menu")
+        m = sb.grasp_menu
         if m:
             fmt = lambda v: "n/a" if v is None else f"{v:.3f}"  # noqa: E731
             lines.append(
-                f"Grasp menu (at most {m['max_grasps']} grasps per object), against the ground-truth menu over "
-                f"{m['objects_gt']} objects: precision {fmt(m['precision'])}, recall {fmt(m['recall'])} of "
+                f"Grasp menu (at most {m.max_grasps} grasps per object), against the ground-truth menu over "
+                f"{m.objects_gt} objects: precision {fmt(m.precision)}, recall {fmt(m.recall)} of "
                 "(task, grasp type) pairs.\n"
             )
     return "\n".join(lines) + "\n"
@@ -275,10 +301,8 @@ def slices_tables(paths: Sequence[Path]) -> str:
     models compare slice by slice. A file that is not an analysis file is a ``UsageError``."""
     docs = []
     for p in paths:
-        doc = read_json(p, UsageError, "analysis file")
-        if not isinstance(doc, dict) or not isinstance(doc.get("splits"), dict):
-            raise UsageError(f"{p}: not an analysis file (momaviz analyze -o FILE writes one)")
-        docs.append((str(doc.get("model") or Path(p).stem), doc))
+        doc = read_analysis_file(Path(p))
+        docs.append((doc.model or Path(p).stem, doc))
     if not docs:
         raise UsageError("give at least one analysis file (momaviz analyze -o FILE)")
     lines = ["# AP by slice (IoU 0.5, box / mask; `all`: the mean over the classes with instances there)", ""]
@@ -287,9 +311,8 @@ def slices_tables(paths: Sequence[Path]) -> str:
         for c in CATEGORIES:
             kinds: dict[str, list[str]] = {}
             for _, doc in docs:
-                for kind, block in (
-                    ((doc["splits"].get(s.value) or {}).get(c.value) or {}).get("slices", {}).items()
-                ):
+                ca = doc.of(s.value, c)
+                for kind, block in (ca.slices if ca is not None else {}).items():
                     if isinstance(block, dict):
                         kinds.setdefault(kind, list(block))
             for kind, names in kinds.items():
@@ -297,9 +320,8 @@ def slices_tables(paths: Sequence[Path]) -> str:
                 lines += [f"## {s.display} {c.value}: by {_KIND_TITLES.get(kind, kind)}", ""]
                 lines += ["| model | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
                 for model, doc in docs:
-                    block = (
-                        ((doc["splits"].get(s.value) or {}).get(c.value) or {}).get("slices", {}).get(kind)
-                    )
+                    ca = doc.of(s.value, c)
+                    block = ca.slices.get(kind) if ca is not None else None
                     if not isinstance(block, dict):
                         lines.append(f"| {model} | " + " | ".join(["not available"] * len(names)) + " |")
                         continue
@@ -309,14 +331,21 @@ def slices_tables(paths: Sequence[Path]) -> str:
                         if per is None:
                             cells.append("-")
                             continue
-                        b, m = per["bbox"]["all"], per["segm"]["all"]
-                        total = sum(per["bbox"]["instances"].values())
-                        cells.append(f"{_f(b)} / {_f(m)} (n {total})")
+                        b, m = per["bbox"], per["segm"]
+                        total = sum(b.instances.values())
+                        cells.append(
+                            f"{_f(b.all)}{_ci(b.all_ci95)} / {_f(m.all)}{_ci(m.all_ci95)} (n {total})"
+                        )
                     lines.append(f"| {model} | " + " | ".join(cells) + " |")
                 lines.append("")
     if not found:
         raise UsageError("no slices in these files (analysis files of an older momaviz: run analyze again)")
     return "\n".join(lines)
+
+
+def _ci(ci: list[float] | None) -> str:
+    """A bootstrap interval after its AP: `` [0.71, 0.84]`` (nothing without one)."""
+    return f" [{ci[0]:.2f}, {ci[1]:.2f}]" if ci else ""
 
 
 def _f(v: float | None) -> str:

@@ -67,7 +67,7 @@ class PresetSpec:
 # The mini preset keeps instance sizes nearer the thesis's: its canvases are a quarter of the
 # thesis's sizes, but its objects are at half size (4x the area they would have at a quarter) and
 # half as many per image, so a quarter-size canvas still holds objects that are not tiny
-# (README, "The mini preset"). --resolution R puts canvases and objects at R (the thesis's ratio).
+# (docs/datasets.md, "The mini preset"). --resolution R puts canvases and objects at R (the thesis's ratio).
 PRESETS = {
     Preset.FULL: PresetSpec(1.0, (2500, 2500, 2500, 2500), (1250, 0, 625, 625)),
     Preset.MINI: PresetSpec(0.25, (40, 40, 40, 40), (20, 0, 10, 10), 0.5, ((3, 5), (3, 5), (1, 3), (1, 2))),

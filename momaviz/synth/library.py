@@ -2,7 +2,7 @@
 
 Every object is a set of named parts; each part has one grasp type and belongs to zero or more
 task regions (a task region is the union of its parts). ``PART_TABLE`` is the mapping documented in
-the README. Objects are drawn upright at twice the target resolution (polygons filled into a part
+docs/datasets.md. Objects are drawn upright at twice the target resolution (polygons filled into a part
 label map, shaded and textured per material), posed (rotation, flip, foreshortening), then reduced
 to the target resolution with area averaging, which anti-aliases the edges.
 """

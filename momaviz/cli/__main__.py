@@ -1,0 +1,5 @@
+"""python -m momaviz.cli: the command line."""
+
+from . import main
+
+main()

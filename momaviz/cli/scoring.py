@@ -1,0 +1,277 @@
+"""Scoring commands: eval, compare, analyze, tables, curves."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import click
+
+from ..protocol import Engine, Order, Protocol
+from ..taxonomy import CATEGORIES, EVAL_SPLITS
+from ..terminal import (
+    Bars,
+    PathType,
+    choice,
+    handle_errors,
+    parse_categories,
+    parse_splits,
+)
+from .app import main
+from .options import (
+    checkpoint_options,
+    class_names_option,
+    destination,
+    match_by_options,
+    recorded,
+    recording_options,
+    rrd_limit_option,
+    splits_option,
+    stream_options,
+)
+
+
+@main.command("eval")
+@click.argument("root", type=PathType)
+@click.option("--predictions", type=PathType, help="PRED_DIR/<split>/<category>.json (COCO results).")
+@checkpoint_options
+@click.option("--name", help="Model name in the results file and tables (default: folder / checkpoint name).")
+@splits_option()
+@click.option("--category", "categories", multiple=True, help="Categories (default: all three).")
+@click.option("--protocol", type=choice(Protocol), default="thesis", show_default=True)
+@click.option("--engine", type=choice(Engine), default="hotcoco", show_default=True)
+@match_by_options
+@class_names_option()
+@click.option(
+    "--bootstrap",
+    type=int,
+    default=0,
+    show_default=True,
+    help="Resample the images N times for 95% intervals of each AP (1000 is usual).",
+)
+@click.option("--seed", type=int, default=0, show_default=True, help="The bootstrap's seed.")
+@click.option(
+    "--semantic",
+    is_flag=True,
+    help="Also per-image mIoU (Eq. 3.5) of the masks as per-class maps, with and without background.",
+)
+@click.option("-o", "--output", type=PathType, help="Results file (default: results/NAME.json).")
+@click.option("--rrd", type=PathType, help="Also write an evaluation recording (.rrd).")
+@stream_options
+@rrd_limit_option()
+@click.option(
+    "--rrd-order",
+    type=choice((Order.ID, Order.WORST)),  # disagree: momaviz compare (two or more models)
+    default="id",
+    show_default=True,
+    help="worst: the images with the most FP + FN (box IoU 0.5, operating point) first; id: file order.",
+)
+@click.option(
+    "--rrd-worst-by",
+    "rrd_worst_by",
+    multiple=True,
+    help="Count the errors of these categories only (default: all three summed).",
+)
+@click.option("--rrd-errors-only", is_flag=True, help="Record only images with at least one such error.")
+@click.option(
+    "--open-tab",
+    "rrd_tab",
+    help="The recording's tab the viewer opens on (default: the first; OUTER/INNER: a tab in a tab).",
+)
+@click.option(
+    "--device",
+    default="auto",
+    show_default=True,
+    help="With --checkpoint: auto (cuda where there is one), cpu, cuda.",
+)
+@click.option(
+    "--batch-size", type=int, default=4, show_default=True, help="With --checkpoint: images/forward."
+)
+@handle_errors
+def eval_cmd(
+    root: Path, splits: tuple[str, ...], categories: tuple[str, ...], rrd_worst_by: tuple[str, ...],
+    rrd: Path | None, connect: str | None, spawn: bool, **kw: Any,
+) -> None:  # fmt: skip
+    """Score predictions with the thesis protocol.
+
+    From COCO results files (--predictions) or a checkpoint (--checkpoint); writes a results file.
+    """
+    from ..pipelines import EvalJob, run_eval
+    from ..report import results_text
+
+    job = EvalJob(
+        root,
+        splits=parse_splits(splits, EVAL_SPLITS),
+        categories=parse_categories(categories, None),
+        rrd_worst_by=parse_categories(rrd_worst_by, CATEGORIES),
+        rrd=destination(rrd, connect, spawn, needed=False),
+        **kw,
+    )
+    with Bars() as bars:
+        r = run_eval(job, bars)
+    click.echo(results_text(r.doc))
+    click.echo(f"\nresults written to {r.output}")
+    if r.predictions_dir is not None:
+        click.echo(f"predictions kept in {r.predictions_dir}  (for analyze --predictions)")
+    if r.recording is not None:
+        click.echo(recorded(r.recording))
+
+
+@main.command()
+@click.argument("root", type=PathType)
+@click.option(
+    "--predictions",
+    multiple=True,
+    type=PathType,
+    required=True,
+    help="A model's PRED_DIR/<split>/<category>.json; repeat for each model (two or more).",
+)
+@click.option("--name", "names", multiple=True, help="Each model's name, in --predictions order.")
+@splits_option()
+@click.option("--protocol", type=choice(Protocol), default="thesis", show_default=True)
+@click.option("--engine", type=choice(Engine), default="hotcoco", show_default=True)
+@match_by_options
+@class_names_option(multiple=True)
+@click.option("--limit", type=int, default=20, show_default=True, help="Images per split shown.")
+@click.option(
+    "--order",
+    type=choice(Order),
+    default="disagree",
+    show_default=True,
+    help="disagree: images where one model finds an instance another misses first; "
+    "worst: most FP + FN over all models first; id: file order.",
+)
+@click.option(
+    "--order-by", "order_by", multiple=True, help="Count these categories only (default: all three)."
+)
+@click.option(
+    "--only-differences",
+    "errors_only",
+    is_flag=True,
+    help="Record only images with a disagreement (or, with --order worst, an error).",
+)
+@click.option(
+    "--open-tab", "tab", help="The tab the viewer opens on (default: the first; OUTER/INNER: a tab in a tab)."
+)
+@recording_options
+@handle_errors
+def compare(
+    root: Path, splits: tuple[str, ...], order_by: tuple[str, ...], output: Path | None, connect: str | None,
+    spawn: bool, **kw: Any,
+) -> None:  # fmt: skip
+    """Show two or more models side by side on the same images.
+
+    Ground truth and each model's detections per category, PR curves of every model per class on
+    one plot, and the tables with every model's row. Open it with: rerun FILE.rrd.
+    """
+    from ..pipelines import CompareJob, run_compare
+    from ..report import results_text
+
+    job = CompareJob(
+        root, splits=parse_splits(splits, EVAL_SPLITS), order_by=parse_categories(order_by, CATEGORIES),
+        output=destination(output, connect, spawn), **kw,
+    )  # fmt: skip
+    with Bars() as bars:
+        r = run_compare(job, bars)
+    for doc in r.docs:
+        click.echo(results_text(doc))
+    click.echo(f"\nlogged {r.images} images; {recorded(r.recording)}")
+
+
+@main.command()
+@click.argument("files", nargs=-1, required=True, type=PathType)
+@recording_options
+@handle_errors
+def curves(files: tuple[Path, ...], output: Path | None, connect: str | None, spawn: bool) -> None:
+    """Loss curves (train and Val-S1 per epoch) of checkpoints or results files.
+
+    One line per training run, as in Figs. 4.1-4.3. Open it with: rerun FILE.rrd.
+    """
+    from ..curves import curves_from_file
+    from ..record import record_curves
+
+    dest = destination(output, connect, spawn)
+    runs = [c for f in files for c in curves_from_file(f)]
+    record_curves(dest, runs)
+    for c in runs:
+        last_val = next((v for v in reversed(c.val) if v is not None), None)
+        click.echo(f"{c.name}: {len(c.epochs)} epochs, train loss {c.train[0]:.3f} -> {c.train[-1]:.3f}"
+                   + (f", Val-S1 {last_val:.3f}" if last_val is not None else ""))  # fmt: skip
+    click.echo(recorded(dest))
+
+
+@main.command()
+@click.argument("results", nargs=-1, type=PathType)
+@click.option("--reference", type=click.Choice(["thesis"]), help="Add the thesis's rows.")
+@click.option("--format", "fmt", type=click.Choice(["md", "csv", "json"]), default="md", show_default=True)
+@click.option("-o", "--output", type=PathType, help="Write here (default: print).")
+@click.option(
+    "--slices", is_flag=True, help="AP by slice from analysis files (momaviz analyze -o), a row per model."
+)
+@handle_errors
+def tables(
+    results: tuple[Path, ...], reference: str | None, fmt: str, output: Path | None, slices: bool
+) -> None:
+    """Build the thesis's Tables 4.1-4.9 from results files (with --slices: AP by slice from analysis files)."""
+    from ..io import write_bytes_atomic
+    from ..report import build_tables
+
+    if slices:
+        from ..report.text import slices_tables
+
+        if reference is not None or fmt != "md":
+            raise click.UsageError(
+                "--slices writes markdown tables of analysis files: no --reference or --format"
+            )
+        text = slices_tables(list(results)) + "\n"
+    else:
+        text = build_tables(list(results), reference, fmt)
+    if output:
+        write_bytes_atomic(output, text.encode())
+        click.echo(f"tables written to {output}")
+    else:
+        click.echo(text, nl=False)
+
+
+@main.command("analyze")
+@click.argument("root", type=PathType)
+@click.option("--predictions", type=PathType, help="PRED_DIR/<split>/<category>.json.")
+@checkpoint_options
+@click.option("--name", help="Model name in the report.")
+@splits_option()
+@click.option("--max-grasps", type=int, default=8, show_default=True, help="Grasps a hand holds.")
+@match_by_options
+@class_names_option()
+@click.option("--device", default="auto", show_default=True, help="auto: cuda where there is one, else cpu.")
+@click.option("-o", "--output", type=PathType, required=True, help="Analysis JSON (a .md goes beside).")
+@click.option("--rrd", type=PathType, help="Also write a recording: grasp menus, report.")
+@stream_options
+@rrd_limit_option()
+@click.option("--open-tab", "rrd_tab", help="The recording's tab the viewer opens on (default: the first).")
+@click.option("--bootstrap", type=int, default=0, show_default=True,
+              help="Resample the images N times for 95% intervals of AP by slice (0: none).")  # fmt: skip
+@click.option("--seed", type=int, default=0, show_default=True, help="The bootstrap's seed.")
+@click.option("--rrd-slice", metavar="KIND:NAME",
+              help="The recording shows this slice's images first, e.g. part_area:'< 16', parent:hammer.")  # fmt: skip
+@handle_errors
+def analyze_cmd(
+    root: Path, splits: tuple[str, ...], rrd: Path | None, connect: str | None, spawn: bool, **kw: Any
+) -> None:
+    """Why a model fails, and its grasp menu.
+
+    Error breakdown (TIDE), twin instances, confusion matrices and the grasp menu.
+    """
+    from ..pipelines import AnalysisJob, run_analysis
+
+    job = AnalysisJob(
+        root,
+        splits=parse_splits(splits, EVAL_SPLITS),
+        rrd=destination(rrd, connect, spawn, needed=False),
+        **kw,
+    )  # type: ignore[arg-type]
+    with Bars() as bars:
+        r = run_analysis(job, bars)
+    click.echo(r.markdown)
+    click.echo(f"analysis written to {job.output} and {job.output.with_suffix('.md')}")
+    if job.rrd is not None:
+        click.echo(recorded(job.rrd))

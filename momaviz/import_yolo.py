@@ -1,0 +1,159 @@
+"""YOLO segment datasets into the MOMA layout (``momaviz import yolo``, Ultralytics / YOLOv5): a ``data.yaml`` (``path``, split folders, ``names``) and TXT segment labels found as the YOLO tools find them (the last ``/images/`` of an image path replaced by ``/labels/``); one category per dataset; polygons go back to COCO with their areas and boxes."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from . import taxonomy
+from .errors import DatasetError, UsageError
+from .importer import (
+    IMAGE_SUFFIXES,
+    ClassMapper,
+    ImportOptions,
+    ImportReport,
+    Prepared,
+    box_and_area,
+    count_in,
+    write_import,
+)
+from .io import sha256_file
+from .taxonomy import CATEGORIES, Category, Split
+
+
+def _yaml_split_dirs(data: dict, base: Path, where: Path) -> dict[str, Path]:
+    out = {}
+    for key in ("train", "val", "test"):
+        v = data.get(key)
+        if v is None:
+            continue
+        if not isinstance(v, str):
+            raise DatasetError(
+                f"{where}: '{key}' must be a folder (lists of folders or .txt lists are not read)"
+            )
+        p = Path(v) if Path(v).is_absolute() else base / v
+        out[key] = p.resolve()  # as the YOLO tools do
+    return out
+
+
+def _img2label(path: Path) -> Path:
+    s, sa, sb = str(path), f"{os.sep}images{os.sep}", f"{os.sep}labels{os.sep}"
+    return Path(sb.join(s.rsplit(sa, 1)).rsplit(".", 1)[0] + ".txt")
+
+
+def _yolo_polygon_annotation(line: str, w: int, h: int, where: str, n_classes: int) -> dict:
+    parts = line.split()
+    try:
+        cls = int(parts[0])
+        vals = np.array([float(v) for v in parts[1:]], np.float64)
+    except (ValueError, IndexError):
+        raise DatasetError(f"{where}: not a YOLO segment line (class x1 y1 ... xn yn)") from None
+    if not 0 <= cls < n_classes:
+        raise DatasetError(f"{where}: class {cls} is not in 'names' (0..{n_classes - 1})")
+    if len(vals) < 6 or len(vals) % 2:
+        raise DatasetError(f"{where}: a polygon needs at least 3 x y pairs")
+    poly = np.round(vals.reshape(-1, 2) * (w, h), 2).reshape(-1).tolist()
+    box, area = box_and_area([poly])
+    return {
+        "image_id": 0,
+        "category_id": cls,
+        "segmentation": [poly],
+        "area": area,
+        "bbox": box,
+        "iscrowd": 0,
+    }
+
+
+def import_yolo(
+    out: str | Path,
+    data_yaml: str | Path,
+    category: Category,
+    split_map: dict[str, Split] | None = None,
+    opts: ImportOptions | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> ImportReport:
+    """A YOLO segment dataset of ``category`` -> a MOMA dataset (``split_map``: yaml key -> split)."""
+    import cv2
+    import yaml
+
+    out, data_yaml, opts = Path(out), Path(data_yaml), opts or ImportOptions()
+    if not data_yaml.is_file():
+        raise DatasetError(f"{data_yaml}: data.yaml not found")
+    try:
+        data = yaml.safe_load(data_yaml.read_text())
+    except yaml.YAMLError as e:
+        raise DatasetError(f"{data_yaml}: not a YAML file ({str(e).splitlines()[0]})") from None
+    if not isinstance(data, dict) or "names" not in data:
+        raise DatasetError(f"{data_yaml}: not a YOLO data.yaml (no 'names')")
+    names = data["names"]
+    names = [names[i] for i in sorted(names)] if isinstance(names, dict) else list(names)
+    mapper = ClassMapper(opts.class_map, opts.other_classes)
+    ours = [mapper(str(n), f"{data_yaml}: names[{i}]", category) for i, n in enumerate(names)]
+    base = Path(data.get("path") or data_yaml.parent)
+    if not base.is_absolute():
+        base = data_yaml.parent / base
+    dirs = _yaml_split_dirs(data, base, data_yaml)
+    if split_map is None:
+        split_map = {k: v for k, v in DEFAULT_YOLO_SPLITS.items() if k in dirs}
+    if len(set(split_map.values())) != len(split_map):
+        raise UsageError("--split-map sends two yaml folders to one split")
+    for key in split_map:
+        if key not in dirs:
+            raise UsageError(f"{data_yaml}: no '{key}' folder for --split-map {key}={split_map[key].value}")
+    report = ImportReport(out)
+    prov: dict = {"tool": "momaviz import yolo", "data_yaml": str(data_yaml), "sha256": sha256_file(data_yaml),
+                  "category": category.value, "splits": {}}  # fmt: skip
+    prepared = []
+    for key, split in split_map.items():
+        folder = dirs[key]
+        if not folder.is_dir():
+            raise DatasetError(f"{data_yaml}: '{key}' folder {folder} not found")
+        files = sorted(p for p in folder.rglob("*") if p.suffix.lower() in IMAGE_SUFFIXES)
+        images, anns, sources = [], {c: [] for c in CATEGORIES}, {}
+        left = report.left_out.setdefault(split, {})
+        for i, p in enumerate(files, 1):
+            img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+            if img is None:
+                raise DatasetError(f"{p}: image cannot be read")
+            h, w = img.shape[:2]
+            images.append({"id": i, "file_name": p.name, "width": int(w), "height": int(h)})
+            sources[i] = p
+            label = _img2label(p)
+            if label.is_file():
+                for ln, line in enumerate(label.read_text().splitlines(), 1):
+                    if line.strip():
+                        a = _yolo_polygon_annotation(line, w, h, f"{label}:{ln}", len(names))
+                        mapped = ours[a["category_id"]]
+                        if mapped is None:
+                            count_in(left, str(names[a["category_id"]]))
+                            continue
+                        a["image_id"], a["category_id"] = i, mapped[1] + 1
+                        anns[category].append(a)
+        if len({im["file_name"] for im in images}) != len(images):
+            raise DatasetError(f"{folder}: two images share a file name in different subfolders")
+        prepared.append(Prepared(split, images, anns, sources))
+        prov["splits"][split.value] = {
+            "images": str(folder),
+            "yaml_key": key,
+            "labels": str(_img2label(folder / "x.jpg").parent),
+        }
+    return write_import(out, prepared, report, mapper, opts, prov, progress)
+
+
+def parse_split_map(values: tuple[str, ...], default: dict[str, Split]) -> dict[str, Split]:
+    """``train=train-s`` pairs (yaml key = split)."""
+    if not values:
+        return default
+    out = {}
+    for v in values:
+        key, _, split = v.partition("=")
+        if not split:
+            raise UsageError(f"--split-map takes KEY=SPLIT (e.g. val=val-s1), got {v!r}")
+        out[key.strip()] = taxonomy.parse_split(split)
+    return out
+
+
+DEFAULT_YOLO_SPLITS = {"train": Split.TRAIN_S, "val": Split.VAL_S1, "test": Split.TEST_S}  # where present

@@ -1,0 +1,36 @@
+"""Checks every job shares: one source of predictions, checkpoints, names, limits, and a model's class list."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..class_names import ModelClasses, read_class_names
+from ..detections import CategoryIds
+from ..errors import UsageError
+
+
+def _one_source(predictions: Path | None, checkpoints: tuple[Path, ...]) -> None:
+    if (predictions is None) == (not checkpoints):
+        raise UsageError("give exactly one of --predictions PRED_DIR or --checkpoint CKPT (repeatable)")
+
+
+def _checkpoints(value: Path | tuple[Path, ...] | list[Path] | None) -> tuple[Path, ...]:
+    if value is None:
+        return ()
+    return (Path(value),) if isinstance(value, str | Path) else tuple(Path(v) for v in value)
+
+
+def _default_name(predictions: Path | None, checkpoints: tuple[Path, ...]) -> str:
+    if predictions is not None:
+        return predictions.name
+    return "+".join(c.stem for c in checkpoints)
+
+
+def _limit(value: int, option: str) -> None:
+    if value < 0:
+        raise UsageError(f"{option} must be >= 0, got {value}")
+
+
+def model_classes(path: Path | None, base: CategoryIds) -> ModelClasses | None:
+    """A model's own class list (``--class-names``), read once; ``None`` without one."""
+    return None if path is None else read_class_names(path, int(base))

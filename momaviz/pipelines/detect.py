@@ -1,0 +1,51 @@
+"""The ``detect`` job: checkpoints on a user's own images and videos (no ground truth), each
+object's grasp menu, one recording."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..destination import Destination
+from ..errors import UsageError
+from ..progress import Stage, silent
+from ..protocol import THESIS_SCORE
+
+
+@dataclass
+class DetectJob:
+    """``sources``: image files, videos or folders of them; ``checkpoint``: a MAD-Net, or one per
+    category; ``every``: a video's every N-th frame."""
+
+    sources: tuple[Path, ...]
+    checkpoint: tuple[Path, ...]
+    output: Destination | Path
+    score: float = THESIS_SCORE
+    every: int = 1
+    device: str = "auto"  # with a checkpoint: cuda where there is one
+    min_size: int | None = None
+    max_size: int | None = None
+
+    def __post_init__(self) -> None:
+        from ..models.config import resolve_device
+
+        self.device = resolve_device(self.device)
+        if not self.checkpoint:
+            raise UsageError("give --checkpoint (a MAD-Net, or one per category)")
+        self.output = Destination.of(self.output)
+
+    @property
+    def key(self) -> str:
+        """What the recording's id derives from: the sources and the checkpoints."""
+        return (
+            "|".join(str(Path(s).resolve()) for s in self.sources) + "|" + "|".join(map(str, self.checkpoint))
+        )
+
+
+def run_detect(job: DetectJob, stage: Stage = silent) -> int:
+    """Detect on every frame and record it; returns the frames recorded."""
+    from ..detect import detect
+    from ..record import record_detections
+
+    frames = detect(job.sources, job.checkpoint, job.score, job.device, job.every, job.min_size, job.max_size)
+    return record_detections(job.output, frames, job.key, stage("detect", 0).update)

@@ -1,0 +1,286 @@
+"""The ``eval`` job: predict or load, evaluate, write the results file and the recording; the FCN's semantic variant."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..dataset import load_split
+from ..destination import Destination
+from ..detections import CategoryIds, MatchBy
+from ..evaluate import Engine, EvalRequest, evaluate
+from ..io import all_or_none
+from ..matching import match_splits
+from ..predictions import GroundTruthHeads, Predictions, load_predictions, write_predictions
+from ..progress import Stage, silent
+from ..protocol import Order, Protocol
+from ..report import build_tables, results_markdown
+from ..results import ResultsDoc, write_results_file
+from ..taxonomy import CATEGORIES, EVAL_SPLITS, Category, Split
+from .common import _checkpoints, _default_name, _limit, _one_source, model_classes
+from .predict import ModelSource, predict
+
+
+@dataclass
+class EvalJob:
+    """``momaviz eval``: predictions from files (``predictions``) or from a ``checkpoint``."""
+
+    root: Path
+    predictions: Path | None = None
+    checkpoint: tuple[Path, ...] = ()  # one or more (one per category); a single Path is taken too
+    name: str | None = None  # default: the folder's / checkpoints' names
+    splits: tuple[Split, ...] = EVAL_SPLITS
+    categories: tuple[Category, ...] | None = None  # default: all three, or what the checkpoints cover
+    protocol: Protocol = Protocol.THESIS
+    engine: Engine = Engine.HOTCOCO
+    match_by: MatchBy = MatchBy.AUTO
+    category_ids: CategoryIds = CategoryIds.ONE_BASED
+    class_names: Path | None = None  # the model's own class list (data.yaml, COCO JSON, classes.txt)
+    output: Path | None = None  # default: results/NAME.json
+    rrd: Destination | None = None  # a Path: that file
+    rrd_limit: int = 20
+    rrd_order: Order = Order.ID  # worst: most errors at the operating point first
+    rrd_worst_by: tuple[Category, ...] = CATEGORIES  # the categories whose FP + FN make "worst"
+    rrd_errors_only: bool = False  # only images with at least one such error
+    rrd_tab: str | None = None  # the tab the viewer opens on
+    device: str = "auto"  # with a checkpoint: cuda where there is one
+    batch_size: int = 4
+    min_size: int | None = None
+    max_size: int | None = None
+    keep_predictions: bool = True  # with checkpoints: write them to OUTPUT's .predictions folder
+    bootstrap: int = 0  # resamples of the images for 95% AP intervals (0: none)
+    seed: int = 0  # the bootstrap's
+    semantic: bool = False  # also per-image mIoU of the masks turned into per-class maps (Eq. 3.5)
+
+    def __post_init__(self) -> None:
+        if self.checkpoint:
+            from ..models.config import resolve_device
+
+            self.device = resolve_device(self.device)
+        self.checkpoint = _checkpoints(self.checkpoint)
+        _one_source(self.predictions, self.checkpoint)
+        if self.rrd is not None:
+            self.rrd = Destination.of(self.rrd)
+            _limit(self.rrd_limit, "--rrd-limit")
+        self.protocol, self.engine, self.match_by, self.rrd_order = (
+            Protocol(self.protocol),
+            Engine(self.engine),
+            MatchBy(self.match_by),
+            Order(self.rrd_order),
+        )
+        self.category_ids = CategoryIds(int(self.category_ids))
+        self.name = self.name or _default_name(self.predictions, self.checkpoint)
+        self.output = Path(self.output or Path("results") / f"{self.name}.json")
+
+    def source(self) -> ModelSource:
+        return ModelSource(
+            self.checkpoint, self.categories, self.min_size, self.max_size, self.device, self.batch_size
+        )
+
+    @property
+    def predictions_dir(self) -> Path:
+        """Where the predictions a checkpoint made are kept: ``OUTPUT`` with ``.predictions``."""
+        return self.output.with_suffix(".predictions")  # type: ignore[union-attr]
+
+
+@dataclass
+class EvalOutcome:
+    doc: ResultsDoc
+    output: Path
+    predictions: Predictions
+    recording: Destination | None = None
+    predictions_dir: Path | None = None  # the kept predictions of a checkpoint run
+
+
+def evaluate_dir(
+    root: Path,
+    name: str,
+    pred_dir: Path,
+    splits: tuple[Split, ...] = EVAL_SPLITS,
+    categories: tuple[Category, ...] = CATEGORIES,
+    protocol: Protocol = Protocol.THESIS,
+    engine: Engine = Engine.HOTCOCO,
+    match_by: MatchBy = MatchBy.AUTO,
+    category_ids: CategoryIds = CategoryIds.ONE_BASED,
+) -> ResultsDoc:
+    """Load ``pred_dir``'s predictions and evaluate them (no file is written)."""
+    heads = GroundTruthHeads(root)
+    preds = load_predictions(
+        root, pred_dir, splits, categories, match_by, heads, category_ids, Protocol(protocol).score_threshold
+    )
+    return evaluate(EvalRequest(root, name, splits, categories, protocol, engine), preds, heads=heads)
+
+
+def record_eval(
+    root: Path,
+    doc: ResultsDoc,
+    preds: Predictions,
+    splits: tuple[Split, ...],
+    out: Path,
+    limit: int,
+    tables_md: str,
+    stage: Stage = silent,
+    order: Order = Order.ID,
+    worst_by: tuple[Category, ...] = CATEGORIES,
+    errors_only: bool = False,
+    tab: str | None = None,
+    opens_on_first: bool = False,
+) -> int:
+    """The evaluation recording of ``doc``: matches at the protocol's operating point (images in
+    ``order``, see ``matching.match_splits``), then logging. A ranked order opens the viewer on its
+    first image; ``opens_on_first`` does so for the file order too (the demo: Val-S1's first)."""
+    from ..record import record_evaluation
+
+    datas = [load_split(root, s) for s in splits]
+    thr = Protocol(doc.protocol.name).operating_threshold
+    matches = match_splits(datas, preds, thr, limit, order, worst_by, errors_only)
+    bar = stage("recording", sum(len(m.images) for m in matches))
+    return record_evaluation(out, doc, matches, results_markdown(doc) + tables_md, limit, bar.update, tab,
+                             ranked=order is not Order.ID, opens_on_first=opens_on_first)  # fmt: skip
+
+
+def semantic_section(
+    root: Path,
+    preds: Predictions,
+    splits: tuple[Split, ...],
+    categories: tuple[Category, ...],
+    threshold: float,
+) -> dict[str, dict[str, dict[str, float]]]:
+    """Per split and category with predictions: instance masks (score >= ``threshold``) as
+    per-class maps against the ground truth's, Eq. 3.5 and its variants averaged over images."""
+    from ..semantic import split_scores
+
+    out: dict[str, dict[str, dict[str, float]]] = {}
+    for s in splits:
+        data = load_split(root, s)
+        for c in categories:
+            res = preds.get(s, c)
+            if res is not None and all(r.segmentation is not None for r in res):
+                out.setdefault(s.value, {})[c.value] = split_scores(data.images, c, res, threshold).to_json()
+    return out
+
+
+def run_fcn_eval(job: EvalJob, data: dict, stage: Stage = silent) -> EvalOutcome:
+    """A semantic model has no instances, so no AP: its results file holds the per-image mIoU of
+    its maps (Eq. 3.5 and the variants of ``semantic.py``) per split, beside an empty AP section."""
+    from ..models.fcn import fcn_from
+    from ..semantic import SemanticScores, image_scores, instance_maps
+    from ..train_fcn import fcn_maps
+
+    root = Path(job.root)
+    model, cfg, meta = fcn_from(data, job.checkpoint[0])
+    model.to(job.device)
+    info = {"kind": "fcn", "backbone": "resnet34", "categories": [cfg.category.value],
+            "checkpoint": str(job.checkpoint[0]), "config": {"category": cfg.category.value, "size": cfg.size},
+            "training": meta}  # fmt: skip
+    doc = evaluate(EvalRequest(root, job.name, job.splits, (), job.protocol, job.engine, info), Predictions())  # type: ignore[arg-type]
+    section: dict[str, dict[str, dict[str, float]]] = {}
+    frames = []  # the first --rrd-limit images of each split, for the recording
+    for s in job.splits:
+        split = load_split(root, s)
+        bar = stage(f"maps {s.display}", len(split.images))
+        rows = []
+        for k, img in enumerate(split.images):
+            pred = fcn_maps(model, cfg, split.read_rgb(img), job.device)
+            gt = instance_maps(img.of(cfg.category), cfg.category, img.height, img.width)
+            rows.append(image_scores(pred, gt))
+            if job.rrd is not None and k < job.rrd_limit:
+                frames.append((s, split, img, gt, pred, rows[-1]))
+            bar.update(1)
+        section[s.value] = {cfg.category.value: SemanticScores.of(rows).to_json()}
+    doc.semantic = section
+    write_results_file(job.output, doc)  # type: ignore[arg-type]
+    out = EvalOutcome(doc, job.output, Predictions())  # type: ignore[arg-type]
+    if job.rrd is not None:
+        from ..record.semantic import MapFrame, record_semantic
+
+        bar = stage("recording", len(frames))
+        tables_md = build_tables([job.output])  # type: ignore[list-item]
+        record_semantic(
+            job.rrd, job.name, cfg.category, [MapFrame(*f) for f in frames], tables_md, bar.update
+        )  # type: ignore[arg-type]
+        out.recording = job.rrd
+    return out
+
+
+def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
+    """Predict (with a checkpoint) or load predictions, evaluate, write the results file and, with
+    ``job.rrd``, the recording (its Tables tab holds the thesis's tables with this row). A ResNet-34
+    FCN checkpoint is scored by its maps only (``run_fcn_eval``)."""
+    root = Path(job.root)
+    heads = GroundTruthHeads(root)
+    for s in job.splits:  # the ground truth first: a refused file costs no prediction time
+        heads.validate(s)
+    from ..models.fcn import fcn_checkpoint
+
+    fcn = fcn_checkpoint(job.checkpoint)
+    if fcn is not None:
+        return run_fcn_eval(job, fcn, stage)
+    model: dict = {}
+    timing: dict | None = None
+    if job.checkpoint:
+        t0 = time.perf_counter()
+        preds, model = predict(root, job.source(), job.splits, job.protocol.predict_threshold, 0, stage)
+        secs = time.perf_counter() - t0
+        first = preds.categories()[0] if preds.categories() else CATEGORIES[0]
+        n = sum(len(heads.get(s, first).image_ids) for s in job.splits)
+        cfg = (model.get("parts") or [model])[0].get("config", {})
+        timing = {"predict": {"images": n, "checkpoints": len(job.checkpoint), "seconds": round(secs, 3),
+                              "images_per_second": round(n / secs, 3) if secs > 0 else None,
+                              "device": job.device, "batch_size": job.batch_size,
+                              "min_size": cfg.get("min_size"), "max_size": cfg.get("max_size")}}  # fmt: skip
+        categories = job.categories or preds.categories() or CATEGORIES
+    else:
+        categories = job.categories or CATEGORIES
+        preds = load_predictions(
+            root,
+            job.predictions,
+            job.splits,
+            categories,
+            job.match_by,
+            heads,
+            job.category_ids,  # type: ignore[arg-type]
+            job.protocol.score_threshold,  # RLE counts decoded on the entries the protocol scores
+            model_classes(job.class_names, job.category_ids),
+        )
+    req = EvalRequest(
+        root,
+        job.name,
+        job.splits,
+        categories,
+        job.protocol,
+        job.engine,
+        model,
+        job.bootstrap,
+        job.seed,  # type: ignore[arg-type]
+    )
+    bar = stage("eval", len(job.splits) * len(categories) * 2)
+    doc = evaluate(req, preds, progress=lambda _msg: bar.update(1), heads=heads)
+    if timing is not None:  # wall times apart from the scores: the same command writes the same scores
+        doc.timing = timing
+    if job.semantic:
+        doc.semantic = semantic_section(root, preds, job.splits, categories, job.protocol.operating_threshold)
+    out = EvalOutcome(doc, job.output, preds)  # type: ignore[arg-type]
+    with all_or_none() as written:  # a failed later output takes the earlier ones with it
+        write_results_file(job.output, doc)  # type: ignore[arg-type]
+        written.append(job.output)  # type: ignore[arg-type]
+        if job.checkpoint and job.keep_predictions:
+            existed = job.predictions_dir.exists()
+            if not existed:
+                written.append(job.predictions_dir)
+            paths = write_predictions(job.predictions_dir, preds)
+            written += paths if existed else []
+            out.predictions_dir = job.predictions_dir
+        if job.rrd is not None:
+            thesis_md = "\n" + build_tables([job.output], reference="thesis")  # type: ignore[list-item]
+            written.extend(job.rrd.files)
+            record_eval(
+                root, doc, preds, job.splits, job.rrd, job.rrd_limit, thesis_md, stage,
+                job.rrd_order, job.rrd_worst_by, job.rrd_errors_only, job.rrd_tab,
+            )  # fmt: skip
+            out.recording = job.rrd
+    return out
+
+
+# ---------------------------------------------------------------------------------------- compare

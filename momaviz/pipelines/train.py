@@ -1,0 +1,205 @@
+"""The ``train`` job: MAD-Net, a per-category Mask R-CNN or the ResNet-34 FCN, with the thesis's
+recipe where asked (an option given on the command line still wins)."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..destination import Destination
+from ..errors import Interrupted, OutputError, UsageError
+from ..models.config import WATCH_EVERY, WATCH_IMAGES
+from ..progress import Stage, silent
+from ..taxonomy import parse_category
+
+MODEL_KEYS = ("kind", "backbone", "min_size", "max_size", "task_head", "roi_sampling")
+"""The job's ``settings`` that make the ``ModelConfig``; the rest make the ``TrainOptions``."""
+
+
+@dataclass
+class TrainJob:
+    """``settings``: the model keys (``MODEL_KEYS``; ``kind`` ``madnet``, ``maskrcnn`` or ``fcn``)
+    and the ``TrainOptions`` fields by name; ``given``: the names set on the command line, which
+    ``recipe`` does not replace. ``category``: Mask R-CNN's or the FCN's; ``fcn_size``: the FCN's
+    square input side."""
+
+    root: Path
+    output: Path
+    settings: dict[str, Any]
+    category: str | None = None
+    weights: Path | None = None
+    recipe: str = "default"
+    resume: bool = False
+    fcn_size: int = 200
+    given: frozenset[str] = frozenset()
+    rrd: Destination | None = None  # the training recording (a file, a viewer or both)
+    watch_images: int = WATCH_IMAGES
+    watch_every: int = WATCH_EVERY
+    rrd_tab: str | None = None  # the recording's tab the viewer opens on
+
+    def __post_init__(self) -> None:
+        if self.rrd is not None:
+            self.rrd = Destination.of(self.rrd)
+            if self.settings.get("kind") == "fcn":
+                raise UsageError("--rrd / --connect: the training recording is for MAD-Net and Mask R-CNN")
+            if self.watch_every < 1:
+                raise UsageError(f"--watch-every must be at least 1, got {self.watch_every}")
+            if self.watch_images < 1:
+                raise UsageError(f"--watch-images must be at least 1, got {self.watch_images}")
+
+    @property
+    def rank0(self) -> bool:
+        """Whether this process reports (under torchrun only rank 0 does)."""
+        return os.environ.get("RANK", "0") == "0"
+
+
+@dataclass
+class TrainOutcome:
+    meta: dict[str, Any]
+    output: Path
+    summary: str  # what the command prints (empty off rank 0)
+    notes: list[str] = field(default_factory=list)  # warnings for the terminal's stderr
+
+
+def _progress(stage: Stage, name: str, report: bool) -> Any:
+    """A ``train`` progress callback: the iteration bar with the running loss."""
+    bar = stage(name, 0) if report else None
+
+    def progress(it: int, total: int, losses: dict[str, float]) -> None:
+        if bar is not None:
+            bar.total = total
+            bar.update(it - getattr(bar, "n", it))
+            bar.set_postfix_str(f"loss={losses['loss']:.3f}")
+
+    return progress
+
+
+def run_train(job: TrainJob, stage: Stage = silent) -> TrainOutcome:
+    """Train and write the checkpoint ``job.output``; returns its metadata and the summary."""
+    if job.settings.get("kind") == "fcn":
+        return _train_fcn(job, stage)
+    from ..models.config import ModelConfig, default_norm
+    from ..report.text import training_text
+    from ..train import RANDOM_INIT_NOTE, Recipe, TrainObserver, TrainOptions, apply_recipe, train
+
+    kw = dict(job.settings)
+    model = {k: kw.pop(k) for k in MODEL_KEYS}
+    model["roi_sampling"] = str(model["roi_sampling"]).replace("-", "_")
+    recipe = Recipe(job.recipe)
+    model, kw = apply_recipe(recipe, model, kw, set(job.given))
+    notes = [f"warning: {RANDOM_INIT_NOTE}"] if recipe is Recipe.THESIS and job.weights is None else []
+    cat = parse_category(job.category) if job.category else None
+    cfg = ModelConfig(category=cat, norm=default_norm(job.weights is not None), **model)
+    opts = TrainOptions(**kw)
+
+    def run(observer: TrainObserver | None = None) -> dict[str, Any]:
+        return train(job.root, cfg, opts, job.output, resume=job.resume, weights=job.weights,
+                     progress=_progress(stage, "train", job.rank0), recipe=recipe, observer=observer)  # fmt: skip
+
+    meta = run() if job.rrd is None or not job.rank0 else _recorded(job, cfg, run)
+    if not job.rank0:
+        return TrainOutcome(meta, job.output, "")
+    if opts.minutes and meta["stopped_by"] == "epochs":
+        notes.append(f"note: --epochs {opts.epochs} ended the run before --minutes {opts.minutes:g}; "
+                     "raise --epochs to train for the whole time budget")  # fmt: skip
+    return TrainOutcome(meta, job.output, training_text(meta, job.output), notes)
+
+
+class _Watcher:
+    """The ``TrainObserver`` of a recorded run: every step's losses, and the watched images every
+    ``every`` iterations and at each epoch's end."""
+
+    def __init__(self, recording: Any, ws: Any, cfg: Any, every: int) -> None:
+        import torch
+
+        self.recording, self.ws, self.cfg, self.every = recording, ws, cfg, every
+        self.device = torch.device("cpu")
+        self.last = -1
+
+    def _watch(self, iteration: int, epoch: int, model: Any) -> None:
+        from ..watch import watch_point
+
+        if iteration == self.last:
+            return
+        self.last = iteration
+        device = next(model.parameters()).device
+        self.recording.watch(watch_point(model, self.cfg, self.ws, iteration, device), epoch)
+
+    def step(self, iteration: int, epoch: int, losses: dict[str, float], lr: float, model: Any) -> None:
+        self.recording.step(iteration, epoch, losses, lr)
+        if iteration % self.every == 0:
+            self._watch(iteration, epoch, model)
+
+    def epoch_end(self, entry: dict[str, Any], model: Any) -> None:
+        it, epoch = int(entry["iterations"]), int(entry["epoch"])
+        self.recording.epoch_end(it, epoch, entry.get("val_s1_loss"))
+        self._watch(it, epoch, model)
+
+
+def _recorded(job: TrainJob, cfg: Any, run: Any) -> dict[str, Any]:
+    """Train with the training recording going to ``job.rrd``. With ``--resume`` into an existing
+    file the new part is recorded beside it and merged into it (``rerun rrd merge``): the timeline
+    goes on from the iteration the run stopped at. Ctrl+C keeps what was recorded."""
+    from ..record.save import new_recording, save
+    from ..record.training_run import TrainingRecording, training_blueprint
+    from ..watch import watch_set
+
+    dest = job.rrd
+    assert dest is not None
+    ws = watch_set(Path(job.root), job.watch_images, cfg.categories)
+    rec = new_recording("training", f"{Path(job.root).resolve()}|{Path(job.output).resolve()}")
+    merge_into = dest.path if job.resume and dest.path is not None and dest.path.is_file() else None
+    if merge_into is not None:
+        dest = Destination(merge_into.with_name(merge_into.name + ".part"), dest.connect, dest.spawn)
+    meta: dict[str, Any] = {}
+    stopped: BaseException | None = None
+
+    def fill(rec: Any, _frames: Any) -> None:
+        nonlocal meta, stopped
+        watcher = _Watcher(TrainingRecording(rec, ws), ws, cfg, job.watch_every)
+        try:
+            meta = run(watcher)
+        except (Interrupted, OutputError, UsageError) as e:  # the recording keeps what it has
+            stopped = e
+
+    save(dest, rec, training_blueprint(cfg.categories, len(ws.images)), fill, job.rrd_tab)
+    if merge_into is not None and dest.path is not None:
+        merge_recordings(merge_into, dest.path)
+    if stopped is not None:
+        raise stopped
+    return meta
+
+
+def merge_recordings(into: Path, part: Path) -> None:
+    """``into`` + ``part`` -> ``into`` (written beside and renamed), ``part`` removed."""
+    import subprocess
+    import sys
+
+    from ..io import atomic_path
+
+    exe = Path(sys.executable).with_name("rerun")
+    with atomic_path(into, "the recording") as tmp:
+        r = subprocess.run([str(exe), "rrd", "merge", str(into), str(part), "-o", str(tmp)],
+                           capture_output=True, text=True, timeout=600)  # fmt: skip
+        if r.returncode != 0:
+            raise OutputError(f"{into}: cannot add the resumed run's recording ({r.stderr.strip()[-200:]})")
+    part.unlink()
+
+
+def _train_fcn(job: TrainJob, stage: Stage) -> TrainOutcome:
+    from ..models.fcn import FCNConfig
+    from ..report.text import fcn_training_text
+    from ..train_fcn import train_fcn
+
+    if job.category is None:
+        raise UsageError("--model fcn needs --category (objects, grasp_types or task_regions)")
+    cfg = FCNConfig(parse_category(job.category), job.fcn_size)
+    s = job.settings
+    from ..models.config import resolve_device
+
+    meta = train_fcn(job.root, cfg, job.output, s["epochs"], s["batch_size"], s["lr"], s["seed"], s["max_iters"],
+                     job.weights, resolve_device(s["device"]), _progress(stage, "train fcn", True))  # fmt: skip
+    notes = [f"note: {d}" for d in meta["departures"]]
+    return TrainOutcome(meta, job.output, fcn_training_text(meta, cfg, job.output), notes)

@@ -1,0 +1,275 @@
+"""How instances become a layer: the drawn instance (``Drawn``), where its label goes (``label_room``),
+the boxes and fill of a layer (``make_layer``), the image grid a blueprint lays out and the image panel."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from enum import Enum
+
+import numpy as np
+
+from .. import fills
+from ..dataset import ImageRecord, Instance
+from ..detections import rle_for_pycocotools
+from ..taxonomy import CATEGORIES, CLASSES, Category, Split
+from .style import Code, class_color, class_name, label_color, recording_class_id
+
+
+@dataclass(frozen=True, eq=False)
+class Drawn:
+    """One instance as a recording draws it. ``box_xyxy`` in image pixels; ``shape`` its mask
+    (``fills.Shape``: polygons or an RLE, painted later) or None for a box only; ``box_code`` and
+    ``mask_code`` its standing under box IoU and mask IoU; ``detail`` text in its details (the
+    selection panel lists them when it is clicked) besides the class (which the annotation context
+    names), ``shown`` a short label drawn on the image (only where it is the news) or None;
+    ``rank``: where labels compete for room, the higher keeps its label (a prediction's score)."""
+
+    class_id: int  # 0-based
+    box_xyxy: tuple[float, float, float, float]
+    shape: fills.Shape | None
+    box_code: Code = Code.PLAIN
+    mask_code: Code = Code.PLAIN
+    detail: str = ""
+    shown: str | None = None
+    rank: float = 0.0
+
+
+def drawn_from_instance(
+    category: Category,
+    inst: Instance,
+    width: int,
+    height: int,
+    box_code: Code = Code.PLAIN,
+    mask_code: Code = Code.PLAIN,
+    shown: str | None = None,
+) -> Drawn:
+    """A ground-truth instance (polygons, or the RLE of a crowd / mask annotation) ready to draw."""
+    if inst.polygons:
+        shape: fills.Shape | None = tuple(inst.polygons)
+    elif inst.rle is not None:
+        shape = rle_for_pycocotools(inst.rle)
+    else:
+        shape = None
+    detail = "" if 0 <= inst.class_id < len(CLASSES[category]) else class_name(category, inst.class_id)
+    return Drawn(inst.class_id, inst.bbox_xyxy, shape, box_code, mask_code, detail, shown)
+
+
+@dataclass(frozen=True, eq=False)
+class Boxes:
+    """One row of a layer's boxes entity: ``xyxy`` (N, 4) float32 in image pixels, ``class_ids``
+    (N,) uint16 (``recording_class_id``), ``radii`` (N,) float32 line radii in UI points,
+    ``colors`` (N, 3) uint8 or None (the annotation context's class colours), ``labels`` N strings
+    drawn on the image under their boxes ("" draws none) or None (no labels on this row),
+    ``details`` N strings shown in the details only (selected, not drawn) or None. ``moved``: labels
+    that would hang below the image, drawn above their box (or inside it) instead, as text at
+    points: (text, (x, y) of the point its label hangs from, colour) each (``label_path``)."""
+
+    path: str
+    xyxy: np.ndarray
+    class_ids: np.ndarray
+    radii: np.ndarray
+    colors: np.ndarray | None
+    labels: list[str] | None
+    details: list[str] | None
+    moved: tuple[tuple[str, tuple[float, float], tuple[int, int, int]], ...] = ()
+
+    @property
+    def label_path(self) -> str:
+        """The entity of the ``moved`` labels: beside the boxes (``layer/labels``)."""
+        return self.path.rsplit("/", 1)[0] + "/labels"
+
+
+@dataclass(frozen=True, eq=False)
+class Layer:
+    """One layer of an image: what its fill PNG shows (``fills.Fill``, painted by ``log_frames``; None:
+    nothing to fill) and its boxes."""
+
+    path: str
+    fill: fills.Fill | None
+    boxes: Boxes
+
+
+QUIET_RADIUS = 1.0  # UI points: the box of an instance that is not the news
+SHOWN_RADIUS = 2.0  # a labelled one (an error, a finding) is drawn heavier
+
+# A label is about CHAR_PX a character plus LABEL_PAD_PX wide and LABEL_PX high on screen (LINE_PX
+# more for each further line), whatever the zoom; the viewer centres a box's label under its bottom
+# edge and wraps it to the box's width on screen less 4 px, at least WRAP_MIN_PX (measured in
+# screenshots of the web viewer, and so in the viewer's label layout). The blueprints are laid out
+# for a VIEWER_PX viewer: the top bar, tab bar and collapsed time panel take CHROME_PX of its
+# height, each view's header VIEW_HEADER_PX.
+CHAR_PX, LABEL_PAD_PX, LABEL_PX = 6.0, 10.0, 18.0
+LINE_PX, WRAP_MIN_PX, LABEL_GAP_PX = 14.0, 60.0, 2.0
+VIEWER_PX = (1600.0, 1000.0)
+CHROME_PX, VIEW_HEADER_PX = 100.0, 24.0
+
+
+def label_px(text: str) -> float:
+    """About the width on screen of ``text``'s label on one line, background included (px)."""
+    return CHAR_PX * len(text) + LABEL_PAD_PX
+
+
+@dataclass(frozen=True)
+class ImageGrid:
+    """How a blueprint lays out its image views: ``views`` in a grid of ``columns``, the grid
+    beside the panels at ``shares`` (grid, panels) of the viewer's width."""
+
+    views: int
+    columns: int
+    shares: tuple[int, int]
+
+    def scale(self, width: int, height: int) -> float:
+        """Screen px per image px of a ``width`` x ``height`` image fitted into one of the views
+        (``eval``'s 6 views in 2 columns at 4:1: 640 x 276 px each, a 480x270 image at 1.02)."""
+        rows = -(-self.views // self.columns)
+        vw = VIEWER_PX[0] * self.shares[0] / sum(self.shares) / self.columns
+        vh = (VIEWER_PX[1] - CHROME_PX) / rows - VIEW_HEADER_PX
+        return min(vw / max(width, 1), vh / max(height, 1))
+
+
+class Place(Enum):
+    """Where a box's label is drawn: under the box (the viewer's own place for it), or, where that
+    would leave the image, above the box, or inside it along its bottom edge; or not at all (no room)."""
+
+    BELOW = "below"
+    ABOVE = "above"
+    INSIDE = "inside"
+    NONE = "none"
+
+
+def label_room(
+    items: Sequence[tuple[tuple[float, float, float, float], str]],
+    scale: float,
+    height: float | None = None,
+) -> list[Place]:
+    """Where each of ``items`` ((box xyxy in image px, label), in priority order) has its label
+    drawn in a view at ``scale`` screen px per image px. Its place is under its box's bottom edge,
+    centred and wrapped to the box's width; where that would reach below an image ``height`` px
+    high, above the box (a point label, not wrapped), or where that would leave the image's top,
+    inside the box along its bottom edge. A label whose place overlaps, with ``LABEL_GAP_PX`` to
+    spare, one kept before it is not drawn (``Place.NONE``: its text goes to the instance's
+    details). Overlapping labels could not be read anyway; the boxes stay, heavier and coded."""
+    kept: list[tuple[float, float, float, float]] = []
+    out = []
+    for (x0, y0, x1, y1), text in items:
+        wrap = max((x1 - x0) * scale - 4, WRAP_MIN_PX)
+        lines = max(1, math.ceil((label_px(text) - LABEL_PAD_PX) / wrap))
+        half = (min(label_px(text), wrap + LABEL_PAD_PX) + LABEL_GAP_PX) / 2 / scale
+        high = (LABEL_PX + LINE_PX * (lines - 1) + LABEL_GAP_PX) / scale
+        cx = (x0 + x1) / 2
+        place, top = Place.BELOW, y1
+        if height is not None and y1 + high > height:
+            one = (LABEL_PX + LABEL_GAP_PX) / scale  # a point label: one line
+            half = (label_px(text) + LABEL_GAP_PX) / 2 / scale
+            place, top, high = (
+                (Place.ABOVE, y0 - one, one) if y0 - one >= 0 else (Place.INSIDE, y1 - one, one)
+            )
+        r = (cx - half, top, cx + half, top + high)
+        free = all(r[0] >= k[2] or r[2] <= k[0] or r[1] >= k[3] or r[3] <= k[1] for k in kept)
+        if free:
+            kept.append(r)
+        out.append(place if free else Place.NONE)
+    return out
+
+
+POINT_LABEL_DROP_PX = 3.0  # a point's label hangs about this far below the point (screenshots)
+
+
+def make_layer(
+    path: str,
+    category: Category,
+    width: int,
+    height: int,
+    items: Sequence[Drawn],
+    labelled: bool = True,
+    scale: float | None = None,
+) -> Layer:
+    """``items`` as a layer: ``fill_path(path)`` (translucent class fills with code-coloured
+    outlines) and ``path/boxes``: one entity for all the boxes (one chunk and one schema, not two),
+    the quiet ones first, then, if ``labelled``, those with a short visible label (``Drawn.shown``),
+    heavier and on top (in their class colour's ``label_color`` shade, so the label reads); the class
+    (from the annotation context) and ``detail`` in its details (shown when selected). With
+    ``scale`` (screen px per image px of the view, ``ImageGrid.scale``), a label that would overlap
+    one of a higher ``rank`` (or, at equal rank, earlier in ``items``) is not drawn: ``label_room``;
+    its text leads its details instead."""
+    shaped = []
+    for d in items:
+        if d.shape is None:
+            continue
+        col = class_color(category, d.class_id)
+        shaped.append((d.shape, col, d.mask_code.color or col, d.mask_code.width))
+    fill = fills.Fill(width, height, tuple(shaped), fills.scale_for(width, height)) if shaped else None
+    moved: list[Drawn] = []
+    places: dict[int, Place] = {}
+    if labelled and scale is not None:
+        wanted = sorted((d for d in items if d.shown), key=lambda d: -d.rank)  # stable: ties as given
+        fits = label_room([(d.box_xyxy, d.shown or "") for d in wanted], scale, height)
+        room = {id(d): ok for d, ok in zip(wanted, fits, strict=True)}
+        out = []
+        for d in items:
+            at = room.get(id(d), Place.BELOW)
+            if at is Place.NONE:
+                d = replace(d, detail=_lead(d.shown or "", d.detail), shown="")  # heavier, unlabelled
+            elif at is not Place.BELOW:
+                moved.append(d)
+                places[id(d)] = at
+            out.append(d)
+        items = out
+    its = sorted(items, key=lambda d: labelled and d.shown is not None)  # stable: quiet, then shown
+    shown = [(d.shown or "") if labelled and id(d) not in places else "" for d in its]
+
+    def box_color(d: Drawn, label: str) -> tuple[int, int, int]:
+        # a label in the class colour is drawn in its readable shade, and so is its box
+        if d.box_code.color is not None:
+            return d.box_code.color
+        col = class_color(category, d.class_id)
+        return label_color(col) if label else col
+
+    colors = [
+        box_color(d, t or (d.shown if id(d) in places else "")) for d, t in zip(its, shown, strict=True)
+    ]
+    color_of = {id(d): c for d, c in zip(its, colors, strict=True)}
+    lift = POINT_LABEL_DROP_PX / scale if scale else 0.0
+    moved_labels = tuple(
+        (
+            d.shown or "",
+            (
+                (d.box_xyxy[0] + d.box_xyxy[2]) / 2,
+                (d.box_xyxy[1] if places[id(d)] is Place.ABOVE else d.box_xyxy[3])
+                - (LABEL_PX + LABEL_GAP_PX) / (scale or 1.0)
+                - lift,
+            ),
+            color_of[id(d)],
+        )
+        for d in moved
+    )
+    # a code's colour is never a class colour: any box not in its class colour needs the column
+    coded = any(c != class_color(category, d.class_id) for d, c in zip(its, colors, strict=True))
+    boxes = Boxes(
+        f"{path}/boxes",
+        np.array([d.box_xyxy for d in its], np.float32).reshape(-1, 4),
+        np.array([recording_class_id(category, d.class_id) for d in its], np.uint16),
+        np.array(
+            [SHOWN_RADIUS if labelled and d.shown is not None else QUIET_RADIUS for d in its], np.float32
+        ),
+        # plain boxes take the class colour from the annotation context
+        np.array(colors, np.uint8).reshape(-1, 3) if coded else None,
+        shown if any(shown) else None,
+        [d.detail for d in its] if any(d.detail for d in its) else None,
+        moved_labels,
+    )
+    return Layer(path, fill, boxes)
+
+
+def _lead(label: str, detail: str) -> str:
+    """An undrawn label leading the details: ``FP 0.63`` (the score already in it), or
+    ``bottle 0.79 | carry: cylindrical``."""
+    return label if not detail or detail in label else f"{label} | {detail}"
+
+
+def image_md(split: Split, img: ImageRecord, extra_md: str = "") -> str:
+    """The per-image panel: split, file, id, size, instances per category, then ``extra_md``."""
+    counts = " | ".join(f"{c.value}: {len(img.of(c))}" for c in CATEGORIES)
+    return f"**{split.display}** `{img.file_name}` (id {img.id}, {img.width}x{img.height})\n\n{counts}\n{extra_md}"

@@ -1,0 +1,170 @@
+"""The live training recording (``momaviz train --rrd`` / ``--connect``): loss terms and learning
+rate per iteration, Val-S1 loss per epoch, and a few fixed Val-S1 images with the model's
+detections drawn as ``eval --rrd`` draws them, every ``--watch-every`` iterations, on the
+``iteration`` timeline (and ``epoch``).
+
+Entity tree::
+
+    /train/loss/<term>          Scalars per iteration (the sum is ``loss``)
+    /train/lr                   Scalars per iteration
+    /val/loss                   Scalars at each epoch's end (Val-S1 loss)
+    /watch_ap/<category>/<class|all>   box AP at IoU 0.5 over the watched images, per watch point
+    /watch/<k>/image            the k-th watched image (static)
+    /watch/<k>/<category>/gt|pred, /watch/<k>/fill/...   its layers per watch point (Frames)
+    /watch/<k>/info             its counts and AP per watch point
+
+Scalars go to rerun's time-series views (not the static plot ``Grid`` of the other recordings):
+they grow as training runs and follow the timeline's cursor, which a static entity cannot."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import rerun as rr
+import rerun.blueprint as rrb
+
+from .. import fills
+from ..taxonomy import CLASSES, Category
+from ..watch import WatchPoint, WatchSet
+from .evaluation import EVAL_CODES, drawn_ground_truth, drawn_predictions
+from .frames import IMAGE_DRAW_ORDER, Frames, read_image
+from .layout import ImageGrid, make_layer
+from .legend import legend_rows, legend_view, log_legend
+from .save import PANELS
+from .style import IMAGE, INFO, gt_path, log_contexts, pred_path
+
+ITERATION = "iteration"
+EPOCH = "epoch"
+LOSS = "train/loss"
+LR = "train/lr"
+VAL_LOSS = "val/loss"
+WATCH = "watch"
+WATCH_AP = "watch_ap"
+
+
+def watch_prefix(k: int) -> str:
+    """The entity prefix of the k-th watched image (``watch/2/``)."""
+    return f"{WATCH}/{k}/"
+
+
+def training_blueprint(categories: Sequence[Category], watched: int) -> rrb.Blueprint:
+    """Tabs: the curves (loss terms, learning rate, Val-S1 loss, the watched images' AP), then a tab
+    per category: each watched image's ground truth (TP white / FN black) above its detections (TP
+    white / FP magenta), with the legend."""
+    curves = rrb.Vertical(
+        rrb.TimeSeriesView(origin=f"/{LOSS}", name="loss terms (per iteration)"),
+        rrb.Horizontal(
+            rrb.TimeSeriesView(origin=f"/{LR}", name="learning rate"),
+            rrb.TimeSeriesView(origin=f"/{VAL_LOSS}", name="Val-S1 loss (per epoch)"),
+        ),
+        rrb.Horizontal(
+            *(
+                rrb.TimeSeriesView(
+                    origin=f"/{WATCH_AP}/{c.value}",
+                    name=f"{c.value}: box AP@0.5 of the watched images",
+                    axis_y=rrb.ScalarAxis(range=(0.0, 1.0)),
+                )
+                for c in categories
+            )
+        ),
+        name="Curves",
+    )
+    tabs = [curves]
+    for c in categories:
+        views = []
+        for layer in (gt_path(c), pred_path(c)):
+            for k in range(watched):
+                p = f"/{watch_prefix(k)}"
+                what = "ground truth" if layer == gt_path(c) else "detections"
+                views.append(
+                    rrb.Spatial2DView(
+                        name=f"#{k + 1} {what}",
+                        origin=p.rstrip("/"),
+                        contents=[f"{p}{IMAGE}", f"{p}{layer}/**", f"{p}fill/{layer}", f"{p}fill"],
+                    )
+                )
+        side = rrb.Vertical(
+            *(
+                rrb.TextDocumentView(origin=f"/{watch_prefix(k)}{INFO}", name=f"#{k + 1}")
+                for k in range(watched)
+            ),
+            legend_view(legend_rows(EVAL_CODES)),
+        )
+        tabs.append(
+            rrb.Horizontal(rrb.Grid(*views, grid_columns=watched), side, column_shares=[4, 1], name=c.value)
+        )
+    return rrb.Blueprint(rrb.Tabs(*tabs), *PANELS)
+
+
+class TrainingRecording:
+    """Logs a training run into ``rec`` as it goes (the caller owns the stream and its sinks)."""
+
+    def __init__(self, rec: rr.RecordingStream, ws: WatchSet | None) -> None:
+        self.rec, self.ws = rec, ws
+        self.frames = [
+            Frames(rec, timeline=ITERATION, prefix=watch_prefix(k))
+            for k in range(len(ws.images) if ws else 0)
+        ]
+        log_contexts(rec)
+        log_legend(rec, EVAL_CODES)
+        for k, img in enumerate(ws.images if ws is not None else ()):
+            raw = read_image(ws.data, img)  # type: ignore[union-attr]
+            media = "image/png" if raw[:4] == b"\x89PNG" else "image/jpeg"
+            image = rr.EncodedImage(contents=raw, media_type=media, draw_order=IMAGE_DRAW_ORDER)
+            rec.log(f"{watch_prefix(k)}{IMAGE}", image, static=True)
+
+    def _at(self, iteration: int, epoch: int) -> None:
+        self.rec.set_time(ITERATION, sequence=iteration)
+        self.rec.set_time(EPOCH, sequence=epoch)
+
+    def step(self, iteration: int, epoch: int, losses: dict[str, float], lr: float) -> None:
+        """One optimizer step's loss terms and learning rate."""
+        self._at(iteration, epoch)
+        for k, v in losses.items():
+            self.rec.log(f"{LOSS}/{k}", rr.Scalars(v))
+        self.rec.log(LR, rr.Scalars(lr))
+
+    def epoch_end(self, iteration: int, epoch: int, val_loss: float | None) -> None:
+        """An epoch's end (``epoch`` 1-based: the epochs done); its Val-S1 loss where there is one."""
+        self._at(iteration, epoch)
+        if val_loss is not None:
+            self.rec.log(VAL_LOSS, rr.Scalars(val_loss))
+
+    def watch(self, point: WatchPoint, epoch: int) -> None:
+        """The watched images at ``point``: each category's ground truth and detections, coded by
+        the matches at the operating point, the image's counts and AP; and the AP curves."""
+        assert self.ws is not None
+        self._at(point.iteration, epoch)
+        for c in self.ws.categories:
+            names = CLASSES[c]
+            for i, name in enumerate(names):
+                v = point.class_ap[c][i]
+                if v is not None:
+                    self.rec.log(f"{WATCH_AP}/{c.value}/{name}", rr.Scalars(v))
+            if point.all_ap[c] is not None:
+                self.rec.log(f"{WATCH_AP}/{c.value}/all", rr.Scalars(point.all_ap[c]))
+        for k, (img, frames) in enumerate(zip(self.ws.images, self.frames, strict=True)):
+            lines = [f"**#{k + 1}** `{img.file_name}` at iteration {point.iteration}", ""]
+            frames.fill_scale(point.iteration, fills.scale_for(img.width, img.height))
+            for c in self.ws.categories:
+                m = point.matches[(img.id, c)]
+                tp, fp, fn = m.errors("segm")
+                ap = point.image_ap[(img.id, c)]
+                lines.append(
+                    f"- {c.value}: TP {tp} FP {fp} FN {fn}, box AP {'-' if ap is None else f'{ap:.3f}'}"
+                )
+                for path, drawn in (
+                    (gt_path(c), drawn_ground_truth(img, c, m)),
+                    (pred_path(c), drawn_predictions(img, c, m)),
+                ):
+                    layer = make_layer(
+                        path, c, img.width, img.height, drawn, scale=WATCH_GRID.scale(img.width, img.height)
+                    )
+                    frames.layer(point.iteration, layer, fills.render(layer.fill))
+            frames.text(point.iteration, INFO, "\n".join(lines))
+            frames.next_frame()
+            frames.flush()  # live: the viewer gets each point as it is made
+
+
+WATCH_GRID = ImageGrid(views=2 * 4, columns=4, shares=(4, 1))
+"""How the category tabs lay out (two rows of the default four watched images)."""

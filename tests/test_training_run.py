@@ -1,0 +1,113 @@
+"""train --rrd / --connect: the live training recording (record/training_run.py, watch.py and the
+train job's watcher): loss terms per iteration, the watched images' detections every K iterations,
+their AP, a resumed run going on on the same timeline, streaming to a viewer."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from rerun.chunk import RrdReader
+
+from momaviz.dataset import load_split, to_coco
+from momaviz.engine import prepare_dets, run_engine
+from momaviz.models.checkpoint import load_checkpoint
+from momaviz.protocol import Engine, Protocol
+from momaviz.taxonomy import Category, Split
+from momaviz.watch import watch_point, watch_set
+
+from .conftest import TINY_TRAIN, assert_one_line_error, run_cli
+from .test_record_save import entities, stop, viewer  # noqa: F401  (the stand-in viewer fixture)
+
+FAST = [*TINY_TRAIN, "--optimizer", "adamw", "--lr", "3e-3"]
+
+
+def _iterations(path: Path, entity: str) -> list[int]:
+    out: list[int] = []
+    for ch in RrdReader(path).stream().filter(content=entity).to_chunks():
+        rb = ch.to_record_batch()
+        if "iteration" in rb.schema.names:
+            out += [int(v) for v in rb.column("iteration").to_pylist()]
+    return sorted(out)
+
+
+@pytest.mark.timeout(600)
+def test_train_rrd_records_losses_and_the_watched_images(tiny_root, tmp_path):
+    ck, rrd = tmp_path / "m.pt", tmp_path / "t.rrd"
+    code, out, err = run_cli("train", tiny_root, *FAST, "--max-iters", "4", "-o", ck, "--rrd", rrd,
+                             "--watch-every", "2", "--watch-images", "2")  # fmt: skip
+    assert code == 0, err
+    assert f"recording written to {rrd}" in out
+    ents = entities(rrd)
+    assert {"/train/loss/loss", "/train/lr", "/watch/0/image", "/watch/0/info"} <= ents
+    assert {"/watch/0/objects/pred/boxes", "/watch/0/objects/gt/boxes", "/watch_ap/objects/all"} <= ents
+    n_val = len(load_split(tiny_root, Split.VAL_S1).images)
+    assert ("/watch/1/image" in ents) == (n_val >= 2) and "/watch/2/image" not in ents
+    assert _iterations(rrd, "/train/loss/loss") == [1, 2, 3, 4]  # every step
+    watched = _iterations(rrd, "/watch/0/info")
+    assert watched[:2] == [2, 4] and set(watched) <= {2, 4}  # every 2, and the epoch's end once
+    assert len(RrdReader(rrd).blueprints()) == 1
+
+
+@pytest.mark.timeout(600)
+def test_resume_goes_on_on_the_same_timeline_in_the_same_file(tiny_root, tmp_path):
+    ck, rrd = tmp_path / "m.pt", tmp_path / "t.rrd"
+    args = ["train", tiny_root, *FAST, "--epochs", "1", "-o", ck, "--rrd", rrd, "--watch-every", "1000"]
+    code, _, err = run_cli(*args)
+    assert code == 0, err
+    first = _iterations(rrd, "/train/loss/loss")
+    code, _, err = run_cli(
+        *args[:-6], "--epochs", "2", "-o", ck, "--rrd", rrd, "--resume", "--watch-every", "1000"
+    )
+    assert code == 0, err
+    both = _iterations(rrd, "/train/loss/loss")
+    assert both[: len(first)] == first and len(both) == 2 * len(first)
+    assert both == list(range(1, len(both) + 1))  # the resumed run goes on from where it stopped
+    assert not list(tmp_path.glob("*.part")) and not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+@pytest.mark.timeout(600)
+def test_train_streams_into_a_running_viewer(viewer, tiny_root, tmp_path):  # noqa: F811
+    p, url, received = viewer
+    port = url.rsplit(":", 1)[1].split("/")[0]
+    code, out, err = run_cli("train", tiny_root, *FAST, "--max-iters", "2", "-o", tmp_path / "m.pt",
+                             "--connect", port, "--watch-every", "1")  # fmt: skip
+    assert code == 0, err
+    assert f"streamed to the viewer at {url}" in out
+    stop(p)
+    assert {"/train/loss/loss", "/watch/0/objects/pred/boxes"} <= entities(received)
+
+
+def test_training_recording_refuses_what_it_cannot_do(tiny_root, tmp_path):
+    code, _, err = run_cli("train", tiny_root, "--model", "fcn", "--category", "objects", "-o", tmp_path / "f.pt",
+                           "--rrd", tmp_path / "f.rrd")  # fmt: skip
+    assert_one_line_error(code, err, 2, "for MAD-Net and Mask R-CNN")
+    code, _, err = run_cli("train", tiny_root, *FAST, "-o", tmp_path / "m.pt", "--rrd", tmp_path / "m.rrd",
+                           "--watch-every", "0")  # fmt: skip
+    assert_one_line_error(code, err, 2, "--watch-every must be at least 1")
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.timeout(300)
+def test_the_watched_images_ap_equals_pycocotools(tiny_root, trained):
+    ck = load_checkpoint(trained)
+    model = ck.model("cpu")
+    ws = watch_set(tiny_root, 3, ck.config.categories)
+    assert [im.id for im in ws.images] == [
+        im.id for im in watch_set(tiny_root, 3, ck.config.categories).images
+    ]
+    import torch
+
+    pt = watch_point(model, ck.config, ws, 7, torch.device("cpu"))
+    assert pt.iteration == 7 and set(pt.matches) == {(im.id, c) for im in ws.images for c in ws.categories}
+    from momaviz.watch import _outputs
+
+    outs = _outputs(model, ck.config, ws, torch.device("cpu"))
+    from momaviz.predict import to_results
+
+    for c in ws.categories:
+        dets = [r for im, o in zip(ws.images, outs, strict=True) for r in to_results(im.id, o[c.value])]
+        ref = run_engine(to_coco(list(ws.images), c), prepare_dets(dets, "bbox", Protocol.THESIS), c, "bbox",
+                         Protocol.THESIS, engine=Engine.PYCOCOTOOLS)  # fmt: skip
+        assert pt.class_ap[c] == pytest.approx(ref.ap50, abs=1e-9)
+    assert isinstance(pt.all_ap[Category.OBJECTS], float | None)
