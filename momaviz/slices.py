@@ -15,7 +15,6 @@ Computation only: ``slice_section`` returns the analysis document's ``slices`` b
 
 from __future__ import annotations
 
-import copy
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from enum import StrEnum
@@ -173,13 +172,14 @@ def slice_problem(
         value = _attribute(gt, sl.kind, parents)
         if value is None:
             return None
-        g = copy.deepcopy(gt)
-        inside = []
-        for a in g["annotations"]:
+        inside, anns = [], []
+        for a in gt["annotations"]:  # a shallow copy: only an outside annotation's area changes
             if sl.lo <= value(a) < sl.hi:
                 inside.append(a)
+                anns.append(a)
             else:
-                a["area"] = OUTSIDE
+                anns.append({**a, "area": OUTSIDE})
+        g = {**gt, "annotations": anns}
         dets, rng = list(entries), (0.0, 1e10)
     else:
         per = _objects_per_image(objects_gt or gt)
