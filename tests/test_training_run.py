@@ -39,12 +39,12 @@ def test_train_rrd_records_losses_and_the_watched_images(tiny_root, tmp_path):
     assert code == 0, err
     assert f"recording written to {rrd}" in out
     ents = entities(rrd)
-    assert {"/train/loss/loss", "/train/lr", "/watch/0/image", "/watch/0/info"} <= ents
+    assert {"/train/loss/loss", "/train/lr", "/watch/0/image", "/watch_info"} <= ents
     assert {"/watch/0/objects/pred/boxes", "/watch/0/objects/gt/boxes", "/watch_ap/objects/all"} <= ents
     n_val = len(load_split(tiny_root, Split.VAL_S1).images)
     assert ("/watch/1/image" in ents) == (n_val >= 2) and "/watch/2/image" not in ents
     assert _iterations(rrd, "/train/loss/loss") == [1, 2, 3, 4]  # every step
-    watched = _iterations(rrd, "/watch/0/info")
+    watched = _iterations(rrd, "/watch_info")
     assert watched[:2] == [2, 4] and set(watched) <= {2, 4}  # every 2, and the epoch's end once
     assert len(RrdReader(rrd).blueprints()) == 1
 
@@ -111,3 +111,14 @@ def test_the_watched_images_ap_equals_pycocotools(tiny_root, trained):
                          Protocol.THESIS, engine=Engine.PYCOCOTOOLS)  # fmt: skip
         assert pt.class_ap[c] == pytest.approx(ref.ap50, abs=1e-9)
     assert isinstance(pt.all_ap[Category.OBJECTS], float | None)
+
+
+@pytest.mark.timeout(600)
+def test_a_per_category_mask_rcnn_records_its_one_category(tiny_root, tmp_path):
+    rrd = tmp_path / "m.rrd"
+    code, _, err = run_cli("train", tiny_root, *FAST, "--model", "maskrcnn", "--category", "grasp_types",
+                           "--max-iters", "2", "-o", tmp_path / "m.pt", "--rrd", rrd, "--watch-every", "1")  # fmt: skip
+    assert code == 0, err
+    ents = entities(rrd)
+    assert {"/watch/0/grasp_types/pred/boxes", "/watch_ap/grasp_types/all"} <= ents
+    assert not any(e.startswith(("/watch/0/objects", "/watch_ap/objects")) for e in ents)

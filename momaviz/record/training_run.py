@@ -11,7 +11,7 @@ Entity tree::
     /watch_ap/<category>/<class|all>   box AP at IoU 0.5 over the watched images, per watch point
     /watch/<k>/image            the k-th watched image (static)
     /watch/<k>/<category>/gt|pred, /watch/<k>/fill/...   its layers per watch point (Frames)
-    /watch/<k>/info             its counts and AP per watch point
+    /watch_info                 every watched image's counts and AP per watch point (markdown)
 
 Scalars go to rerun's time-series views (not the static plot ``Grid`` of the other recordings):
 they grow as training runs and follow the timeline's cursor, which a static entity cannot."""
@@ -31,7 +31,7 @@ from .frames import IMAGE_DRAW_ORDER, Frames, read_image
 from .layout import ImageGrid, make_layer
 from .legend import legend_rows, legend_view, log_legend
 from .save import PANELS
-from .style import IMAGE, INFO, gt_path, log_contexts, pred_path
+from .style import IMAGE, gt_path, log_contexts, pred_path
 
 ITERATION = "iteration"
 EPOCH = "epoch"
@@ -40,6 +40,7 @@ LR = "train/lr"
 VAL_LOSS = "val/loss"
 WATCH = "watch"
 WATCH_AP = "watch_ap"
+WATCH_INFO = "watch_info"
 
 
 def watch_prefix(k: int) -> str:
@@ -84,11 +85,9 @@ def training_blueprint(categories: Sequence[Category], watched: int) -> rrb.Blue
                     )
                 )
         side = rrb.Vertical(
-            *(
-                rrb.TextDocumentView(origin=f"/{watch_prefix(k)}{INFO}", name=f"#{k + 1}")
-                for k in range(watched)
-            ),
+            rrb.TextDocumentView(origin=f"/{WATCH_INFO}", name="the watched images"),
             legend_view(legend_rows(EVAL_CODES)),
+            row_shares=[1, 2],
         )
         tabs.append(
             rrb.Horizontal(rrb.Grid(*views, grid_columns=watched), side, column_shares=[4, 1], name=c.value)
@@ -143,16 +142,19 @@ class TrainingRecording:
                     self.rec.log(f"{WATCH_AP}/{c.value}/{name}", rr.Scalars(v))
             if point.all_ap[c] is not None:
                 self.rec.log(f"{WATCH_AP}/{c.value}/all", rr.Scalars(point.all_ap[c]))
+        lines = [
+            f"At iteration **{point.iteration}** (TP / FP / FN by masks at score >= 0.5; box AP at IoU 0.5)",
+            "",
+        ]
         for k, (img, frames) in enumerate(zip(self.ws.images, self.frames, strict=True)):
-            lines = [f"**#{k + 1}** `{img.file_name}` at iteration {point.iteration}", ""]
+            lines.append(f"**#{k + 1}** `{img.file_name}`")
+            lines.append("")
             frames.fill_scale(point.iteration, fills.scale_for(img.width, img.height))
             for c in self.ws.categories:
                 m = point.matches[(img.id, c)]
                 tp, fp, fn = m.errors("segm")
                 ap = point.image_ap[(img.id, c)]
-                lines.append(
-                    f"- {c.value}: TP {tp} FP {fp} FN {fn}, box AP {'-' if ap is None else f'{ap:.3f}'}"
-                )
+                lines.append(f"- {c.value}: TP {tp} FP {fp} FN {fn}, AP {'-' if ap is None else f'{ap:.3f}'}")
                 for path, drawn in (
                     (gt_path(c), drawn_ground_truth(img, c, m)),
                     (pred_path(c), drawn_predictions(img, c, m)),
@@ -161,9 +163,10 @@ class TrainingRecording:
                         path, c, img.width, img.height, drawn, scale=WATCH_GRID.scale(img.width, img.height)
                     )
                     frames.layer(point.iteration, layer, fills.render(layer.fill))
-            frames.text(point.iteration, INFO, "\n".join(lines))
+            lines.append("")
             frames.next_frame()
             frames.flush()  # live: the viewer gets each point as it is made
+        self.rec.log(WATCH_INFO, rr.TextDocument("\n".join(lines), media_type=rr.MediaType.MARKDOWN))
 
 
 WATCH_GRID = ImageGrid(views=2 * 4, columns=4, shares=(4, 1))
