@@ -1,6 +1,6 @@
 """Translucent mask fills as one small PNG per image, category and side (ground truth or predictions).
 
-Rerun 0.41 draws no filled polygons, and a ``SegmentationImage`` holds one class per pixel (task
+Rerun (0.41 to 0.46) draws no filled polygons, and a ``SegmentationImage`` holds one class per pixel (task
 regions overlap on purpose; predictions overlap), so each instance is painted into an RGBA canvas
 at ``FILL_SCALE`` of the image's resolution: its fill translucent (where instances overlap the
 pixel is darker and mixes their class colours) and its outline opaque on top (two instances of one

@@ -1,4 +1,4 @@
-"""Plots drawn in one 2D view per grid (Rerun 0.41 has no x-y plot view, and one view per plot
+"""Plots drawn in one 2D view per grid (Rerun 0.41 to 0.46 has no x-y plot view, and one view per plot
 makes the blueprint heavy: about 3.5 KiB each): a ``Grid`` of cells, each a 0..100 square with a
 frame, grid lines, tick labels, a title and optionally a key (a row per curve: a stroke of its
 colour and a text, e.g. its AP), all in one static entity with the grid's legend (names and
