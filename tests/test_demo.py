@@ -62,6 +62,5 @@ def test_shrunken_demo_end_to_end(tmp_path):
     from momaviz.report.text import demo_text
 
     text = demo_text(r)
-    assert (
-        text.startswith(f"recording:   {cfg.recording}") and text.count("\nclass ") == 3
-    )  # one model's table
+    assert text.startswith(f"recording:   {cfg.recording}")  # where it went, first
+    assert "box AP, all classes" in text and text.count("  thesis MAD-Net") == 3 and "\nnext:" in text

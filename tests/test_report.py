@@ -188,3 +188,33 @@ def build_tables_for(paths):
     from momaviz.report import build_tables
 
     return build_tables(paths, reference="thesis")
+
+
+def test_terminal_tables_keep_whole_class_names_and_fit_100_columns(tiny_root, oracle_dir, tmp_path):
+    code, out, err = run_cli("eval", tiny_root, "--predictions", oracle_dir, "-o", tmp_path / "r.json")
+    assert code == 0, err
+    lines = out.splitlines()
+    table = lines[: next(i for i, ln in enumerate(lines) if ln.startswith("results written"))]
+    assert max(len(ln) for ln in table) <= 100, max(table, key=len)
+    for names in CLASSES.values():
+        for n in names:
+            assert any(ln.startswith(n + " ") for ln in table), n  # a row of its own, the whole name
+    assert "n/a: no ground truth" in out and "Average mAP" in table[3]
+
+
+def test_device_auto_picks_the_cpu_here(tiny_root, tmp_path):
+    import torch
+
+    from momaviz.errors import UsageError
+    from momaviz.models.config import resolve_device
+
+    assert resolve_device("auto") == ("cuda" if torch.cuda.is_available() else "cpu")
+    with pytest.raises(UsageError, match="not a device"):
+        resolve_device("gpu")
+    if not torch.cuda.is_available():
+        with pytest.raises(UsageError, match="no CUDA device"):
+            resolve_device("cuda")
+        code, out, err = run_cli("train", tiny_root, "--backbone", "resnet18", "--min-size", "64", "--max-size",
+                                 "96", "--workers", "0", "--max-iters", "1", "-o", tmp_path / "m.pt")  # fmt: skip
+        assert code == 0, err
+        assert "on cpu)" in out

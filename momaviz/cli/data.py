@@ -76,6 +76,11 @@ def synth(out: Path, splits: tuple[str, ...], overwrite: bool, **kw: Any) -> Non
     """Generate a MOMA-format synthetic dataset.
 
     Five splits (Table 3.4), three annotation categories, COCO + YOLO + manifest.
+
+    \b
+    Examples:
+      momaviz synth data --preset mini               # 320 images, seconds
+      momaviz synth data --preset full --workers 2   # the thesis's 20K images
     """
     from ..synth.generate import Preset, SynthConfig, synthesize, total_images
 
@@ -130,6 +135,11 @@ def view(
 
     Open it with: rerun FILE.rrd. With --check, exit 1 when check finds errors (the recording is
     written all the same).
+
+    \b
+    Examples:
+      momaviz view data --split val-s1 --limit 50 --check -o recordings/val-s1.rrd
+      momaviz view data --connect                    # into a running viewer (rerun)
     """
     from ..pipelines import run_view
 

@@ -75,7 +75,15 @@ from .options import (
 def train_cmd(root: Path, output: Path, category: str | None, weights: Path | None, recipe: str,
               resume: bool, fcn_size: int, rrd: Path | None, connect: str | None, spawn: bool,
               watch_images: int, watch_every: int, rrd_tab: str | None, **settings: Any) -> None:  # fmt: skip
-    """Train MAD-Net or a per-category Mask R-CNN (with --rrd / --connect: a live recording)."""
+    """Train MAD-Net or a per-category Mask R-CNN (with --rrd / --connect: a live recording).
+
+    \b
+    Examples:
+      momaviz train data -o madnet.pt --rrd recordings/train.rrd
+      momaviz train data --recipe thesis --weights coco.pth -o thesis.pt
+      momaviz train data --model maskrcnn --category grasp_types -o mrcnn-gt.pt
+      torchrun --nproc_per_node 2 -m momaviz train data -o madnet.pt
+    """
     from ..pipelines.train import TrainJob, run_train
 
     ctx = click.get_current_context()

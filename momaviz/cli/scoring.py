@@ -95,6 +95,12 @@ def eval_cmd(
     """Score predictions with the thesis protocol.
 
     From COCO results files (--predictions) or a checkpoint (--checkpoint); writes a results file.
+
+    \b
+    Examples:
+      momaviz eval data --checkpoint madnet.pt --name MAD-Net --rrd recordings/madnet.rrd
+      momaviz eval data --predictions preds/yolact --name YOLACT --bootstrap 1000
+      momaviz eval data --predictions runs/ --class-names data.yaml --rrd-order worst --rrd w.rrd
     """
     from ..pipelines import EvalJob, run_eval
     from ..report import results_text
@@ -110,6 +116,8 @@ def eval_cmd(
     with Bars() as bars:
         r = run_eval(job, bars)
     click.echo(results_text(r.doc))
+    if job.checkpoint:
+        click.echo(f"\npredicted on {job.device} (--device auto: cuda where there is one)")
     click.echo(f"\nresults written to {r.output}")
     if r.predictions_dir is not None:
         click.echo(f"predictions kept in {r.predictions_dir}  (for analyze --predictions)")
@@ -173,8 +181,7 @@ def compare(
     )  # fmt: skip
     with Bars() as bars:
         r = run_compare(job, bars)
-    for doc in r.docs:
-        click.echo(results_text(doc))
+    click.echo("\n\n".join(results_text(doc) for doc in r.docs))
     click.echo(f"\nlogged {r.images} images; {recorded(r.recording)}")
 
 
@@ -257,9 +264,14 @@ def tables(
 def analyze_cmd(
     root: Path, splits: tuple[str, ...], rrd: Path | None, connect: str | None, spawn: bool, **kw: Any
 ) -> None:
-    """Why a model fails, and its grasp menu.
+    """Why a model fails, where, and its grasp menu.
 
-    Error breakdown (TIDE), twin instances, confusion matrices and the grasp menu.
+    Error breakdown (TIDE), twin instances, confusion matrices, AP by slice and the grasp menu.
+
+    \b
+    Examples:
+      momaviz analyze data --predictions preds/madnet -o analysis.json --rrd recordings/a.rrd
+      momaviz analyze data --checkpoint madnet.pt -o a.json --bootstrap 200 --rrd a.rrd --rrd-slice part_area:"< 16"
     """
     from ..pipelines import AnalysisJob, run_analysis
 

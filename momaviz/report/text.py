@@ -69,6 +69,8 @@ def results_text(doc: ResultsDoc) -> str:
             f"{' ' + ne.iou_type if ne.iou_type else ''}"
             f"{' ' + ne.class_name if isinstance(ne.class_name, str) else ''} ({ne.reason})"
         )
+    if len(lines) > 1:
+        lines.append("\nn/a: no ground truth of that class there (not 0); -: not evaluated")
     lines += semantic_lines(doc)
     lines += warnings_lines(doc)
     return "\n".join(lines)
@@ -181,20 +183,47 @@ def training_text(meta: dict, checkpoint: object) -> str:
             f"epoch {h['epoch']}: {h['iterations']} iterations, train loss {h['train_loss']:.4f}{val}"
         )
     lines.append(
-        f"checkpoint written to {checkpoint} ({meta['iterations']} iterations, {meta['train_seconds']:.0f} s)"
+        f"checkpoint written to {checkpoint} ({meta['iterations']} iterations, {meta['train_seconds']:.0f} s"
+        f" on {meta.get('device', 'cpu')})"
     )
     return "\n".join(lines)
 
 
+def demo_headline(doc: ResultsDoc) -> list[str]:
+    """The demo's headline: per category, box AP "all" per split with its 95% interval (where the
+    results hold one), and the thesis's MAD-Net beside (Tables 4.1-4.6, as printed)."""
+    from .thesis import thesis_reference
+
+    ref = {
+        (t["category"], t["iou_type"]): t["models"].get("MAD-Net", {})
+        for t in thesis_reference()["per_class"]
+    }
+    sets = list(doc.splits)
+    lines = [f"{'box AP, all classes':<19}" + "".join(f"{Split(s).display:>19}" for s in sets)]
+    for c in CATEGORIES:
+        cells, thesis = [], []
+        for s in sets:
+            r = doc.block(Split(s), c, "bbox") if doc.splits[s].of(c) else None
+            if r is None:
+                cells.append(f"{'-':>19}")
+            else:
+                ci = r.all_ci95 if isinstance(r.all_ci95, list) else None
+                cells.append(f"{_f3(r.all) + (f' [{ci[0]:.2f}, {ci[1]:.2f}]' if ci else ''):>19}")
+            v = ref.get((c.value, "bbox"), {}).get(Split(s).display, {}).get("all")
+            thesis.append(f"{_f3(v):>19}")
+        lines.append(f"{c.value:<19}" + "".join(cells))
+        lines.append(f"{'  thesis MAD-Net':<19}" + "".join(thesis))
+    return lines
+
+
 def demo_text(r: dict) -> str:
-    """``momaviz demo``'s summary: where everything went and how long it took, then the first
-    model's AP table (the others and the thesis's rows are in the tables file), then what to do
-    next."""
+    """``momaviz demo``'s summary: where everything went and how long it took, the headline AP
+    (``demo_headline``: the first model's, the thesis's beside), then what to do next."""
     o = r["outputs"]
     docs = list(r["results"].values())
     parts = [
         f"recording:   {o['recording']}  (open it with: .venv/bin/rerun {o['recording']})",
-        f"tables:      {o['tables']}  (Tables 4.1-4.9, the thesis's rows beside)",
+        f"tables:      {o['tables']}  (Tables 4.1-4.9, every class, the thesis's rows beside)",
         "results:     " + ", ".join(str(p) for p in o["results"]),
         "checkpoints: " + ", ".join(str(p) for p in o["checkpoints"]),
         f"dataset:     {o['dataset']}",
@@ -202,8 +231,17 @@ def demo_text(r: dict) -> str:
         "",
     ]
     if docs:
-        parts.append(results_text(docs[0]))
-    parts += ["", f"next: momaviz analyze {o['dataset']} --checkpoint {o['checkpoints'][0]} -o analysis.json"]
+        parts.append(f"{docs[0].model.name} (95% intervals over images; the thesis trained 12 h on a GPU):")
+        parts += demo_headline(docs[0])
+    ck = o["checkpoints"][0] if o["checkpoints"] else "CKPT"
+    parts += [
+        "",
+        "next:",
+        f"  momaviz analyze {o['dataset']} --checkpoint {ck} -o analysis.json --rrd recordings/analysis.rrd",
+        "  your own data:   momaviz import coco mine --split test-i annotations.json images/",
+        f"                   momaviz eval mine --checkpoint {ck} --split test-i --rrd recordings/mine.rrd",
+        "  your own model:  momaviz eval DATA --predictions PRED_DIR --name NAME  (see the README)",
+    ]
     return "\n".join(parts)
 
 
