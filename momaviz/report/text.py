@@ -199,18 +199,18 @@ def demo_headline(doc: ResultsDoc) -> list[str]:
         for t in thesis_reference()["per_class"]
     }
     sets = list(doc.splits)
-    lines = [f"{'box AP, all classes':<19}" + "".join(f"{Split(s).display:>19}" for s in sets)]
+    lines = [f"{'box AP, all classes':<19}" + "".join(f"{Split(s).display:>20}" for s in sets)]
     for c in CATEGORIES:
         cells, thesis = [], []
         for s in sets:
             r = doc.block(Split(s), c, "bbox") if doc.splits[s].of(c) else None
             if r is None:
-                cells.append(f"{'-':>19}")
+                cells.append(f"{'-':>20}")
             else:
                 ci = r.all_ci95 if isinstance(r.all_ci95, list) else None
-                cells.append(f"{_f3(r.all) + (f' [{ci[0]:.2f}, {ci[1]:.2f}]' if ci else ''):>19}")
+                cells.append(f"{_f3(r.all) + (f' [{ci[0]:.2f}, {ci[1]:.2f}]' if ci else ''):>20}")
             v = ref.get((c.value, "bbox"), {}).get(Split(s).display, {}).get("all")
-            thesis.append(f"{_f3(v):>19}")
+            thesis.append(f"{_f3(v):>20}")
         lines.append(f"{c.value:<19}" + "".join(cells))
         lines.append(f"{'  thesis MAD-Net':<19}" + "".join(thesis))
     return lines
