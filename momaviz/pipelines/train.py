@@ -112,11 +112,8 @@ class _Watcher:
     ``every`` iterations and at each epoch's end."""
 
     def __init__(self, recording: Any, ws: Any, cfg: Any, every: int) -> None:
-        import torch
-
         self.recording, self.ws, self.cfg, self.every = recording, ws, cfg, every
-        self.device = torch.device("cpu")
-        self.last = -1
+        self.last = -1  # the iteration last drawn (an epoch's end can fall on a --watch-every one)
 
     def _watch(self, iteration: int, epoch: int, model: Any) -> None:
         from ..watch import watch_point
