@@ -184,6 +184,26 @@ class BootstrapInfo(msgspec.Struct):
     over: str
 
 
+class PredictTiming(msgspec.Struct):
+    """``eval --checkpoint``'s prediction: images, checkpoints, wall seconds, images per second,
+    the device it ran on (``--device auto`` resolved), batch size and input sizes."""
+
+    images: int
+    checkpoints: int
+    seconds: float
+    images_per_second: float | None
+    device: str
+    batch_size: int
+    min_size: int | None = None
+    max_size: int | None = None
+
+
+class Timing(msgspec.Struct):
+    """Wall times of this run, apart from the scores (the same command writes the same scores)."""
+
+    predict: PredictTiming | UnsetType = UNSET
+
+
 class ResultsDoc(msgspec.Struct):
     schema_version: int
     model: ModelInfo
@@ -193,7 +213,7 @@ class ResultsDoc(msgspec.Struct):
     not_evaluated: list[NotEvaluated]
     summary: dict[str, dict[str, SummaryEntry]] = msgspec.field(default_factory=dict)
     warnings: list[InputWarning] | UnsetType = UNSET
-    timing: dict[str, Any] | UnsetType = UNSET  # wall times and memory of this run (not scores)
+    timing: Timing | UnsetType = UNSET  # wall times of this run (not scores)
     bootstrap: BootstrapInfo | UnsetType = UNSET
     # with eval --semantic: split -> category -> per-image mIoU variants and pixel accuracy (semantic.py)
     semantic: dict[str, dict[str, dict[str, int | float]]] | UnsetType = UNSET

@@ -16,7 +16,7 @@ from ..predictions import GroundTruthHeads, Predictions, load_predictions, write
 from ..progress import Stage, silent
 from ..protocol import Order, Protocol
 from ..report import build_tables, results_markdown
-from ..results import ResultsDoc, write_results_file
+from ..results import PredictTiming, ResultsDoc, Timing, write_results_file
 from ..taxonomy import CATEGORIES, EVAL_SPLITS, Category, Split
 from .common import _checkpoints, _default_name, _limit, _one_source, model_classes
 from .predict import ModelSource, predict
@@ -218,7 +218,7 @@ def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
     if fcn is not None:
         return run_fcn_eval(job, fcn, stage)
     model: dict = {}
-    timing: dict | None = None
+    timing: Timing | None = None
     if job.checkpoint:
         t0 = time.perf_counter()
         preds, model = predict(root, job.source(), job.splits, job.protocol.predict_threshold, 0, stage)
@@ -226,10 +226,9 @@ def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
         first = preds.categories()[0] if preds.categories() else CATEGORIES[0]
         n = sum(len(heads.get(s, first).image_ids) for s in job.splits)
         cfg = (model.get("parts") or [model])[0].get("config", {})
-        timing = {"predict": {"images": n, "checkpoints": len(job.checkpoint), "seconds": round(secs, 3),
-                              "images_per_second": round(n / secs, 3) if secs > 0 else None,
-                              "device": job.device, "batch_size": job.batch_size,
-                              "min_size": cfg.get("min_size"), "max_size": cfg.get("max_size")}}  # fmt: skip
+        timing = Timing(PredictTiming(n, len(job.checkpoint), round(secs, 3),
+                                      round(n / secs, 3) if secs > 0 else None, job.device, job.batch_size,
+                                      cfg.get("min_size"), cfg.get("max_size")))  # fmt: skip
         categories = job.categories or preds.categories() or CATEGORIES
     else:
         categories = job.categories or CATEGORIES

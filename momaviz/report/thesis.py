@@ -128,8 +128,8 @@ def _inference_ips(doc: Any) -> float | None:
     """Images/s of the run's ``eval --checkpoint`` (its timing block), if it predicted."""
     from msgspec import UNSET
 
-    timing = {} if doc.timing is UNSET else doc.timing
-    ips = (timing.get("predict") or {}).get("images_per_second")
+    predict = UNSET if doc.timing is UNSET else doc.timing.predict
+    ips = None if predict is UNSET else predict.images_per_second
     return round(float(ips), 1) if ips is not None else None
 
 
