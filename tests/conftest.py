@@ -114,3 +114,17 @@ def press_ctrl_c(p, timeout: float = 60) -> tuple[bytes, float]:
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
             p.wait()
+
+
+def info_texts(rrd: Path) -> dict[int, str]:
+    """A recording's per-image panel (``/info``) by frame: the viewer opens on the largest."""
+    from rerun.chunk import RrdReader
+
+    texts: dict[int, str] = {}
+    for ch in RrdReader(rrd).stream().filter(content="/info").to_chunks():
+        rb = ch.to_record_batch()
+        for t, doc in zip(
+            rb.column("image").to_pylist(), rb.column("TextDocument:text").to_pylist(), strict=True
+        ):
+            texts[t] = doc[0] if isinstance(doc, list) else doc
+    return texts

@@ -5,6 +5,8 @@ from rerun.chunk import RrdReader
 from momaviz.demo import DemoConfig, run_demo
 from momaviz.results import load_results_file
 
+from .conftest import info_texts
+
 
 def test_shrunken_demo_end_to_end(tmp_path):
     cfg = DemoConfig(
@@ -47,13 +49,7 @@ def test_shrunken_demo_end_to_end(tmp_path):
     assert r["seconds"]["total"] > 0
     json.dumps({k: str(v) for k, v in r["outputs"].items()})
     # the viewer opens on the last frame: the demo puts Val-S1's first image there, not its worst
-    texts = {}
-    for ch in RrdReader(cfg.recording).stream().filter(content="/info").to_chunks():
-        rb = ch.to_record_batch()
-        for t, doc in zip(
-            rb.column("image").to_pylist(), rb.column("TextDocument:text").to_pylist(), strict=True
-        ):
-            texts[t] = doc[0] if isinstance(doc, list) else doc
+    texts = info_texts(cfg.recording)
     from momaviz.dataset import load_split
     from momaviz.taxonomy import Split
 

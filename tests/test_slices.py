@@ -311,12 +311,11 @@ def test_analyze_bootstrap_gives_each_slice_an_interval_around_its_ap(tiny_root,
 
 
 def test_the_analysis_recording_shows_a_chosen_slices_images_first(tiny_root, oracle_dir, tmp_path):
-    from rerun.chunk import RrdReader
 
     from momaviz.dataset import load_split
     from momaviz.slices import find_slice, slice_images
 
-    from .conftest import assert_one_line_error, run_cli
+    from .conftest import assert_one_line_error, info_texts, run_cli
 
     data = load_split(tiny_root, Split.VAL_S1)
     sl = find_slice("crowding:1-2")
@@ -329,13 +328,7 @@ def test_the_analysis_recording_shows_a_chosen_slices_images_first(tiny_root, or
                            "-o", tmp_path / "a.json", "--rrd", rrd, "--rrd-limit", "3",
                            "--rrd-slice", "crowding:1-2")  # fmt: skip
     assert code == 0, err
-    texts = {}
-    for ch in RrdReader(rrd).stream().filter(content="/info").to_chunks():
-        rb = ch.to_record_batch()
-        for t, doc in zip(
-            rb.column("image").to_pylist(), rb.column("TextDocument:text").to_pylist(), strict=True
-        ):
-            texts[t] = doc[0] if isinstance(doc, list) else doc
+    texts = info_texts(rrd)
     order = [int(re.search(r"\(id (\d+),", texts[t]).group(1)) for t in sorted(texts, reverse=True)]
     assert (
         order == (want + [i.id for i in data.images if i.id not in want])[: len(order)]
