@@ -206,9 +206,15 @@ def _keep_dead(rec: rr.RecordingStream) -> None:
     """A stream whose file writer or viewer died stays referenced for the process's life: dropped,
     rerun's sweep of orphaned streams (run from any later stream's ``__del__``, at any garbage
     collection) waits on the dead sink for ever (seen: a test process stuck in
-    ``RecordingStream.__del__`` inside numpy, minutes after a full-disk test). Its at-exit flush
-    would wait too: unregistered."""
+    ``RecordingStream.__del__`` inside numpy, minutes after a full-disk test). A module's list is
+    not enough: the interpreter's shutdown clears module globals, and the stream's ``__del__`` then
+    hung the process at exit (seen: the whole suite passed, then never ended); so one reference is
+    leaked outright (the process's end frees the memory). Its at-exit flush would wait too:
+    unregistered."""
+    import ctypes
+
     rr.unregister_shutdown()
+    ctypes.pythonapi.Py_IncRef(ctypes.py_object(rec))
     _DEAD.append(rec)
 
 
