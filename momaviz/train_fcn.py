@@ -57,9 +57,11 @@ def train_fcn(
     weights: str | Path | None = None,
     device: str = "cpu",
     progress: Callable[[int, int, dict[str, float]], None] | None = None,
+    observer: Any = None,
 ) -> dict[str, Any]:
     """Train on Train-S (Val-S1 loss after each epoch where present); writes ``out`` after every
-    epoch and returns its metadata."""
+    epoch and returns its metadata. ``observer`` (a ``train.TrainObserver``) sees every step and
+    every epoch's end (the training recording)."""
     root = Path(root)
     torch.manual_seed(seed)
     train = load_split(root, Split.TRAIN_S)
@@ -90,6 +92,8 @@ def train_fcn(
             run, n = run + float(loss.detach()), n + 1
             if progress:
                 progress(it, total, {"loss": float(loss.detach())})
+            if observer is not None:
+                observer.step(it, epoch, {"loss": float(loss.detach())}, lr, model)
         if n == 0:
             break
         entry: dict[str, Any] = {"epoch": epoch + 1, "iterations": it, "train_loss": run / n}
@@ -100,6 +104,8 @@ def train_fcn(
                         for i in range(0, len(val.images), batch_size)]  # fmt: skip
             entry["val_s1_loss"] = float(np.mean(vals))
         history.append(entry)
+        if observer is not None:
+            observer.epoch_end(entry, model)
         meta = _meta(cfg, epochs, batch_size, lr, seed, weights, it, time.perf_counter() - t0, history)
         save_fcn(out, model, cfg, meta)
         if it >= total:

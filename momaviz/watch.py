@@ -110,3 +110,38 @@ def watch_point(
             matches[(img.id, c)] = match_one(img, c, kept)
             image_ap[(img.id, c)] = _ap([img], results[c][img.id], c)[1] if img.of(c) else None
     return WatchPoint(iteration, matches, class_ap, all_ap, image_ap)
+
+
+@dataclass(frozen=True, eq=False)
+class FcnWatchPoint:
+    """A ResNet-34 FCN at ``iteration`` on the watched images: each image's (C, H, W) bool maps and
+    its scores (``semantic.image_scores``: Eq. 3.5 and the variants), and their mean Eq. 3.5."""
+
+    iteration: int
+    maps: tuple[np.ndarray, ...]
+    scores: tuple[dict[str, float], ...]
+    mean_eq35: float
+
+
+def fcn_ground_truth(ws: WatchSet, category: Category) -> tuple[np.ndarray, ...]:
+    """The watched images' ground-truth maps (``semantic.instance_maps``), computed once."""
+    from .semantic import instance_maps
+
+    return tuple(instance_maps(img.of(category), category, img.height, img.width) for img in ws.images)
+
+
+def fcn_watch_point(
+    model: torch.nn.Module, cfg: object, ws: WatchSet, gt: tuple[np.ndarray, ...], iteration: int, device: str
+) -> FcnWatchPoint:
+    """The FCN's maps of the watched images (eval mode, then back) and their scores against ``gt``."""
+    from .semantic import image_scores
+    from .train_fcn import fcn_maps
+
+    was_training = model.training
+    model.eval()
+    try:
+        maps = tuple(fcn_maps(model, cfg, rgb, device) for rgb in ws.rgb)  # type: ignore[arg-type]
+    finally:
+        model.train(was_training)
+    scores = tuple(image_scores(m, g) for m, g in zip(maps, gt, strict=True))
+    return FcnWatchPoint(iteration, maps, scores, float(np.mean([s["eq35"] for s in scores])))

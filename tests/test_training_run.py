@@ -17,6 +17,7 @@ from momaviz.taxonomy import Category, Split
 from momaviz.watch import watch_point, watch_set
 
 from .conftest import TINY_TRAIN, assert_one_line_error, run_cli
+from .test_record import _blueprint_text, _column
 from .test_record_save import entities, stop, viewer  # noqa: F401  (the stand-in viewer fixture)
 
 FAST = [*TINY_TRAIN, "--optimizer", "adamw", "--lr", "3e-3"]
@@ -79,13 +80,37 @@ def test_train_streams_into_a_running_viewer(viewer, tiny_root, tmp_path):  # no
 
 
 def test_training_recording_refuses_what_it_cannot_do(tiny_root, tmp_path):
-    code, _, err = run_cli("train", tiny_root, "--model", "fcn", "--category", "objects", "-o", tmp_path / "f.pt",
-                           "--rrd", tmp_path / "f.rrd")  # fmt: skip
-    assert_one_line_error(code, err, 2, "for MAD-Net and Mask R-CNN")
     code, _, err = run_cli("train", tiny_root, *FAST, "-o", tmp_path / "m.pt", "--rrd", tmp_path / "m.rrd",
                            "--watch-every", "0")  # fmt: skip
     assert_one_line_error(code, err, 2, "--watch-every must be at least 1")
     assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.timeout(600)
+def test_the_fcn_records_its_maps_of_the_watched_images(tiny_root, tmp_path):
+    rrd = tmp_path / "f.rrd"
+    code, out, err = run_cli("train", tiny_root, "--model", "fcn", "--category", "grasp_types", "--fcn-size", "64",
+                             "--max-iters", "3", "--batch-size", "2", "-o", tmp_path / "f.pt", "--rrd", rrd,
+                             "--watch-every", "1")  # fmt: skip
+    assert code == 0, err
+    assert f"recording written to {rrd}" in out
+    ents = entities(rrd)
+    assert {
+        "/watch/0/fill/maps/gt",
+        "/watch/0/fill/maps/pred",
+        "/watch_miou/grasp_types/mean",
+        "/watch_info",
+    } <= ents
+    assert _iterations(rrd, "/train/loss/loss") == [1, 2, 3]
+    assert _iterations(rrd, "/watch/0/fill/maps/pred") == [1, 2, 3]
+    static = [ch for ch in RrdReader(rrd).stream().filter(content="/watch/0/fill/maps/gt").to_chunks()]
+    assert static and all("iteration" not in ch.to_record_batch().schema.names for ch in static)
+    legend = _column(rrd, "/legend", "Points2D:labels")[0]
+    assert "precision_disk" in legend and not any("(TP)" in n for n in legend)  # maps: no match codes
+    bp = _blueprint_text(rrd)
+    assert (
+        "grasp_types: mIoU (Eq. 3.5) of the watched images" in bp and "learning rate (constant 0.001)" in bp
+    )
 
 
 @pytest.mark.timeout(300)

@@ -42,8 +42,6 @@ class TrainJob:
     def __post_init__(self) -> None:
         if self.rrd is not None:
             self.rrd = Destination.of(self.rrd)
-            if self.settings.get("kind") == "fcn":
-                raise UsageError("--rrd / --connect: the training recording is for MAD-Net and Mask R-CNN")
             if self.watch_every < 1:
                 raise UsageError(f"--watch-every must be at least 1, got {self.watch_every}")
             if self.watch_images < 1:
@@ -98,7 +96,15 @@ def run_train(job: TrainJob, stage: Stage = silent) -> TrainOutcome:
         return train(job.root, cfg, opts, job.output, resume=job.resume, weights=job.weights,
                      progress=_progress(stage, "train", job.rank0), recipe=recipe, observer=observer)  # fmt: skip
 
-    meta = run() if job.rrd is None or not job.rank0 else _recorded(job, cfg, run)
+    if job.rrd is None or not job.rank0:
+        meta = run()
+    else:
+        from ..record.training_run import TrainingRecording, training_blueprint
+        from ..watch import watch_set
+
+        ws = watch_set(Path(job.root), job.watch_images, cfg.categories)
+        meta = _recorded(job, run, training_blueprint(cfg.categories, len(ws.images)),
+                         lambda rec: _Watcher(TrainingRecording(rec, ws), ws, cfg, job.watch_every))  # fmt: skip
     if not job.rank0:
         return TrainOutcome(meta, job.output, "")
     if opts.minutes and meta["stopped_by"] == "epochs":
@@ -107,7 +113,7 @@ def run_train(job: TrainJob, stage: Stage = silent) -> TrainOutcome:
     return TrainOutcome(meta, job.output, training_text(meta, job.output), notes)
 
 
-class _Watcher:
+class _Watcher:  # (TrainObserver)
     """The ``TrainObserver`` of a recorded run: every step's losses, and the watched images every
     ``every`` iterations and at each epoch's end."""
 
@@ -116,12 +122,15 @@ class _Watcher:
         self.last = -1  # the iteration last drawn (an epoch's end can fall on a --watch-every one)
 
     def _watch(self, iteration: int, epoch: int, model: Any) -> None:
-        from ..watch import watch_point
-
         if iteration == self.last:
             return
         self.last = iteration
-        device = next(model.parameters()).device
+        self.draw(iteration, epoch, model, next(model.parameters()).device)
+
+    def draw(self, iteration: int, epoch: int, model: Any, device: Any) -> None:
+        """The watched images at ``iteration``: the instance models' detections, matched."""
+        from ..watch import watch_point
+
         self.recording.watch(watch_point(model, self.cfg, self.ws, iteration, device), epoch)
 
     def step(self, iteration: int, epoch: int, losses: dict[str, float], lr: float, model: Any) -> None:
@@ -135,17 +144,15 @@ class _Watcher:
         self._watch(it, epoch, model)
 
 
-def _recorded(job: TrainJob, cfg: Any, run: Any) -> dict[str, Any]:
-    """Train with the training recording going to ``job.rrd``. With ``--resume`` into an existing
-    file the new part is recorded beside it and merged into it (``rerun rrd merge``): the timeline
-    goes on from the iteration the run stopped at. Ctrl+C keeps what was recorded."""
+def _recorded(job: TrainJob, run: Any, bp: Any, start: Any) -> dict[str, Any]:
+    """Train (``run(observer)``) with the training recording going to ``job.rrd``, laid out by
+    ``bp``; ``start(rec)`` makes the run's observer on the recording stream. With ``--resume`` into an
+    existing file the new part is recorded beside it and merged into it (``rerun rrd merge``): the
+    timeline goes on from the iteration the run stopped at. Ctrl+C keeps what was recorded."""
     from ..record.save import new_recording, save
-    from ..record.training_run import TrainingRecording, training_blueprint
-    from ..watch import watch_set
 
     dest = job.rrd
     assert dest is not None
-    ws = watch_set(Path(job.root), job.watch_images, cfg.categories)
     rec = new_recording("training", f"{Path(job.root).resolve()}|{Path(job.output).resolve()}")
     merge_into = dest.path if job.resume and dest.path is not None and dest.path.is_file() else None
     if merge_into is not None:
@@ -155,18 +162,32 @@ def _recorded(job: TrainJob, cfg: Any, run: Any) -> dict[str, Any]:
 
     def fill(rec: Any, _frames: Any) -> None:
         nonlocal meta, stopped
-        watcher = _Watcher(TrainingRecording(rec, ws), ws, cfg, job.watch_every)
         try:
-            meta = run(watcher)
+            meta = run(start(rec))
         except (Interrupted, OutputError, UsageError) as e:  # the recording keeps what it has
             stopped = e
 
-    save(dest, rec, training_blueprint(cfg.categories, len(ws.images)), fill, job.rrd_tab)
+    save(dest, rec, bp, fill, job.rrd_tab)
     if merge_into is not None and dest.path is not None:
         merge_recordings(merge_into, dest.path)
     if stopped is not None:
         raise stopped
     return meta
+
+
+class _FcnWatcher(_Watcher):
+    """The FCN's observer: its maps of the watched images, scored against their ground truth."""
+
+    def __init__(self, recording: Any, ws: Any, cfg: Any, every: int, gt: Any) -> None:
+        super().__init__(recording, ws, cfg, every)
+        self.gt = gt
+
+    def draw(self, iteration: int, epoch: int, model: Any, device: Any) -> None:
+        from ..watch import fcn_watch_point
+
+        self.recording.watch_maps(
+            fcn_watch_point(model, self.cfg, self.ws, self.gt, iteration, str(device)), epoch
+        )
 
 
 def merge_recordings(into: Path, part: Path) -> None:
@@ -196,7 +217,22 @@ def _train_fcn(job: TrainJob, stage: Stage) -> TrainOutcome:
     s = job.settings
     from ..models.config import resolve_device
 
-    meta = train_fcn(job.root, cfg, job.output, s["epochs"], s["batch_size"], s["lr"], s["seed"], s["max_iters"],
-                     job.weights, resolve_device(s["device"]), _progress(stage, "train fcn", True))  # fmt: skip
+    device = resolve_device(s["device"])
+
+    def run(observer: Any = None) -> dict[str, Any]:
+        return train_fcn(job.root, cfg, job.output, s["epochs"], s["batch_size"], s["lr"], s["seed"], s["max_iters"],
+                         job.weights, device, _progress(stage, "train fcn", True), observer)  # fmt: skip
+
+    if job.rrd is None:
+        meta = run()
+    else:
+        from ..record.training_run import FcnTrainingRecording, fcn_training_blueprint
+        from ..watch import fcn_ground_truth, watch_set
+
+        ws = watch_set(Path(job.root), job.watch_images, (cfg.category,))
+        gt = fcn_ground_truth(ws, cfg.category)
+        bp = fcn_training_blueprint(cfg.category, len(ws.images), s["lr"])
+        meta = _recorded(job, run, bp, lambda rec: _FcnWatcher(FcnTrainingRecording(rec, ws, cfg.category, gt),
+                                                              ws, cfg, job.watch_every, gt))  # fmt: skip
     notes = [f"note: {d}" for d in meta["departures"]]
     return TrainOutcome(meta, job.output, fcn_training_text(meta, cfg, job.output), notes)
