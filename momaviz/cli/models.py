@@ -64,7 +64,11 @@ from .options import (
 )
 @click.option("--resume", is_flag=True, help="Continue from the checkpoint at -o (and its --rrd recording).")
 @click.option("-o", "--output", type=PathType, required=True, help="Checkpoint to write.")
-@click.option("--rrd", type=PathType, help="Also record the run: losses, and the watched images' detections (the FCN: maps).")
+@click.option(
+    "--rrd",
+    type=PathType,
+    help="Also record the run: losses, and the watched images' detections (the FCN: maps).",
+)
 @stream_options
 @click.option("--watch-images", type=int, default=WATCH_IMAGES, show_default=True,
               help="With --rrd / --connect: Val-S1 images drawn as the model learns.")  # fmt: skip
