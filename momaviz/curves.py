@@ -6,10 +6,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+
+from msgspec import UNSET
 
 from .errors import CheckpointError, MomavizError
 from .results import ResultsDoc, load_results_file
+from .training_meta import EpochRecord, meta_from
 
 
 class CurvesError(MomavizError):
@@ -33,14 +35,13 @@ class LossCurve:
             )
 
 
-def curve_from_history(name: str, history: Sequence[dict[str, Any]]) -> LossCurve:
-    """A ``LossCurve`` from a checkpoint's ``loss_history`` (dicts with epoch, train_loss, val_s1_loss)."""
-    rows = [h for h in history if "epoch" in h and "train_loss" in h]
+def curve_from_history(name: str, history: Sequence[EpochRecord]) -> LossCurve:
+    """A ``LossCurve`` from a checkpoint's ``loss_history``."""
     return LossCurve(
         name,
-        tuple(int(h["epoch"]) for h in rows),
-        tuple(float(h["train_loss"]) for h in rows),
-        tuple(None if h.get("val_s1_loss") is None else float(h["val_s1_loss"]) for h in rows),
+        tuple(h.epoch for h in history),
+        tuple(h.train_loss for h in history),
+        tuple(h.val_s1_loss for h in history),
     )
 
 
@@ -54,9 +55,8 @@ def curves_from_doc(doc: ResultsDoc) -> list[LossCurve]:
         found = [(m.name, m.training)]
     out = []
     for name, training in found:
-        history = training.get("loss_history") if isinstance(training, dict) else None
-        if history:
-            out.append(curve_from_history(name, history))
+        if training is not UNSET and training.loss_history:
+            out.append(curve_from_history(name, training.loss_history))
     return out
 
 
@@ -76,7 +76,8 @@ def curves_from_file(path: str | Path) -> list[LossCurve]:
             raise CheckpointError(
                 f"{path}: not a momaviz checkpoint (a torchvision one keeps no loss history)"
             )
-        curves = [curve_from_history(path.stem, meta.get("loss_history") or [])]
+        history = meta_from(meta, str(path)).loss_history
+        curves = [curve_from_history(path.stem, history)]
         curves = [c for c in curves if c.epochs]
     if not curves:
         raise CurvesError(f"{path}: no loss history in this file (trained for less than one epoch?)")

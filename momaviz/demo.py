@@ -93,7 +93,7 @@ def run_demo(cfg: DemoConfig, stage: Stage = silent) -> dict:
                 f"maskrcnn-{c.value}",
                 ModelConfig(kind="maskrcnn", category=c, **cfg.model),
                 None,
-                meta["iterations"],
+                meta.iterations,
             )
             models.append(("Mask R-CNN (demo)", ckc))
     results: dict[str, dict] = {}

@@ -6,6 +6,7 @@ import logging
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+import msgspec
 import numpy as np
 import torch
 from pycocotools import mask as mask_utils
@@ -120,7 +121,7 @@ def model_block(ck: Checkpoint, path: str | Path) -> dict:
         "categories": [c.value for c in ck.config.categories],
         "checkpoint": str(path),
         "config": ck.config.to_json(),
-        "training": {k: v for k, v in ck.meta.items() if k != "train_state"},
+        "training": msgspec.structs.replace(ck.meta, train_state=None),  # a results file: no resume state
     }
 
 

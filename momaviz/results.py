@@ -19,6 +19,7 @@ from .errors import ResultsError, UsageError
 from .io import write_json_atomic
 from .taxonomy import CATEGORIES, CLASSES, EVAL_SPLITS, TEST_SPLITS, VALIDATION_SPLITS, Category, Split
 from .taxonomy import parse_split as _parse_split
+from .training_meta import TrainingMeta
 
 SCHEMA_VERSION = 1
 PerClass = dict[str, float | None]
@@ -84,8 +85,8 @@ class ModelPart(msgspec.Struct):
     backbone: str
     categories: list[str]
     checkpoint: str
-    config: dict[str, Any] | UnsetType = UNSET
-    training: dict[str, Any] | UnsetType = UNSET
+    config: dict[str, Any] | UnsetType = UNSET  # the checkpoint's models.config.ModelConfig.to_json()
+    training: TrainingMeta | UnsetType = UNSET
 
 
 class ModelInfo(msgspec.Struct):
@@ -94,8 +95,8 @@ class ModelInfo(msgspec.Struct):
     backbone: str | UnsetType = UNSET
     categories: list[str] | UnsetType = UNSET
     checkpoint: str | UnsetType = UNSET
-    config: dict[str, Any] | UnsetType = UNSET
-    training: dict[str, Any] | UnsetType = UNSET  # the checkpoint's metadata (epochs, batch size, ...)
+    config: dict[str, Any] | UnsetType = UNSET  # the checkpoint's models.config.ModelConfig.to_json()
+    training: TrainingMeta | UnsetType = UNSET  # the checkpoint's metadata (epochs, batch size, ...)
     parts: list[ModelPart] | UnsetType = UNSET  # several checkpoints: each one's block
 
     def _part(self, category: Category) -> ModelPart | None:
@@ -103,11 +104,12 @@ class ModelInfo(msgspec.Struct):
             return None
         return next((p for p in self.parts if category.value in p.categories), None)
 
-    def training_info(self, category: Category | None = None) -> dict[str, Any]:
-        """The training metadata (of the checkpoint that predicted ``category``, for several)."""
+    def training_info(self, category: Category | None = None) -> TrainingMeta:
+        """The training metadata (of the checkpoint that predicted ``category``, for several); an
+        empty one where the results file has none (predictions from another tool)."""
         part = self._part(category) if category is not None else None
         training = part.training if part is not None else self.training
-        return {} if training is UNSET else training
+        return TrainingMeta() if training is UNSET else training
 
     def kind_of(self, category: Category) -> str | None:
         part = self._part(category)
@@ -204,6 +206,32 @@ class Timing(msgspec.Struct):
     predict: PredictTiming | UnsetType = UNSET
 
 
+class SemanticEntry(msgspec.Struct):
+    """One split x category of per-pixel maps (``eval --semantic``, or an FCN), averaged over its
+    ``images``: Eq. 3.5 (``eq35``), with the background as a class (``eq35_bg``), over the classes an
+    image holds (``present``, ``present_bg``), and pixel accuracy (``semantic.image_scores``)."""
+
+    images: int
+    eq35: float
+    eq35_bg: float
+    present: float
+    present_bg: float
+    pixel_accuracy: float
+
+    def values(self) -> list[float]:
+        """[eq35, eq35_bg, present, present_bg, pixel_accuracy] (the tables' columns, in order)."""
+        return [self.eq35, self.eq35_bg, self.present, self.present_bg, self.pixel_accuracy]
+
+
+SemanticSection = dict[str, dict[str, SemanticEntry]]
+"""split -> category -> its ``SemanticEntry``."""
+
+
+def semantic_section(raw: dict[str, dict[str, dict[str, float]]]) -> SemanticSection:
+    """``semantic.SemanticScores.to_json()`` rows per split and category, typed."""
+    return msgspec.convert(raw, SemanticSection)
+
+
 class ResultsDoc(msgspec.Struct):
     schema_version: int
     model: ModelInfo
@@ -216,7 +244,7 @@ class ResultsDoc(msgspec.Struct):
     timing: Timing | UnsetType = UNSET  # wall times of this run (not scores)
     bootstrap: BootstrapInfo | UnsetType = UNSET
     # with eval --semantic: split -> category -> per-image mIoU variants and pixel accuracy (semantic.py)
-    semantic: dict[str, dict[str, dict[str, int | float]]] | UnsetType = UNSET
+    semantic: SemanticSection | UnsetType = UNSET
 
     def block(self, split: Split, category: Category, iou_type: str) -> IouResult | None:
         """The result of one split x category x IoU type, or ``None`` when not evaluated."""

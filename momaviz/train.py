@@ -24,6 +24,7 @@ from .models.config import ModelConfig, ModelKind, resolve_device
 from .models.weights import load_pretrained
 from .taxonomy import Split
 from .train_data import DetectionDataset, EpochSampler, collate
+from .training_meta import EpochRecord, ResumeState, TrainingMeta
 
 log = logging.getLogger(__name__)
 
@@ -119,7 +120,7 @@ class TrainObserver(Protocol):
         self, iteration: int, epoch: int, losses: dict[str, float], lr: float, model: torch.nn.Module
     ) -> None: ...
 
-    def epoch_end(self, entry: dict[str, Any], model: torch.nn.Module) -> None: ...
+    def epoch_end(self, entry: EpochRecord, model: torch.nn.Module) -> None: ...
 
 
 def _to_device(targets: list[dict], kind: ModelKind, device: torch.device) -> list[dict]:
@@ -148,7 +149,7 @@ class TrainState:
     epoch: int = 0
     iteration: int = 0
     seconds: float = 0.0
-    history: list = field(default_factory=list)
+    history: list[EpochRecord] = field(default_factory=list)
     saved: str | None = None  # what the last checkpoint this run wrote holds ("epoch 2, iteration 20")
 
 
@@ -242,15 +243,13 @@ def prepare_model(
     if resume and out.is_file():
         ck = load_checkpoint(out, expect=cfg)
         model.load_state_dict(ck.state_dict)
-        was = ck.meta.get("options", {}).get("optimizer", "sgd")
+        was = ck.meta.option("optimizer", "sgd")
         if was != opts.optimizer:
             raise UsageError(f"{out}: trained with --optimizer {was}; resume it with the same optimizer")
         if ck.optimizer:
             optimizer.load_state_dict(ck.optimizer)
-        t = ck.meta.get("train_state", {})
-        state = TrainState(
-            t.get("epoch", 0), t.get("iteration", 0), t.get("seconds", 0.0), t.get("history", [])
-        )
+        t = ck.meta.train_state or ResumeState()
+        state = TrainState(t.epoch, t.iteration, t.seconds, list(t.history))
     elif weights is not None:
         load_pretrained(model, cfg, weights)
     return model, optimizer, state
@@ -341,17 +340,13 @@ def run_epochs(
                     observer.step(state.iteration, state.epoch, terms, lr, model)
         if n == 0:
             break
-        entry = {"epoch": state.epoch + 1, "iterations": state.iteration, "train_loss": run / n}
+        entry = EpochRecord(epoch=state.epoch + 1, iterations=state.iteration, train_loss=run / n)
         if loaders.val is not None:
-            entry["val_s1_loss"] = _val_loss(model, loaders.val, cfg.kind, where.device)
+            entry.val_s1_loss = _val_loss(model, loaders.val, cfg.kind, where.device)
         state.history.append(entry)
         if observer and where.rank == 0:
             observer.epoch_end(entry, model)
-        log.info(
-            "epoch %d: %s",
-            entry["epoch"],
-            ", ".join(f"{k} {v:.4g}" for k, v in entry.items() if k != "epoch"),
-        )
+        log.info("epoch %d: %s", entry.epoch, entry.describe())
         state.epoch += 1 if not stop else 0
         state.seconds = time.perf_counter() - t_start
         if where.rank == 0:
@@ -373,7 +368,7 @@ def train(
     progress: Callable[[int, int, dict[str, float]], None] | None = None,
     recipe: Recipe = Recipe.DEFAULT,
     observer: TrainObserver | None = None,
-) -> dict:
+) -> TrainingMeta:
     """Train on Train-S of ``root``; writes the checkpoint ``out`` (after every epoch and at the end)
     and returns its metadata. ``progress(iteration, total_iterations, losses)`` after each step;
     ``observer`` (rank 0 only) sees every step and every epoch's end (a training recording)."""
@@ -403,8 +398,8 @@ def train(
         for b in (model.module if hasattr(model, "module") else model).buffers():
             dist.broadcast(b, 0)
     meta = _meta(opts, state, where, per_epoch, prov)
-    meta["weights_sha256"] = weights_digest(model)
-    meta["stopped_by"] = stopped_by
+    meta.weights_sha256 = weights_digest(model)
+    meta.stopped_by = stopped_by
     if where.rank == 0:
         try:
             save_checkpoint(out, model, cfg, meta, optimizer)
@@ -469,29 +464,22 @@ def weights_digest(model: torch.nn.Module) -> str:
 
 def _meta(
     opts: TrainOptions, state: TrainState, where: Placement, per_epoch: int, provenance: dict | None = None
-) -> dict:
-    provenance = provenance or {}
+) -> TrainingMeta:
+    """The run's ``TrainingMeta`` so far; ``provenance``: its recipe, pretrained weights, departures."""
     device, world = where.device, where.world
     cuda = device.type == "cuda"
-    peak = torch.cuda.max_memory_allocated(device) if cuda else None
-    reserved = torch.cuda.max_memory_reserved(device) if cuda else None  # what nvidia-smi shows, nearly
-    return {
-        "epochs": round(state.iteration / max(per_epoch, 1), 2),
-        "epochs_planned": opts.epochs,
-        "batch_size": opts.batch_size * world,
-        "iterations": state.iteration,
-        "train_seconds": round(state.seconds, 3),
-        "peak_gpu_memory_bytes": peak,  # allocated by tensors (the tables' column)
-        "peak_gpu_memory_reserved_bytes": reserved,  # held by the caching allocator
-        "device": str(device),
-        "world_size": world,
-        "options": asdict(opts),
-        **provenance,
-        "loss_history": state.history,
-        "train_state": {
-            "epoch": state.epoch,
-            "iteration": state.iteration,
-            "seconds": state.seconds,
-            "history": state.history,
-        },
-    }
+    return TrainingMeta(
+        epochs=round(state.iteration / max(per_epoch, 1), 2),
+        epochs_planned=opts.epochs,
+        batch_size=opts.batch_size * world,
+        iterations=state.iteration,
+        train_seconds=round(state.seconds, 3),
+        peak_gpu_memory_bytes=torch.cuda.max_memory_allocated(device) if cuda else None,
+        peak_gpu_memory_reserved_bytes=torch.cuda.max_memory_reserved(device) if cuda else None,
+        device=str(device),
+        world_size=world,
+        options=asdict(opts),
+        **(provenance or {}),
+        loss_history=list(state.history),
+        train_state=ResumeState(state.epoch, state.iteration, state.seconds, list(state.history)),
+    )

@@ -22,6 +22,7 @@ from .dataset import ImageRecord, SplitData, available_splits, load_split
 from .models.fcn import LOSS_NOTE, FCNConfig, ResNet34FCN, load_encoder_weights, save_fcn
 from .semantic import instance_maps
 from .taxonomy import Split
+from .training_meta import EpochRecord, TrainingMeta
 
 log = logging.getLogger(__name__)
 
@@ -58,7 +59,7 @@ def train_fcn(
     device: str = "cpu",
     progress: Callable[[int, int, dict[str, float]], None] | None = None,
     observer: Any = None,
-) -> dict[str, Any]:
+) -> TrainingMeta:
     """Train on Train-S (Val-S1 loss after each epoch where present); writes ``out`` after every
     epoch and returns its metadata. ``observer`` (a ``train.TrainObserver``) sees every step and
     every epoch's end (the training recording)."""
@@ -74,7 +75,7 @@ def train_fcn(
     rng = np.random.default_rng(seed)
     per_epoch = -(-len(train.images) // batch_size)
     total = epochs * per_epoch if max_iters is None else min(max_iters, epochs * per_epoch)
-    history: list[dict[str, Any]] = []
+    history: list[EpochRecord] = []
     it, t0 = 0, time.perf_counter()
     for epoch in range(epochs):
         order = rng.permutation(len(train.images))
@@ -96,13 +97,13 @@ def train_fcn(
                 observer.step(it, epoch, {"loss": float(loss.detach())}, lr, model)
         if n == 0:
             break
-        entry: dict[str, Any] = {"epoch": epoch + 1, "iterations": it, "train_loss": run / n}
+        entry = EpochRecord(epoch=epoch + 1, iterations=it, train_loss=run / n)
         if val is not None:
             model.eval()
             with torch.no_grad():
                 vals = [float(_loss(model, *[t.to(device) for t in batch_of(val, val.images[i : i + batch_size], cfg)]))
                         for i in range(0, len(val.images), batch_size)]  # fmt: skip
-            entry["val_s1_loss"] = float(np.mean(vals))
+            entry.val_s1_loss = float(np.mean(vals))
         history.append(entry)
         if observer is not None:
             observer.epoch_end(entry, model)
@@ -115,14 +116,14 @@ def train_fcn(
     return meta
 
 
-def _meta(cfg, epochs, batch_size, lr, seed, weights, it, secs, history) -> dict[str, Any]:  # noqa: ANN001
-    return {
-        "model": "resnet34_fcn", "category": cfg.category.value, "size": cfg.size, "epochs_planned": epochs,
-        "epochs": len(history), "batch_size": batch_size, "lr": lr, "optimizer": "adam", "seed": seed,
-        "iterations": it, "train_seconds": round(secs, 3), "pretrained": str(weights) if weights else None,
-        "departures": [LOSS_NOTE] + ([] if weights else ["encoder from random weights (the thesis's: ImageNet)"]),
-        "loss_history": history,
-    }  # fmt: skip
+def _meta(cfg, epochs, batch_size, lr, seed, weights, it, secs, history) -> TrainingMeta:  # noqa: ANN001
+    return TrainingMeta(
+        model="resnet34_fcn", category=cfg.category.value, size=cfg.size, epochs_planned=epochs,
+        epochs=len(history), batch_size=batch_size, lr=lr, optimizer="adam", seed=seed,
+        iterations=it, train_seconds=round(secs, 3), pretrained=str(weights) if weights else None,
+        departures=[LOSS_NOTE] + ([] if weights else ["encoder from random weights (the thesis's: ImageNet)"]),
+        loss_history=list(history),
+    )  # fmt: skip
 
 
 def fcn_maps(model: ResNet34FCN, cfg: FCNConfig, rgb: np.ndarray, device: str = "cpu") -> np.ndarray:

@@ -1,11 +1,13 @@
 """Loss curves: read from checkpoints and results files, drawn with the right values."""
 
+import msgspec
 import numpy as np
 import pytest
 import torch
 
 from momaviz.curves import LossCurve, curve_from_history, curves_from_file
 from momaviz.record.plots import PLOT, loss_cells, nice_top
+from momaviz.training_meta import EpochRecord
 
 from .conftest import assert_one_line_error, run_cli
 from .test_record import _column, _rgba
@@ -17,15 +19,19 @@ HISTORY = [
 ]
 
 
+def _history(rows):
+    return msgspec.convert(rows, list[EpochRecord])
+
+
 def test_history_becomes_a_curve():
-    c = curve_from_history("m", HISTORY)
+    c = curve_from_history("m", _history(HISTORY))
     assert c.epochs == (1, 2, 3) and c.train == (2.0, 1.5, 1.0) and c.val == (2.5, 2.0, None)
     with pytest.raises(ValueError, match="epochs"):
         LossCurve("x", (1, 2), (1.0,), (None, None))
 
 
 def test_cells_scale_every_run_alike():
-    a = curve_from_history("a", HISTORY)
+    a = curve_from_history("a", _history(HISTORY))
     b = LossCurve("b", (1, 2, 3, 4), (4.0, 3.0, 2.0, 1.0), (None,) * 4)
     train, val = loss_cells([a, b], [(1, 2, 3), (4, 5, 6)])
     assert [lab for lab, *_ in train.lines] == ["a", "b"]
@@ -94,4 +100,13 @@ def test_files_without_a_history_are_refused(tmp_path):
         curves_from_file(empty)
     code, _, err = run_cli("curves", tmp_path / "missing.pt", "-o", tmp_path / "c.rrd")
     assert_one_line_error(code, err, 2, "missing.pt")
+    assert not (tmp_path / "c.rrd").exists()
+
+
+def test_a_history_that_does_not_read_is_one_line_naming_the_file_and_field(tmp_path):
+    bad = tmp_path / "bad.pt"
+    torch.save({"format": "momaviz", "meta": {"loss_history": [{"epoch": 1, "train_loss": "high"}]}}, bad)
+    code, _, err = run_cli("curves", bad, "-o", tmp_path / "c.rrd")
+    assert_one_line_error(code, err, 2, "bad.pt: its training metadata does not read")
+    assert "$.loss_history[0].train_loss" in err
     assert not (tmp_path / "c.rrd").exists()

@@ -32,7 +32,7 @@ def test_shrunken_demo_end_to_end(tmp_path):
     for p in r["outputs"]["results"]:
         doc = load_results_file(p)
         names.add(doc.model.name)
-        assert doc.model.training_info()["iterations"] == 2
+        assert doc.model.training_info().iterations == 2
     assert names == {"MAD-Net (demo)", "Mask R-CNN (demo)"}
     md = cfg.tables.read_text()
     assert (

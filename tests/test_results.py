@@ -58,3 +58,30 @@ def test_bad_results_files_name_the_file(tmp_path, text, needle):
     p.write_text(text)
     with pytest.raises(ResultsError, match=needle):
         load_results_file(p)
+
+
+def test_a_results_file_of_the_previous_version_loads_its_training_block_typed(tmp_path):
+    """Written by momaviz before the training block was typed (nulls written, no struct): it reads,
+    the tables and the curves read its attributes, and the scores write back unchanged."""
+    from pathlib import Path
+
+    from momaviz.curves import curves_from_doc
+    from momaviz.report.thesis import rows_from_docs
+
+    path = Path(__file__).parent / "fixtures" / "documents" / "results-0.x.json"
+    doc = load_results_file(path)
+    t = doc.model.training_info(Category.OBJECTS)
+    assert (t.iterations, t.batch_size, t.device, t.recipe) == (2, 2, "cpu", "default")
+    assert t.peak_gpu_memory_bytes is None and t.option("optimizer") == "sgd"
+    (h,) = t.loss_history
+    assert h.epoch == 1 and h.val_s1_loss == pytest.approx(19.389333724975586)
+    (curve,) = curves_from_doc(doc)
+    assert curve.train == (h.train_loss,)
+    (row,) = rows_from_docs([(str(path), doc)])
+    assert row.summary[Category.OBJECTS]["batch_size"] == 2
+    write_results_file(tmp_path / "r.json", doc)
+    old, new = json.loads(path.read_text()), json.loads((tmp_path / "r.json").read_text())
+    assert new["splits"] == old["splits"] and new["summary"] == old["summary"]
+    gone = {k for k, v in old["model"]["training"].items() if v is None}
+    assert gone == {"peak_gpu_memory_bytes", "peak_gpu_memory_reserved_bytes", "pretrained"}
+    assert new["model"]["training"] == {k: v for k, v in old["model"]["training"].items() if k not in gone}

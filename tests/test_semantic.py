@@ -63,11 +63,10 @@ def test_eval_semantic_writes_a_valid_section(tiny_root, oracle_dir, tmp_path):
     assert "Eq. 3.5" in stdout
     doc = load_results_file(out)  # the typed document reads it back
     sec = doc.semantic["val-s1"]["task_regions"]
-    assert sec["images"] == len(
+    assert sec.images == len(
         json.loads((tiny_root / "val-s1" / "annotations" / "objects.json").read_text())["images"]
     )
-    for k in ("eq35", "eq35_bg", "present", "present_bg", "pixel_accuracy"):
-        assert 0.0 <= sec[k] <= 1.0
+    assert all(0.0 <= v <= 1.0 for v in sec.values())
     code, _, _ = run_cli(
         "eval", tiny_root, "--predictions", oracle_dir, "--split", "val-s1", "-o", tmp_path / "p.json"
     )

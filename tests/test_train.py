@@ -12,15 +12,15 @@ from .conftest import TINY, TINY_TRAIN, assert_one_line_error, run_cli
 
 def test_train_records_iterations_budget_and_options(trained):
     meta = load_checkpoint(trained).meta
-    assert meta["iterations"] == 3 and meta["batch_size"] == 2 and meta["stopped_by"] == "max_iters"
-    opts = meta["options"]
+    assert meta.iterations == 3 and meta.batch_size == 2 and meta.stopped_by == "max_iters"
+    opts = meta.options
     assert opts["optimizer"] == "adamw" and opts["schedule"] == "cosine" and opts["weight_decay"] == 0.05
     assert opts["zoom"] == 0.3 and opts["color"] == 0.2
 
 
 def test_train_records_the_val_s1_loss_per_epoch(trained):
-    history = load_checkpoint(trained).meta["loss_history"]
-    assert history and "val_s1_loss" in history[0] and history[0]["train_loss"] > 0
+    history = load_checkpoint(trained).meta.loss_history
+    assert history and history[0].val_s1_loss is not None and history[0].train_loss > 0
 
 
 def test_bad_zoom_is_a_one_line_error_and_writes_nothing(tiny_root, tmp_path):
@@ -42,7 +42,7 @@ def test_resume_continues_the_iteration_count(tiny_root, trained, tmp_path):
     args = ("--max-iters", "5", "--optimizer", "adamw", "--resume", "-o", ck)
     code, _, err = run_cli("train", tiny_root, *TINY_TRAIN, *args)
     assert code == 0, err
-    assert load_checkpoint(ck).meta["iterations"] == 5
+    assert load_checkpoint(ck).meta.iterations == 5
 
 
 def test_train_says_when_the_epoch_budget_ends_a_timed_run(tiny_root, tmp_path):
@@ -51,7 +51,7 @@ def test_train_says_when_the_epoch_budget_ends_a_timed_run(tiny_root, tmp_path):
     assert code == 0, err
     assert "--epochs 1 ended the run before --minutes 30" in err
     meta = load_checkpoint(tmp_path / "e.pt").meta
-    assert meta["epochs"] == 1 and meta["stopped_by"] == "epochs"
+    assert meta.epochs == 1 and meta.stopped_by == "epochs"
 
 
 def test_maskrcnn_per_category_trains(tiny_root, tmp_path):
@@ -93,7 +93,7 @@ def _ddp_worker(rank: int, root: str, out_dir: str, port: int) -> None:
         root, ModelConfig(**TINY), TrainOptions(max_iters=2, workers=0, val_loss=False), f"{out_dir}/ddp.pt"
     )
     with open(f"{out_dir}/rank{rank}.txt", "w") as f:
-        f.write(meta["weights_sha256"])
+        f.write(meta.weights_sha256)
 
 
 def test_ddp_two_cpu_ranks_agree_on_weights(tiny_root, tmp_path):
@@ -106,7 +106,7 @@ def test_ddp_two_cpu_ranks_agree_on_weights(tiny_root, tmp_path):
     a, b = (tmp_path / "rank0.txt").read_text(), (tmp_path / "rank1.txt").read_text()
     assert a == b and len(a) == 64
     meta = load_checkpoint(tmp_path / "ddp.pt").meta
-    assert meta["world_size"] == 2 and meta["batch_size"] == 4
+    assert meta.world_size == 2 and meta.batch_size == 4
 
 
 def test_learning_rate_warms_up_then_follows_the_schedule():
@@ -149,9 +149,9 @@ def test_torchrun_two_cpu_processes_train_with_the_val_s1_loss(tiny_root, tmp_pa
     )
     assert its == [1, 2, 3]
     meta = load_checkpoint(out).meta
-    assert meta["world_size"] == 2 and meta["batch_size"] == 4 and meta["iterations"] == 3
-    (entry,) = meta["loss_history"]
-    assert np.isfinite(entry["train_loss"]) and np.isfinite(entry["val_s1_loss"])
+    assert meta.world_size == 2 and meta.batch_size == 4 and meta.iterations == 3
+    (entry,) = meta.loss_history
+    assert np.isfinite(entry.train_loss) and np.isfinite(entry.val_s1_loss)
 
 
 def test_thesis_recipe_reaches_the_optimizer_and_the_heads(tiny_root, tmp_path):
@@ -173,7 +173,7 @@ def test_thesis_recipe_reaches_the_optimizer_and_the_heads(tiny_root, tmp_path):
     assert cfg["roi_sampling"] == "per_head" and cfg["backbone"] == "resnet18" and cfg["min_size"] == 64
     assert (
         meta["recipe"] == "thesis"
-        and meta["pretrained"] is None
+        and meta.get("pretrained") is None  # not written when none
         and "random weights" in meta["departures"][0]
     )
     groups = raw["optimizer"]["param_groups"]

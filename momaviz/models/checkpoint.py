@@ -10,6 +10,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+import msgspec
 import torch
 from torch import nn
 
@@ -17,6 +18,7 @@ from .. import __version__, taxonomy
 from ..errors import CheckpointError
 from ..io import atomic_path
 from ..taxonomy import Category
+from ..training_meta import TrainingMeta, meta_from, meta_to_builtins
 from . import foreign
 from .build import build_model
 from .config import ModelConfig, ModelKind
@@ -28,12 +30,12 @@ FORMAT_VERSION = 1
 
 @dataclass
 class Checkpoint:
-    """A loaded checkpoint. ``meta``: training metadata (epochs, batch size, iterations, wall time s,
-    peak GPU memory bytes or None, loss history, momaviz version, taxonomy); for a torchvision
-    checkpoint, where it came from (``source``, ``builder``) and the numbers saved beside it."""
+    """A loaded checkpoint. ``meta``: its ``TrainingMeta`` (epochs, batch size, iterations, wall
+    time, peak GPU memory, loss history, momaviz version, taxonomy); for a torchvision checkpoint,
+    where it came from (``source``, ``builder``) and the numbers saved beside its weights."""
 
     config: ModelConfig
-    meta: dict[str, Any]
+    meta: TrainingMeta
     state_dict: dict[str, torch.Tensor]
     optimizer: dict | None = None
     extra: dict = field(default_factory=dict)
@@ -69,7 +71,7 @@ def save_checkpoint(
     path: str | Path,
     model: nn.Module,
     config: ModelConfig,
-    meta: dict[str, Any],
+    meta: TrainingMeta,
     optimizer: torch.optim.Optimizer | None = None,
 ) -> None:
     """Write atomically; ``model`` may be wrapped in DistributedDataParallel."""
@@ -78,7 +80,9 @@ def save_checkpoint(
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
         "config": config.to_json(),
-        "meta": {"momaviz_version": __version__, "taxonomy": taxonomy.as_dict(), **meta},
+        "meta": meta_to_builtins(
+            msgspec.structs.replace(meta, momaviz_version=__version__, taxonomy=taxonomy.as_dict())
+        ),
         "state_dict": {k: v.detach().cpu() for k, v in inner.state_dict().items()},
     }
     if optimizer is not None:
@@ -113,9 +117,9 @@ def _momaviz(path: Path, data: dict) -> Checkpoint:
         cfg = ModelConfig.from_json(data["config"])
     except Exception as e:
         raise CheckpointError(f"{path}: bad model config in checkpoint ({e})") from None
-    meta = data.get("meta", {})
-    if meta.get("taxonomy") not in (None, taxonomy.as_dict()):
-        raise CheckpointError(f"{path}: checkpoint was trained for other classes ({meta.get('taxonomy')})")
+    meta = meta_from(data.get("meta"), str(path))
+    if meta.taxonomy not in (None, taxonomy.as_dict()):
+        raise CheckpointError(f"{path}: checkpoint was trained for other classes ({meta.taxonomy})")
     return Checkpoint(cfg, meta, data["state_dict"], data.get("optimizer"), path=str(path))
 
 
@@ -142,12 +146,8 @@ def _torchvision(path: Path, data: Any, category: Category | None) -> Checkpoint
         norm="batch",
         builder=builder,
     )
-    meta = {
-        "source": "torchvision",
-        "builder": builder,
-        "state_dict_key": key,
-        **foreign.training_state(data, key),
-    }
+    meta = TrainingMeta(source="torchvision", builder=builder, state_dict_key=key,
+                        saved_beside=foreign.training_state(data, key))  # fmt: skip
     return Checkpoint(cfg, meta, state, path=str(path))
 
 
@@ -184,5 +184,5 @@ def load_checkpoint(
     sizes = {k: v for k, v in (("min_size", min_size), ("max_size", max_size)) if v is not None}
     if sizes:
         ck.config = replace(ck.config, **sizes)
-    log.info("%s: %s checkpoint, %s iterations", path, ck.describe(), ck.meta.get("iterations"))
+    log.info("%s: %s checkpoint, %s iterations", path, ck.describe(), ck.meta.iterations)
     return ck

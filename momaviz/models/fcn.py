@@ -28,6 +28,7 @@ from torch import nn
 from ..errors import CheckpointError, UsageError
 from ..io import atomic_path
 from ..taxonomy import CLASSES, Category
+from ..training_meta import TrainingMeta, meta_from, meta_to_builtins
 
 FORMAT = "momaviz-fcn"
 LOSS_NOTE = "per-class sigmoid maps with binary cross-entropy (the thesis: softmax, one label per pixel)"
@@ -100,8 +101,8 @@ def load_encoder_weights(model: ResNet34FCN, path: str | Path) -> int:
     return len(copied)
 
 
-def save_fcn(path: str | Path, model: ResNet34FCN, cfg: FCNConfig, meta: dict[str, Any]) -> None:
-    payload = {"format": FORMAT, "config": {**asdict(cfg), "category": cfg.category.value}, "meta": meta,
+def save_fcn(path: str | Path, model: ResNet34FCN, cfg: FCNConfig, meta: TrainingMeta) -> None:
+    payload = {"format": FORMAT, "config": {**asdict(cfg), "category": cfg.category.value}, "meta": meta_to_builtins(meta),
                "state_dict": model.state_dict()}  # fmt: skip
     with atomic_path(path) as tmp:
         torch.save(payload, tmp)
@@ -121,7 +122,7 @@ def fcn_checkpoint(paths: tuple[Path, ...]) -> dict | None:
     return data if is_fcn_file(data) else None
 
 
-def fcn_from(data: dict, path: str | Path) -> tuple[ResNet34FCN, FCNConfig, dict[str, Any]]:
+def fcn_from(data: dict, path: str | Path) -> tuple[ResNet34FCN, FCNConfig, TrainingMeta]:
     """The model, config and metadata of a loaded ``momaviz-fcn`` checkpoint."""
     try:
         cfg = FCNConfig(**data["config"])
@@ -131,4 +132,4 @@ def fcn_from(data: dict, path: str | Path) -> tuple[ResNet34FCN, FCNConfig, dict
         raise CheckpointError(
             f"{path}: not a usable FCN checkpoint ({str(e).splitlines()[0][:120]})"
         ) from None
-    return model.eval(), cfg, dict(data.get("meta", {}))
+    return model.eval(), cfg, meta_from(data.get("meta"), str(path))

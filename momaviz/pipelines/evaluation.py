@@ -17,6 +17,7 @@ from ..progress import Stage, silent
 from ..protocol import Order, Protocol
 from ..report import build_tables, results_markdown
 from ..results import PredictTiming, ResultsDoc, Timing, write_results_file
+from ..results import semantic_section as results_semantic
 from ..taxonomy import CATEGORIES, EVAL_SPLITS, Category, Split
 from .common import _checkpoints, _default_name, _limit, _one_source, model_classes
 from .predict import ModelSource, predict
@@ -189,7 +190,7 @@ def run_fcn_eval(job: EvalJob, data: dict, stage: Stage = silent) -> EvalOutcome
                 frames.append((s, split, img, gt, pred, rows[-1]))
             bar.update(1)
         section[s.value] = {cfg.category.value: SemanticScores.of(rows).to_json()}
-    doc.semantic = section
+    doc.semantic = results_semantic(section)
     write_results_file(job.output, doc)  # type: ignore[arg-type]
     out = EvalOutcome(doc, job.output, Predictions())  # type: ignore[arg-type]
     if job.rrd is not None:
@@ -259,7 +260,9 @@ def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
     if timing is not None:  # wall times apart from the scores: the same command writes the same scores
         doc.timing = timing
     if job.semantic:
-        doc.semantic = semantic_section(root, preds, job.splits, categories, job.protocol.operating_threshold)
+        doc.semantic = results_semantic(
+            semantic_section(root, preds, job.splits, categories, job.protocol.operating_threshold)
+        )
     out = EvalOutcome(doc, job.output, preds)  # type: ignore[arg-type]
     with all_or_none() as written:  # a failed later output takes the earlier ones with it
         write_results_file(job.output, doc)  # type: ignore[arg-type]

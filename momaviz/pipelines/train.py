@@ -13,6 +13,7 @@ from ..errors import Interrupted, OutputError, UsageError
 from ..models.config import WATCH_EVERY, WATCH_IMAGES
 from ..progress import Stage, silent
 from ..taxonomy import parse_category
+from ..training_meta import EpochRecord, TrainingMeta
 
 MODEL_KEYS = ("kind", "backbone", "min_size", "max_size", "task_head", "roi_sampling")
 """The job's ``settings`` that make the ``ModelConfig``; the rest make the ``TrainOptions``."""
@@ -55,7 +56,7 @@ class TrainJob:
 
 @dataclass
 class TrainOutcome:
-    meta: dict[str, Any]
+    meta: TrainingMeta
     output: Path
     summary: str  # what the command prints (empty off rank 0)
     notes: list[str] = field(default_factory=list)  # warnings for the terminal's stderr
@@ -92,7 +93,7 @@ def run_train(job: TrainJob, stage: Stage = silent) -> TrainOutcome:
     cfg = ModelConfig(category=cat, norm=default_norm(job.weights is not None), **model)
     opts = TrainOptions(**kw)
 
-    def run(observer: TrainObserver | None = None) -> dict[str, Any]:
+    def run(observer: TrainObserver | None = None) -> TrainingMeta:
         return train(job.root, cfg, opts, job.output, resume=job.resume, weights=job.weights,
                      progress=_progress(stage, "train", job.rank0), recipe=recipe, observer=observer)  # fmt: skip
 
@@ -107,7 +108,7 @@ def run_train(job: TrainJob, stage: Stage = silent) -> TrainOutcome:
                          lambda rec: _Watcher(TrainingRecording(rec, ws), ws, cfg, job.watch_every))  # fmt: skip
     if not job.rank0:
         return TrainOutcome(meta, job.output, "")
-    if opts.minutes and meta["stopped_by"] == "epochs":
+    if opts.minutes and meta.stopped_by == "epochs":
         notes.append(f"note: --epochs {opts.epochs} ended the run before --minutes {opts.minutes:g}; "
                      "raise --epochs to train for the whole time budget")  # fmt: skip
     return TrainOutcome(meta, job.output, training_text(meta, job.output), notes)
@@ -138,13 +139,13 @@ class _Watcher:  # (TrainObserver)
         if iteration % self.every == 0:
             self._watch(iteration, epoch, model)
 
-    def epoch_end(self, entry: dict[str, Any], model: Any) -> None:
-        it, epoch = int(entry["iterations"]), int(entry["epoch"])
-        self.recording.epoch_end(it, epoch, entry.get("val_s1_loss"))
+    def epoch_end(self, entry: EpochRecord, model: Any) -> None:
+        it, epoch = entry.iterations, entry.epoch
+        self.recording.epoch_end(it, epoch, entry.val_s1_loss)
         self._watch(it, epoch, model)
 
 
-def _recorded(job: TrainJob, run: Any, bp: Any, start: Any) -> dict[str, Any]:
+def _recorded(job: TrainJob, run: Any, bp: Any, start: Any) -> TrainingMeta:
     """Train (``run(observer)``) with the training recording going to ``job.rrd``, laid out by
     ``bp``; ``start(rec)`` makes the run's observer on the recording stream. With ``--resume`` into an
     existing file the new part is recorded beside it and merged into it (``rerun rrd merge``): the
@@ -157,7 +158,7 @@ def _recorded(job: TrainJob, run: Any, bp: Any, start: Any) -> dict[str, Any]:
     merge_into = dest.path if job.resume and dest.path is not None and dest.path.is_file() else None
     if merge_into is not None:
         dest = Destination(merge_into.with_name(merge_into.name + ".part"), dest.connect, dest.spawn)
-    meta: dict[str, Any] = {}
+    meta = TrainingMeta()
     stopped: BaseException | None = None
 
     def fill(rec: Any, _frames: Any) -> None:
@@ -219,7 +220,7 @@ def _train_fcn(job: TrainJob, stage: Stage) -> TrainOutcome:
 
     device = resolve_device(s["device"])
 
-    def run(observer: Any = None) -> dict[str, Any]:
+    def run(observer: Any = None) -> TrainingMeta:
         return train_fcn(job.root, cfg, job.output, s["epochs"], s["batch_size"], s["lr"], s["seed"], s["max_iters"],
                          job.weights, device, _progress(stage, "train fcn", True), observer)  # fmt: skip
 
@@ -234,5 +235,5 @@ def _train_fcn(job: TrainJob, stage: Stage) -> TrainOutcome:
         bp = fcn_training_blueprint(cfg.category, len(ws.images), s["lr"])
         meta = _recorded(job, run, bp, lambda rec: _FcnWatcher(FcnTrainingRecording(rec, ws, cfg.category, gt),
                                                               ws, cfg, job.watch_every, gt))  # fmt: skip
-    notes = [f"note: {d}" for d in meta["departures"]]
+    notes = [f"note: {d}" for d in meta.departures]
     return TrainOutcome(meta, job.output, fcn_training_text(meta, cfg, job.output), notes)

@@ -16,6 +16,7 @@ from ..protocol import IOU_TYPES
 from ..results import ResultsDoc
 from ..slices import FEW
 from ..taxonomy import CATEGORIES, CLASSES, Category, Split
+from ..training_meta import TrainingMeta
 
 IOU_LABEL = {"bbox": "box", "segm": "mask"}
 Row = tuple[str, list[float | None] | None]  # (set label, values per class + "all", or None)
@@ -84,10 +85,7 @@ def semantic_rows(doc: ResultsDoc) -> list[tuple[str, str, list[float]]]:
     accuracy]) of ``doc``'s semantic section (``eval --semantic``)."""
     if doc.semantic is UNSET or not doc.semantic:
         return []
-    keys = ("eq35", "eq35_bg", "present", "present_bg", "pixel_accuracy")
-    return [
-        (Split(s).display, c, [v[k] for k in keys]) for s, per in doc.semantic.items() for c, v in per.items()
-    ]
+    return [(Split(s).display, c, v.values()) for s, per in doc.semantic.items() for c, v in per.items()]
 
 
 def semantic_lines(doc: ResultsDoc) -> list[str]:
@@ -164,27 +162,25 @@ def check_text(report: Any) -> str:
     return "\n".join(lines)
 
 
-def fcn_training_text(meta: dict, cfg: object, checkpoint: object) -> str:
+def fcn_training_text(meta: TrainingMeta, cfg: object, checkpoint: object) -> str:
     """``momaviz train --model fcn``'s summary: iterations, epochs, the last train loss, where it went."""
-    last = meta["loss_history"][-1] if meta["loss_history"] else {}
+    last = meta.loss_history[-1].train_loss if meta.loss_history else float("nan")
     return (
-        f"trained a ResNet-34 FCN ({cfg.category.value}, {cfg.size}x{cfg.size}): {meta['iterations']} "  # type: ignore[attr-defined]
-        f"iterations, {meta['epochs']} epochs, train loss {last.get('train_loss', float('nan')):.4f}\n"
+        f"trained a ResNet-34 FCN ({cfg.category.value}, {cfg.size}x{cfg.size}): {meta.iterations} "  # type: ignore[attr-defined]
+        f"iterations, {meta.epochs} epochs, train loss {last:.4f}\n"
         f"checkpoint written to {checkpoint}"
     )
 
 
-def training_text(meta: dict, checkpoint: object) -> str:
+def training_text(meta: TrainingMeta, checkpoint: object) -> str:
     """``momaviz train``'s summary: loss per epoch, then where the checkpoint went."""
     lines = []
-    for h in meta["loss_history"]:
-        val = f"  Val-S1 loss {h['val_s1_loss']:.4f}" if "val_s1_loss" in h else ""
-        lines.append(
-            f"epoch {h['epoch']}: {h['iterations']} iterations, train loss {h['train_loss']:.4f}{val}"
-        )
+    for h in meta.loss_history:
+        val = "" if h.val_s1_loss is None else f"  Val-S1 loss {h.val_s1_loss:.4f}"
+        lines.append(f"epoch {h.epoch}: {h.iterations} iterations, train loss {h.train_loss:.4f}{val}")
     lines.append(
-        f"checkpoint written to {checkpoint} ({meta['iterations']} iterations, {meta['train_seconds']:.0f} s"
-        f" on {meta.get('device', 'cpu')})"
+        f"checkpoint written to {checkpoint} ({meta.iterations} iterations, {meta.train_seconds or 0:.0f} s"
+        f" on {meta.device or 'cpu'})"
     )
     return "\n".join(lines)
 

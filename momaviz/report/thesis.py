@@ -107,12 +107,11 @@ def rows_from_docs(docs: list[tuple[str, ResultsDoc]]) -> list[ModelRow]:
                     table["Average mAP"] = avg
                 if table:
                     row.per_class[(t, c)] = table
-            secs = training.get("train_seconds")
-            gpu = training.get("peak_gpu_memory_bytes")
+            secs, gpu = training.train_seconds, training.peak_gpu_memory_bytes
             box, mask = doc.summary_of(c, "bbox"), doc.summary_of(c, "segm")
             row.summary[c] = {
-                "epochs": training.get("epochs"),
-                "batch_size": training.get("batch_size"),
+                "epochs": training.epochs,
+                "batch_size": training.batch_size,
                 "training_time": hms(secs / 3 if (secs is not None and joint) else secs),
                 "gpu_memory_gb": round(gpu / 1e9, 2) if gpu else None,
                 "val_map_boxes": (box.validation or {}).get("all"),

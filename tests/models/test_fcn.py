@@ -32,8 +32,8 @@ def test_train_round_trip_and_eval_through_the_cli(tiny_root, tmp_path):
     assert "2 iterations" in out and "binary cross-entropy" in err and "random weights" in err
     data = read_raw(ck)
     model, cfg, meta = fcn_from(data, ck)
-    assert cfg == FCNConfig(Category.TASK_REGIONS, 64) and meta["iterations"] == 2
-    assert meta["loss_history"][0]["epoch"] == 1 and "val_s1_loss" in meta["loss_history"][0]
+    assert cfg == FCNConfig(Category.TASK_REGIONS, 64) and meta.iterations == 2
+    assert meta.loss_history[0].epoch == 1 and meta.loss_history[0].val_s1_loss is not None
     x = torch.rand(1, 3, 64, 64)
     fresh = ResNet34FCN(3).eval()
     fresh.load_state_dict(data["state_dict"])
@@ -52,7 +52,7 @@ def test_train_round_trip_and_eval_through_the_cli(tiny_root, tmp_path):
     assert "/legend" in _summary(rrd) and "/tables rows=1 static=True" in _summary(rrd)
     doc = load_results_file(res)
     sec = doc.semantic["val-s1"]["task_regions"]
-    assert doc.model.kind == "fcn" and doc.splits == {} and 0 <= sec["eq35"] <= 1
+    assert doc.model.kind == "fcn" and doc.splits == {} and 0 <= sec.eq35 <= 1
     assert "Eq. 3.5" in out
     code, md, _ = run_cli("tables", res)
     assert code == 0 and "Per-pixel maps" in md and "| " + doc.model.name + " | Val-S1 | task_regions |" in md

@@ -101,7 +101,8 @@ def test_a_wrapped_ddp_checkpoint_of_a_fine_tuned_model_evaluates(saved, tiny_ro
     doc = json.loads((tmp_path / "r.json").read_text())
     assert list(doc["splits"]["val-s1"]) == ["images", "grasp_types"]
     assert doc["model"]["training"] == {
-        "source": "torchvision", "builder": "maskrcnn_resnet50_fpn", "state_dict_key": "model", "epoch": 7
+        "source": "torchvision", "builder": "maskrcnn_resnet50_fpn", "state_dict_key": "model",
+        "saved_beside": {"epoch": 7},
     }  # fmt: skip
     assert doc["model"]["config"]["builder"] == "maskrcnn_resnet50_fpn"
     assert doc["model"]["config"]["min_size"] == 96
