@@ -16,7 +16,7 @@ from .pipelines import ModelSource, predict, record_eval
 from .progress import Stage, silent
 from .protocol import THESIS_SCORE, Order
 from .report import build_tables
-from .results import write_results_file
+from .results import ResultsDoc, write_results_file
 from .synth.generate import SynthConfig, synthesize, total_images
 from .taxonomy import CATEGORIES, EVAL_SPLITS
 from .train import TrainOptions, train
@@ -50,8 +50,23 @@ class DemoConfig:
     train: dict = field(default_factory=lambda: dict(DEMO_TRAIN))
 
 
-def run_demo(cfg: DemoConfig, stage: Stage = silent) -> dict:
-    """Run the pipeline; returns {"outputs": {...paths}, "seconds": {...per stage}, "results": {name: doc}}."""
+@dataclass(frozen=True)
+class DemoOutcome:
+    """What the demo wrote (``dataset`` root, ``checkpoints``, ``result_files``, ``recording``,
+    ``tables``), its wall seconds per stage (and ``"total"``), and each model's results document
+    by checkpoint stem."""
+
+    dataset: Path
+    checkpoints: list[Path]
+    result_files: list[Path]
+    recording: Path
+    tables: Path
+    seconds: dict[str, float]
+    results: dict[str, ResultsDoc]
+
+
+def run_demo(cfg: DemoConfig, stage: Stage = silent) -> DemoOutcome:
+    """Run the pipeline: synth, train, predict and evaluate with 95% intervals, tables, recording."""
 
     def bar(name: str, total: int) -> Callable[[int], None]:
         return stage(name, total).update
@@ -96,7 +111,7 @@ def run_demo(cfg: DemoConfig, stage: Stage = silent) -> dict:
                 meta.iterations,
             )
             models.append(("Mask R-CNN (demo)", ckc))
-    results: dict[str, dict] = {}
+    results: dict[str, ResultsDoc] = {}
     paths: list[Path] = []
     first_preds = None
     for name, ckp in models:
@@ -128,14 +143,4 @@ def run_demo(cfg: DemoConfig, stage: Stage = silent) -> dict:
     secs["tables and recording"] = time.perf_counter() - t
     secs["total"] = time.perf_counter() - t0
     log.info("demo stages: %s", ", ".join(f"{k} {v:.0f} s" for k, v in secs.items()))
-    return {
-        "outputs": {
-            "dataset": data,
-            "checkpoints": [p for _, p in models],
-            "results": paths,
-            "recording": cfg.recording,
-            "tables": cfg.tables,
-        },
-        "seconds": secs,
-        "results": results,
-    }
+    return DemoOutcome(data, [p for _, p in models], paths, cfg.recording, cfg.tables, secs, results)

@@ -1,5 +1,3 @@
-import json
-
 from rerun.chunk import RrdReader
 
 from momaviz.demo import DemoConfig, run_demo
@@ -27,9 +25,9 @@ def test_shrunken_demo_end_to_end(tmp_path):
     r = run_demo(cfg, lambda name, total: (stages.append(name), silent(name, total))[1])
     assert stages[0] == "synth" and "train madnet" in stages and "recording" in stages
     assert (cfg.out / "data" / "dataset.json").is_file()
-    assert len(r["outputs"]["checkpoints"]) == 4  # MAD-Net + three Mask R-CNNs
+    assert len(r.checkpoints) == 4  # MAD-Net + three Mask R-CNNs
     names = set()
-    for p in r["outputs"]["results"]:
+    for p in r.result_files:
         doc = load_results_file(p)
         names.add(doc.model.name)
         assert doc.model.training_info().iterations == 2
@@ -46,8 +44,8 @@ def test_shrunken_demo_end_to_end(tmp_path):
         "/objects/pred/boxes" in summary and "/fill/objects/pred" in summary and "/pr/segm rows=1" in summary
     )
     assert len(RrdReader(cfg.recording).blueprints()) == 1
-    assert r["seconds"]["total"] > 0
-    json.dumps({k: str(v) for k, v in r["outputs"].items()})
+    assert r.seconds["total"] > 0
+    assert all(p.exists() for p in (r.dataset, r.recording, r.tables, *r.checkpoints, *r.result_files))
     # the viewer opens on the last frame: the demo puts Val-S1's first image there, not its worst
     texts = info_texts(cfg.recording)
     from momaviz.dataset import load_split

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from msgspec import UNSET
 
@@ -17,6 +17,9 @@ from ..results import ResultsDoc
 from ..slices import FEW
 from ..taxonomy import CATEGORIES, CLASSES, Category, Split
 from ..training_meta import TrainingMeta
+
+if TYPE_CHECKING:  # the demo runs the report; its outcome is only a type here
+    from ..demo import DemoOutcome
 
 IOU_LABEL = {"bbox": "box", "segm": "mask"}
 Row = tuple[str, list[float | None] | None]  # (set label, values per class + "all", or None)
@@ -212,28 +215,27 @@ def demo_headline(doc: ResultsDoc) -> list[str]:
     return lines
 
 
-def demo_text(r: dict) -> str:
+def demo_text(r: DemoOutcome) -> str:
     """``momaviz demo``'s summary: where everything went and how long it took, the headline AP
     (``demo_headline``: the first model's, the thesis's beside), then what to do next."""
-    o = r["outputs"]
-    docs = list(r["results"].values())
+    docs = list(r.results.values())
     parts = [
-        f"recording:   {o['recording']}  (open it with: .venv/bin/rerun {o['recording']})",
-        f"tables:      {o['tables']}  (Tables 4.1-4.9, every class, the thesis's rows beside)",
-        "results:     " + ", ".join(str(p) for p in o["results"]),
-        "checkpoints: " + ", ".join(str(p) for p in o["checkpoints"]),
-        f"dataset:     {o['dataset']}",
-        "time:        " + ", ".join(f"{k} {v:.0f} s" for k, v in r["seconds"].items()),
+        f"recording:   {r.recording}  (open it with: .venv/bin/rerun {r.recording})",
+        f"tables:      {r.tables}  (Tables 4.1-4.9, every class, the thesis's rows beside)",
+        "results:     " + ", ".join(str(p) for p in r.result_files),
+        "checkpoints: " + ", ".join(str(p) for p in r.checkpoints),
+        f"dataset:     {r.dataset}",
+        "time:        " + ", ".join(f"{k} {v:.0f} s" for k, v in r.seconds.items()),
         "",
     ]
     if docs:
         parts.append(f"{docs[0].model.name} (95% intervals over images; the thesis trained 12 h on a GPU):")
         parts += demo_headline(docs[0])
-    ck = o["checkpoints"][0] if o["checkpoints"] else "CKPT"
+    ck = r.checkpoints[0] if r.checkpoints else "CKPT"
     parts += [
         "",
         "next:",
-        f"  momaviz analyze {o['dataset']} --checkpoint {ck} -o analysis.json --rrd recordings/analysis.rrd",
+        f"  momaviz analyze {r.dataset} --checkpoint {ck} -o analysis.json --rrd recordings/analysis.rrd",
         "  your own data:   momaviz import coco mine --split test-i annotations.json images/",
         f"                   momaviz eval mine --checkpoint {ck} --split test-i --rrd recordings/mine.rrd",
         "  your own model:  momaviz eval DATA --predictions PRED_DIR --name NAME  (see the README)",
