@@ -5,7 +5,7 @@ the images (existence, size) and checks MOMA's own consistency (regions inside o
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from PIL import Image
@@ -34,6 +34,7 @@ class SplitReport:
     split: Split
     counts: dict
     findings: tuple[Finding, ...]
+    data: SplitData | None = field(default=None, compare=False, repr=False)  # the records checked
 
 
 @dataclass(frozen=True)
@@ -168,7 +169,7 @@ def check_split(root: Path, split: Split, check_images: bool = True) -> SplitRep
     data = load_split(root, split, strict=False)
     for rec in data.images:
         findings.extend(_record_checks(data, rec, check_images))
-    return SplitReport(split=split, counts=split_statistics(data.images), findings=tuple(findings))
+    return SplitReport(split=split, counts=split_statistics(data.images), findings=tuple(findings), data=data)
 
 
 def check_dataset(

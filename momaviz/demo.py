@@ -13,6 +13,7 @@ from .evaluate import EvalRequest, evaluate
 from .io import write_bytes_atomic
 from .models.config import ModelConfig
 from .pipelines import ModelSource, predict, record_eval
+from .predictions import GroundTruthHeads
 from .progress import Stage, silent
 from .protocol import THESIS_SCORE, Order
 from .report import build_tables
@@ -114,17 +115,18 @@ def run_demo(cfg: DemoConfig, stage: Stage = silent) -> DemoOutcome:
     results: dict[str, ResultsDoc] = {}
     paths: list[Path] = []
     first_preds = None
+    heads = GroundTruthHeads(data)  # each split validated and loaded once, for every model
+    datas = heads.splits_data(EVAL_SPLITS)
     for name, ckp in models:
         t = time.perf_counter()
         preds, block = predict(
-            data,
+            datas,
             ModelSource((ckp,)),
-            EVAL_SPLITS,
             THESIS_SCORE,
             stage=lambda n, k, c=ckp: stage(f"{n} {c.stem}", k),
         )
         req = EvalRequest(data, name, EVAL_SPLITS, preds.categories(), model=block, bootstrap=1000)
-        doc = evaluate(req, preds)  # with 95% intervals over images: the tables mark noise
+        doc = evaluate(req, preds, heads=heads)  # with 95% intervals over images: the tables mark noise
         out = cfg.results_dir / f"{ckp.stem}.json"
         write_results_file(out, doc)
         paths.append(out)
@@ -137,7 +139,7 @@ def run_demo(cfg: DemoConfig, stage: Stage = silent) -> DemoOutcome:
     write_bytes_atomic(cfg.tables, table_md.encode())
     doc, preds = first_preds  # type: ignore[misc]
     record_eval(  # opens on Val-S1's first image: how the model does, before its worst images
-        data, doc, preds, EVAL_SPLITS, cfg.recording, cfg.rrd_limit, "\n" + table_md, stage, Order.ID,
+        datas, doc, preds, cfg.recording, cfg.rrd_limit, "\n" + table_md, stage, Order.ID,
         opens_on_first=True,
     )  # fmt: skip
     secs["tables and recording"] = time.perf_counter() - t

@@ -12,14 +12,14 @@ import torch
 from pycocotools import mask as mask_utils
 from torch.utils.data import DataLoader, Dataset
 
-from .dataset import SplitData, load_split
+from .dataset import SplitData
 from .detections import Result, Rle
 from .errors import CheckpointError, UsageError
 from .models.checkpoint import Checkpoint, load_checkpoint
 from .models.config import ModelKind
 from .predictions import Predictions
 from .protocol import THESIS_SCORE
-from .taxonomy import Category, Split
+from .taxonomy import Category
 
 log = logging.getLogger(__name__)
 
@@ -161,9 +161,8 @@ def load_checkpoints(
 
 
 def predict_splits(
-    root: str | Path,
+    datas: Sequence[SplitData] | Callable[[], Sequence[SplitData]],
     checkpoints: Sequence[str | Path],
-    splits: tuple[Split, ...],
     device: str = "cpu",
     batch_size: int = 4,
     score_threshold: float = THESIS_SCORE,
@@ -174,11 +173,14 @@ def predict_splits(
     min_size: int | None = None,
     max_size: int | None = None,
 ) -> tuple[Predictions, dict]:
-    """Predict every split with every checkpoint (momaviz's or torchvision's; one per category, or
-    a MAD-Net for all three); returns (the predictions, the model block for the results file: one
+    """Predict every loaded split with every checkpoint (momaviz's or torchvision's; one per
+    category, or a MAD-Net for all three). ``datas`` may be a callable that loads them: it is called
+    once the checkpoints have been read, so a checkpoint that does not load is named before the
+    dataset is read. Returns (the predictions, the model block for the results file: one
     checkpoint's, or for several their union with each one's block under ``parts``)."""
     loaded = load_checkpoints(checkpoints, categories, min_size, max_size)
-    datas = [load_split(root, s) for s in splits]
+    if callable(datas):
+        datas = datas()
     if total:
         total(len(loaded) * sum(len(d.images) for d in datas))
     preds = Predictions()
@@ -186,12 +188,12 @@ def predict_splits(
     for path, ck, cats in loaded:
         model = ck.model(device)
         log.info("%s: %s on %s, score >= %g", path, ck.describe(), device, score_threshold)
-        for s, d in zip(splits, datas, strict=True):
+        for d in datas:
             for c, res in predict_split(
                 model, ck, d, device, batch_size, score_threshold, workers, progress
             ).items():
                 if c in cats:
-                    preds.entries[(s, c)] = res
+                    preds.entries[(d.split, c)] = res
         blocks.append(model_block(ck, path))
         del model
     if len(blocks) == 1:

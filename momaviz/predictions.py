@@ -14,7 +14,7 @@ from pathlib import Path
 import msgspec
 
 from .class_names import ClassTable, ModelClasses
-from .dataset import GroundTruthHead, annotation_path
+from .dataset import GroundTruthHead, SplitData, annotation_path, load_split
 from .detections import CategoryIds, MatchBy, Result, gc_paused, read_results
 from .errors import DatasetError, PredictionsError
 from .io import dumps_json, sha256_file, write_files_atomic
@@ -25,15 +25,28 @@ Key = tuple[Split, Category]
 
 
 class GroundTruthHeads:
-    """The ground-truth heads of one dataset, each split's files read and validated once per run
-    (``validate``: the rules ``check`` uses). A split with an error is refused with one line naming
-    the file, the entry and ``momaviz check``; its warnings are kept in ``warnings``."""
+    """The ground truth of one dataset for one run: each split's files validated once (``validate``:
+    the rules ``check`` uses) and, where a stage needs the records, loaded once (``split_data``). A
+    split with an error is refused with one line naming the file, the entry and ``momaviz check``;
+    its warnings are kept in ``warnings``."""
 
     def __init__(self, root: str | Path) -> None:
         self.root = Path(root)
         self._files: dict[Key, CocoFile] = {}
         self._done: set[Split] = set()
+        self._data: dict[Split, SplitData] = {}
         self.warnings: list[Finding] = []
+
+    def split_data(self, split: Split) -> SplitData:
+        """``split``'s records (``dataset.load_split``), validated first, loaded once per run: every
+        stage of a command (predict, score, record) gets the same ``SplitData``."""
+        if split not in self._data:
+            self.validate(split)
+            self._data[split] = load_split(self.root, split)
+        return self._data[split]
+
+    def splits_data(self, splits: Iterable[Split]) -> list[SplitData]:
+        return [self.split_data(s) for s in splits]
 
     def validate(self, split: Split) -> None:
         """Validate every annotation file of ``split`` that exists (and their agreement)."""

@@ -36,6 +36,7 @@ from momaviz.predict import predict_splits
 from momaviz.synth.generate import Preset, SynthConfig, synthesize
 from momaviz.taxonomy import CATEGORIES, Split
 from momaviz.train_data import DetectionDataset, collate
+from momaviz.training_meta import TrainingMeta
 
 
 def _sync(device: str) -> None:
@@ -181,10 +182,10 @@ def main() -> None:
         else:  # random weights: few detections pass score 0.5, so little mask pasting and encoding
             light = ModelConfig(kind="madnet", backbone="mobilenet_v3_large", min_size=180, max_size=320)
             ck, eroot = Path(d) / "light.pt", root
-            save_checkpoint(ck, build_model(light), light, {"epochs": 0, "batch_size": 4})
+            save_checkpoint(ck, build_model(light), light, TrainingMeta(epochs=0, batch_size=4))
         n = len(load_split(eroot, Split.VAL_S1).images)
         t0 = time.perf_counter()
-        preds, block = predict_splits(eroot, [ck], (Split.VAL_S1,), device=a.device, workers=0)
+        preds, block = predict_splits([load_split(eroot, Split.VAL_S1)], [ck], device=a.device, workers=0)
         evaluate(EvalRequest(eroot, "light", splits=(Split.VAL_S1,), model=block), preds)
         dt = time.perf_counter() - t0
         ndet = sum(len(v) for v in preds.entries.values())

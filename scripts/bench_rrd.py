@@ -45,7 +45,7 @@ def measure(root: Path, d: Path, repeats: int, tag: str) -> None:
     preds = load_predictions(root, d / f"pred-{tag}", (S,), CATEGORIES)
     matches = match_splits([data], preds, 0.5, None)
     runs = {
-        "view": lambda out: record_view(out, root, [S]),
+        "view": lambda out: record_view(out, [data]),  # the loaded split, as eval --rrd gets it
         "eval --rrd": lambda out: record_evaluation(out, doc, matches, "# tables", len(data.images)),
     }
     w, h = data.images[0].width, data.images[0].height

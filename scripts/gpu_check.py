@@ -188,6 +188,7 @@ def eval_throughput(dev: str, budget: float) -> dict:
         from momaviz.pipelines import EvalJob, run_eval
         from momaviz.synth.generate import Preset, SynthConfig, synthesize
         from momaviz.taxonomy import Split
+        from momaviz.training_meta import TrainingMeta
     except ImportError as e:
         return {"skipped": f"missing dependency: {e.name}"}
     with tempfile.TemporaryDirectory() as d:
@@ -201,7 +202,9 @@ def eval_throughput(dev: str, budget: float) -> dict:
         if SMOKE:
             cfg = ModelConfig(kind="madnet", min_size=96, max_size=160, norm="batch", backbone="resnet18")
         ck = Path(d) / "madnet.pt"
-        save_checkpoint(ck, build_model(cfg), cfg, {"epochs": 0, "note": "random weights: a speed figure"})
+        save_checkpoint(
+            ck, build_model(cfg), cfg, TrainingMeta(epochs=0, departures=["random weights: a speed figure"])
+        )
         job = EvalJob(
             root,
             checkpoint=(ck,),

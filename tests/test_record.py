@@ -112,8 +112,8 @@ def test_view_recording_has_images_layers_and_blueprint(tiny_root, tmp_path):
 
 def test_view_recording_content_is_deterministic(tiny_root, tmp_path):
     a, b = tmp_path / "a.rrd", tmp_path / "b.rrd"
-    record_view(a, tiny_root, [Split.TEST_S], limit=3)
-    record_view(b, tiny_root, [Split.TEST_S], limit=3)
+    record_view(a, [load_split(tiny_root, Split.TEST_S)], limit=3)
+    record_view(b, [load_split(tiny_root, Split.TEST_S)], limit=3)
     assert _content(a) == _content(b)
 
 
@@ -220,9 +220,9 @@ def test_recording_painted_in_processes_equals_painted_in_line(tiny_root, tmp_pa
     assert painters.workers_for(None) == 0 and painters.workers_for(painters.PARALLEL_MIN - 1) == 0  # in line
     assert painters.workers_for(painters.PARALLEL_MIN) == min(os.cpu_count() or 1, 4)
     a, b = tmp_path / "a.rrd", tmp_path / "b.rrd"
-    record_view(a, tiny_root, [Split.VAL_S1, Split.TEST_I], limit=4)
+    record_view(a, [load_split(tiny_root, s) for s in (Split.VAL_S1, Split.TEST_I)], limit=4)
     monkeypatch.setattr(painters, "workers_for", lambda n: 2)
-    record_view(b, tiny_root, [Split.VAL_S1, Split.TEST_I], limit=4)
+    record_view(b, [load_split(tiny_root, s) for s in (Split.VAL_S1, Split.TEST_I)], limit=4)
     assert _content(a) == _content(b)
 
 

@@ -6,7 +6,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..analysis_doc import AnalysisDoc, analysis_json
-from ..dataset import load_split
 from ..destination import Destination
 from ..detections import CategoryIds, MatchBy
 from ..errors import UsageError
@@ -82,7 +81,9 @@ def run_analysis(job: AnalysisJob, stage: Stage = silent) -> AnalysisOutcome:
         heads.validate(s)
     if job.checkpoint:
         source = ModelSource(job.checkpoint, None, job.min_size, job.max_size, job.device)
-        preds, _ = predict(root, source, job.splits, ANALYSIS_PREDICT_THRESHOLD, stage=stage)
+        preds, _ = predict(
+            lambda: heads.splits_data(job.splits), source, ANALYSIS_PREDICT_THRESHOLD, stage=stage
+        )
     else:
         preds = load_predictions(
             root,
@@ -98,7 +99,7 @@ def run_analysis(job: AnalysisJob, stage: Stage = silent) -> AnalysisOutcome:
 
     bar = stage("analyze", len(job.splits) * 3)
     keep = job.rrd_limit if job.rrd else 0
-    datas = {s: load_split(root, s) for s in job.splits}  # read once: the analysis and the recording
+    datas = {s: heads.split_data(s) for s in job.splits}  # read once: predictions, analysis, recording
     first = None
     if job.rrd_slice is not None and keep:
         from ..slices import find_slice, slice_images

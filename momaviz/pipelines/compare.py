@@ -5,7 +5,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..dataset import load_split
 from ..destination import Destination
 from ..detections import CategoryIds, MatchBy
 from ..errors import UsageError
@@ -104,7 +103,7 @@ def run_compare(job: CompareJob, stage: Stage = silent) -> CompareOutcome:
         req = EvalRequest(root, name, job.splits, CATEGORIES, job.protocol, job.engine)
         docs.append(evaluate(req, p, progress=lambda _msg, bar=bar: bar.update(1), heads=heads))
         preds.append(p)
-    datas = [load_split(root, s) for s in job.splits]
+    datas = heads.splits_data(job.splits)  # loaded once, after the validation the scoring did
     compared = match_models(
         datas, preds, job.protocol.operating_threshold, job.limit, job.order, job.order_by, job.errors_only
     )

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..dataset import load_split
+from ..dataset import SplitData
 from ..destination import Destination
 from ..detections import CategoryIds, MatchBy
 from ..evaluate import Engine, EvalRequest, evaluate
@@ -114,10 +115,9 @@ def evaluate_dir(
 
 
 def record_eval(
-    root: Path,
+    datas: Sequence[SplitData],
     doc: ResultsDoc,
     preds: Predictions,
-    splits: tuple[Split, ...],
     out: Path,
     limit: int,
     tables_md: str,
@@ -128,12 +128,11 @@ def record_eval(
     tab: str | None = None,
     opens_on_first: bool = False,
 ) -> int:
-    """The evaluation recording of ``doc``: matches at the protocol's operating point (images in
+    """The evaluation recording of ``doc`` on the loaded splits: matches at the protocol's operating point (images in
     ``order``, see ``matching.match_splits``), then logging. A ranked order opens the viewer on its
     first image; ``opens_on_first`` does so for the file order too (the demo: Val-S1's first)."""
     from ..record import record_evaluation
 
-    datas = [load_split(root, s) for s in splits]
     thr = Protocol(doc.protocol.name).operating_threshold
     matches = match_splits(datas, preds, thr, limit, order, worst_by, errors_only)
     bar = stage("recording", sum(len(m.images) for m in matches))
@@ -142,9 +141,8 @@ def record_eval(
 
 
 def semantic_section(
-    root: Path,
+    datas: Sequence[SplitData],
     preds: Predictions,
-    splits: tuple[Split, ...],
     categories: tuple[Category, ...],
     threshold: float,
 ) -> dict[str, dict[str, dict[str, float]]]:
@@ -153,8 +151,8 @@ def semantic_section(
     from ..semantic import split_scores
 
     out: dict[str, dict[str, dict[str, float]]] = {}
-    for s in splits:
-        data = load_split(root, s)
+    for data in datas:
+        s = data.split
         for c in categories:
             res = preds.get(s, c)
             if res is not None and all(r.segmentation is not None for r in res):
@@ -162,7 +160,7 @@ def semantic_section(
     return out
 
 
-def run_fcn_eval(job: EvalJob, data: dict, stage: Stage = silent) -> EvalOutcome:
+def run_fcn_eval(job: EvalJob, data: dict, heads: GroundTruthHeads, stage: Stage = silent) -> EvalOutcome:
     """A semantic model has no instances, so no AP: its results file holds the per-image mIoU of
     its maps (Eq. 3.5 and the variants of ``semantic.py``) per split, beside an empty AP section."""
     from ..models.fcn import fcn_from
@@ -175,11 +173,15 @@ def run_fcn_eval(job: EvalJob, data: dict, stage: Stage = silent) -> EvalOutcome
     info = {"kind": "fcn", "backbone": "resnet34", "categories": [cfg.category.value],
             "checkpoint": str(job.checkpoint[0]), "config": {"category": cfg.category.value, "size": cfg.size},
             "training": meta}  # fmt: skip
-    doc = evaluate(EvalRequest(root, job.name, job.splits, (), job.protocol, job.engine, info), Predictions())  # type: ignore[arg-type]
+    doc = evaluate(
+        EvalRequest(root, job.name, job.splits, (), job.protocol, job.engine, info),
+        Predictions(),
+        heads=heads,
+    )  # type: ignore[arg-type]
     section: dict[str, dict[str, dict[str, float]]] = {}
     frames = []  # the first --rrd-limit images of each split, for the recording
     for s in job.splits:
-        split = load_split(root, s)
+        split = heads.split_data(s)
         bar = stage(f"maps {s.display}", len(split.images))
         rows = []
         for k, img in enumerate(split.images):
@@ -217,12 +219,14 @@ def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
 
     fcn = fcn_checkpoint(job.checkpoint)
     if fcn is not None:
-        return run_fcn_eval(job, fcn, stage)
+        return run_fcn_eval(job, fcn, heads, stage)
     model: dict = {}
     timing: Timing | None = None
     if job.checkpoint:
         t0 = time.perf_counter()
-        preds, model = predict(root, job.source(), job.splits, job.protocol.predict_threshold, 0, stage)
+        preds, model = predict(
+            lambda: heads.splits_data(job.splits), job.source(), job.protocol.predict_threshold, 0, stage
+        )
         secs = time.perf_counter() - t0
         first = preds.categories()[0] if preds.categories() else CATEGORIES[0]
         n = sum(len(heads.get(s, first).image_ids) for s in job.splits)
@@ -261,7 +265,9 @@ def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
         doc.timing = timing
     if job.semantic:
         doc.semantic = results_semantic(
-            semantic_section(root, preds, job.splits, categories, job.protocol.operating_threshold)
+            semantic_section(
+                heads.splits_data(job.splits), preds, categories, job.protocol.operating_threshold
+            )
         )
     out = EvalOutcome(doc, job.output, preds)  # type: ignore[arg-type]
     with all_or_none() as written:  # a failed later output takes the earlier ones with it
@@ -278,7 +284,7 @@ def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
             thesis_md = "\n" + build_tables([job.output], reference="thesis")  # type: ignore[list-item]
             written.extend(job.rrd.files)
             record_eval(
-                root, doc, preds, job.splits, job.rrd, job.rrd_limit, thesis_md, stage,
+                heads.splits_data(job.splits), doc, preds, job.rrd, job.rrd_limit, thesis_md, stage,
                 job.rrd_order, job.rrd_worst_by, job.rrd_errors_only, job.rrd_tab,
             )  # fmt: skip
             out.recording = job.rrd

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..dataset import SplitData, load_split
 from ..predictions import Predictions, write_predictions
 from ..progress import Stage, silent
 from ..taxonomy import Category, Split
@@ -29,21 +31,20 @@ class ModelSource:
 
 
 def predict(
-    root: Path,
+    datas: Sequence[SplitData] | Callable[[], Sequence[SplitData]],
     source: ModelSource,
-    splits: tuple[Split, ...],
     score_threshold: float,
     workers: int = 0,
     stage: Stage = silent,
 ) -> tuple[Predictions, dict]:
-    """The checkpoints' predictions on ``splits`` and the model block (see ``predict.predict_splits``)."""
+    """The checkpoints' predictions on the loaded splits (or a callable loading them once the
+    checkpoints are read) and the model block (see ``predict.predict_splits``)."""
     from ..predict import predict_splits
 
     bar = stage("predict", 0)
     return predict_splits(
-        root,
+        datas,
         source.checkpoints,
-        splits,
         device=source.device,
         batch_size=source.batch_size,
         score_threshold=score_threshold,
@@ -66,7 +67,7 @@ def run_predict(
     stage: Stage = silent,
 ) -> tuple[Predictions, list[Path]]:
     """Predict and write ``output/<split>/<category>.json``; returns the predictions and the files."""
-    preds, _ = predict(root, source, splits, score_threshold, workers, stage)
+    preds, _ = predict(lambda: [load_split(root, s) for s in splits], source, score_threshold, workers, stage)
     return preds, write_predictions(output, preds)
 
 

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..check import check_dataset
-from ..dataset import available_splits
+from ..dataset import available_splits, load_split
 from ..destination import Destination
 from ..errors import DatasetError, UsageError
 from ..progress import Stage, silent
@@ -41,14 +41,16 @@ def run_view(
     sp = splits or tuple(available_splits(root))
     if not sp:
         raise DatasetError(f"{root}: no MOMA split found")
-    report = check_dataset(root, list(sp)) if with_check else None
-    findings = report.findings if report is not None else None
-    try:
-        n = record_view(output, root, sp, limit, findings, progress=stage("view", 0).update, tab=tab)
-    except DatasetError as e:
-        if with_check:
-            raise
-        raise DatasetError(f"{e}; add --check to record the split with its findings") from None
+    if with_check:  # the check's loaded splits (read leniently, to show their defects) are recorded
+        report = check_dataset(root, list(sp))
+        findings, datas = report.findings, [s.data for s in report.splits]
+    else:
+        report, findings = None, None
+        try:
+            datas = [load_split(root, s) for s in sp]
+        except DatasetError as e:
+            raise DatasetError(f"{e}; add --check to record the split with its findings") from None
+    n = record_view(output, datas, limit, findings, progress=stage("view", 0).update, tab=tab)  # type: ignore[arg-type]
     if report is None:
         return ViewOutcome(n)
     return ViewOutcome(n, len(report.errors), len(report.warnings))

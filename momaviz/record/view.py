@@ -10,7 +10,8 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from .. import painters
-from ..dataset import ImageRecord, SplitData, load_split
+from ..dataset import ImageRecord, SplitData
+from ..errors import UsageError
 from ..taxonomy import CATEGORIES, CLASSES, Category, Split
 from ..validate import Finding
 from .frames import Frame, Frames, log_frames, read_image
@@ -81,18 +82,20 @@ def view_blueprint(check: bool, counts: Grid) -> rrb.Blueprint:
 
 def record_view(
     out: str | Path | Destination,
-    root: str | Path,
-    splits: Sequence[Split],
+    datas: Sequence[SplitData],
     limit: int | None = None,
     findings: Sequence | None = None,
     progress: Callable[[int], None] | None = None,
     tab: str | None = None,
 ) -> int:
-    """Spot-check recording of the splits' images with all three annotation layers; returns images logged.
+    """Spot-check recording of the loaded splits' images with all three annotation layers; returns
+    images logged.
 
-    ``findings`` (from ``check``) are drawn on the images they concern and listed in ``/findings``."""
-    root = Path(root)
-    datas = [load_split(root, s, strict=findings is None) for s in splits]
+    ``findings`` (from ``check``, whose loaded splits these are) are drawn on the images they concern
+    and listed in ``/findings``."""
+    if not datas:
+        raise UsageError("view: no split to record")
+    root, splits = datas[0].root, [d.split for d in datas]
     rec = new_recording(
         "view", f"{root.resolve()}|{','.join(s.value for s in splits)}|{limit}|{findings is not None}"
     )
