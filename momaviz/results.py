@@ -78,6 +78,32 @@ class SummaryEntry(msgspec.Struct):
     test: PerClass | None
 
 
+class ModelConfigInfo(msgspec.Struct):
+    """The architecture a checkpoint was built with, as ``models.config.ModelConfig.to_json()``
+    writes it (an FCN's: ``category`` and ``size``); the fields a file lacks stay unset."""
+
+    kind: str | UnsetType = UNSET
+    backbone: str | UnsetType = UNSET
+    category: str | None | UnsetType = UNSET  # Mask R-CNN and FCN; MAD-Net: null
+    min_size: int | UnsetType = UNSET  # input resize bounds, pixels
+    max_size: int | UnsetType = UNSET
+    norm: str | UnsetType = UNSET
+    task_head: str | UnsetType = UNSET
+    roi_sampling: str | UnsetType = UNSET
+    box_score_thresh: float | UnsetType = UNSET
+    profile: str | None | UnsetType = UNSET
+    arch: dict[str, Any] | UnsetType = UNSET  # the resolved profile (widths, RoI counts, anchors)
+    builder: str | None | UnsetType = UNSET  # a torchvision checkpoint's builder
+    size: int | UnsetType = UNSET  # FCN: the square input side
+
+    def sizes(self) -> tuple[int | None, int | None]:
+        """(min_size, max_size), ``None`` where the file has none."""
+        return (
+            None if self.min_size is UNSET else self.min_size,
+            None if self.max_size is UNSET else self.max_size,
+        )
+
+
 class ModelPart(msgspec.Struct):
     """One checkpoint of a model made of several (one Mask R-CNN per category, as the thesis's)."""
 
@@ -85,7 +111,7 @@ class ModelPart(msgspec.Struct):
     backbone: str
     categories: list[str]
     checkpoint: str
-    config: dict[str, Any] | UnsetType = UNSET  # the checkpoint's models.config.ModelConfig.to_json()
+    config: ModelConfigInfo | UnsetType = UNSET
     training: TrainingMeta | UnsetType = UNSET
 
 
@@ -95,7 +121,7 @@ class ModelInfo(msgspec.Struct):
     backbone: str | UnsetType = UNSET
     categories: list[str] | UnsetType = UNSET
     checkpoint: str | UnsetType = UNSET
-    config: dict[str, Any] | UnsetType = UNSET  # the checkpoint's models.config.ModelConfig.to_json()
+    config: ModelConfigInfo | UnsetType = UNSET
     training: TrainingMeta | UnsetType = UNSET  # the checkpoint's metadata (epochs, batch size, ...)
     parts: list[ModelPart] | UnsetType = UNSET  # several checkpoints: each one's block
 
@@ -110,6 +136,12 @@ class ModelInfo(msgspec.Struct):
         part = self._part(category) if category is not None else None
         training = part.training if part is not None else self.training
         return TrainingMeta() if training is UNSET else training
+
+    def first_config(self) -> ModelConfigInfo:
+        """The config of the (first) checkpoint; an empty one where the file has none."""
+        parts = [] if self.parts is UNSET else self.parts
+        config = parts[0].config if parts else self.config
+        return ModelConfigInfo() if config is UNSET else config
 
     def kind_of(self, category: Category) -> str | None:
         part = self._part(category)

@@ -73,6 +73,10 @@ def test_a_results_file_of_the_previous_version_loads_its_training_block_typed(t
     t = doc.model.training_info(Category.OBJECTS)
     assert (t.iterations, t.batch_size, t.device, t.recipe) == (2, 2, "cpu", "default")
     assert t.peak_gpu_memory_bytes is None and t.option("optimizer") == "sgd"
+    cfg = doc.model.first_config()
+    assert (cfg.backbone, cfg.category, cfg.sizes()) == ("resnet18", None, (64, 128)) and cfg.arch[
+        "fpn_channels"
+    ] == 64
     (h,) = t.loss_history
     assert h.epoch == 1 and h.val_s1_loss == pytest.approx(19.389333724975586)
     (curve,) = curves_from_doc(doc)

@@ -230,10 +230,8 @@ def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
         secs = time.perf_counter() - t0
         first = preds.categories()[0] if preds.categories() else CATEGORIES[0]
         n = sum(len(heads.get(s, first).image_ids) for s in job.splits)
-        cfg = (model.get("parts") or [model])[0].get("config", {})
         timing = Timing(PredictTiming(n, len(job.checkpoint), round(secs, 3),
-                                      round(n / secs, 3) if secs > 0 else None, job.device, job.batch_size,
-                                      cfg.get("min_size"), cfg.get("max_size")))  # fmt: skip
+                                      round(n / secs, 3) if secs > 0 else None, job.device, job.batch_size))  # fmt: skip
         categories = job.categories or preds.categories() or CATEGORIES
     else:
         categories = job.categories or CATEGORIES
@@ -262,6 +260,7 @@ def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
     bar = stage("eval", len(job.splits) * len(categories) * 2)
     doc = evaluate(req, preds, progress=lambda _msg: bar.update(1), heads=heads)
     if timing is not None:  # wall times apart from the scores: the same command writes the same scores
+        timing.predict.min_size, timing.predict.max_size = doc.model.first_config().sizes()  # type: ignore[union-attr]
         doc.timing = timing
     if job.semantic:
         doc.semantic = results_semantic(
