@@ -147,3 +147,33 @@ def test_a_per_category_mask_rcnn_records_its_one_category(tiny_root, tmp_path):
     ents = entities(rrd)
     assert {"/watch/0/grasp_types/pred/boxes", "/watch_ap/grasp_types/all"} <= ents
     assert not any(e.startswith(("/watch/0/objects", "/watch_ap/objects")) for e in ents)
+
+
+@pytest.mark.timeout(600)
+@pytest.mark.parametrize("model", ["madnet", "fcn"])
+def test_the_recording_leaves_the_trained_weights_as_they_were(model, tiny_root, tmp_path):
+    """The same seed trains the same weights with and without --rrd (drawn at every iteration)."""
+    import torch
+
+    args = (
+        [*FAST, "--max-iters", "3"]
+        if model == "madnet"
+        else [
+            "--model",
+            "fcn",
+            "--category",
+            "objects",
+            "--fcn-size",
+            "64",
+            "--max-iters",
+            "3",
+            "--batch-size",
+            "2",
+        ]
+    )
+    for name, extra in (("plain", []), ("recorded", ["--rrd", tmp_path / "r.rrd", "--watch-every", "1"])):
+        code, _, err = run_cli("train", tiny_root, *args, "-o", tmp_path / f"{name}.pt", *extra)
+        assert code == 0, err
+    a, b = (torch.load(tmp_path / f"{n}.pt", weights_only=True)["state_dict"] for n in ("plain", "recorded"))
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    assert (tmp_path / "r.rrd").is_file()

@@ -126,7 +126,13 @@ class _Watcher:  # (TrainObserver)
         if iteration == self.last:
             return
         self.last = iteration
-        self.draw(iteration, epoch, model, next(model.parameters()).device)
+        import torch
+
+        device = next(model.parameters()).device
+        # the drawing runs in eval mode under no_grad and leaves torch's random state as it found it:
+        # the same seed trains the same weights with and without the recording (tested)
+        with torch.random.fork_rng(devices=[device] if device.type == "cuda" else []):
+            self.draw(iteration, epoch, model, device)
 
     def draw(self, iteration: int, epoch: int, model: Any, device: Any) -> None:
         """The watched images at ``iteration``: the instance models' detections, matched."""
