@@ -9,10 +9,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .dataset import MANIFEST
+from .destination import Destination
 from .evaluate import EvalRequest, evaluate
 from .io import write_bytes_atomic
 from .models.config import ModelConfig
 from .pipelines import ModelSource, predict, record_eval
+from .pipelines.train import record_training
 from .predictions import GroundTruthHeads
 from .progress import Stage, silent
 from .protocol import THESIS_SCORE, Order
@@ -20,7 +22,8 @@ from .report import build_tables
 from .results import ResultsDoc, write_results_file
 from .synth.generate import SynthConfig, synthesize, total_images
 from .taxonomy import CATEGORIES, EVAL_SPLITS
-from .train import TrainOptions, train
+from .train import TrainObserver, TrainOptions, train
+from .training_meta import TrainingMeta
 
 log = logging.getLogger(__name__)
 
@@ -61,6 +64,7 @@ class DemoOutcome:
     checkpoints: list[Path]
     result_files: list[Path]
     recording: Path
+    train_recording: Path
     tables: Path
     seconds: dict[str, float]
     results: dict[str, ResultsDoc]
@@ -75,12 +79,15 @@ def run_demo(cfg: DemoConfig, stage: Stage = silent) -> DemoOutcome:
     t0 = time.perf_counter()
     secs: dict[str, float] = {}
     data = cfg.out / "data"
+    train_recording = cfg.recording.with_name(f"{cfg.recording.stem}-train.rrd")  # recordings/demo-train.rrd
     scfg = SynthConfig(scale=cfg.synth_scale, seed=cfg.seed)
     if not (data / MANIFEST).is_file():
         synthesize(data, scfg, overwrite=True, progress=bar("synth", total_images(scfg)))
     secs["synth"] = time.perf_counter() - t0
 
-    def fit(name: str, mcfg: ModelConfig, minutes: float | None, iters: int | None) -> tuple[Path, dict]:
+    def fit(
+        name: str, mcfg: ModelConfig, minutes: float | None, iters: int | None, recorded: bool = False
+    ) -> tuple[Path, TrainingMeta]:
         t = time.perf_counter()
         ck = cfg.out / f"{name}.pt"
         opts = TrainOptions(seed=cfg.seed, minutes=minutes, max_iters=iters, **cfg.train)
@@ -91,7 +98,11 @@ def run_demo(cfg: DemoConfig, stage: Stage = silent) -> DemoOutcome:
             advance(it - last[0])
             last[0] = it
 
-        meta = train(data, mcfg, opts, ck, progress=progress)
+        def run(observer: TrainObserver | None = None) -> TrainingMeta:
+            return train(data, mcfg, opts, ck, progress=progress, observer=observer)
+
+        # MAD-Net's run is recorded as train --rrd records one: its curves and 4 watched Val-S1 images
+        meta = record_training(Destination.of(train_recording), data, ck, mcfg, run) if recorded else run()
         secs[f"train {name}"] = time.perf_counter() - t
         return ck, meta
 
@@ -101,6 +112,7 @@ def run_demo(cfg: DemoConfig, stage: Stage = silent) -> DemoOutcome:
         ModelConfig(kind="madnet", **cfg.model),
         None if cfg.max_iters else cfg.minutes,
         cfg.max_iters,
+        recorded=True,
     )
     models.append(("MAD-Net (demo)", ck))
     if cfg.baselines:
@@ -145,4 +157,6 @@ def run_demo(cfg: DemoConfig, stage: Stage = silent) -> DemoOutcome:
     secs["tables and recording"] = time.perf_counter() - t
     secs["total"] = time.perf_counter() - t0
     log.info("demo stages: %s", ", ".join(f"{k} {v:.0f} s" for k, v in secs.items()))
-    return DemoOutcome(data, [p for _, p in models], paths, cfg.recording, cfg.tables, secs, results)
+    return DemoOutcome(
+        data, [p for _, p in models], paths, cfg.recording, train_recording, cfg.tables, secs, results
+    )

@@ -46,6 +46,10 @@ def test_shrunken_demo_end_to_end(tmp_path):
     assert len(RrdReader(cfg.recording).blueprints()) == 1
     assert r.seconds["total"] > 0
     assert all(p.exists() for p in (r.dataset, r.recording, r.tables, *r.checkpoints, *r.result_files))
+    # MAD-Net's training is recorded too, beside the evaluation recording, as train --rrd records it
+    assert r.train_recording == tmp_path / "demo-train.rrd"
+    trained = RrdReader(r.train_recording).store().summary()
+    assert "/train/loss/loss" in trained and "/watch/0/image" in trained and "/watch_info" in trained
     # the viewer opens on the last frame: the demo puts Val-S1's first image there, not its worst
     texts = info_texts(cfg.recording)
     from momaviz.dataset import load_split
@@ -57,4 +61,5 @@ def test_shrunken_demo_end_to_end(tmp_path):
 
     text = demo_text(r)
     assert text.startswith(f"recording:   {cfg.recording}")  # where it went, first
+    assert f"\ntraining:    {r.train_recording}  " in text
     assert "box AP, all classes" in text and text.count("  thesis MAD-Net") == 3 and "\nnext:" in text

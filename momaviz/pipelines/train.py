@@ -4,6 +4,7 @@ recipe where asked (an option given on the command line still wins)."""
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -100,12 +101,8 @@ def run_train(job: TrainJob, stage: Stage = silent) -> TrainOutcome:
     if job.rrd is None or not job.rank0:
         meta = run()
     else:
-        from ..record.training_run import TrainingRecording, training_blueprint
-        from ..watch import watch_set
-
-        ws = watch_set(Path(job.root), job.watch_images, cfg.categories)
-        meta = _recorded(job, run, training_blueprint(cfg.categories, len(ws.images)),
-                         lambda rec: _Watcher(TrainingRecording(rec, ws), ws, cfg, job.watch_every))  # fmt: skip
+        meta = record_training(job.rrd, job.root, job.output, cfg, run, job.watch_images, job.watch_every,
+                               job.resume, job.rrd_tab)  # fmt: skip
     if not job.rank0:
         return TrainOutcome(meta, job.output, "")
     if opts.minutes and meta.stopped_by == "epochs":
@@ -151,17 +148,40 @@ class _Watcher:  # (TrainObserver)
         self._watch(it, epoch, model)
 
 
-def _recorded(job: TrainJob, run: Any, bp: Any, start: Any) -> TrainingMeta:
-    """Train (``run(observer)``) with the training recording going to ``job.rrd``, laid out by
-    ``bp``; ``start(rec)`` makes the run's observer on the recording stream. With ``--resume`` into an
+def record_training(
+    dest: Destination,
+    root: Path,
+    output: Path,
+    cfg: Any,
+    run: Callable[[Any], TrainingMeta],
+    watch_images: int = WATCH_IMAGES,
+    watch_every: int = WATCH_EVERY,
+    resume: bool = False,
+    tab: str | None = None,
+) -> TrainingMeta:
+    """A MAD-Net or Mask R-CNN training (``run(observer)``, ``cfg`` its ``ModelConfig``) recorded
+    into ``dest``: the curves, and ``watch_images`` Val-S1 images of ``root`` drawn every
+    ``watch_every`` iterations (``train --rrd``, and the demo's training recording)."""
+    from ..record.training_run import TrainingRecording, training_blueprint
+    from ..watch import watch_set
+
+    ws = watch_set(Path(root), watch_images, cfg.categories)
+    bp = training_blueprint(cfg.categories, len(ws.images))
+    start = lambda rec: _Watcher(TrainingRecording(rec, ws), ws, cfg, watch_every)  # noqa: E731
+    return _recorded(dest, root, output, resume, tab, run, bp, start)
+
+
+def _recorded(
+    dest: Destination, root: Path, output: Path, resume: bool, tab: str | None, run: Any, bp: Any, start: Any
+) -> TrainingMeta:
+    """Train (``run(observer)``) with the training recording going to ``dest``, laid out by ``bp``;
+    ``start(rec)`` makes the run's observer on the recording stream. With ``resume`` into an
     existing file the new part is recorded beside it and merged into it (``rerun rrd merge``): the
     timeline goes on from the iteration the run stopped at. Ctrl+C keeps what was recorded."""
     from ..record.save import new_recording, save
 
-    dest = job.rrd
-    assert dest is not None
-    rec = new_recording("training", f"{Path(job.root).resolve()}|{Path(job.output).resolve()}")
-    merge_into = dest.path if job.resume and dest.path is not None and dest.path.is_file() else None
+    rec = new_recording("training", f"{Path(root).resolve()}|{Path(output).resolve()}")
+    merge_into = dest.path if resume and dest.path is not None and dest.path.is_file() else None
     if merge_into is not None:
         dest = Destination(merge_into.with_name(merge_into.name + ".part"), dest.connect, dest.spawn)
     meta = TrainingMeta()
@@ -174,7 +194,7 @@ def _recorded(job: TrainJob, run: Any, bp: Any, start: Any) -> TrainingMeta:
         except (Interrupted, OutputError, UsageError) as e:  # the recording keeps what it has
             stopped = e
 
-    save(dest, rec, bp, fill, job.rrd_tab)
+    save(dest, rec, bp, fill, tab)
     if merge_into is not None and dest.path is not None:
         merge_recordings(merge_into, dest.path)
     if stopped is not None:
@@ -239,7 +259,8 @@ def _train_fcn(job: TrainJob, stage: Stage) -> TrainOutcome:
         ws = watch_set(Path(job.root), job.watch_images, (cfg.category,))
         gt = fcn_ground_truth(ws, cfg.category)
         bp = fcn_training_blueprint(cfg.category, len(ws.images), s["lr"])
-        meta = _recorded(job, run, bp, lambda rec: _FcnWatcher(FcnTrainingRecording(rec, ws, cfg.category, gt),
+        assert job.rrd is not None
+        meta = _recorded(job.rrd, job.root, job.output, job.resume, job.rrd_tab, run, bp, lambda rec: _FcnWatcher(FcnTrainingRecording(rec, ws, cfg.category, gt),
                                                               ws, cfg, job.watch_every, gt))  # fmt: skip
     notes = [f"note: {d}" for d in meta.departures]
     return TrainOutcome(meta, job.output, fcn_training_text(meta, cfg, job.output), notes)

@@ -221,6 +221,7 @@ def demo_text(r: DemoOutcome) -> str:
     docs = list(r.results.values())
     parts = [
         f"recording:   {r.recording}  (open it with: .venv/bin/rerun {r.recording})",
+        f"training:    {r.train_recording}  (MAD-Net's run: losses, and 4 Val-S1 images as it learnt)",
         f"tables:      {r.tables}  (Tables 4.1-4.9, every class, the thesis's rows beside)",
         "results:     " + ", ".join(str(p) for p in r.result_files),
         "checkpoints: " + ", ".join(str(p) for p in r.checkpoints),
