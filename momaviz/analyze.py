@@ -8,6 +8,7 @@ from __future__ import annotations
 import contextlib
 import io
 from collections.abc import Callable, Mapping, Sequence
+from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +31,7 @@ from .analysis_doc import (
     Twins,
     TwinsAt,
 )
-from .dataset import ImageRecord, SplitData, annotation_path, load_split
+from .dataset import ImageRecord, SplitData, load_split
 from .detections import Result, rle_for_pycocotools
 from .engine import Protocol, gt_dict, prepare_dets
 from .geometry import polygons_to_rle
@@ -45,12 +46,13 @@ THRESHOLDS = ANALYSIS_THRESHOLDS
 ERROR_TYPES = ("Cls", "Loc", "Both", "Dupe", "Bkg", "Miss")
 
 
-def _hotcoco_eval(gt_path: Path, dets: list, c: Category, iou_type: str, drop: Sequence[int] = ()):  # noqa: ANN202
-    """The engine on one file; ``drop``: 0-based classes left out (the model's class list lacks them)."""
+def _hotcoco_eval(gt: dict | Path, dets: list, c: Category, iou_type: str, drop: Sequence[int] = ()):  # noqa: ANN202
+    """The engine on one file (its COCO dict, ``SplitData.coco``, or its path); ``drop``: 0-based
+    classes left out (the model's class list lacks them)."""
     import hotcoco
     import msgspec
 
-    gt = gt_dict(gt_path, c)
+    gt = gt_dict(gt, c)
     if drop:
         gt = {**gt, "annotations": [a for a in gt["annotations"] if a["category_id"] - 1 not in drop]}
     coco_gt = hotcoco.COCO(gt)
@@ -61,7 +63,7 @@ def _hotcoco_eval(gt_path: Path, dets: list, c: Category, iou_type: str, drop: S
 
 
 def error_breakdown(
-    gt_path: Path,
+    gt: dict | Path,
     entries: Sequence[Result],
     c: Category,
     iou_type: str = "segm",
@@ -71,7 +73,7 @@ def error_breakdown(
     """TIDE error types at IoU 0.5 (background below IoU 0.1): count of each and the AP each costs;
     ``drop``: 0-based classes whose ground truth is left out (not evaluated)."""
     dets = [d for d in prepare_dets(entries, iou_type, Protocol.THESIS) if d.score >= score_threshold]
-    _, _, ev = _hotcoco_eval(gt_path, dets, c, iou_type, drop)
+    _, _, ev = _hotcoco_eval(gt, dets, c, iou_type, drop)
     with contextlib.redirect_stdout(io.StringIO()):
         ev.evaluate()
         t = ev.tide_errors(pos_thr=MATCH_IOU, bg_thr=0.1)
@@ -100,7 +102,7 @@ def coco_ignored(data: SplitData, dets: Sequence[Result], c: Category) -> set[in
 
 
 def confusion(
-    gt_path: Path,
+    gt: dict | Path,
     entries: Sequence[Result],
     c: Category,
     score_threshold: float = THESIS_SCORE,
@@ -116,7 +118,7 @@ def confusion(
         ign = coco_ignored(data, kept, c)
         kept = [e for i, e in enumerate(kept) if i not in ign]
     dets = prepare_dets(kept, "bbox", Protocol.THESIS)
-    _, _, ev = _hotcoco_eval(gt_path, dets, c, "bbox", drop)
+    _, _, ev = _hotcoco_eval(gt, dets, c, "bbox", drop)
     cm = ev.confusion_matrix(iou_thr=MATCH_IOU)
     names = [*CLASSES[c], "background"]
     return Confusion(names, np.asarray(cm["matrix"]).astype(int).tolist())
@@ -387,19 +389,20 @@ def analyze(
     for s in splits:
         data = datas[s] if datas is not None and s in datas else load_split(root, s)
         sb = SplitAnalysis()
+        coco = cache(data.coco)  # each file decoded once, from the bytes loaded with the records
         for c in CATEGORIES:
             entries = preds.get(s, c)
             if entries is None:
                 continue
             if progress:
                 progress(f"{s.display} {c.value}")
-            gt = annotation_path(root, s, c)
+            gt, objects_gt = coco(c), coco(Category.OBJECTS)
             drop = preds.not_evaluated_classes(c)
             setattr(sb, c.value, CategoryAnalysis(
                 {t: error_breakdown(gt, entries, c, t, drop=drop) for t in ("bbox", "segm")},
                 confusion(gt, entries, c, drop=drop, data=data),
                 twin_recall(data, entries, c, drop=drop) if c is not Category.OBJECTS else None,
-                slice_section(gt, annotation_path(root, s, Category.OBJECTS), entries, c, data, bootstrap, seed),
+                slice_section(gt, objects_gt, entries, c, data, bootstrap, seed),
             ))  # fmt: skip
         if all((s, c) in preds for c in CATEGORIES):
             sb.grasp_menu = menu_scores(

@@ -8,6 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import msgspec
 from PIL import Image
 
 from .dataset import (
@@ -16,11 +17,12 @@ from .dataset import (
     annotation_path,
     available_splits,
     load_split,
+    read_split_bytes,
     share_inside,
 )
 from .errors import DatasetError
+from .split_stats import SplitStatistics, split_statistics
 from .taxonomy import CATEGORIES, Category, Split
-from .twins import split_statistics
 from .validate import Finding, FindingKind, Severity, validate_split
 
 __all__ = ["CheckReport", "Finding", "FindingKind", "Severity", "SplitReport", "check_dataset", "check_split"]
@@ -32,7 +34,7 @@ INSIDE_SHARE = 0.5
 @dataclass(frozen=True)
 class SplitReport:
     split: Split
-    counts: dict
+    counts: SplitStatistics
     findings: tuple[Finding, ...]
     data: SplitData | None = field(default=None, compare=False, repr=False)  # the records checked
 
@@ -66,7 +68,11 @@ class CheckReport:
             "errors": len(self.errors),
             "warnings": len(self.warnings),
             "splits": [
-                {"split": s.split.value, "counts": s.counts, "findings": [f.to_json() for f in s.findings]}
+                {
+                    "split": s.split.value,
+                    "counts": msgspec.to_builtins(s.counts),
+                    "findings": [f.to_json() for f in s.findings],
+                }
                 for s in self.splits
             ],
         }
@@ -165,8 +171,9 @@ def _record_checks(data: SplitData, rec: ImageRecord, sizes_checked: bool) -> li
 
 
 def check_split(root: Path, split: Split, check_images: bool = True) -> SplitReport:
-    findings = validate_split(root, split)[1]  # the rules eval refuses by
-    data = load_split(root, split, strict=False)
+    raw = read_split_bytes(root, split)  # each file read once, decoded by both
+    findings = validate_split(root, split, raw=raw)[1]  # the rules eval refuses by
+    data = load_split(root, split, strict=False, raw=raw)
     for rec in data.images:
         findings.extend(_record_checks(data, rec, check_images))
     return SplitReport(split=split, counts=split_statistics(data.images), findings=tuple(findings), data=data)

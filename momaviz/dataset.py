@@ -86,11 +86,19 @@ class ImageRecord:
 
 @dataclass(frozen=True, eq=False)
 class SplitData:
-    """All images of one split of a dataset at ``root``."""
+    """All images of one split of a dataset at ``root``; ``raw``: the bytes of the annotation files
+    the records were loaded from (``coco`` decodes one for an engine without reading it again)."""
 
     root: Path
     split: Split
     images: tuple[ImageRecord, ...]
+    raw: Mapping[Category, bytes] = field(default_factory=dict, repr=False)
+
+    def coco(self, category: Category) -> dict:
+        """``category``'s COCO file as a dict with the taxonomy's ids (``with_taxonomy_ids``),
+        decoded from the bytes loaded with the records (read from disk if they were not kept)."""
+        path = annotation_path(self.root, self.split, category)
+        return with_taxonomy_ids(read_coco_file(path, raw=self.raw.get(category)), category, path)
 
     @property
     def dir(self) -> Path:
@@ -140,11 +148,23 @@ def _numbers(p: list) -> bool:
     return a.ndim == 1 and a.dtype.kind in "iuf"
 
 
-def read_coco_file(path: Path, strict: bool = True) -> dict:
+def read_split_bytes(root: Path, split: Split) -> dict[Category, bytes]:
+    """The bytes of ``split``'s annotation files that exist, read from disk once: ``validate`` and
+    ``load_split`` both decode them (``raw=``), so a command opens each file once."""
+    out: dict[Category, bytes] = {}
+    for c in CATEGORIES:
+        p = annotation_path(root, split, c)
+        if p.is_file():
+            out[c] = p.read_bytes()
+    return out
+
+
+def read_coco_file(path: Path, strict: bool = True, raw: bytes | None = None) -> dict:
     """Read a COCO instances file and check its structure (not its semantics: see ``validate``).
     Without ``strict`` an annotation's geometry (segmentation, bbox) is not checked here: ``check``
-    reads files with defects to show them, and ``validate`` has already named those."""
-    data = read_json(path, DatasetError, "COCO annotation file")
+    reads files with defects to show them, and ``validate`` has already named those. ``raw``: the
+    file's bytes, already read (``read_split_bytes``)."""
+    data = read_json(path, DatasetError, "COCO annotation file", raw)
     _need(isinstance(data, dict), path, "not a COCO instances file (top level is not an object)")
     for key in ("images", "annotations", "categories"):
         _need(isinstance(data.get(key), list), path, f"not a COCO instances file (no '{key}' list)")
@@ -340,18 +360,22 @@ def parent_objects(data: SplitData, category: Category) -> dict[int, int | None]
     return out
 
 
-def load_split(root: str | Path, split: Split, strict: bool = True) -> SplitData:
+def load_split(
+    root: str | Path, split: Split, strict: bool = True, raw: Mapping[Category, bytes] | None = None
+) -> SplitData:
     """Load the three COCO files of ``split`` into records.
 
     With ``strict`` an unknown category id, an annotation of an unknown image or files that disagree
     on the image list raise ``DatasetError``; ``check`` loads with ``strict=False`` and reports them.
+    ``raw``: files' bytes already read (``read_split_bytes``, else read here); kept in the result.
     """
     root = Path(root)
     d = split_dir(root, split)
     if not d.is_dir():
         raise DatasetError(f"{d}: split folder not found (dataset root {root})")
+    raw = dict(raw) if raw is not None else read_split_bytes(root, split)
     files = {
-        c: with_taxonomy_ids(read_coco_file(annotation_path(root, split, c), strict), c,
+        c: with_taxonomy_ids(read_coco_file(annotation_path(root, split, c), strict, raw.get(c)), c,
                              annotation_path(root, split, c), strict)
         for c in CATEGORIES
     }  # fmt: skip
@@ -392,7 +416,7 @@ def load_split(root: str | Path, split: Split, strict: bool = True) -> SplitData
         )
         for i, im in images.items()
     )
-    return SplitData(root=root, split=split, images=recs)
+    return SplitData(root=root, split=split, images=recs, raw=raw)
 
 
 def _round(v: float) -> float:
@@ -445,20 +469,6 @@ def to_coco(images: Iterable[ImageRecord], category: Category) -> dict:
 
 
 # --------------------------------------------------------------------------------------------- YOLO
-
-
-def counts(images: Iterable[ImageRecord]) -> dict[str, Any]:
-    """Image count and per-category, per-class instance counts."""
-    images = list(images)
-    out: dict[str, Any] = {"images": len(images)}
-    for c in CATEGORIES:
-        per = dict.fromkeys(CLASSES[c], 0)
-        for rec in images:
-            for inst in rec.of(c):
-                if 0 <= inst.class_id < len(CLASSES[c]):
-                    per[CLASSES[c][inst.class_id]] += 1
-        out[c.value] = per
-    return out
 
 
 # ------------------------------------------------------------------------------------------ LabelMe

@@ -133,7 +133,7 @@ def run_demo(cfg: DemoConfig, stage: Stage = silent) -> DemoOutcome:
         t = time.perf_counter()
         preds, block = predict(
             datas,
-            ModelSource((ckp,)),
+            ModelSource((ckp,)).load(),
             THESIS_SCORE,
             stage=lambda n, k, c=ckp: stage(f"{n} {c.stem}", k),
         )

@@ -39,6 +39,7 @@ from .results import (
     InputWarning,
     IouResult,
     ModelInfo,
+    ModelPart,
     NotEvaluated,
     ProtocolInfo,
     Provenance,
@@ -147,7 +148,7 @@ class EvalRequest:
     categories: tuple[Category, ...] = CATEGORIES
     protocol: Protocol = Protocol.THESIS
     engine: Engine = Engine.HOTCOCO
-    model: dict = field(default_factory=dict)  # model metadata (kind, training block) for the tables
+    model: tuple[ModelPart, ...] = ()  # each checkpoint's block (kind, training), for the tables
     bootstrap: int = 0  # resamples of the images for 95% intervals (0: none)
     bootstrap_seed: int = 0
 
@@ -197,7 +198,7 @@ def evaluate(
     manifest = root / MANIFEST
     doc = ResultsDoc(
         schema_version=SCHEMA_VERSION,
-        model=msgspec.convert({"name": req.name, **req.model}, ModelInfo),
+        model=ModelInfo.of_parts(req.name, req.model, predictions.categories()),
         protocol=protocol_info(req.protocol),
         provenance=Provenance(
             momaviz_version=__version__,

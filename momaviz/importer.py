@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import Path
 
+import msgspec
 import numpy as np
 
 from . import __version__, taxonomy
@@ -41,8 +42,8 @@ from .errors import DatasetError, UsageError
 from .export import LinkMode, place
 from .geometry import polygon_area, polygons_bbox_xywh
 from .io import atomic_dir, read_json, sha256_file, write_json_atomic
+from .split_stats import split_statistics
 from .taxonomy import CATEGORIES, CLASSES, Category, Split
-from .twins import split_statistics
 from .validate import Severity, validate_split
 
 log = logging.getLogger(__name__)
@@ -268,7 +269,7 @@ def _finish(tmp: Path, splits: list[Split], report: ImportReport, provenance: di
         data = load_split(tmp, s)
         report.images[s] = len(data.images)
         report.instances[s] = {c.value: sum(len(r.of(c)) for r in data.images) for c in CATEGORIES}
-        stats[s.value] = split_statistics(data.images)
+        stats[s.value] = msgspec.to_builtins(split_statistics(data.images))
     manifest = {
         "format": "momaviz-moma",
         "format_version": FORMAT_VERSION,

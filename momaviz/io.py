@@ -213,12 +213,16 @@ def write_json_atomic(path: str | os.PathLike, obj: Any, indent: int | None = No
     write_bytes_atomic(path, (dumps_json(obj, indent) + "\n").encode())
 
 
-def read_json(path: str | os.PathLike, error: type[MomavizError], what: str = "JSON file") -> Any:
-    """Read JSON; a missing or malformed file raises ``error`` naming the file (and line/column)."""
+def read_json(
+    path: str | os.PathLike, error: type[MomavizError], what: str = "JSON file", raw: bytes | None = None
+) -> Any:
+    """Read JSON; a missing or malformed file raises ``error`` naming the file (and line/column).
+    ``raw``: the file's bytes, already read (then ``path`` only names it)."""
     path = Path(path)
-    if not path.is_file():
-        raise error(f"{path}: {what} not found")
-    raw = path.read_bytes()
+    if raw is None:
+        if not path.is_file():
+            raise error(f"{path}: {what} not found")
+        raw = path.read_bytes()
     try:
         with gc_paused():
             return msgspec.json.decode(raw)  # 2-3x the standard library's speed on COCO files

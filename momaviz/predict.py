@@ -19,6 +19,7 @@ from .models.checkpoint import Checkpoint, load_checkpoint
 from .models.config import ModelKind
 from .predictions import Predictions
 from .protocol import THESIS_SCORE
+from .results import ModelConfigInfo, ModelPart
 from .taxonomy import Category
 
 log = logging.getLogger(__name__)
@@ -113,16 +114,20 @@ def predict_split(
     return out
 
 
-def model_block(ck: Checkpoint, path: str | Path) -> dict:
-    """What the results file says about one checkpoint (``ModelInfo``'s fields)."""
-    return {
-        "kind": ck.config.kind.value,
-        "backbone": ck.config.backbone,
-        "categories": [c.value for c in ck.config.categories],
-        "checkpoint": str(path),
-        "config": ck.config.to_json(),
-        "training": msgspec.structs.replace(ck.meta, train_state=None),  # a results file: no resume state
-    }
+def model_part(ck: Checkpoint, path: str | Path) -> ModelPart:
+    """What the results file says about one checkpoint."""
+    return ModelPart(
+        kind=ck.config.kind.value,
+        backbone=ck.config.backbone,
+        categories=[c.value for c in ck.config.categories],
+        checkpoint=str(path),
+        config=msgspec.convert(ck.config.to_json(), ModelConfigInfo),
+        training=msgspec.structs.replace(ck.meta, train_state=None),  # a results file: no resume state
+    )
+
+
+LoadedCheckpoint = tuple[Path, Checkpoint, tuple[Category, ...]]
+"""A checkpoint read and checked: its path, its contents, the categories it predicts in this run."""
 
 
 def load_checkpoints(
@@ -130,7 +135,7 @@ def load_checkpoints(
     categories: tuple[Category, ...] | None = None,
     min_size: int | None = None,
     max_size: int | None = None,
-) -> list[tuple[Path, Checkpoint, tuple[Category, ...]]]:
+) -> list[LoadedCheckpoint]:
     """Each checkpoint with the categories it predicts here: those it covers, cut to ``categories``.
 
     One category per category: two checkpoints that would both predict one are refused, as is one
@@ -139,7 +144,7 @@ def load_checkpoints(
     if not checkpoints:
         raise UsageError("no checkpoint given")
     hint = categories[0] if categories and len(categories) == 1 and len(checkpoints) == 1 else None
-    out: list[tuple[Path, Checkpoint, tuple[Category, ...]]] = []
+    out: list[LoadedCheckpoint] = []
     owner: dict[Category, Path] = {}
     for p in map(Path, checkpoints):
         ck = load_checkpoint(p, category=hint, min_size=min_size, max_size=max_size)
@@ -161,30 +166,23 @@ def load_checkpoints(
 
 
 def predict_splits(
-    datas: Sequence[SplitData] | Callable[[], Sequence[SplitData]],
-    checkpoints: Sequence[str | Path],
+    datas: Sequence[SplitData],
+    loaded: Sequence[LoadedCheckpoint],
     device: str = "cpu",
     batch_size: int = 4,
     score_threshold: float = THESIS_SCORE,
     workers: int = 1,
     progress: Callable[[int], None] | None = None,
     total: Callable[[int], None] | None = None,
-    categories: tuple[Category, ...] | None = None,
-    min_size: int | None = None,
-    max_size: int | None = None,
-) -> tuple[Predictions, dict]:
-    """Predict every loaded split with every checkpoint (momaviz's or torchvision's; one per
-    category, or a MAD-Net for all three). ``datas`` may be a callable that loads them: it is called
-    once the checkpoints have been read, so a checkpoint that does not load is named before the
-    dataset is read. Returns (the predictions, the model block for the results file: one
-    checkpoint's, or for several their union with each one's block under ``parts``)."""
-    loaded = load_checkpoints(checkpoints, categories, min_size, max_size)
-    if callable(datas):
-        datas = datas()
+) -> tuple[Predictions, tuple[ModelPart, ...]]:
+    """Predict every loaded split with every loaded checkpoint (``load_checkpoints``: momaviz's or
+    torchvision's; one per category, or a MAD-Net for all three), each for the categories it
+    predicts here. Returns (the predictions, each checkpoint's block for the results file:
+    ``results.ModelInfo.of_parts`` makes the model block of them)."""
     if total:
         total(len(loaded) * sum(len(d.images) for d in datas))
     preds = Predictions()
-    blocks = []
+    parts: list[ModelPart] = []
     for path, ck, cats in loaded:
         model = ck.model(device)
         log.info("%s: %s on %s, score >= %g", path, ck.describe(), device, score_threshold)
@@ -194,16 +192,6 @@ def predict_splits(
             ).items():
                 if c in cats:
                     preds.entries[(d.split, c)] = res
-        blocks.append(model_block(ck, path))
+        parts.append(model_part(ck, path))
         del model
-    if len(blocks) == 1:
-        return preds, blocks[0]
-    kinds = {b["kind"] for b in blocks}
-    backbones = {b["backbone"] for b in blocks}
-    covered = {c for _, _, cats in loaded for c in cats}
-    return preds, {
-        "kind": kinds.pop() if len(kinds) == 1 else "mixed",
-        "backbone": backbones.pop() if len(backbones) == 1 else "mixed",
-        "categories": [c.value for c in Category if c in covered],
-        "parts": blocks,
-    }
+    return preds, tuple(parts)

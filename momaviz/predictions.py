@@ -14,7 +14,7 @@ from pathlib import Path
 import msgspec
 
 from .class_names import ClassTable, ModelClasses
-from .dataset import GroundTruthHead, SplitData, annotation_path, load_split
+from .dataset import GroundTruthHead, SplitData, annotation_path, load_split, read_split_bytes
 from .detections import CategoryIds, MatchBy, Result, gc_paused, read_results
 from .errors import DatasetError, PredictionsError
 from .io import dumps_json, sha256_file, write_files_atomic
@@ -28,13 +28,15 @@ class GroundTruthHeads:
     """The ground truth of one dataset for one run: each split's files validated once (``validate``:
     the rules ``check`` uses) and, where a stage needs the records, loaded once (``split_data``). A
     split with an error is refused with one line naming the file, the entry and ``momaviz check``;
-    its warnings are kept in ``warnings``."""
+    its warnings are kept in ``warnings``. Each file is read from disk once: the bytes validation
+    decoded are kept until the records are loaded from them."""
 
     def __init__(self, root: str | Path) -> None:
         self.root = Path(root)
         self._files: dict[Key, CocoFile] = {}
         self._done: set[Split] = set()
         self._data: dict[Split, SplitData] = {}
+        self._raw: dict[Split, dict[Category, bytes]] = {}
         self.warnings: list[Finding] = []
 
     def split_data(self, split: Split) -> SplitData:
@@ -42,7 +44,7 @@ class GroundTruthHeads:
         stage of a command (predict, score, record) gets the same ``SplitData``."""
         if split not in self._data:
             self.validate(split)
-            self._data[split] = load_split(self.root, split)
+            self._data[split] = load_split(self.root, split, raw=self._raw.pop(split, None))
         return self._data[split]
 
     def splits_data(self, splits: Iterable[Split]) -> list[SplitData]:
@@ -52,13 +54,15 @@ class GroundTruthHeads:
         """Validate every annotation file of ``split`` that exists (and their agreement)."""
         if split in self._done:
             return
-        files, findings = validate_split(self.root, split, present_only=True)
+        raw = read_split_bytes(self.root, split)
+        files, findings = validate_split(self.root, split, present_only=True, raw=raw)
         err = refusal(findings, self.root)
         if err is not None:
             raise err
         self.warnings.extend(f for f in findings if f.severity is Severity.WARNING)
         for c, cf in files.items():
             self._files[(split, c)] = cf
+        self._raw[split] = raw
         self._done.add(split)
 
     def get(self, split: Split, category: Category) -> GroundTruthHead:

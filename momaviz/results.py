@@ -9,6 +9,7 @@ command writes the same scores, and a comparison of two runs masks those two blo
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -142,6 +143,33 @@ class ModelInfo(msgspec.Struct):
         parts = [] if self.parts is UNSET else self.parts
         config = parts[0].config if parts else self.config
         return ModelConfigInfo() if config is UNSET else config
+
+    @classmethod
+    def of_parts(
+        cls, name: str, parts: Sequence[ModelPart], predicted: Sequence[Category] | None = None
+    ) -> ModelInfo:
+        """The model block of a run: one checkpoint's fields, or for several their union (kind and
+        backbone, "mixed" where they differ; the categories they ``predicted`` in this run, default
+        all they cover, in taxonomy order) with each part kept under ``parts``; a bare name without
+        checkpoints (predictions from files)."""
+        if not parts:
+            return cls(name=name)
+        if len(parts) == 1:
+            p = parts[0]
+            return cls(name, p.kind, p.backbone, p.categories, p.checkpoint, p.config, p.training)
+        kinds, backbones = {p.kind for p in parts}, {p.backbone for p in parts}
+        covered = (
+            {c.value for c in predicted}
+            if predicted is not None
+            else {c for p in parts for c in p.categories}
+        )
+        return cls(
+            name,
+            kinds.pop() if len(kinds) == 1 else "mixed",
+            backbones.pop() if len(backbones) == 1 else "mixed",
+            [c.value for c in Category if c.value in covered],
+            parts=list(parts),
+        )
 
     def kind_of(self, category: Category) -> str | None:
         part = self._part(category)

@@ -252,8 +252,8 @@ def kinds_for(category: Category) -> tuple[SliceKind, ...]:
 
 
 def slice_section(
-    gt_path: Path,
-    objects_path: Path,
+    gt: dict | Path,
+    objects_gt: dict | Path,
     entries: Sequence[Result],
     category: Category,
     data: SplitData | None = None,
@@ -263,8 +263,8 @@ def slice_section(
     """The ``slices`` block of one split and category: per slice kind, per slice, per IoU type,
     ``slice_ap``'s result (a kind the data cannot slice: ``"not available"``). ``data``: the split,
     for the parent objects of grasp types and task regions; ``bootstrap``, ``seed``: ``slice_ap``'s."""
-    gt = gt_dict(gt_path, category)
-    objects_gt = gt_dict(objects_path, Category.OBJECTS)
+    gt = gt_dict(gt, category)  # a COCO dict (``SplitData.coco``) or its file
+    objects_gt = gt_dict(objects_gt, Category.OBJECTS)
     parents = (
         parent_objects(data, category) if data is not None and category is not Category.OBJECTS else None
     )

@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
-from .dataset import available_splits, load_split
+from .dataset import SplitData, available_splits, load_split
 from .errors import DatasetError, Interrupted, OutputError, UsageError
 from .models.build import build_model
 from .models.checkpoint import load_checkpoint, save_checkpoint
@@ -192,8 +192,11 @@ def setup_placement(opts: TrainOptions) -> Placement:
     return Placement(rank, world, device)
 
 
-def make_loaders(root: Path, cfg: ModelConfig, opts: TrainOptions, where: Placement) -> Loaders:
-    """Train-S (this rank's share, augmented) and, on rank 0, Val-S1 for the validation loss."""
+def make_loaders(
+    root: Path, cfg: ModelConfig, opts: TrainOptions, where: Placement, val_s1: SplitData | None = None
+) -> Loaders:
+    """Train-S (this rank's share, augmented) and, on rank 0, Val-S1 for the validation loss
+    (``val_s1``: that split already loaded, as the training recording's watch set loads it)."""
     if Split.TRAIN_S not in available_splits(root):
         raise DatasetError(f"{root}: no Train-S split to train on (expected {root}/train-s/annotations/)")
     cats = cfg.categories
@@ -220,7 +223,7 @@ def make_loaders(root: Path, cfg: ModelConfig, opts: TrainOptions, where: Placem
     val_loader = None
     if opts.val_loss and Split.VAL_S1 in available_splits(root) and where.rank == 0:
         val_loader = DataLoader(
-            DetectionDataset(load_split(root, Split.VAL_S1), cats),
+            DetectionDataset(val_s1 if val_s1 is not None else load_split(root, Split.VAL_S1), cats),
             batch_size=opts.batch_size,
             collate_fn=collate,
             num_workers=0,
@@ -368,17 +371,19 @@ def train(
     progress: Callable[[int, int, dict[str, float]], None] | None = None,
     recipe: Recipe = Recipe.DEFAULT,
     observer: TrainObserver | None = None,
+    val_s1: SplitData | None = None,
 ) -> TrainingMeta:
     """Train on Train-S of ``root``; writes the checkpoint ``out`` (after every epoch and at the end)
     and returns its metadata. ``progress(iteration, total_iterations, losses)`` after each step;
-    ``observer`` (rank 0 only) sees every step and every epoch's end (a training recording)."""
+    ``observer`` (rank 0 only) sees every step and every epoch's end (a training recording);
+    ``val_s1``: Val-S1 already loaded (the recording's), else read here for the validation loss."""
     root, out = Path(root), Path(out)
     prov: dict[str, Any] = {"recipe": Recipe(recipe).value, "pretrained": str(weights) if weights else None}
     if weights is None and Recipe(recipe) is Recipe.THESIS:
         log.warning(RANDOM_INIT_NOTE)
         prov["departures"] = [RANDOM_INIT_NOTE]  # the checkpoint and every results file say so
     where = setup_placement(opts)
-    loaders = make_loaders(root, cfg, opts, where)
+    loaders = make_loaders(root, cfg, opts, where, val_s1)
     model, optimizer, state = prepare_model(cfg, opts, out, resume, weights, where.device)
     model = wrap_distributed(model, cfg, where)
     if where.device.type == "cuda":

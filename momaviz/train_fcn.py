@@ -59,14 +59,19 @@ def train_fcn(
     device: str = "cpu",
     progress: Callable[[int, int, dict[str, float]], None] | None = None,
     observer: Any = None,
+    val_s1: SplitData | None = None,
 ) -> TrainingMeta:
     """Train on Train-S (Val-S1 loss after each epoch where present); writes ``out`` after every
     epoch and returns its metadata. ``observer`` (a ``train.TrainObserver``) sees every step and
-    every epoch's end (the training recording)."""
+    every epoch's end (the training recording); ``val_s1``: Val-S1 already loaded (the recording's)."""
     root = Path(root)
     torch.manual_seed(seed)
     train = load_split(root, Split.TRAIN_S)
-    val = load_split(root, Split.VAL_S1) if Split.VAL_S1 in available_splits(root) else None
+    val = (
+        val_s1
+        if val_s1 is not None
+        else (load_split(root, Split.VAL_S1) if Split.VAL_S1 in available_splits(root) else None)
+    )
     model = ResNet34FCN(cfg.classes)
     if weights is not None:
         log.info("%s: %d encoder tensors", weights, load_encoder_weights(model, weights))

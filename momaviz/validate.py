@@ -15,6 +15,7 @@ no ``iscrowd`` key, and ``check``'s MOMA-specific findings such as regions outsi
 from __future__ import annotations
 
 import re
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from enum import StrEnum
 from itertools import chain, repeat
@@ -148,11 +149,12 @@ _DECODER = msgspec.json.Decoder(_Coco)
 _AT = re.compile(r" - at `\$\.(\w+)\[(\d+)\](?:\.(\w+))?")
 
 
-def _decode(path: Path) -> _Coco:
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise DatasetError(f"{path}: COCO annotation file not found") from None
+def _decode(path: Path, raw: bytes | None = None) -> _Coco:
+    if raw is None:
+        try:
+            raw = path.read_bytes()
+        except FileNotFoundError:
+            raise DatasetError(f"{path}: COCO annotation file not found") from None
     try:
         with gc_paused():  # a million small acyclic objects: no collection passes meanwhile
             return _DECODER.decode(raw)
@@ -168,7 +170,7 @@ def _decode(path: Path) -> _Coco:
         where = f"{m.group(1)}[{m.group(2)}]: " if m else ""
         raise DatasetError(f"{path}: not a COCO instances file: {where}{text}") from None
     except msgspec.DecodeError:
-        read_coco_file(path)  # raises the precise malformed-JSON message (line, column)
+        read_coco_file(path, raw=raw)  # raises the precise malformed-JSON message (line, column)
         raise DatasetError(f"{path}: malformed JSON") from None
 
 
@@ -220,9 +222,12 @@ def _polygon_stats(segs: list[list[list[float]]]) -> tuple[np.ndarray, np.ndarra
     return fewest, smallest, ext
 
 
-def validate_coco_file(path: Path, category: Category, split: Split, rel: str | None = None) -> CocoFile:
-    """Decode and check one ground-truth file; ``rel`` is the name findings give (default ``path``)."""
-    data = _decode(path)
+def validate_coco_file(
+    path: Path, category: Category, split: Split, rel: str | None = None, raw: bytes | None = None
+) -> CocoFile:
+    """Decode and check one ground-truth file; ``rel`` is the name findings give (default ``path``);
+    ``raw`` its bytes when already read."""
+    data = _decode(path, raw)
     rel = rel or str(path)
     out: list[Finding] = []
 
@@ -436,16 +441,18 @@ def cross_file_findings(root: Path, split: Split, files: dict[Category, CocoFile
 
 
 def validate_split(
-    root: Path, split: Split, present_only: bool = False
+    root: Path, split: Split, present_only: bool = False, raw: Mapping[Category, bytes] | None = None
 ) -> tuple[dict[Category, CocoFile], list[Finding]]:
     """Validate a split's three files (``present_only``: those that exist) and their agreement;
-    returns the files and every finding (names relative to ``root``)."""
+    returns the files and every finding (names relative to ``root``). ``raw``: the files' bytes as
+    ``dataset.read_split_bytes`` read them (then a file it lacks does not exist)."""
     files: dict[Category, CocoFile] = {}
     for c in CATEGORIES:
         p = annotation_path(root, split, c)
-        if present_only and not p.is_file():
+        data = raw.get(c) if raw is not None else None
+        if present_only and data is None and (raw is not None or not p.is_file()):
             continue
-        files[c] = validate_coco_file(p, c, split, str(p.relative_to(root)))
+        files[c] = validate_coco_file(p, c, split, str(p.relative_to(root)), data)
     return files, [f for cf in files.values() for f in cf.findings] + cross_file_findings(root, split, files)
 
 

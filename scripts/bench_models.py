@@ -32,7 +32,7 @@ from momaviz.evaluate import EvalRequest, evaluate
 from momaviz.models.build import build_model
 from momaviz.models.checkpoint import save_checkpoint
 from momaviz.models.config import ModelConfig
-from momaviz.predict import predict_splits
+from momaviz.predict import load_checkpoints, predict_splits
 from momaviz.synth.generate import Preset, SynthConfig, synthesize
 from momaviz.taxonomy import CATEGORIES, Split
 from momaviz.train_data import DetectionDataset, collate
@@ -185,7 +185,9 @@ def main() -> None:
             save_checkpoint(ck, build_model(light), light, TrainingMeta(epochs=0, batch_size=4))
         n = len(load_split(eroot, Split.VAL_S1).images)
         t0 = time.perf_counter()
-        preds, block = predict_splits([load_split(eroot, Split.VAL_S1)], [ck], device=a.device, workers=0)
+        preds, block = predict_splits(
+            [load_split(eroot, Split.VAL_S1)], load_checkpoints([ck]), device=a.device, workers=0
+        )
         evaluate(EvalRequest(eroot, "light", splits=(Split.VAL_S1,), model=block), preds)
         dt = time.perf_counter() - t0
         ndet = sum(len(v) for v in preds.entries.values())

@@ -48,3 +48,12 @@ def test_bad_inputs_give_one_line_errors(tiny_copy, tmp_path):
     assert_one_line_error(code, err, 2, "images[0]", "'id'")
     code, _, err = run_cli("check", tiny_copy, "--split", "val-s9")
     assert_one_line_error(code, err, 2, "unknown split")
+
+
+def test_a_loaded_split_decodes_its_files_from_the_bytes_it_was_loaded_from(tiny_copy):
+    data = load_split(tiny_copy, Split.VAL_S1)
+    path = annotation_path(tiny_copy, Split.VAL_S1, Category.GRASP_TYPES)
+    original = json.loads(path.read_text())
+    path.unlink()  # the engine's dict comes from the kept bytes, not from disk
+    got = data.coco(Category.GRASP_TYPES)
+    assert got["annotations"] == original["annotations"] and got["images"] == original["images"]

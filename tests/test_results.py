@@ -1,5 +1,6 @@
 import json
 
+import msgspec
 import pytest
 
 from momaviz.errors import ResultsError
@@ -89,3 +90,19 @@ def test_a_results_file_of_the_previous_version_loads_its_training_block_typed(t
     gone = {k for k, v in old["model"]["training"].items() if v is None}
     assert gone == {"peak_gpu_memory_bytes", "peak_gpu_memory_reserved_bytes", "pretrained"}
     assert new["model"]["training"] == {k: v for k, v in old["model"]["training"].items() if k not in gone}
+
+
+def test_the_model_block_of_several_checkpoints_is_their_union_with_each_as_a_part():
+    from momaviz.results import ModelInfo, ModelPart
+
+    a = ModelPart("madnet", "resnet50", ["objects", "grasp_types", "task_regions"], "a.pt")
+    b = ModelPart("maskrcnn", "resnet50", ["objects"], "b.pt")
+    one = ModelInfo.of_parts("m", [a])
+    assert (one.name, one.kind, one.categories, one.checkpoint, one.parts) == (
+        "m", "madnet", a.categories, "a.pt", msgspec.UNSET,
+    )  # fmt: skip
+    both = ModelInfo.of_parts("m", [b, a], predicted=[Category.TASK_REGIONS, Category.OBJECTS])
+    assert (both.kind, both.backbone) == ("mixed", "resnet50")
+    assert both.categories == ["objects", "task_regions"]  # what they predicted, in taxonomy order
+    assert both.parts == [b, a] and both.checkpoint is msgspec.UNSET
+    assert ModelInfo.of_parts("files", []) == ModelInfo(name="files")

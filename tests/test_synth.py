@@ -142,8 +142,8 @@ def test_mini_preset_objects_are_larger_and_fewer_than_at_a_quarter(tmp_path):
     alone the thesis's proportions (Table 3.3's counts). The manifest says which."""
     import json
 
+    from momaviz.split_stats import instance_sizes
     from momaviz.synth.generate import SPEC_GROUPS
-    from momaviz.twins import instance_sizes
 
     cfg = dict(scale=0.5, seed=2, splits=(Split.VAL_S1,))
     synthesize(tmp_path / "mini", SynthConfig(**cfg))
@@ -154,9 +154,9 @@ def test_mini_preset_objects_are_larger_and_fewer_than_at_a_quarter(tmp_path):
         assert {(r.width, r.height) for r in data.images} <= {(480, 270), (240, 135), (120, 135), (135, 120)}
         sizes[name] = instance_sizes(data.images)
     for c in CATEGORIES:
-        assert sizes["mini"][c.value]["median_px2"] > 2.5 * sizes["quarter"][c.value]["median_px2"]
+        assert sizes["mini"][c.value].median_px2 > 2.5 * sizes["quarter"][c.value].median_px2
     g = sizes["mini"][Category.GRASP_TYPES.value]
-    assert g["share_under_64_px2"] < 0.1 < sizes["quarter"][Category.GRASP_TYPES.value]["share_under_64_px2"]
+    assert g.share_under_64_px2 < 0.1 < sizes["quarter"][Category.GRASP_TYPES.value].share_under_64_px2
     gen = json.loads((tmp_path / "mini" / "dataset.json").read_text())["generator"]
     assert gen["resolution"] == 0.25 and gen["object_resolution"] == 0.5
     assert gen["objects_per_image"] == [[3, 5], [3, 5], [1, 3], [1, 2]]

@@ -151,8 +151,12 @@ def test_a_per_category_mask_rcnn_records_its_one_category(tiny_root, tmp_path):
 
 @pytest.mark.timeout(600)
 @pytest.mark.parametrize("model", ["madnet", "fcn"])
-def test_the_recording_leaves_the_trained_weights_as_they_were(model, tiny_root, tmp_path):
-    """The same seed trains the same weights with and without --rrd (drawn at every iteration)."""
+def test_the_recording_leaves_the_trained_weights_as_they_were(model, tiny_root, tmp_path, monkeypatch):
+    """The same seed trains the same weights with and without --rrd (drawn at every iteration), and
+    the same Val-S1 loss from the split the recording's watch set loaded (Val-S1 read once)."""
+    import pathlib
+    from collections import Counter
+
     import torch
 
     args = (
@@ -171,9 +175,22 @@ def test_the_recording_leaves_the_trained_weights_as_they_were(model, tiny_root,
             "2",
         ]
     )
+    val_files = {str(p) for p in (tiny_root / "val-s1" / "annotations").glob("*.json")}
+    read_bytes, opened = pathlib.Path.read_bytes, Counter()
+
+    def counting(self):
+        opened[str(self)] += 1
+        return read_bytes(self)
+
+    monkeypatch.setattr(pathlib.Path, "read_bytes", counting)
     for name, extra in (("plain", []), ("recorded", ["--rrd", tmp_path / "r.rrd", "--watch-every", "1"])):
+        opened.clear()
         code, _, err = run_cli("train", tiny_root, *args, "-o", tmp_path / f"{name}.pt", *extra)
         assert code == 0, err
-    a, b = (torch.load(tmp_path / f"{n}.pt", weights_only=True)["state_dict"] for n in ("plain", "recorded"))
-    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+        assert {k: v for k, v in opened.items() if k in val_files} == dict.fromkeys(val_files, 1)
+    a, b = (torch.load(tmp_path / f"{n}.pt", weights_only=True) for n in ("plain", "recorded"))
+    assert a["state_dict"].keys() == b["state_dict"].keys()
+    assert all(torch.equal(a["state_dict"][k], b["state_dict"][k]) for k in a["state_dict"])
+    losses = [[e["val_s1_loss"] for e in ck["meta"]["loss_history"]] for ck in (a, b)]
+    assert losses[0] == losses[1] and losses[0][0] is not None
     assert (tmp_path / "r.rrd").is_file()

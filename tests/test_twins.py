@@ -21,13 +21,12 @@ def test_a_carry_region_with_a_use_twin_counts_once():
     elsewhere = SQUARE + 15
     rec = _rec(Instance(CARRY, (SQUARE,), 1), Instance(USE, (nearly,), 2), Instance(CARRY, (elsewhere,), 3))
     tw = twin_share([rec])
-    assert (tw["carry"], tw["carry_with_use_twin"], tw["share"]) == (2, 1, 0.5)
+    assert (tw.carry, tw.carry_with_use_twin, tw.share) == (2, 1, 0.5)
     half = SQUARE * [1, 0.5] + [0, 5]  # IoU 0.5: not a twin
     assert (
-        twin_share([_rec(Instance(CARRY, (SQUARE,), 1), Instance(USE, (half,), 2))])["carry_with_use_twin"]
-        == 0
+        twin_share([_rec(Instance(CARRY, (SQUARE,), 1), Instance(USE, (half,), 2))]).carry_with_use_twin == 0
     )
-    assert twin_share([])["share"] is None
+    assert twin_share([]).share is None
 
 
 def test_check_and_the_manifest_report_the_share(tiny_root, tmp_path):
@@ -39,28 +38,6 @@ def test_check_and_the_manifest_report_the_share(tiny_root, tmp_path):
     )
     assert code == 0 and "of carry regions have a use twin" in out
     assert json.loads((tmp_path / "f.json").read_text())["splits"][0]["counts"]["twins"] == tw
-
-
-def test_instance_sizes_by_hand():
-    import numpy as np
-
-    from momaviz.dataset import ImageRecord, Instance
-    from momaviz.taxonomy import Category
-    from momaviz.twins import instance_sizes
-
-    sq = lambda s: np.array([[0, 0], [s, 0], [s, s], [0, s]], float)  # noqa: E731
-    rec = ImageRecord(
-        id=1, file_name="a.jpg", width=100, height=100,
-        instances={Category.OBJECTS: [Instance(0, (sq(5),)), Instance(0, (sq(10),)), Instance(1, (sq(40),)),
-                                      Instance(1, (sq(50),), iscrowd=True)]},
-    )  # fmt: skip
-    sz = instance_sizes([rec])
-    o = sz["objects"]
-    assert o["instances"] == 3 and o["median_px2"] == 100.0  # 25, 100, 1600 (the crowd region left out)
-    assert o["share_under_64_px2"] == round(1 / 3, 4) and o["share_under_256_px2"] == round(2 / 3, 4)
-    assert o["share_under_1024_px2"] == round(2 / 3, 4)
-    assert o["median_px2_per_class"] == {"bottle": 62.5, "cup": 1600.0}
-    assert sz["grasp_types"] == {"instances": 0}
 
 
 def test_manifest_and_check_report_sizes(tiny_root):

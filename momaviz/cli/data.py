@@ -23,6 +23,7 @@ from .options import (
     _link_option,
     _opts,
     destination,
+    open_tab_option,
     recorded,
     recording_options,
     splits_option,
@@ -90,15 +91,15 @@ def synth(out: Path, splits: tuple[str, ...], overwrite: bool, **kw: Any) -> Non
     cfg = SynthConfig(**kw)
     t0 = time.perf_counter()
     with Bars() as bars:
-        manifest = synthesize(out, cfg, overwrite=overwrite, progress=bars("synth", total_images(cfg)).update)
+        stats = synthesize(out, cfg, overwrite=overwrite, progress=bars("synth", total_images(cfg)).update)
     dt = time.perf_counter() - t0
-    n = sum(v["images"] for v in manifest["splits"].values())
+    n = sum(st.images for st in stats.values())
     click.echo(
-        f"wrote {n} images in {len(manifest['splits'])} splits to {out} ({dt:.1f} s, {n / max(dt, 1e-9):.1f} img/s)"
+        f"wrote {n} images in {len(stats)} splits to {out} ({dt:.1f} s, {n / max(dt, 1e-9):.1f} img/s)"
     )
-    for s, c in manifest["splits"].items():
-        counts = "  ".join(f"{cat.value} {sum(c[cat.value].values())}" for cat in CATEGORIES)
-        click.echo(f"  {parse_split(s).display:<7} {c['images']:>6} images  {counts}")
+    for s, st in stats.items():
+        counts = "  ".join(f"{cat.value} {sum(st.per_class(cat).values())}" for cat in CATEGORIES)
+        click.echo(f"  {s.display:<7} {st.images:>6} images  {counts}")
 
 
 @main.command()
@@ -122,9 +123,7 @@ def foregrounds(out: Path, seed: int, resolution: float) -> None:
 @click.option("--split", "splits", multiple=True, help="Splits to show (default: all present).")
 @click.option("--limit", type=int, help="At most this many images per split.")
 @click.option("--check", "with_check", is_flag=True, help="Also log the findings of momaviz check.")
-@click.option(
-    "--open-tab", "tab", help="The tab the viewer opens on (default: the first; OUTER/INNER: a tab in a tab)."
-)
+@open_tab_option(name="tab")
 @recording_options
 @handle_errors
 def view(

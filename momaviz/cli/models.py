@@ -23,10 +23,12 @@ from .options import (
     _TRAIN_OPTIONS,
     checkpoint_options,
     destination,
+    device_option,
+    open_tab_option,
     recorded,
     recording_options,
+    rrd_options,
     splits_option,
-    stream_options,
 )
 
 
@@ -64,17 +66,12 @@ from .options import (
 )
 @click.option("--resume", is_flag=True, help="Continue from the checkpoint at -o (and its --rrd recording).")
 @click.option("-o", "--output", type=PathType, required=True, help="Checkpoint to write.")
-@click.option(
-    "--rrd",
-    type=PathType,
-    help="Also record the run: losses, and the watched images' detections (the FCN: maps).",
-)
-@stream_options
+@rrd_options("Also record the run: losses, and the watched images' detections (the FCN: maps).")
 @click.option("--watch-images", type=int, default=WATCH_IMAGES, show_default=True,
               help="With --rrd / --connect: Val-S1 images drawn as the model learns.")  # fmt: skip
 @click.option("--watch-every", type=int, default=WATCH_EVERY, show_default=True,
               help="With --rrd / --connect: iterations between two drawings (and each epoch's end).")  # fmt: skip
-@click.option("--open-tab", "rrd_tab", help="The recording's tab the viewer opens on (default: Curves).")
+@open_tab_option("Curves")
 @handle_errors
 def train_cmd(root: Path, output: Path, category: str | None, weights: Path | None, recipe: str,
               resume: bool, fcn_size: int, rrd: Path | None, connect: str | None, spawn: bool,
@@ -110,7 +107,7 @@ def train_cmd(root: Path, output: Path, category: str | None, weights: Path | No
 @click.option("--category", "categories", multiple=True,
               help="Only these categories (a torchvision checkpoint's, where its class count is not enough).")  # fmt: skip
 @splits_option()
-@click.option("--device", default="auto", show_default=True, help="auto: cuda where there is one, else cpu.")
+@device_option()
 @click.option("--batch-size", type=int, default=4, show_default=True)
 @click.option("--score-threshold", type=float, default=0.5, show_default=True)
 @click.option("--workers", type=int, default=1, show_default=True)
@@ -150,7 +147,7 @@ def predict_cmd(
     "--score", type=float, default=0.5, show_default=True, help="Keep detections at or above this score."
 )
 @click.option("--every", type=int, default=1, show_default=True, help="Video: every N-th frame.")
-@click.option("--device", default="auto", show_default=True, help="auto: cuda where there is one, else cpu.")
+@device_option()
 @recording_options
 @handle_errors
 def detect(sources: tuple[Path, ...], checkpoint: tuple[Path, ...], output: Path | None, connect: str | None,

@@ -44,6 +44,37 @@ def recording_options(f: Any) -> Any:
                         help="Recording (.rrd) to write (and/or stream it: --connect, --spawn).")(f)  # fmt: skip
 
 
+def rrd_options(help: str) -> Any:
+    """--rrd FILE, --connect [URL], --spawn: a command's recording beside its main output (``help``:
+    what --rrd records)."""
+
+    def deco(f: Any) -> Any:
+        return click.option("--rrd", type=PathType, help=help)(stream_options(f))
+
+    return deco
+
+
+def open_tab_option(default: str = "the first; OUTER/INNER: a tab in a tab", name: str = "rrd_tab") -> Any:
+    return click.option(
+        "--open-tab", name, help=f"The recording's tab the viewer opens on (default: {default})."
+    )
+
+
+def device_option(help: str = "auto: cuda where there is one, else cpu.") -> Any:
+    return click.option("--device", default="auto", show_default=True, help=help)
+
+
+def bootstrap_options(of: str) -> Any:
+    """--bootstrap N and --seed: 95% intervals of ``of`` over N resamples of the images."""
+
+    def deco(f: Any) -> Any:
+        f = click.option("--seed", type=int, default=0, show_default=True, help="The bootstrap's seed.")(f)
+        return click.option("--bootstrap", type=int, default=0, show_default=True,
+                            help=f"Resample the images N times for 95% intervals of {of} (0: none; 1000 is usual).")(f)  # fmt: skip
+
+    return deco
+
+
 def recorded(dest: Destination) -> str:
     """The line that says where a recording went."""
     said = []

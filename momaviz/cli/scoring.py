@@ -19,15 +19,18 @@ from ..terminal import (
 )
 from .app import main
 from .options import (
+    bootstrap_options,
     checkpoint_options,
     class_names_option,
     destination,
+    device_option,
     match_by_options,
+    open_tab_option,
     recorded,
     recording_options,
     rrd_limit_option,
+    rrd_options,
     splits_option,
-    stream_options,
 )
 
 
@@ -42,22 +45,14 @@ from .options import (
 @click.option("--engine", type=choice(Engine), default="hotcoco", show_default=True)
 @match_by_options
 @class_names_option()
-@click.option(
-    "--bootstrap",
-    type=int,
-    default=0,
-    show_default=True,
-    help="Resample the images N times for 95% intervals of each AP (1000 is usual).",
-)
-@click.option("--seed", type=int, default=0, show_default=True, help="The bootstrap's seed.")
+@bootstrap_options("each AP")
 @click.option(
     "--semantic",
     is_flag=True,
     help="Also per-image mIoU (Eq. 3.5) of the masks as per-class maps, with and without background.",
 )
 @click.option("-o", "--output", type=PathType, help="Results file (default: results/NAME.json).")
-@click.option("--rrd", type=PathType, help="Also write an evaluation recording (.rrd).")
-@stream_options
+@rrd_options("Also write an evaluation recording (.rrd).")
 @rrd_limit_option()
 @click.option(
     "--rrd-order",
@@ -73,17 +68,8 @@ from .options import (
     help="Count the errors of these categories only (default: all three summed).",
 )
 @click.option("--rrd-errors-only", is_flag=True, help="Record only images with at least one such error.")
-@click.option(
-    "--open-tab",
-    "rrd_tab",
-    help="The recording's tab the viewer opens on (default: the first; OUTER/INNER: a tab in a tab).",
-)
-@click.option(
-    "--device",
-    default="auto",
-    show_default=True,
-    help="With --checkpoint: auto (cuda where there is one), cpu, cuda.",
-)
+@open_tab_option()
+@device_option("With --checkpoint: auto (cuda where there is one), cpu, cuda.")
 @click.option(
     "--batch-size", type=int, default=4, show_default=True, help="With --checkpoint: images/forward."
 )
@@ -158,9 +144,7 @@ def eval_cmd(
     is_flag=True,
     help="Record only images with a disagreement (or, with --order worst, an error).",
 )
-@click.option(
-    "--open-tab", "tab", help="The tab the viewer opens on (default: the first; OUTER/INNER: a tab in a tab)."
-)
+@open_tab_option(name="tab")
 @recording_options
 @handle_errors
 def compare(
@@ -249,15 +233,12 @@ def tables(
 @click.option("--max-grasps", type=int, default=8, show_default=True, help="Grasps a hand holds.")
 @match_by_options
 @class_names_option()
-@click.option("--device", default="auto", show_default=True, help="auto: cuda where there is one, else cpu.")
+@device_option()
 @click.option("-o", "--output", type=PathType, required=True, help="Analysis JSON (a .md goes beside).")
-@click.option("--rrd", type=PathType, help="Also write a recording: grasp menus, report.")
-@stream_options
+@rrd_options("Also write a recording: grasp menus, report.")
 @rrd_limit_option()
-@click.option("--open-tab", "rrd_tab", help="The recording's tab the viewer opens on (default: the first).")
-@click.option("--bootstrap", type=int, default=0, show_default=True,
-              help="Resample the images N times for 95% intervals of AP by slice (0: none).")  # fmt: skip
-@click.option("--seed", type=int, default=0, show_default=True, help="The bootstrap's seed.")
+@open_tab_option()
+@bootstrap_options("AP by slice")
 @click.option("--rrd-slice", metavar="KIND:NAME",
               help="The recording shows this slice's images first, e.g. part_area:'< 16', parent:hammer.")  # fmt: skip
 @handle_errors

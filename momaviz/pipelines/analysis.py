@@ -80,10 +80,8 @@ def run_analysis(job: AnalysisJob, stage: Stage = silent) -> AnalysisOutcome:
     for s in job.splits:  # eval's rules: a file eval refuses is not analysed either
         heads.validate(s)
     if job.checkpoint:
-        source = ModelSource(job.checkpoint, None, job.min_size, job.max_size, job.device)
-        preds, _ = predict(
-            lambda: heads.splits_data(job.splits), source, ANALYSIS_PREDICT_THRESHOLD, stage=stage
-        )
+        models = ModelSource(job.checkpoint, None, job.min_size, job.max_size, job.device).load()
+        preds, _ = predict(heads.splits_data(job.splits), models, ANALYSIS_PREDICT_THRESHOLD, stage=stage)
     else:
         preds = load_predictions(
             root,

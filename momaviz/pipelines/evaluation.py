@@ -17,7 +17,7 @@ from ..predictions import GroundTruthHeads, Predictions, load_predictions, write
 from ..progress import Stage, silent
 from ..protocol import Order, Protocol
 from ..report import build_tables, results_markdown
-from ..results import PredictTiming, ResultsDoc, Timing, write_results_file
+from ..results import ModelConfigInfo, ModelPart, PredictTiming, ResultsDoc, Timing, write_results_file
 from ..results import semantic_section as results_semantic
 from ..taxonomy import CATEGORIES, EVAL_SPLITS, Category, Split
 from .common import _checkpoints, _default_name, _limit, _one_source, model_classes
@@ -170,14 +170,13 @@ def run_fcn_eval(job: EvalJob, data: dict, heads: GroundTruthHeads, stage: Stage
     root = Path(job.root)
     model, cfg, meta = fcn_from(data, job.checkpoint[0])
     model.to(job.device)
-    info = {"kind": "fcn", "backbone": "resnet34", "categories": [cfg.category.value],
-            "checkpoint": str(job.checkpoint[0]), "config": {"category": cfg.category.value, "size": cfg.size},
-            "training": meta}  # fmt: skip
+    info = ModelPart("fcn", "resnet34", [cfg.category.value], str(job.checkpoint[0]),
+                     ModelConfigInfo(category=cfg.category.value, size=cfg.size), meta)  # fmt: skip
     doc = evaluate(
-        EvalRequest(root, job.name, job.splits, (), job.protocol, job.engine, info),
+        EvalRequest(root, job.name, job.splits, (), job.protocol, job.engine, (info,)),
         Predictions(),
         heads=heads,
-    )  # type: ignore[arg-type]
+    )
     section: dict[str, dict[str, dict[str, float]]] = {}
     frames = []  # the first --rrd-limit images of each split, for the recording
     for s in job.splits:
@@ -220,12 +219,13 @@ def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
     fcn = fcn_checkpoint(job.checkpoint)
     if fcn is not None:
         return run_fcn_eval(job, fcn, heads, stage)
-    model: dict = {}
+    model: tuple[ModelPart, ...] = ()
     timing: Timing | None = None
     if job.checkpoint:
         t0 = time.perf_counter()
+        models = job.source().load()  # before the splits are read: a bad checkpoint is named first
         preds, model = predict(
-            lambda: heads.splits_data(job.splits), job.source(), job.protocol.predict_threshold, 0, stage
+            heads.splits_data(job.splits), models, job.protocol.predict_threshold, 0, stage
         )
         secs = time.perf_counter() - t0
         first = preds.categories()[0] if preds.categories() else CATEGORIES[0]

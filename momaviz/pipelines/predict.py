@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from ..dataset import SplitData, load_split
 from ..predictions import Predictions, write_predictions
 from ..progress import Stage, silent
+from ..results import ModelPart
 from ..taxonomy import Category, Split
 
 
@@ -29,31 +31,46 @@ class ModelSource:
 
         object.__setattr__(self, "device", resolve_device(self.device))
 
+    def load(self) -> LoadedModels:
+        """The checkpoints read and checked. A job loads them before it reads the dataset, so a
+        checkpoint that does not load is named before any split is read."""
+        from ..predict import load_checkpoints
+
+        return LoadedModels(
+            self, load_checkpoints(self.checkpoints, self.categories, self.min_size, self.max_size)
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class LoadedModels:
+    """``source``'s checkpoints, loaded (``predict.LoadedCheckpoint`` each)."""
+
+    source: ModelSource
+    checkpoints: list[Any]
+
 
 def predict(
-    datas: Sequence[SplitData] | Callable[[], Sequence[SplitData]],
-    source: ModelSource,
+    datas: Sequence[SplitData],
+    models: LoadedModels,
     score_threshold: float,
     workers: int = 0,
     stage: Stage = silent,
-) -> tuple[Predictions, dict]:
-    """The checkpoints' predictions on the loaded splits (or a callable loading them once the
-    checkpoints are read) and the model block (see ``predict.predict_splits``)."""
+) -> tuple[Predictions, tuple[ModelPart, ...]]:
+    """The loaded checkpoints' predictions on the loaded splits and each checkpoint's block (see
+    ``predict.predict_splits``)."""
     from ..predict import predict_splits
 
     bar = stage("predict", 0)
+    src = models.source
     return predict_splits(
         datas,
-        source.checkpoints,
-        device=source.device,
-        batch_size=source.batch_size,
+        models.checkpoints,
+        device=src.device,
+        batch_size=src.batch_size,
         score_threshold=score_threshold,
         workers=workers,
         progress=bar.update,
         total=lambda n: setattr(bar, "total", n),
-        categories=source.categories,
-        min_size=source.min_size,
-        max_size=source.max_size,
     )
 
 
@@ -67,7 +84,8 @@ def run_predict(
     stage: Stage = silent,
 ) -> tuple[Predictions, list[Path]]:
     """Predict and write ``output/<split>/<category>.json``; returns the predictions and the files."""
-    preds, _ = predict(lambda: [load_split(root, s) for s in splits], source, score_threshold, workers, stage)
+    models = source.load()
+    preds, _ = predict([load_split(root, s) for s in splits], models, score_threshold, workers, stage)
     return preds, write_predictions(output, preds)
 
 

@@ -96,7 +96,8 @@ def run_train(job: TrainJob, stage: Stage = silent) -> TrainOutcome:
 
     def run(observer: TrainObserver | None = None) -> TrainingMeta:
         return train(job.root, cfg, opts, job.output, resume=job.resume, weights=job.weights,
-                     progress=_progress(stage, "train", job.rank0), recipe=recipe, observer=observer)  # fmt: skip
+                     progress=_progress(stage, "train", job.rank0), recipe=recipe, observer=observer,
+                     val_s1=_loaded_val_s1(observer))  # fmt: skip
 
     if job.rrd is None or not job.rank0:
         meta = run()
@@ -109,6 +110,12 @@ def run_train(job: TrainJob, stage: Stage = silent) -> TrainOutcome:
         notes.append(f"note: --epochs {opts.epochs} ended the run before --minutes {opts.minutes:g}; "
                      "raise --epochs to train for the whole time budget")  # fmt: skip
     return TrainOutcome(meta, job.output, training_text(meta, job.output), notes)
+
+
+def _loaded_val_s1(observer: Any) -> Any:
+    """The Val-S1 a recorded run's watch set loaded (the training loop's validation loss takes it
+    rather than reading the split again); ``None`` for an unrecorded run."""
+    return observer.ws.data if isinstance(observer, _Watcher) else None
 
 
 class _Watcher:  # (TrainObserver)
@@ -248,7 +255,8 @@ def _train_fcn(job: TrainJob, stage: Stage) -> TrainOutcome:
 
     def run(observer: Any = None) -> TrainingMeta:
         return train_fcn(job.root, cfg, job.output, s["epochs"], s["batch_size"], s["lr"], s["seed"], s["max_iters"],
-                         job.weights, device, _progress(stage, "train fcn", True), observer)  # fmt: skip
+                         job.weights, device, _progress(stage, "train fcn", True), observer,
+                         _loaded_val_s1(observer))  # fmt: skip
 
     if job.rrd is None:
         meta = run()

@@ -130,21 +130,21 @@ def check_text(report: Any) -> str:
     lines = [f"dataset {report.root}"]
     for s in report.splits:
         c = s.counts
-        lines.append(f"\n{s.split.display}: {c['images']} images")
+        lines.append(f"\n{s.split.display}: {c.images} images")
         for cat in CATEGORIES:
-            per = c[cat.value]
+            per = c.per_class(cat)
             lines.append(
                 f"  {cat.value:<13} {sum(per.values()):>6}  " + "  ".join(f"{k} {v}" for k, v in per.items())
             )
-        tw = c.get("twins")
-        if tw and tw["carry"]:
-            lines.append(f"  twins: {tw['share']:.0%} of carry regions have a use twin (mask IoU >= {tw['iou']}: "
-                         f"{tw['carry_with_use_twin']} of {tw['carry']})")  # fmt: skip
-        for cat, sz in (c.get("sizes") or {}).items():
-            if sz.get("instances"):
-                lines.append(f"  sizes {cat:<13} median {sz['median_px2']:.0f} px², under 64 px² "
-                             f"{sz['share_under_64_px2']:.0%}, under 256 px² {sz['share_under_256_px2']:.0%}, "
-                             f"under 32² {sz['share_under_1024_px2']:.0%}")  # fmt: skip
+        tw = c.twins
+        if tw.carry:
+            lines.append(f"  twins: {tw.share:.0%} of carry regions have a use twin (mask IoU >= {tw.iou}: "
+                         f"{tw.carry_with_use_twin} of {tw.carry})")  # fmt: skip
+        for cat, sz in c.sizes.items():
+            if sz.instances:
+                lines.append(f"  sizes {cat:<13} median {sz.median_px2:.0f} px², under 64 px² "
+                             f"{sz.share_under_64_px2:.0%}, under 256 px² {sz.share_under_256_px2:.0%}, "
+                             f"under 32² {sz.share_under_1024_px2:.0%}")  # fmt: skip
         errors = [f for f in s.findings if f.severity.value == "error"]
         warnings = [f for f in s.findings if f.severity.value == "warning"]
         if errors:

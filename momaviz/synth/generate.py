@@ -11,6 +11,7 @@ from enum import StrEnum
 from pathlib import Path
 
 import cv2
+import msgspec
 import numpy as np
 
 from .. import __version__, taxonomy
@@ -23,8 +24,8 @@ from ..dataset import (
 from ..errors import UsageError
 from ..io import atomic_dir, write_json_atomic
 from ..labels import write_split_annotations, write_yolo_labels
+from ..split_stats import SplitStatistics, split_statistics
 from ..taxonomy import CATEGORIES, CLASSES, Category, Split
-from ..twins import split_statistics
 from .backgrounds import POOL_SIZE, Pool, folder_pools, load_background, procedural
 from .compose import Placement, composite, scaled_size
 from .library import PART_TABLE, _stable_seed
@@ -266,9 +267,10 @@ def _record(image_id: int, name: str, w: int, h: int, background: str, inst: dic
 
 def synthesize(
     out: str | Path, cfg: SynthConfig, overwrite: bool = False, progress: Callable[[int], None] | None = None
-) -> dict:
-    """Generate the dataset at ``out``; returns the manifest. Built in a temporary sibling folder
-    and renamed into place at the end, so a failed run leaves nothing half-written."""
+) -> dict[Split, SplitStatistics]:
+    """Generate the dataset at ``out``; returns each split's statistics (as the manifest has them).
+    Built in a temporary sibling folder and renamed into place at the end, so a failed run leaves
+    nothing half-written."""
     out = Path(out)
     if out.exists() and out.is_dir() and any(out.iterdir()) and not overwrite:
         raise UsageError(f"{out}: folder exists and is not empty (use --overwrite)")
@@ -277,7 +279,7 @@ def synthesize(
     if cfg.backgrounds:
         folder_pools(Path(cfg.backgrounds))
     with atomic_dir(out, overwrite) as tmp:
-        split_counts = {}
+        stats: dict[Split, SplitStatistics] = {}
         jobs = [j for split in cfg.splits for j in _jobs(cfg, split)]
         for split in cfg.splits:
             (tmp / split.value / "images").mkdir(parents=True, exist_ok=True)
@@ -289,12 +291,12 @@ def synthesize(
                 progress(1)
         for split in cfg.splits:
             write_split_annotations(tmp, split, recs[split], yolo=False)
-            split_counts[split.value] = split_statistics(recs[split])
+            stats[split] = split_statistics(recs[split])
         manifest = {
             "format": "momaviz-moma",
             "format_version": FORMAT_VERSION,
             "taxonomy": taxonomy.as_dict(),
-            "splits": split_counts,
+            "splits": {s.value: msgspec.to_builtins(st) for s, st in stats.items()},
             "generator": {
                 "tool": "momaviz synth",
                 "momaviz_version": __version__,
@@ -315,8 +317,8 @@ def synthesize(
             "part_table": PART_TABLE if not cfg.foregrounds else None,
         }
         write_json_atomic(tmp / MANIFEST, manifest, indent=1)
-    log.info("%s: %s", out, ", ".join(f"{k} {v['images']} images" for k, v in manifest["splits"].items()))
-    return manifest
+    log.info("%s: %s", out, ", ".join(f"{s.value} {st.images} images" for s, st in stats.items()))
+    return stats
 
 
 def total_images(cfg: SynthConfig) -> int:
