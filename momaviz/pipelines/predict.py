@@ -5,13 +5,16 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from ..dataset import SplitData, load_split
 from ..predictions import Predictions, write_predictions
 from ..progress import Stage, silent
 from ..results import ModelPart
 from ..taxonomy import Category, Split
+
+if TYPE_CHECKING:  # predict imports torch: not at import time
+    from ..predict import LoadedCheckpoint
 
 
 @dataclass(frozen=True)
@@ -46,7 +49,7 @@ class LoadedModels:
     """``source``'s checkpoints, loaded (``predict.LoadedCheckpoint`` each)."""
 
     source: ModelSource
-    checkpoints: list[Any]
+    checkpoints: list[LoadedCheckpoint]
 
 
 def predict(
