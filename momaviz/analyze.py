@@ -8,7 +8,6 @@ from __future__ import annotations
 import contextlib
 import io
 from collections.abc import Callable, Mapping, Sequence
-from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -389,14 +388,16 @@ def analyze(
     for s in splits:
         data = datas[s] if datas is not None and s in datas else load_split(root, s)
         sb = SplitAnalysis()
-        coco = cache(data.coco)  # each file decoded once, from the bytes loaded with the records
+        objects_gt: dict | None = None  # each file decoded once, from the bytes loaded with the records
         for c in CATEGORIES:
             entries = preds.get(s, c)
             if entries is None:
                 continue
             if progress:
                 progress(f"{s.display} {c.value}")
-            gt, objects_gt = coco(c), coco(Category.OBJECTS)
+            if objects_gt is None:  # every category's slices need it
+                objects_gt = data.coco(Category.OBJECTS)
+            gt = objects_gt if c is Category.OBJECTS else data.coco(c)
             drop = preds.not_evaluated_classes(c)
             setattr(sb, c.value, CategoryAnalysis(
                 {t: error_breakdown(gt, entries, c, t, drop=drop) for t in ("bbox", "segm")},
