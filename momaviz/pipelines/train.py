@@ -178,6 +178,31 @@ def record_training(
     return _recorded(dest, root, output, resume, tab, run, bp, start)
 
 
+def record_fcn_training(
+    dest: Destination,
+    root: Path,
+    output: Path,
+    cfg: Any,
+    run: Callable[[Any], TrainingMeta],
+    lr: float,
+    watch_images: int = WATCH_IMAGES,
+    watch_every: int = WATCH_EVERY,
+    resume: bool = False,
+    tab: str | None = None,
+) -> TrainingMeta:
+    """The FCN's training (``run(observer)``, ``cfg`` its ``FCNConfig``, ``lr`` its constant learning
+    rate) recorded into ``dest``: the curves, and ``watch_images`` Val-S1 images' maps against their
+    ground truth every ``watch_every`` iterations (``record_training``'s counterpart)."""
+    from ..record.training_run import FcnTrainingRecording, fcn_training_blueprint
+    from ..watch import fcn_ground_truth, watch_set
+
+    ws = watch_set(Path(root), watch_images, (cfg.category,))
+    gt = fcn_ground_truth(ws, cfg.category)
+    bp = fcn_training_blueprint(cfg.category, len(ws.images), lr)
+    start = lambda rec: _FcnWatcher(FcnTrainingRecording(rec, ws, cfg.category, gt), ws, cfg, watch_every, gt)  # noqa: E731
+    return _recorded(dest, root, output, resume, tab, run, bp, start)
+
+
 def _recorded(
     dest: Destination, root: Path, output: Path, resume: bool, tab: str | None, run: Any, bp: Any, start: Any
 ) -> TrainingMeta:
@@ -261,14 +286,7 @@ def _train_fcn(job: TrainJob, stage: Stage) -> TrainOutcome:
     if job.rrd is None:
         meta = run()
     else:
-        from ..record.training_run import FcnTrainingRecording, fcn_training_blueprint
-        from ..watch import fcn_ground_truth, watch_set
-
-        ws = watch_set(Path(job.root), job.watch_images, (cfg.category,))
-        gt = fcn_ground_truth(ws, cfg.category)
-        bp = fcn_training_blueprint(cfg.category, len(ws.images), s["lr"])
-        assert job.rrd is not None
-        meta = _recorded(job.rrd, job.root, job.output, job.resume, job.rrd_tab, run, bp, lambda rec: _FcnWatcher(FcnTrainingRecording(rec, ws, cfg.category, gt),
-                                                              ws, cfg, job.watch_every, gt))  # fmt: skip
+        meta = record_fcn_training(job.rrd, job.root, job.output, cfg, run, s["lr"], job.watch_images,
+                                   job.watch_every, job.resume, job.rrd_tab)  # fmt: skip
     notes = [f"note: {d}" for d in meta.departures]
     return TrainOutcome(meta, job.output, fcn_training_text(meta, cfg, job.output), notes)
