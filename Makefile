@@ -6,9 +6,13 @@ STAMP := $(VENV)/.momaviz-installed
 
 .PHONY: demo test lint clean
 
-$(STAMP): pyproject.toml
+# The other tools' readers the differential tests compare against (Ultralytics, labelme) go into
+# $(VENV)/reference without their dependencies, outside momaviz's environment (tests/reference_readers.py).
+$(STAMP): pyproject.toml tests/reference/requirements.txt
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[test]'
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps --upgrade \
+		--target $(VENV)/reference -r tests/reference/requirements.txt
 	@touch $(STAMP)
 
 demo: $(STAMP)

@@ -403,7 +403,7 @@ def analyze(
                 {t: error_breakdown(gt, entries, c, t, drop=drop) for t in ("bbox", "segm")},
                 confusion(gt, entries, c, drop=drop, data=data),
                 twin_recall(data, entries, c, drop=drop) if c is not Category.OBJECTS else None,
-                slice_section(gt, objects_gt, entries, c, data, bootstrap, seed),
+                slice_section(gt, objects_gt, entries, c, data, bootstrap, seed, drop),
             ))  # fmt: skip
         if all((s, c) in preds for c in CATEGORIES):
             sb.grasp_menu = menu_scores(

@@ -9,8 +9,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import msgspec
-from PIL import Image
 
+from . import upright
 from .dataset import (
     ImageRecord,
     SplitData,
@@ -96,9 +96,8 @@ def _record_checks(data: SplitData, rec: ImageRecord, sizes_checked: bool) -> li
             )
         else:
             try:
-                with Image.open(path) as im:
-                    size = im.size
-            except Exception:
+                size, stored, turned = upright.sizes(path)
+            except DatasetError:
                 out.append(
                     Finding(
                         FindingKind.UNREADABLE_IMAGE,
@@ -115,7 +114,7 @@ def _record_checks(data: SplitData, rec: ImageRecord, sizes_checked: bool) -> li
                             FindingKind.SIZE_MISMATCH,
                             split,
                             rel_img,
-                            f"image is {size[0]}x{size[1]}, annotations say {rec.width}x{rec.height}",
+                            upright.size_mismatch(size, stored, turned, (rec.width, rec.height)),
                             image_id=rec.id,
                         )
                     )

@@ -68,6 +68,46 @@ class ClassTable:
         return {f"{i} {self.names[i]!r}": CLASSES[category][t - 1] for i, t in self.ids.items() if t}
 
 
+def yolo_names(data: object, where: str | Path) -> list[str]:
+    """A ``data.yaml``'s ``names`` as Ultralytics reads them (``check_class_names``): a list by
+    position, a dict by ``int(key)`` (``0`` and ``'0'`` alike) in numeric order, values as text;
+    ``nc``, where given, must be their number. What Ultralytics refuses (no names, a gap, an index
+    past the count) and what it would read two ways (two keys of one number, a negative or
+    non-integer key) is a ``UsageError`` naming the file."""
+    raw = data.get("names") if isinstance(data, dict) else None
+    if isinstance(raw, list):
+        names = [str(v) for v in raw]
+    elif isinstance(raw, dict):
+        by_index: dict[int, str] = {}
+        for k, v in raw.items():
+            try:
+                i = int(k)
+            except (TypeError, ValueError):
+                raise UsageError(f"{where}: 'names' key {k!r} is not a class index (0, 1, ...)") from None
+            if isinstance(k, float) or i < 0:
+                raise UsageError(f"{where}: 'names' key {k!r} is not a class index (0, 1, ...)")
+            if i in by_index:
+                raise UsageError(
+                    f"{where}: 'names' keys {i} and {k!r} are one index read two ways ({by_index[i]!r} or {v!r})"
+                )
+            by_index[i] = str(v)
+        if by_index and sorted(by_index) != list(range(len(by_index))):
+            gaps = sorted(set(range(max(by_index) + 1)) - set(by_index))
+            raise UsageError(
+                f"{where}: 'names' has indices {sorted(by_index)}: class {gaps[0]} has no name "
+                f"(Ultralytics refuses a gap: {len(by_index)} classes need indices 0-{len(by_index) - 1})"
+            )
+        names = [by_index[i] for i in range(len(by_index))]
+    else:
+        raise UsageError(f"{where}: no 'names' (a list, or {{index: name}})")
+    if not names:
+        raise UsageError(f"{where}: 'names' is empty (at least one class is needed)")
+    nc = data.get("nc") if isinstance(data, dict) else None
+    if nc is not None and nc != len(names):
+        raise UsageError(f"{where}: 'nc' is {nc!r} but 'names' has {len(names)} classes")
+    return names
+
+
 def _from_list(path: Path, names: list, base: int) -> dict[int, str]:
     out = {}
     for j, n in enumerate(names):
@@ -115,16 +155,7 @@ def read_class_names(path: str | Path, base: int = 1) -> ModelClasses:
             data = yaml.safe_load(text)
         except yaml.YAMLError as e:
             raise UsageError(f"{path}: not a YAML file ({str(e).splitlines()[0]})") from None
-        raw = data.get("names") if isinstance(data, dict) else None
-        if isinstance(raw, dict):
-            if not all(type(k) is int for k in raw):
-                raise UsageError(f"{path}: 'names' keys must be class indices 0, 1, ...")
-            if sorted(raw) != list(range(len(raw))):
-                raise UsageError(f"{path}: 'names' indices must be 0..{len(raw) - 1}, got {sorted(raw)}")
-            raw = [raw[i] for i in range(len(raw))]
-        if not isinstance(raw, list) or not raw:
-            raise UsageError(f"{path}: no 'names' (a list, or {{index: name}})")
-        return ModelClasses(path, _from_list(path, raw, base))
+        return ModelClasses(path, _from_list(path, yolo_names(data, path), base))
     lines = [ln.strip() for ln in text.splitlines()]
     names_ = [ln for ln in lines if ln and not ln.startswith("#")]
     if not names_:

@@ -11,13 +11,13 @@ On-disk layout of a dataset ROOT::
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from . import taxonomy
+from . import taxonomy, upright
 from .errors import DatasetError
 from .geometry import polygon_area, polygons_bbox_xywh, rasterize
 from .io import read_json
@@ -108,17 +108,49 @@ class SplitData:
         return self.dir / "images" / rec.file_name
 
     def read_rgb(self, rec: ImageRecord) -> np.ndarray:
-        """The image as (H, W, 3) uint8 RGB; a ``DatasetError`` naming the file if it cannot be read."""
-        import cv2
-
-        path = self.image_path(rec)
-        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
-        if bgr is None:
-            raise DatasetError(f"{path}: image cannot be read")
-        return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+        """The image as (H, W, 3) uint8 RGB, upright (EXIF orientation applied, ``images``); a
+        ``DatasetError`` naming the file if it cannot be read."""
+        return upright.read_rgb(self.image_path(rec))
 
     def by_id(self) -> dict[int, ImageRecord]:
         return {r.id: r for r in self.images}
+
+    def without_classes(self, drop: Mapping[Category, Sequence[int]]) -> SplitData:
+        """The split with the ground truth of ``drop``'s 0-based classes left out (classes a model's
+        class list lacks: not evaluated, so neither missed nor drawn); itself when there are none."""
+        drop = {c: set(v) for c, v in drop.items() if v}
+        if not drop:
+            return self
+        images = tuple(
+            replace(
+                rec,
+                instances={
+                    c: tuple(i for i in v if i.class_id not in drop.get(c, ()))
+                    for c, v in rec.instances.items()
+                },
+            )  # fmt: skip
+            for rec in self.images
+        )
+        return replace(self, images=images)
+
+
+def renumbered_image_ids(root: Path, split: Split) -> tuple[tuple[int, int], ...]:
+    """(source id, dataset id) pairs of an import that renumbered ``split``'s image ids
+    (``dataset.json``: ``import.left_out.renumbered_image_ids``); empty when none did."""
+    path = Path(root) / MANIFEST
+    if not path.is_file():
+        return ()
+    doc = read_json(path, DatasetError, "dataset manifest")
+    left = ((doc.get("import") or {}).get("left_out") or {}) if isinstance(doc, dict) else {}
+    per = (left.get("renumbered_image_ids") or {}).get(split.value) if isinstance(left, dict) else None
+    if not isinstance(per, dict):
+        return ()
+    try:
+        return tuple(sorted((int(a), int(b)) for a, b in per.items()))
+    except (TypeError, ValueError):
+        raise DatasetError(
+            f"{path}: import.left_out.renumbered_image_ids.{split.value} is not id -> id"
+        ) from None
 
 
 def split_dir(root: Path, split: Split) -> Path:
@@ -217,10 +249,18 @@ class ClassIds:
     it, after ``taxonomy.normalise_name``, or a list without names): the ids are used as they are.
     Otherwise ``remap`` maps each listed id to the taxonomy's 1-based id of its name, and an id the
     list does not hold is unknown. ``problems``: one sentence per entry whose name is not a class of
-    the category (or names a class twice): such a file is refused."""
+    the category (or names a class twice); ``ambiguous``: one per entry that makes the list read
+    two ways (an id listed twice with two names, an entry without a name among named ones): such a
+    file is refused."""
 
     remap: tuple[tuple[int, int], ...] | None = None
     problems: tuple[str, ...] = ()
+    ambiguous: tuple[str, ...] = ()
+
+    @property
+    def refusals(self) -> tuple[str, ...]:
+        """Every reason the file is refused (ambiguities first)."""
+        return self.ambiguous + self.problems
 
     def lookup(self, ids: np.ndarray) -> np.ndarray:
         """(N,) int64: the taxonomy's 1-based id of each of the file's ``ids``; 0 where unknown."""
@@ -241,7 +281,25 @@ class ClassIds:
 def class_ids_of(categories: Sequence[tuple[int, str | None]], category: Category) -> ClassIds:
     """The ``ClassIds`` of a file of ``category`` whose ``categories`` list is (id, name) pairs."""
     k = len(CLASSES[category])
-    if not categories or any(not isinstance(n, str) for _, n in categories):
+    ambiguous: list[str] = []
+    first: dict[int, tuple[int, str | None]] = {}
+    for j, (i, name) in enumerate(categories):
+        if i in first and first[i][1] != name:
+            ambiguous.append(
+                f"categories[{j}]: id {i} is listed twice, as {first[i][1]!r} (categories[{first[i][0]}]) "
+                f"and as {name!r}: which class its annotations are is not said"
+            )
+        first.setdefault(i, (j, name))
+    named = [isinstance(n, str) for _, n in categories]
+    if any(named) and not all(named):
+        j = named.index(False)
+        ambiguous.append(
+            f"categories[{j}]: id {categories[j][0]} has no name while the others are named: its "
+            "annotations could be read by the taxonomy's id or the list's names (name every class, or none)"
+        )
+    if ambiguous:
+        return ClassIds(None, (), tuple(ambiguous))
+    if not categories or not any(named):
         return ClassIds()  # no names to decide: the ids are the taxonomy's, as they always were
     pairs: list[tuple[int, int]] = []
     problems: list[str] = []
@@ -285,8 +343,8 @@ def with_taxonomy_ids(data: dict, category: Category, path: Path, strict: bool =
     and the taxonomy's ``categories``. With ``strict`` a name that is not a class, or an annotation
     of an id the names do not cover, raises ``DatasetError``; without it such ids become 0."""
     ids = coco_class_ids(data, category)
-    if ids.problems and strict:
-        raise DatasetError(f"{path}: {ids.problems[0]}")
+    if ids.refusals and strict:
+        raise DatasetError(f"{path}: {ids.refusals[0]}")
     if ids.remap is None:
         return data
     table = dict(ids.remap)
@@ -485,3 +543,6 @@ class GroundTruthHead:
     has_crowd: bool
     named: bool
     class_ids: ClassIds = field(default_factory=ClassIds)  # the file's ids -> the taxonomy's, by name
+    # an import's renumbering of the split's image ids (source id, dataset id), from dataset.json
+    source_ids: tuple[tuple[int, int], ...] = ()
+    source_map: str = ""  # where that renumbering is recorded (for a message)

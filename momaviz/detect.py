@@ -14,6 +14,7 @@ import msgspec
 import numpy as np
 import torch
 
+from . import upright
 from .analysis_doc import MenuObject
 from .analyze import grasp_menu
 from .detections import Result, rle_for_pycocotools
@@ -99,11 +100,9 @@ def iter_frames(paths: Sequence[Path], every: int = 1) -> Iterator[Frame]:
                 raise DatasetError(f"{p}: video has no frames that can be read")
             continue
         raw = p.read_bytes()
-        bgr = cv2.imdecode(np.frombuffer(raw, np.uint8), cv2.IMREAD_COLOR)
-        if bgr is None:
-            raise DatasetError(f"{p}: image cannot be read")
-        rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-        yield Frame(p.name, rgb, raw if p.suffix.lower() in (".jpg", ".jpeg", ".png") else _jpeg(rgb))
+        rgb = upright.decode_rgb(raw, p)  # upright: EXIF orientation applied, as the boxes will be
+        shown = upright.display_bytes(raw, p) if p.suffix.lower() in (".jpg", ".jpeg", ".png") else _jpeg(rgb)
+        yield Frame(p.name, rgb, shown)
 
 
 def frame_menus(results: dict[Category, list[Result]], max_grasps: int = 8) -> list[MenuObject]:

@@ -8,6 +8,7 @@ segmentation: RLE}``; ``category_id`` is 1-based, boxes are xywh in pixels.
 from __future__ import annotations
 
 import json
+import logging
 import os
 import re
 from enum import IntEnum, StrEnum
@@ -25,18 +26,24 @@ from .io import gc_paused
 from .rle import bad_rle_counts, rows_of
 from .taxonomy import CLASSES, Category, Split
 
+log = logging.getLogger(__name__)
+
 
 class MatchBy(StrEnum):
     """How results entries find their image. ``auto``: by ``file_name`` when every entry has one (as
     Ultralytics 8.4 writes), else by integer ``image_id``, refused where that is ambiguous (the ground
     truth's file names are numbers that differ from its ids: a YOLO tool's ``int(stem)`` would then
     land on the wrong images); string ids are stems. ``stem``: ``image_id`` is the file's stem (an int
-    for a numeric stem, as YOLO tools write it). ``file_name``: ``file_name`` (or a string ``image_id``)."""
+    for a numeric stem, as YOLO tools write it). ``file_name``: ``file_name`` (or a string ``image_id``).
+    ``source_id``: ``image_id`` is the id the imported file gave the image, before ``import``
+    renumbered it (dataset.json records the map); ``auto`` uses that map when the ids fit it and not
+    the dataset's, and refuses ids that fit both."""
 
     AUTO = "auto"
     IMAGE_ID = "image_id"
     STEM = "stem"
     FILE_NAME = "file_name"
+    SOURCE_ID = "source_id"
 
 
 class CategoryIds(IntEnum):
@@ -140,6 +147,7 @@ def _resolve_rows(
 ) -> tuple[np.ndarray, list[tuple[int, str]], MatchBy]:
     """Each entry's row in the ground truth's image table (-1: unknown), problems, the rule used."""
     problems: list[tuple[int, str]] = []
+    auto = match_by is MatchBy.AUTO
     if match_by is MatchBy.AUTO:
         if all(it.file_name is not None for it in items):
             match_by = MatchBy.FILE_NAME
@@ -153,6 +161,8 @@ def _resolve_rows(
                     f"that differ from its ids ({example}); say --match-by image_id or --match-by stem"
                 )
             match_by = MatchBy.IMAGE_ID
+    if match_by is MatchBy.SOURCE_ID or (auto and match_by is MatchBy.IMAGE_ID and gt.source_ids):
+        return _source_rows(path, items, gt, split, auto)
     if match_by is MatchBy.IMAGE_ID:
         ids = list(map(attrgetter("image_id"), items))
         try:
@@ -203,6 +213,41 @@ def _resolve_rows(
     if b is not None:
         problems.append((b, f"{what} {keys[b]!r} is not an image of {split.display}"))
     return rows, problems, match_by
+
+
+def _source_rows(
+    path: Path, items: list[Result], gt: GroundTruthHead, split: Split, auto: bool
+) -> tuple[np.ndarray, list[tuple[int, str]], MatchBy]:
+    """``_resolve_rows`` for a split an import renumbered: by the source ids (``--match-by
+    source_id``, or ``auto`` where the ids fit them and not the dataset's), else by the dataset's."""
+    if not gt.source_ids:
+        raise PredictionsError(
+            f"{path}: --match-by source_id needs an import's renumbering of {split.display}'s image ids, "
+            f"and {gt.path.parents[2] / 'dataset.json'} records none"
+        )
+    src = dict(gt.source_ids)
+    ids = list(map(attrgetter("image_id"), items))
+    pos = {int(i): j for j, i in enumerate(gt.image_ids)}
+    if auto:
+        if any(type(i) is not int for i in ids):
+            return _resolve_rows(path, items, gt, split, MatchBy.IMAGE_ID)  # names its problem
+        fits_dataset, fits_source = all(i in pos for i in ids), all(i in src for i in ids)
+        if fits_dataset and fits_source:
+            example = ", ".join(f"{a} -> {b}" for a, b in gt.source_ids[:3])
+            raise PredictionsError(
+                f"{path}: its image ids fit both the dataset's ids and the ids before the import renumbered "
+                f"them ({gt.source_map}: {example}, ...); say --match-by image_id (the dataset's) or "
+                "--match-by source_id (the imported file's)"
+            )
+        if not fits_source:
+            return _resolve_rows(path, items, gt, split, MatchBy.IMAGE_ID)
+        log.info("%s: image ids read as the imported file's (%s)", path, gt.source_map)
+    rows = np.array([pos.get(src[i], -1) if type(i) is int and i in src else -1 for i in ids], np.int64)
+    problems: list[tuple[int, str]] = []
+    b = _first(rows == -1)
+    if b is not None:
+        problems.append((b, f"image id {ids[b]} is no image id of the imported file ({gt.source_map})"))
+    return rows, problems, MatchBy.SOURCE_ID
 
 
 MIXED_MASKS = "no 'segmentation' where other entries have one (mask AP needs a mask on every entry)"

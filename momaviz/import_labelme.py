@@ -5,10 +5,11 @@ from __future__ import annotations
 import base64
 import binascii
 from collections.abc import Callable
-from pathlib import Path
+from pathlib import Path, PureWindowsPath
 
 import numpy as np
 
+from . import upright
 from .errors import DatasetError, OutputError
 from .importer import (
     IMAGE_SUFFIXES,
@@ -28,18 +29,23 @@ LABELME_SKIPPED = ("point", "points", "line", "linestrip", "circle", "mask")  # 
 
 
 def _labelme_image(path: Path, data: dict, tmp_images: Path) -> Path:
-    """The image a LabelMe file annotates: ``imagePath`` beside the JSON (or the JSON's stem with an
-    image suffix), else the embedded ``imageData`` written to ``tmp_images``."""
+    """The image a LabelMe file annotates, chosen as labelme's ``LabelFile`` chooses it: the
+    embedded ``imageData`` when there is one (written to ``tmp_images``, in the frame labelme shows
+    it: as stored, its orientation tag dropped), else ``imagePath`` beside the JSON (a Windows path
+    read as labelme reads it); a file without ``imagePath`` (older LabelMe) takes the JSON's stem
+    with an image suffix."""
     ip = data.get("imagePath")
-    if isinstance(ip, str) and ip:
-        cand = (path.parent / ip.replace("\\", "/")).resolve()
-        if cand.is_file():
-            return cand
-    for sfx in IMAGE_SUFFIXES:
-        cand = path.with_suffix(sfx)
-        if cand.is_file():
-            return cand
     raw = data.get("imageData")
+    if not (isinstance(raw, str) and raw):
+        if isinstance(ip, str) and ip:
+            cand = (path.parent / PureWindowsPath(ip).as_posix()).resolve()
+            if cand.is_file():
+                return cand
+        else:
+            for sfx in IMAGE_SUFFIXES:
+                cand = path.with_suffix(sfx)
+                if cand.is_file():
+                    return cand
     if isinstance(raw, str) and raw:
         try:
             blob = base64.b64decode(raw, validate=False)
@@ -55,8 +61,10 @@ def _labelme_image(path: Path, data: dict, tmp_images: Path) -> Path:
         except Exception:
             raise DatasetError(f"{path}: 'imageData' is not an image") from None
         sfx = ".jpg" if fmt == "jpeg" else f".{fmt}"
-        name = Path(ip).stem if isinstance(ip, str) and ip else path.stem
+        name = PureWindowsPath(ip).stem if isinstance(ip, str) and ip else path.stem
         out = tmp_images / f"{name}{sfx}"
+        if upright.orientation_of_bytes(blob) is not upright.Orientation.NORMAL:
+            blob = upright.encode_upright(upright.decode_stored_rgb(blob, path), sfx)  # as labelme shows it
         try:
             out.write_bytes(blob)
         except OSError as e:
@@ -100,6 +108,10 @@ def _labelme_instances(path: Path, data: dict, mapper: ClassMapper, category: Ca
                 f"{path}: shapes[{i}] ({sh['label']!r}) has {len(pts)} points, a polygon needs 3"
             )
         gid = sh.get("group_id")
+        if gid is not None and (not isinstance(gid, int) or isinstance(gid, bool)):
+            raise DatasetError(
+                f"{path}: shapes[{i}] has group_id {gid!r}, not an integer (labelme refuses it)"
+            )
         key = (sh["label"], gid) if gid is not None else (sh["label"], None, i)
         groups.setdefault(key, []).append(pts.reshape(-1).tolist())
     out: dict[Category, list[dict]] = {c: [] for c in CATEGORIES}

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import taxonomy
+from . import taxonomy, upright
+from .class_names import yolo_names
 from .errors import DatasetError, UsageError
 from .importer import (
     IMAGE_SUFFIXES,
@@ -44,17 +45,36 @@ def _img2label(path: Path) -> Path:
     return Path(sb.join(s.rsplit(sa, 1)).rsplit(".", 1)[0] + ".txt")
 
 
+def _label_lines(label: Path) -> list[str]:
+    """A label file's lines (UTF-8, a byte-order mark allowed, as Ultralytics reads them)."""
+    try:
+        return label.read_text(encoding="utf-8-sig").splitlines()
+    except UnicodeDecodeError:
+        raise DatasetError(f"{label}: not a UTF-8 text file") from None
+
+
 def _yolo_polygon_annotation(line: str, w: int, h: int, where: str, n_classes: int) -> dict:
+    """One segment line, read as Ultralytics' ``verify_image_label`` reads it: the class a number
+    of integer value (``2`` or ``2.0``); the polygon's box (centre, size: what Ultralytics checks)
+    normalised within its 1% margin, points outside the image kept as they are."""
     parts = line.split()
     try:
-        cls = int(parts[0])
+        cls_value = float(parts[0])
         vals = np.array([float(v) for v in parts[1:]], np.float64)
     except (ValueError, IndexError):
         raise DatasetError(f"{where}: not a YOLO segment line (class x1 y1 ... xn yn)") from None
-    if not 0 <= cls < n_classes:
-        raise DatasetError(f"{where}: class {cls} is not in 'names' (0..{n_classes - 1})")
+    if not np.isfinite(cls_value) or cls_value % 1 or not 0 <= cls_value < n_classes:
+        raise DatasetError(f"{where}: class {parts[0]} is not in 'names' (0..{n_classes - 1})")
+    cls = int(cls_value)
     if len(vals) < 6 or len(vals) % 2:
         raise DatasetError(f"{where}: a polygon needs at least 3 x y pairs")
+    xy = vals.astype(np.float32).reshape(-1, 2)  # float32, as Ultralytics computes the box
+    lo, hi = xy.min(0), xy.max(0)
+    box = np.r_[(lo + hi) / 2, hi - lo]  # cx, cy, w, h
+    if not np.isfinite(vals).all() or box.max() > 1.01 or min(box.min(), np.float32(cls_value)) < -0.01:
+        raise DatasetError(
+            f"{where}: coordinates outside 0..1 (not normalised: Ultralytics drops this image as corrupt)"
+        )
     poly = np.round(vals.reshape(-1, 2) * (w, h), 2).reshape(-1).tolist()
     box, area = box_and_area([poly])
     return {
@@ -76,7 +96,6 @@ def import_yolo(
     progress: Callable[[int], None] | None = None,
 ) -> ImportReport:
     """A YOLO segment dataset of ``category`` -> a MOMA dataset (``split_map``: yaml key -> split)."""
-    import cv2
     import yaml
 
     out, data_yaml, opts = Path(out), Path(data_yaml), opts or ImportOptions()
@@ -88,8 +107,10 @@ def import_yolo(
         raise DatasetError(f"{data_yaml}: not a YAML file ({str(e).splitlines()[0]})") from None
     if not isinstance(data, dict) or "names" not in data:
         raise DatasetError(f"{data_yaml}: not a YOLO data.yaml (no 'names')")
-    names = data["names"]
-    names = [names[i] for i in sorted(names)] if isinstance(names, dict) else list(names)
+    try:
+        names = yolo_names(data, data_yaml)
+    except UsageError as e:
+        raise DatasetError(str(e)) from None
     mapper = ClassMapper(opts.class_map, opts.other_classes)
     ours = [mapper(str(n), f"{data_yaml}: names[{i}]", category) for i, n in enumerate(names)]
     base = Path(data.get("path") or data_yaml.parent)
@@ -115,16 +136,21 @@ def import_yolo(
         images, anns, sources = [], {c: [] for c in CATEGORIES}, {}
         left = report.left_out.setdefault(split, {})
         for i, p in enumerate(files, 1):
-            img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
-            if img is None:
-                raise DatasetError(f"{p}: image cannot be read")
-            h, w = img.shape[:2]
+            w, h = upright.size(p)  # Ultralytics' exif_size: labels are in the upright frame
+            if min(w, h) < 10:
+                raise DatasetError(f"{p}: image is {w}x{h}: Ultralytics skips images under 10 px as corrupt")
             images.append({"id": i, "file_name": p.name, "width": int(w), "height": int(h)})
             sources[i] = p
             label = _img2label(p)
             if label.is_file():
-                for ln, line in enumerate(label.read_text().splitlines(), 1):
+                seen: set[bytes] = set()  # Ultralytics drops a row that repeats one (as float32)
+                for ln, line in enumerate(_label_lines(label), 1):
                     if line.strip():
+                        row = np.array(line.split(), np.float32).tobytes()
+                        if row in seen:
+                            count_in(report.duplicates_dropped.setdefault(split, {}), str(label.name))
+                            continue
+                        seen.add(row)
                         a = _yolo_polygon_annotation(line, w, h, f"{label}:{ln}", len(names))
                         mapped = ours[a["category_id"]]
                         if mapped is None:

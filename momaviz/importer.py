@@ -36,7 +36,7 @@ from pathlib import Path
 import msgspec
 import numpy as np
 
-from . import __version__, taxonomy
+from . import __version__, taxonomy, upright
 from .dataset import FORMAT_VERSION, MANIFEST, annotation_path, load_split
 from .errors import DatasetError, UsageError
 from .export import LinkMode, place
@@ -141,12 +141,16 @@ class ImportReport:
     empty_images_dropped: dict[Split, int] = field(default_factory=dict)
     shapes_skipped: dict[Split, dict[str, int]] = field(default_factory=dict)  # LabelMe: kind -> count
     renumbered_images: dict[Split, dict[str, int]] = field(default_factory=dict)  # old id -> new id
+    duplicates_dropped: dict[Split, dict[str, int]] = field(default_factory=dict)  # YOLO: file -> rows
+    turned_upright: dict[Split, int] = field(default_factory=dict)  # photos stored turned by their EXIF tag
 
     def left_out_json(self) -> dict:
         """The manifest's record of what was left out (only what is not empty)."""
         out: dict = {}
         for key, per in (("annotations_of_other_classes", self.left_out), ("empty_images", self.empty_images_dropped),
-                         ("shapes", self.shapes_skipped), ("renumbered_image_ids", self.renumbered_images)):  # fmt: skip
+                         ("shapes", self.shapes_skipped), ("renumbered_image_ids", self.renumbered_images),
+                         ("duplicate_label_rows", self.duplicates_dropped),
+                         ("turned_upright", self.turned_upright)):  # fmt: skip
             kept = {s.value: v for s, v in per.items() if v}
             if kept:
                 out[key] = kept
@@ -190,13 +194,8 @@ def _image_file(folder: Path, name: str, where: str) -> Path:
 
 
 def image_size(path: Path) -> tuple[int, int]:
-    from PIL import Image
-
-    try:
-        with Image.open(path) as im:
-            return im.size
-    except Exception:
-        raise DatasetError(f"{path}: image cannot be read") from None
+    """(width, height) of the image upright (``upright.size``: EXIF orientation applied)."""
+    return upright.size(path)
 
 
 def box_and_area(seg: list[list[float]]) -> tuple[list[float], float]:
@@ -224,13 +223,18 @@ def _completed(a: dict, h: int, w: int) -> dict:
     return a
 
 
-def _write_split(tmp: Path, p: Prepared, link: LinkMode, progress: Callable[[int], None] | None) -> None:
+def _write_split(
+    tmp: Path, p: Prepared, link: LinkMode, progress: Callable[[int], None] | None, report: ImportReport
+) -> None:
     (tmp / p.split.value / "images").mkdir(parents=True)
     for im in p.images:
-        src = p.sources[im["id"]]
-        place(
-            src, tmp / p.split.value / "images" / im["file_name"], LinkMode.COPY if src in p.owned else link
-        )
+        src, dst = p.sources[im["id"]], tmp / p.split.value / "images" / im["file_name"]
+        if upright.orientation(src) is not upright.Orientation.NORMAL:
+            # a turned photo is stored upright, with no tag: every later reader sees one frame
+            dst.write_bytes(upright.encode_upright(upright.read_rgb(src), dst.suffix))
+            report.turned_upright[p.split] = report.turned_upright.get(p.split, 0) + 1
+        else:
+            place(src, dst, LinkMode.COPY if src in p.owned else link)
         if progress:
             progress(1)
     for c in CATEGORIES:
@@ -249,7 +253,7 @@ def write_import(out: Path, prepared: list[Prepared], report: ImportReport, mapp
     prepared = [p.settle(report, opts.drop_empty_images) for p in prepared]
     with atomic_dir(out, opts.overwrite) as tmp:
         for p in prepared:
-            _write_split(tmp, p, opts.link, progress)
+            _write_split(tmp, p, opts.link, progress, report)
         report.normalised = dict(mapper.normalised)
         _finish(tmp, [p.split for p in prepared], report, provenance)
     return report
@@ -339,6 +343,11 @@ def import_coco(
                     or not isinstance(cat.get("id"), int)
                 ):
                     raise DatasetError(f"{f}: categories[{j}] needs an integer 'id' and a 'name'")
+                if cat["id"] in names and names[cat["id"]] != cat["name"]:
+                    raise DatasetError(
+                        f"{f}: categories[{j}]: id {cat['id']} is listed twice, as {names[cat['id']]!r} and as "
+                        f"{cat['name']!r}: which class its annotations are is not said"
+                    )
                 cmap[cat["id"]] = mapper(cat["name"], f"{f}: categories[{j}]")
                 names[cat["id"]] = cat["name"]
             for j, im in enumerate(data["images"]):
@@ -350,8 +359,13 @@ def import_coco(
                     raise DatasetError(f"{f}: images[{j}] needs an integer 'id' and a 'file_name'")
                 src_file = _find_image(src.images, im["file_name"], f"{f}: images[{j}]")
                 w, h = im.get("width"), im.get("height")
+                seen, stored, turned = upright.sizes(src_file)
                 if not (isinstance(w, int) and isinstance(h, int)):
-                    w, h = image_size(src_file)
+                    w, h = seen
+                elif (w, h) != seen:
+                    raise DatasetError(
+                        f"{f}: images[{j}] ({im['file_name']}): {upright.size_mismatch(seen, stored, turned, (w, h))}"
+                    )
                 entry = {"id": im["id"], "file_name": Path(im["file_name"]).name, "width": w, "height": h}
                 if im["id"] in images and images[im["id"]] != entry:
                     raise DatasetError(

@@ -292,7 +292,9 @@ def match_models(
     """Every model's matches on the same images. ``Order.WORST``: FP + FN summed over the models;
     ``Order.DISAGREE``: ``disagreements`` (``errors_only`` then keeps images where they disagree)."""
     out = []
-    for data in datas:
+    # classes a model's class list lacks are not evaluated: their ground truth is neither missed nor drawn
+    drop = {c: sorted({i for p in preds for i in p.not_evaluated_classes(c)}) for c in CATEGORIES}
+    for data in (d.without_classes(drop) for d in datas):
         pool = data.images if order is not Order.ID or errors_only else data.images[:limit]
         models = tuple(_match_all(pool, _kept(p, data.split, score_threshold)) for p in preds)
         if order is Order.DISAGREE:

@@ -7,6 +7,7 @@ are read (``detections.read_results``), so a stage never sees an entry that does
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -14,7 +15,15 @@ from pathlib import Path
 import msgspec
 
 from .class_names import ClassTable, ModelClasses
-from .dataset import GroundTruthHead, SplitData, annotation_path, load_split, read_split_bytes
+from .dataset import (
+    MANIFEST,
+    GroundTruthHead,
+    SplitData,
+    annotation_path,
+    load_split,
+    read_split_bytes,
+    renumbered_image_ids,
+)
 from .detections import CategoryIds, MatchBy, Result, gc_paused, read_results
 from .errors import DatasetError, PredictionsError
 from .io import dumps_json, sha256_file, write_files_atomic
@@ -37,6 +46,7 @@ class GroundTruthHeads:
         self._done: set[Split] = set()
         self._data: dict[Split, SplitData] = {}
         self._raw: dict[Split, dict[Category, bytes]] = {}
+        self._renumbered: dict[Split, tuple[tuple[int, int], ...]] = {}
         self.warnings: list[Finding] = []
 
     def split_data(self, split: Split) -> SplitData:
@@ -66,13 +76,21 @@ class GroundTruthHeads:
         self._done.add(split)
 
     def get(self, split: Split, category: Category) -> GroundTruthHead:
+        """The file's head, with the import's renumbering of the split's image ids where there was one."""
         self.validate(split)
         key = (split, category)
         if key not in self._files:
             raise DatasetError(
                 f"{annotation_path(self.root, split, category)}: COCO annotation file not found"
             )
-        return self._files[key].head
+        head = self._files[key].head
+        if split not in self._renumbered:
+            self._renumbered[split] = renumbered_image_ids(self.root, split)
+        if self._renumbered[split] and not head.source_ids:
+            where = f"{self.root / MANIFEST}: import.left_out.renumbered_image_ids.{split.value}"
+            head = dataclasses.replace(head, source_ids=self._renumbered[split], source_map=where)
+            self._files[key] = dataclasses.replace(self._files[key], head=head)
+        return head
 
 
 @dataclass

@@ -259,11 +259,16 @@ def slice_section(
     data: SplitData | None = None,
     bootstrap: int = 0,
     seed: int = 0,
+    drop: Sequence[int] = (),
 ) -> dict[str, SliceKindBlock]:
     """The ``slices`` block of one split and category: per slice kind, per slice, per IoU type,
     ``slice_ap``'s result (a kind the data cannot slice: ``"not available"``). ``data``: the split,
-    for the parent objects of grasp types and task regions; ``bootstrap``, ``seed``: ``slice_ap``'s."""
+    for the parent objects of grasp types and task regions; ``bootstrap``, ``seed``: ``slice_ap``'s;
+    ``drop``: 0-based classes left out (a model's class list lacks them: not evaluated, so no AP
+    and not in "all")."""
     gt = gt_dict(gt, category)  # a COCO dict (``SplitData.coco``) or its file
+    if drop:
+        gt = {**gt, "annotations": [a for a in gt["annotations"] if a["category_id"] - 1 not in drop]}
     objects_gt = gt_dict(objects_gt, Category.OBJECTS)
     parents = (
         parent_objects(data, category) if data is not None and category is not Category.OBJECTS else None

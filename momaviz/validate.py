@@ -56,6 +56,8 @@ class FindingKind(StrEnum):
     DEGENERATE_POLYGON = "degenerate_polygon"
     UNKNOWN_CATEGORY = "unknown_category"
     UNKNOWN_CLASS_NAME = "unknown_class_name"
+    AMBIGUOUS_CATEGORIES = "ambiguous_categories"
+    DUPLICATE_FILE_NAME = "duplicate_file_name"
     CLASSES_REMAPPED = "classes_remapped"
     OUT_OF_BOUNDS = "out_of_bounds"
     BOX_MISMATCH = "box_mismatch"
@@ -239,6 +241,8 @@ def validate_coco_file(
     ims, anns = data.images, data.annotations
     k = len(CLASSES[category])
     class_ids = class_ids_of([(c.id, c.name) for c in data.categories], category)
+    for problem in class_ids.ambiguous:
+        add(FindingKind.AMBIGUOUS_CATEGORIES, problem)
     for problem in class_ids.problems:
         add(FindingKind.UNKNOWN_CLASS_NAME, problem)
     if class_ids.remap is not None:
@@ -250,6 +254,12 @@ def validate_coco_file(
     uniq, cnt = np.unique(img_ids, return_counts=True)
     for i, c in zip(uniq[cnt > 1].tolist(), cnt[cnt > 1].tolist(), strict=True):
         add(FindingKind.DUPLICATE_IMAGE_ID, f"image id {i} appears {c} times in 'images'", image_id=i)
+    first_of: dict[str, int] = {}
+    for j, im in enumerate(ims):
+        if im.file_name in first_of and ims[first_of[im.file_name]].id != im.id:
+            add(FindingKind.DUPLICATE_FILE_NAME, f"images[{j}] (id {im.id}) and images[{first_of[im.file_name]}] "
+                f"(id {ims[first_of[im.file_name]].id}) are both {im.file_name!r}: one file, two images", image_id=im.id)  # fmt: skip
+        first_of.setdefault(im.file_name, j)
     for j in np.flatnonzero((widths < 1) | (heights < 1)):
         add(FindingKind.BAD_IMAGE_SIZE, f"images[{j}] (id {ims[j].id}) is {ims[j].width}x{ims[j].height}",
             image_id=ims[j].id)  # fmt: skip

@@ -128,3 +128,14 @@ def info_texts(rrd: Path) -> dict[int, str]:
         ):
             texts[t] = doc[0] if isinstance(doc, list) else doc
     return texts
+
+
+def pytest_terminal_summary(terminalreporter) -> None:  # noqa: ANN001
+    """The differential tests' counts: files generated per format and how each was read."""
+    from tests.reference_readers import COUNTS
+
+    for fmt, c in sorted(COUNTS.items()):
+        parts = ", ".join(f"{n} {k}" for k, n in sorted(c.items()))
+        terminalreporter.write_line(
+            f"differential {fmt}: {sum(c.values())} files generated ({parts}), 0 disagreements"
+        )

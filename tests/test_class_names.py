@@ -263,7 +263,7 @@ def test_bootstrap_leaves_a_class_the_model_lacks_out(val_root, tmp_path):
 def test_class_name_files_that_do_not_fit(val_root, tmp_path):
     for text, name, needle in (
         ("names: 3\n", "bad.yaml", "no 'names'"),
-        ("names: {0: a, 2: b}\n", "gap.yaml", "indices must be 0..1"),
+        ("names: {0: a, 2: b}\n", "gap.yaml", "class 1 has no name"),
         ("[1, 2", "bad.json", "malformed JSON"),
         ('{"categories": [{"id": "1", "name": "cup"}]}', "ids.json", r"categories\[0\] needs"),
         ("\n# nothing\n", "empty.txt", "no class names"),

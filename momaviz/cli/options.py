@@ -161,7 +161,17 @@ def _import_summary(r: Any) -> None:
             per = ", ".join(f"{v} {k}" for k, v in sorted(r.shapes_skipped[s].items()))
             click.echo(f"          skipped shapes with no polygon: {per}")
         if r.renumbered_images.get(s):
-            click.echo("          image ids renumbered from 1 (the old ids are in dataset.json)")
+            click.echo(
+                "          image ids renumbered from 1 (the old ids are in dataset.json; eval maps predictions "
+                "keyed by them)"
+            )
+        if r.duplicates_dropped.get(s):
+            n = sum(r.duplicates_dropped[s].values())
+            click.echo(f"          left out {n} label rows that repeat another row (as Ultralytics does)")
+        if r.turned_upright.get(s):
+            click.echo(
+                f"          stored {r.turned_upright[s]} photos upright (their EXIF orientation applied)"
+            )
     for theirs, ours in r.normalised.items():
         click.echo(f"  class {theirs!r} read as {ours!r}")
     warn = f", {r.warnings} warning(s) (see momaviz check)" if r.warnings else ""

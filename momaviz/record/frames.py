@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 import rerun as rr
 
-from .. import painters
+from .. import painters, upright
 from ..dataset import ImageRecord, SplitData
 from .layout import Boxes, Layer
 from .style import FILL_ROOT, IMAGE, INFO, TIMELINE, fill_path
@@ -210,6 +210,7 @@ def log_frames(
 
 
 def read_image(data: SplitData, img: ImageRecord) -> bytes:
-    """The image file's bytes (empty when it is missing: a dataset with defects)."""
+    """The image file's bytes as the viewer is to show them, upright (``upright.display_bytes``);
+    empty when it is missing (a dataset with defects)."""
     path = data.image_path(img)
-    return path.read_bytes() if path.is_file() else b""
+    return upright.display_bytes(path.read_bytes(), path) if path.is_file() else b""
