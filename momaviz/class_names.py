@@ -132,6 +132,10 @@ def read_class_names(path: str | Path, base: int = 1) -> ModelClasses:
     except (OSError, UnicodeDecodeError) as e:
         raise UsageError(f"{path}: cannot read the class names ({e.__class__.__name__})") from None
     suffix = path.suffix.lower()
+    if suffix == ".json" and base != 1:
+        raise UsageError(
+            f"{path}: --category-ids {base} cannot apply to a COCO class list (its ids are given); leave it out"
+        )
     if suffix == ".json":
         try:
             data = json.loads(text)

@@ -35,9 +35,37 @@ def _yaml_split_dirs(data: dict, base: Path, where: Path) -> dict[str, Path]:
             raise DatasetError(
                 f"{where}: '{key}' must be a folder (lists of folders or .txt lists are not read)"
             )
-        p = Path(v) if Path(v).is_absolute() else base / v
-        out[key] = p.resolve()  # as the YOLO tools do
+        p = (base / v).resolve()  # as Ultralytics' check_det_dataset (an absolute folder stays itself)
+        if not p.exists() and v.startswith("../"):
+            p = (base / v[3:]).resolve()
+        out[key] = p
     return out
+
+
+def _yaml_root(data: dict, data_yaml: Path) -> Path:
+    """The dataset root as Ultralytics' ``check_det_dataset`` finds it: ``path`` (a relative one
+    from the current folder, else from its ``datasets_dir`` setting), or the yaml's folder. A
+    relative ``path`` that names another folder from the yaml's folder than from the current one
+    reads two ways, and one found only beside the yaml is not where Ultralytics looks: refused."""
+    raw = data.get("path")
+    if not raw:
+        return data_yaml.parent.resolve()
+    p = Path(str(raw))
+    if p.is_absolute():
+        return p
+    here, beside = p.resolve(), (data_yaml.parent / p).resolve()
+    if here.exists() and (here == beside or not beside.exists()):
+        return here
+    if here.exists():
+        raise DatasetError(
+            f"{data_yaml}: 'path' {raw!r} is relative and reads two ways: {here} from the current folder (as "
+            f"Ultralytics reads it) or {beside} beside the yaml; give it as an absolute path"
+        )
+    where = f"; beside the yaml it would be {beside}" if beside.exists() else ""
+    raise DatasetError(
+        f"{data_yaml}: 'path' {raw!r} is relative and not found from the current folder, where Ultralytics "
+        f"looks first (then in its datasets_dir setting){where}; give it as an absolute path"
+    )
 
 
 def _img2label(path: Path) -> Path:
@@ -113,10 +141,7 @@ def import_yolo(
         raise DatasetError(str(e)) from None
     mapper = ClassMapper(opts.class_map, opts.other_classes)
     ours = [mapper(str(n), f"{data_yaml}: names[{i}]", category) for i, n in enumerate(names)]
-    base = Path(data.get("path") or data_yaml.parent)
-    if not base.is_absolute():
-        base = data_yaml.parent / base
-    dirs = _yaml_split_dirs(data, base, data_yaml)
+    dirs = _yaml_split_dirs(data, _yaml_root(data, data_yaml), data_yaml)
     if split_map is None:
         split_map = {k: v for k, v in DEFAULT_YOLO_SPLITS.items() if k in dirs}
     if len(set(split_map.values())) != len(split_map):

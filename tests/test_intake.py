@@ -374,3 +374,28 @@ def test_classes_a_class_list_lacks_are_left_out_of_slices_and_recordings(tiny_r
     assert all(
         sm.matches[(img.id, OBJ)].errors("bbox")[2] == 0 for img in sm.images
     )  # the oracle misses none
+
+
+def test_a_relative_yolo_path_is_read_from_the_current_folder_as_ultralytics_does(tmp_path, monkeypatch):
+    y = yolo_set(tmp_path / "y", "[bottle, cup]", ["1 0.1 0.1 0.5 0.1 0.5 0.5"])
+    (tmp_path / "y" / "data.yaml").write_text("path: .\nval: images/val\nnames: [bottle, cup]\n")
+    elsewhere = tmp_path / "elsewhere"
+    (elsewhere / "images" / "val").mkdir(parents=True)
+    monkeypatch.chdir(
+        elsewhere
+    )  # 'path: .' is this folder to Ultralytics, the yaml's to a reader of the file
+    code, _, err = run_cli("import", "yolo", tmp_path / "ds", "--data", y, "--category", "objects")
+    assert_one_line_error(code, err, 2, "data.yaml", "'path' '.' is relative and reads two ways", "absolute")
+    monkeypatch.chdir(tmp_path / "y")  # from the dataset's folder both readings are one
+    code, _, err = run_cli("import", "yolo", tmp_path / "ds", "--data", y, "--category", "objects")
+    assert code == 0, err
+    (tmp_path / "y" / "data.yaml").write_text("path: ../y\nval: images/val\nnames: [bottle, cup]\n")
+    monkeypatch.chdir(tmp_path / "elsewhere" / "images")  # ../y is not there: Ultralytics looks elsewhere
+    code, _, err = run_cli("import", "yolo", tmp_path / "ds2", "--data", y, "--category", "objects")
+    assert_one_line_error(code, err, 2, "'path' '../y' is relative and not found from the current folder")
+
+
+def test_category_ids_cannot_apply_to_a_coco_class_list(tmp_path):
+    (tmp_path / "c.json").write_text(json.dumps({"categories": [{"id": 1, "name": "cup"}]}))
+    with pytest.raises(Exception, match="--category-ids 0 cannot apply to a COCO class list"):
+        read_class_names(tmp_path / "c.json", base=0)
