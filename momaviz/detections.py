@@ -251,6 +251,10 @@ def _source_rows(
 
 
 MIXED_MASKS = "no 'segmentation' where other entries have one (mask AP needs a mask on every entry)"
+MIXED_BOXES = (
+    "no 'bbox' where other entries have one (pycocotools reads a file by its first entry: a box from "
+    "the mask, or no entry without a box; give every entry a 'bbox' or none)"
+)
 BAD_RLE = "RLE 'counts' is not a valid RLE of the image's h * w pixels"
 
 
@@ -368,6 +372,8 @@ def check_results(
                     problems.append((b, BAD_RLE))
     if not problems and has_seg.any() and not has_seg.all():  # the least telling problem: last
         problems.append((int(_first(~has_seg)), MIXED_MASKS))  # type: ignore[arg-type]
+    if not problems and has_box.any() and not has_box.all():
+        problems.append((int(np.flatnonzero(~has_box)[0]), MIXED_BOXES))
     if problems:
         i, msg = min(problems)
         raise PredictionsError(f"{path}: entry {i}: {msg}")

@@ -7,8 +7,8 @@ rectangles and groups). For each file, what momaviz decodes (image size, class n
 polygon, pixels) equals what the reference reader decodes, or momaviz refuses it in one line,
 where the reference reader refuses it too or the file reads two ways (the generator says which).
 
-References: Pillow's ``ImageOps.exif_transpose`` (images), pycocotools' ``COCO`` (COCO ground
-truth), Ultralytics' ``check_class_names`` and ``verify_image_label`` (YOLO), labelme's
+References: Pillow's ``ImageOps.exif_transpose`` (images), pycocotools' ``COCO`` and ``loadRes`` (COCO ground
+truth and results), Ultralytics' ``check_class_names`` and ``verify_image_label`` (YOLO), labelme's
 ``LabelFile`` (LabelMe); the last two from ``.venv/reference`` (``tests/reference_readers.py``).
 The number of files each test generated is printed at the end of the run.
 """
@@ -34,12 +34,13 @@ from pycocotools import mask as mask_utils
 
 from momaviz import taxonomy, upright
 from momaviz.dataset import load_split
-from momaviz.detections import rle_for_pycocotools
-from momaviz.errors import DatasetError
+from momaviz.detections import read_results, rle_for_pycocotools
+from momaviz.errors import DatasetError, PredictionsError
 from momaviz.geometry import polygon_area, polygons_bbox_xywh, polygons_to_rle
 from momaviz.import_labelme import import_labelme
 from momaviz.import_yolo import import_yolo
 from momaviz.importer import ImportOptions, OtherClasses
+from momaviz.matching import result_box_xywh
 from momaviz.predictions import GroundTruthHeads
 from momaviz.taxonomy import CATEGORIES, CLASSES, Category, Split
 
@@ -483,3 +484,107 @@ def test_labelme_files_are_read_as_labelfile_reads_them(case):
         )
         assert got == want
     ref.count("LabelMe (LabelFile)", "read alike")
+
+
+# ---------------------------------------------------------------------------------- COCO results
+
+
+@st.composite
+def results_files(draw):
+    """A ground truth's images and a results file for them, with what makes it refused: by
+    pycocotools too, or by momaviz's stated rules (``refuse``)."""
+    images = [{"id": i, "file_name": f"{i:06d}.jpg", "width": draw(st.integers(4, 24)),
+               "height": draw(st.integers(4, 24))} for i in draw(st.lists(st.integers(1, 999), min_size=1, max_size=3, unique=True))]  # fmt: skip
+    with_box = draw(st.sampled_from(["all", "all", "none", "some"]))
+    with_mask = draw(st.sampled_from(["all", "all", "none", "some"]))
+    if with_box == "none" and with_mask == "none":
+        with_box = "all"
+    refuse: list[str] = []
+    entries = []
+    for k in range(draw(st.integers(1, 6))):
+        im = draw(st.sampled_from(images))
+        e: dict = {
+            "image_id": im["id"],
+            "category_id": draw(st.integers(1, 4)),
+            "score": draw(st.floats(0, 1)),
+        }
+        if draw(st.integers(0, 29)) == 0:
+            e["image_id"] = 1000 + k
+            refuse.append("an image the ground truth does not list")
+        if draw(st.integers(0, 29)) == 0:
+            e["category_id"] = draw(st.sampled_from([0, 5]))
+            refuse.append("a class id outside the taxonomy")
+        box = with_box == "all" or (with_box == "some" and k % 2 == 0)
+        mask = with_mask == "all" or (with_mask == "some" and k % 2 == 1)
+        if not box and not mask:
+            refuse.append("an entry with neither box nor mask")
+        if box:
+            e["bbox"] = [draw(st.integers(-4, 30)) / 2 for _ in range(2)] + [
+                draw(st.integers(0, 40)) / 2 for _ in range(2)
+            ]
+            if draw(st.integers(0, 29)) == 0:
+                e["bbox"][2] = -1.0
+                refuse.append("a negative width")
+        if mask:
+            h, w = im["height"], im["width"]
+            if draw(st.integers(0, 29)) == 0:
+                h += 1
+                refuse.append("a mask of another size than its image")
+            m = np.zeros((h, w), np.uint8, order="F")
+            y0, x0 = draw(st.integers(0, h - 1)), draw(st.integers(0, w - 1))
+            m[y0 : y0 + draw(st.integers(0, h)), x0 : x0 + draw(st.integers(0, w))] = 1
+            e["segmentation"] = {"size": [h, w], "counts": mask_utils.encode(m)["counts"].decode()}
+        entries.append(e)
+    if with_box == "some" and len(entries) > 1:
+        refuse.append("some entries without a box")
+    if with_mask == "some" and len(entries) > 1:
+        refuse.append("some entries without a mask")
+    return images, entries, refuse
+
+
+@SETTINGS
+@given(case=results_files())
+def test_coco_results_are_read_as_pycocotools_loadres_reads_them(case):
+    images, entries, refuse = case
+    with tempfile.TemporaryDirectory() as d:
+        root = Path(d)
+        ann_dir = root / S.value / "annotations"
+        ann_dir.mkdir(parents=True)
+        for c in CATEGORIES:
+            doc = {"images": images, "annotations": [], "categories": taxonomy.coco_categories(c)}
+            (ann_dir / f"{c.value}.json").write_text(json.dumps(doc))
+        (root / "r.json").write_text(json.dumps(entries))
+        try:
+            coco = _pycocotools(ann_dir / "objects.json")
+            with contextlib.redirect_stdout(io.StringIO()):
+                theirs = coco.loadRes(str(root / "r.json"))
+            their_anns = [theirs.anns[i + 1] for i in range(len(entries))]
+            their_masks = [
+                theirs.annToMask(a) if "segmentation" in entries[i] else None
+                for i, a in enumerate(their_anns)
+            ]
+            refused_by_them = False
+        except Exception:
+            refused_by_them = True
+        try:
+            ours = read_results(
+                root / "r.json", GroundTruthHeads(root).get(S, OBJ), S, OBJ, match_by="image_id"
+            )
+        except PredictionsError as e:
+            one_line(e)
+            assert refused_by_them or refuse, f"refused what pycocotools reads: {e}"
+            ref.count(
+                "COCO results (pycocotools)",
+                "refused by both" if refused_by_them else "refused: malformed or two ways",
+            )
+            return
+        assert not refuse, f"read a file with {refuse}"
+        assert not refused_by_them, "read what pycocotools refuses"
+        assert len(ours) == len(their_anns)
+        for r, a, m in zip(ours, their_anns, their_masks, strict=True):
+            assert (r.image_id, r.category_id) == (a["image_id"], a["category_id"]) and r.score == a["score"]
+            assert np.allclose(result_box_xywh(r), a["bbox"])
+            if m is not None:
+                assert r.segmentation is not None
+                assert (mask_utils.decode(rle_for_pycocotools(r.segmentation)) == m).all()
+    ref.count("COCO results (pycocotools)", "read alike")
