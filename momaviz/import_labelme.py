@@ -11,6 +11,7 @@ import numpy as np
 
 from . import upright
 from .errors import DatasetError, OutputError
+from .geometry import polygon_area
 from .importer import (
     IMAGE_SUFFIXES,
     ClassMapper,
@@ -106,6 +107,10 @@ def _labelme_instances(path: Path, data: dict, mapper: ClassMapper, category: Ca
         if len(pts) < 3:
             raise DatasetError(
                 f"{path}: shapes[{i}] ({sh['label']!r}) has {len(pts)} points, a polygon needs 3"
+            )
+        if polygon_area(pts) <= 0:
+            raise DatasetError(
+                f"{path}: shapes[{i}] ({sh['label']!r}) encloses no area (no instance can match it)"
             )
         gid = sh.get("group_id")
         if gid is not None and (not isinstance(gid, int) or isinstance(gid, bool)):

@@ -11,6 +11,7 @@ import numpy as np
 from . import taxonomy, upright
 from .class_names import yolo_names
 from .errors import DatasetError, UsageError
+from .geometry import polygon_area
 from .importer import (
     IMAGE_SUFFIXES,
     ClassMapper,
@@ -105,6 +106,8 @@ def _yolo_polygon_annotation(line: str, w: int, h: int, where: str, n_classes: i
         )
     poly = np.round(vals.reshape(-1, 2) * (w, h), 2).reshape(-1).tolist()
     box, area = box_and_area([poly])
+    if polygon_area(np.reshape(poly, (-1, 2))) <= 0:
+        raise DatasetError(f"{where}: a polygon of zero area (no instance can match it)")
     return {
         "image_id": 0,
         "category_id": cls,

@@ -162,6 +162,24 @@ def read_rgb(path: str | Path) -> np.ndarray:
     return decode_rgb(raw, path)
 
 
+def read_rgba(path: str | Path) -> np.ndarray | None:
+    """An image file with an alpha channel -> (H, W, 4) uint8 RGBA, upright; ``None`` when it has
+    no alpha channel; ``DatasetError`` naming the file when it cannot be read."""
+    import cv2
+
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError:
+        raise DatasetError(f"{path}: image cannot be read") from None
+    img = cv2.imdecode(np.frombuffer(raw, np.uint8), cv2.IMREAD_UNCHANGED)  # (no EXIF applied)
+    if img is None:
+        raise DatasetError(f"{path}: image cannot be read")
+    if img.ndim != 3 or img.shape[2] != 4:
+        return None
+    return np.ascontiguousarray(turn(cv2.cvtColor(img, cv2.COLOR_BGRA2RGBA), orientation_of_bytes(raw)))
+
+
 def encode_upright(rgb: np.ndarray, like: str) -> bytes:
     """(H, W, 3) uint8 RGB -> the bytes of a file of the format of suffix ``like`` with no
     orientation tag: JPEG at quality 95 with full-resolution colour (4:4:4, so a second encoding

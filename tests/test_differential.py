@@ -300,6 +300,7 @@ def yolo_sets(draw):
         two_ways = True
     images = []
     for _ in range(draw(st.integers(1, 2))):
+        o = draw(st.integers(0, 8))
         tiny = draw(st.integers(0, 19)) == 0  # under 10 px: Ultralytics skips it
         w, h = (
             (draw(st.integers(8, 9)), draw(st.integers(8, 40)))
@@ -314,14 +315,15 @@ def yolo_sets(draw):
             lo, hi = (-3, 103) if past else (0, 100)
             pts = [draw(st.integers(lo, hi)) / 100 for _ in range(2 * draw(st.integers(3, 6)))]
             # a polygon of no area is malformed (never matched): check refuses it, so none is made
-            assume(polygon_area(np.reshape(pts, (-1, 2))) > 1e-4)
+            shown = (h, w) if o >= 5 else (w, h)  # the upright size, where the labels lie
+            assume(polygon_area(np.round(np.reshape(pts, (-1, 2)) * shown, 2)) > 0)
             lines.append(" ".join([token, *(f"{v:g}" for v in pts)]))
             if draw(st.integers(0, 5)) == 0:
                 lines.append(lines[-1])  # a repeated row (Ultralytics drops it)
         text = "\n".join(lines) + ("\n" if lines and draw(st.booleans()) else "")
         if draw(st.integers(0, 5)) == 0:
             text = "\ufeff" + text
-        images.append((w, h, draw(st.integers(0, 8)), text, draw(st.integers(0, 2**16))))
+        images.append((w, h, o, text, draw(st.integers(0, 2**16))))
     return doc, images, two_ways
 
 

@@ -399,3 +399,30 @@ def test_category_ids_cannot_apply_to_a_coco_class_list(tmp_path):
     (tmp_path / "c.json").write_text(json.dumps({"categories": [{"id": 1, "name": "cup"}]}))
     with pytest.raises(Exception, match="--category-ids 0 cannot apply to a COCO class list"):
         read_class_names(tmp_path / "c.json", base=0)
+
+
+@pytest.mark.parametrize("orientation", [1, 3, 6, 8])
+def test_a_real_foreground_png_is_read_upright_with_its_alpha(tmp_path, orientation):
+    rng = np.random.default_rng(orientation)
+    im = Image.fromarray(rng.integers(0, 256, (9, 14, 4), dtype=np.uint8), "RGBA")
+    exif = im.getexif()
+    exif[upright.ORIENTATION_TAG] = orientation
+    im.save(tmp_path / "fg.png", exif=exif.tobytes())
+    with Image.open(tmp_path / "fg.png") as f:
+        want = np.asarray(ImageOps.exif_transpose(f).convert("RGBA"))
+    got = upright.read_rgba(tmp_path / "fg.png")
+    assert got is not None and (got == want).all()
+    Image.fromarray(want[..., :3]).save(tmp_path / "rgb.png")
+    assert upright.read_rgba(tmp_path / "rgb.png") is None  # no alpha: not a foreground
+
+
+def test_a_polygon_of_no_area_is_refused_where_it_was_written(tmp_path):
+    y = yolo_set(tmp_path / "y", "[bottle, cup]", ["1 0.1 0.1 0.5 0.1 0.5 0.5", "0 0.1 0.1 0.1 0.1 0.5 0.5"])
+    code, _, err = run_cli("import", "yolo", tmp_path / "ds", "--data", y, "--category", "objects")
+    assert_one_line_error(code, err, 2, "a.txt:2", "zero area")
+    src = tmp_path / "lm"
+    src.mkdir()
+    phone_photo(src / "p.jpg", 3)
+    labelme_file(src / "p.json", src / "p.jpg", (10, 10, 10, 40), (64, 96))  # a rectangle of no width
+    code, _, err = run_cli("import", "labelme", tmp_path / "ds2", src, "--split", "test-i")
+    assert_one_line_error(code, err, 2, "p.json", "shapes[0] ('cup') encloses no area")

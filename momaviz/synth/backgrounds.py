@@ -9,7 +9,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ..errors import UsageError
+from .. import upright
+from ..errors import DatasetError, UsageError
 from .library import _stable_seed
 
 
@@ -109,7 +110,8 @@ def folder_pools(directory: Path) -> dict[Pool, list[Path]]:
 
 
 def load_background(path: Path, width: int, height: int) -> np.ndarray:
-    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if img is None:
-        raise UsageError(f"{path}: background image cannot be read")
-    return cv2.cvtColor(cv2.resize(img, (width, height), interpolation=cv2.INTER_AREA), cv2.COLOR_BGR2RGB)
+    try:
+        rgb = upright.read_rgb(path)  # a photo upright, as its EXIF orientation shows it
+    except DatasetError:
+        raise UsageError(f"{path}: background image cannot be read") from None
+    return cv2.resize(rgb, (width, height), interpolation=cv2.INTER_AREA)

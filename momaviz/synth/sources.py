@@ -24,6 +24,7 @@ from typing import Protocol
 import cv2
 import numpy as np
 
+from .. import upright
 from ..errors import DatasetError
 from ..geometry import mask_to_polygons, rasterize
 from ..io import atomic_dir, read_json, write_bytes_atomic, write_json_atomic
@@ -140,10 +141,12 @@ class FolderSource:
 
 def load_labelme_foreground(png: Path, resolution: float = 1.0, object_id: str | None = None) -> Foreground:
     """Read one RGBA PNG and its three LabelMe files into a ``Foreground`` (masks rasterised)."""
-    img = cv2.imread(str(png), cv2.IMREAD_UNCHANGED)
-    if img is None or img.ndim != 3 or img.shape[2] != 4:
+    try:
+        rgba = upright.read_rgba(png)  # upright, as LabelMe shows it to the annotator
+    except DatasetError:
+        rgba = None
+    if rgba is None:
         raise DatasetError(f"{png}: not an RGBA PNG")
-    rgba = cv2.cvtColor(img, cv2.COLOR_BGRA2RGBA)
     h, w = rgba.shape[:2]
     layers: dict[Category, list[tuple[int, np.ndarray]]] = {}
     for c in CATEGORIES:
