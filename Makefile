@@ -24,6 +24,7 @@ test: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check momaviz tests scripts
 	$(BIN)/ruff format --check momaviz tests scripts
+	$(BIN)/mypy momaviz/pipelines momaviz/cli --ignore-missing-imports --follow-imports=silent --warn-unused-ignores
 
 clean:
 	rm -rf $(VENV) demo-out results recordings/*.rrd tables.md

@@ -371,7 +371,7 @@ def analyze(
     preds: Predictions,
     splits: Sequence[Split],
     max_grasps: int = 8,
-    progress: Callable[[str], None] | None = None,
+    progress: Callable[[str], object] | None = None,
     keep_menus: int = 0,
     name: str | None = None,
     datas: Mapping[Split, SplitData] | None = None,

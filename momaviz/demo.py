@@ -73,7 +73,7 @@ class DemoOutcome:
 def run_demo(cfg: DemoConfig, stage: Stage = silent) -> DemoOutcome:
     """Run the pipeline: synth, train, predict and evaluate with 95% intervals, tables, recording."""
 
-    def bar(name: str, total: int) -> Callable[[int], None]:
+    def bar(name: str, total: int) -> Callable[[int], object]:
         return stage(name, total).update
 
     t0 = time.perf_counter()

@@ -187,7 +187,7 @@ class _Job:
 def evaluate(
     req: EvalRequest,
     predictions: Predictions,
-    progress: Callable[[str], None] | None = None,
+    progress: Callable[[str], object] | None = None,
     heads: GroundTruthHeads | None = None,
 ) -> ResultsDoc:
     """Evaluate loaded ``predictions`` and return the results document (docs/evaluation.md, "Results file").

@@ -88,7 +88,7 @@ def export_yolo(
     splits: tuple[Split, ...] | None = None,
     link: LinkMode = LinkMode.AUTO,
     overwrite: bool = False,
-    progress: Callable[[int], None] | None = None,
+    progress: Callable[[int], object] | None = None,
 ) -> ExportReport:
     """Write the YOLO dataset of ``category`` for ``splits`` (default: every split present).
 

@@ -138,7 +138,7 @@ def import_labelme(
     split: Split,
     category: Category | None = None,
     opts: ImportOptions | None = None,
-    progress: Callable[[int], None] | None = None,
+    progress: Callable[[int], object] | None = None,
 ) -> ImportReport:
     """A folder of LabelMe JSON files (one per image, the image beside it or embedded) -> a MOMA
     dataset at ``out`` with one split; ``category`` restricts the classes to one category's."""

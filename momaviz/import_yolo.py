@@ -124,7 +124,7 @@ def import_yolo(
     category: Category,
     split_map: dict[str, Split] | None = None,
     opts: ImportOptions | None = None,
-    progress: Callable[[int], None] | None = None,
+    progress: Callable[[int], object] | None = None,
 ) -> ImportReport:
     """A YOLO segment dataset of ``category`` -> a MOMA dataset (``split_map``: yaml key -> split)."""
     import yaml
@@ -197,10 +197,10 @@ def import_yolo(
     return write_import(out, prepared, report, mapper, opts, prov, progress)
 
 
-def parse_split_map(values: tuple[str, ...], default: dict[str, Split]) -> dict[str, Split]:
-    """``train=train-s`` pairs (yaml key = split)."""
+def parse_split_map(values: tuple[str, ...]) -> dict[str, Split] | None:
+    """``train=train-s`` pairs (yaml key = split); ``None`` for none given (the default map)."""
     if not values:
-        return default
+        return None
     out = {}
     for v in values:
         key, _, split = v.partition("=")

@@ -186,13 +186,6 @@ class Prepared:
         return self
 
 
-def _image_file(folder: Path, name: str, where: str) -> Path:
-    p = folder / name
-    if not p.is_file():
-        raise DatasetError(f"{where}: image file {p} not found")
-    return p
-
-
 def image_size(path: Path) -> tuple[int, int]:
     """(width, height) of the image upright (``upright.size``: EXIF orientation applied)."""
     return upright.size(path)
@@ -224,7 +217,7 @@ def _completed(a: dict, h: int, w: int) -> dict:
 
 
 def _write_split(
-    tmp: Path, p: Prepared, link: LinkMode, progress: Callable[[int], None] | None, report: ImportReport
+    tmp: Path, p: Prepared, link: LinkMode, progress: Callable[[int], object] | None, report: ImportReport
 ) -> None:
     (tmp / p.split.value / "images").mkdir(parents=True)
     for im in p.images:
@@ -247,7 +240,7 @@ def _write_split(
 
 
 def write_import(out: Path, prepared: list[Prepared], report: ImportReport, mapper: ClassMapper,
-           opts: ImportOptions, provenance: dict, progress: Callable[[int], None] | None) -> ImportReport:  # fmt: skip
+           opts: ImportOptions, provenance: dict, progress: Callable[[int], object] | None) -> ImportReport:  # fmt: skip
     """Settle and write every split into a temporary folder, validate it (``validate``'s rules),
     write the manifest, and rename it onto ``out``."""
     prepared = [p.settle(report, opts.drop_empty_images) for p in prepared]
@@ -309,7 +302,7 @@ def import_coco(
     out: str | Path,
     sources: list[SplitSource],
     opts: ImportOptions | None = None,
-    progress: Callable[[int], None] | None = None,
+    progress: Callable[[int], object] | None = None,
 ) -> ImportReport:
     """COCO instances files (any mix of categories) + image folders -> a MOMA dataset at ``out``."""
     out, opts = Path(out), opts or ImportOptions()

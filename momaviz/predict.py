@@ -92,7 +92,7 @@ def predict_split(
     batch_size: int = 4,
     score_threshold: float = THESIS_SCORE,
     workers: int = 1,
-    progress: Callable[[int], None] | None = None,
+    progress: Callable[[int], object] | None = None,
 ) -> dict[Category, list[Result]]:
     """Detections of every image of ``data`` per category (batched forward passes)."""
     set_score_threshold(model, score_threshold)
@@ -172,8 +172,8 @@ def predict_splits(
     batch_size: int = 4,
     score_threshold: float = THESIS_SCORE,
     workers: int = 1,
-    progress: Callable[[int], None] | None = None,
-    total: Callable[[int], None] | None = None,
+    progress: Callable[[int], object] | None = None,
+    total: Callable[[int], object] | None = None,
 ) -> tuple[Predictions, tuple[ModelPart, ...]]:
     """Predict every loaded split with every loaded checkpoint (``load_checkpoints``: momaviz's or
     torchvision's; one per category, or a MAD-Net for all three), each for the categories it

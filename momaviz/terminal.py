@@ -7,7 +7,7 @@ import sys
 from collections.abc import Callable
 from enum import Enum
 from pathlib import Path
-from typing import Any
+from typing import Any, overload
 
 import click
 
@@ -42,8 +42,13 @@ def choice(values: type[Enum] | tuple[str | Enum, ...]) -> click.Choice:
     return click.Choice([getattr(v, "value", v) for v in values])
 
 
+@overload
+def parse_splits(values: tuple[str, ...], default: tuple[Split, ...]) -> tuple[Split, ...]: ...
+@overload
+def parse_splits(values: tuple[str, ...], default: None) -> tuple[Split, ...] | None: ...
 def parse_splits(values: tuple[str, ...], default: tuple[Split, ...] | None) -> tuple[Split, ...] | None:
-    """Repeated and comma-separated split names, either spelling, in the order given."""
+    """Repeated and comma-separated split names, either spelling, in the order given; ``default``
+    when none is given."""
     out: list[Split] = []
     for v in values:
         for part in v.split(","):
@@ -52,9 +57,16 @@ def parse_splits(values: tuple[str, ...], default: tuple[Split, ...] | None) -> 
     return tuple(out) if out else default
 
 
+@overload
+def parse_categories(
+    values: tuple[str, ...], default: tuple[Category, ...] = CATEGORIES
+) -> tuple[Category, ...]: ...
+@overload
+def parse_categories(values: tuple[str, ...], default: None) -> tuple[Category, ...] | None: ...
 def parse_categories(
     values: tuple[str, ...], default: tuple[Category, ...] | None = CATEGORIES
 ) -> tuple[Category, ...] | None:
+    """Category names as given; ``default`` when none is given."""
     return tuple(parse_category(c) for c in values) or default
 
 

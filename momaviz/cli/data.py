@@ -173,11 +173,13 @@ def export_yolo_cmd(
 
     Train with: yolo segment train data=OUT/data.yaml; validate a split with data=OUT/<split>.yaml.
     """
-    from ..export import export_yolo
+    from ..export import LinkMode, export_yolo
 
     sp = parse_splits(splits, None)
     with Bars() as bars:
-        r = export_yolo(root, out, parse_category(category), sp, link, overwrite, bars("export", 0).update)  # type: ignore[arg-type]
+        r = export_yolo(
+            root, out, parse_category(category), sp, LinkMode(link), overwrite, bars("export", 0).update
+        )
     for s, n in r.images.items():
         click.echo(f"  {s.display:<7} {n:>6} images  {r.instances[s]:>7} instances")
     how = ", ".join(f"{n} {k}" for k, n in r.links.items())
@@ -224,7 +226,7 @@ def import_yolo_cmd(out: Path, data_yaml: Path, category: str, split_map: tuple[
     """A YOLO segment dataset (data.yaml + TXT labels) -> OUT (checked before it is written)."""
     from ..import_yolo import import_yolo, parse_split_map
 
-    sm = parse_split_map(split_map, None) if split_map else None  # type: ignore[arg-type]
+    sm = parse_split_map(split_map)
     with Bars() as bars:
         r = import_yolo(out, data_yaml, parse_category(category), sm, _opts(**kw), bars("import", 0).update)
     _import_summary(r)

@@ -162,7 +162,7 @@ def detect(sources: tuple[Path, ...], checkpoint: tuple[Path, ...], output: Path
     job = DetectJob(sources, checkpoint, destination(output, connect, spawn), **kw)
     with Bars() as bars:
         n = run_detect(job, bars)
-    click.echo(f"logged {n} frames; {recorded(job.output)}")  # type: ignore[arg-type]
+    click.echo(f"logged {n} frames; {recorded(job.output)}")
 
 
 @main.command()

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, overload
 
 import click
 
@@ -85,6 +85,12 @@ def recorded(dest: Destination) -> str:
     return "recording " + "; ".join(said)
 
 
+@overload
+def destination(
+    path: Path | None, connect: str | None, spawn: bool, needed: Literal[True] = True
+) -> Destination: ...
+@overload
+def destination(path: Path | None, connect: str | None, spawn: bool, needed: bool) -> Destination | None: ...
 def destination(
     path: Path | None, connect: str | None, spawn: bool, needed: bool = True
 ) -> Destination | None:

@@ -206,6 +206,7 @@ def tables(
     """Build the thesis's Tables 4.1-4.9 from results files (with --slices: AP by slice from analysis files)."""
     from ..io import write_bytes_atomic
     from ..report import build_tables
+    from ..report.thesis import Format
 
     if slices:
         from ..report.text import slices_tables
@@ -216,7 +217,7 @@ def tables(
             )
         text = slices_tables(list(results)) + "\n"
     else:
-        text = build_tables(list(results), reference, fmt)
+        text = build_tables(list(results), reference, Format(fmt))
     if output:
         write_bytes_atomic(output, text.encode())
         click.echo(f"tables written to {output}")
@@ -261,7 +262,7 @@ def analyze_cmd(
         splits=parse_splits(splits, EVAL_SPLITS),
         rrd=destination(rrd, connect, spawn, needed=False),
         **kw,
-    )  # type: ignore[arg-type]
+    )
     with Bars() as bars:
         r = run_analysis(job, bars)
     click.echo(r.markdown)

@@ -16,7 +16,7 @@ from ..progress import Stage, silent
 from ..protocol import ANALYSIS_PREDICT_THRESHOLD, Protocol
 from ..report import analysis_markdown
 from ..taxonomy import CATEGORIES, EVAL_SPLITS, Split
-from .common import _checkpoints, _default_name, _limit, _one_source, model_classes
+from .common import _checkpoints, _default_name, _limit, _one_source, _pred_dir, model_classes
 from .predict import ModelSource, predict
 
 
@@ -26,7 +26,7 @@ class AnalysisJob:
     output: Path  # the analysis JSON; the markdown report goes beside it (.md)
     predictions: Path | None = None
     checkpoint: tuple[Path, ...] = ()  # one or more (one per category)
-    name: str | None = None
+    name: str = ""  # default: the folder's / checkpoints' names
     splits: tuple[Split, ...] = EVAL_SPLITS
     max_grasps: int = 8
     match_by: MatchBy = MatchBy.AUTO
@@ -68,7 +68,7 @@ class AnalysisJob:
 class AnalysisOutcome:
     doc: AnalysisDoc
     markdown: str
-    outputs: list[Path] = field(default_factory=list)
+    outputs: list[Path | Destination] = field(default_factory=list)  # files, then the recording
 
 
 def run_analysis(job: AnalysisJob, stage: Stage = silent) -> AnalysisOutcome:
@@ -85,12 +85,12 @@ def run_analysis(job: AnalysisJob, stage: Stage = silent) -> AnalysisOutcome:
     else:
         preds = load_predictions(
             root,
-            job.predictions,
+            _pred_dir(job.predictions),
             job.splits,
             CATEGORIES,
             job.match_by,
             heads,
-            job.category_ids,  # type: ignore[arg-type]
+            job.category_ids,
             class_names=model_classes(job.class_names, job.category_ids),
         )
     from ..analyze import analyze
@@ -108,7 +108,7 @@ def run_analysis(job: AnalysisJob, stage: Stage = silent) -> AnalysisOutcome:
         root, preds, job.splits, job.max_grasps, lambda _m: bar.update(1), keep_menus=keep, name=job.name,
         datas=datas, bootstrap=job.bootstrap, seed=job.seed, first=first,
     )  # fmt: skip
-    md = analysis_markdown(doc, job.name)  # type: ignore[arg-type]
+    md = analysis_markdown(doc, job.name)
     out = AnalysisOutcome(doc, md)
     md_path = job.output.with_suffix(".md")
     with all_or_none() as written:  # the recording goes with the report it shows
@@ -124,6 +124,3 @@ def run_analysis(job: AnalysisJob, stage: Stage = silent) -> AnalysisOutcome:
         write_files_atomic({job.output: analysis_json(doc), md_path: md.encode()})
     out.outputs[:0] = [job.output, md_path]
     return out
-
-
-# ------------------------------------------------------------------------------------------- view

@@ -20,6 +20,13 @@ def _checkpoints(value: Path | tuple[Path, ...] | list[Path] | None) -> tuple[Pa
     return (Path(value),) if isinstance(value, str | Path) else tuple(Path(v) for v in value)
 
 
+def _pred_dir(predictions: Path | None) -> Path:
+    """The predictions folder of a job without checkpoints (``_one_source`` made sure there is one)."""
+    if predictions is None:
+        raise UsageError("give exactly one of --predictions PRED_DIR or --checkpoint CKPT (repeatable)")
+    return predictions
+
+
 def _default_name(predictions: Path | None, checkpoints: tuple[Path, ...]) -> str:
     if predictions is not None:
         return predictions.name

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -10,7 +11,7 @@ from ..detections import CategoryIds, MatchBy
 from ..errors import UsageError
 from ..evaluate import Engine, EvalRequest, evaluate
 from ..predictions import GroundTruthHeads, load_predictions
-from ..progress import Stage, silent
+from ..progress import Stage, Tracker, silent
 from ..protocol import Order, Protocol
 from ..report import build_tables
 from ..results import ResultsDoc
@@ -75,6 +76,11 @@ class CompareOutcome:
     images: int
 
 
+def _counting(bar: Tracker) -> Callable[[str], object]:
+    """A progress callback that counts each step on ``bar`` (one per scored file and IoU type)."""
+    return lambda _msg: bar.update(1)
+
+
 def run_compare(job: CompareJob, stage: Stage = silent) -> CompareOutcome:
     """Evaluate each model as ``eval`` does (nothing written but the recording), match them all at
     the operating point on the same images, and record them side by side."""
@@ -96,12 +102,12 @@ def run_compare(job: CompareJob, stage: Stage = silent) -> CompareOutcome:
             job.match_by,
             heads,
             job.category_ids,
-            job.protocol.score_threshold,  # type: ignore[arg-type]
+            job.protocol.score_threshold,
             model_classes(lists[i] if lists else None, job.category_ids),
         )
         bar = stage(f"eval {name}", len(job.splits) * len(CATEGORIES) * 2)
         req = EvalRequest(root, name, job.splits, CATEGORIES, job.protocol, job.engine)
-        docs.append(evaluate(req, p, progress=lambda _msg, bar=bar: bar.update(1), heads=heads))
+        docs.append(evaluate(req, p, progress=_counting(bar), heads=heads))
         preds.append(p)
     datas = heads.splits_data(job.splits)  # loaded once, after the validation the scoring did
     compared = match_models(
@@ -113,6 +119,3 @@ def run_compare(job: CompareJob, stage: Stage = silent) -> CompareOutcome:
         job.output, docs, compared, tables_md, bar.update, job.tab, ranked=job.order is not Order.ID
     )
     return CompareOutcome(docs, job.output, n)
-
-
-# ---------------------------------------------------------------------------------------- analyze

@@ -19,7 +19,7 @@ class DetectJob:
 
     sources: tuple[Path, ...]
     checkpoint: tuple[Path, ...]
-    output: Destination | Path
+    output: Destination  # (a Path is taken too: that file)
     score: float = THESIS_SCORE
     every: int = 1
     device: str = "auto"  # with a checkpoint: cuda where there is one

@@ -20,7 +20,7 @@ from ..report import build_tables, results_markdown
 from ..results import ModelConfigInfo, ModelPart, PredictTiming, ResultsDoc, Timing, write_results_file
 from ..results import semantic_section as results_semantic
 from ..taxonomy import CATEGORIES, EVAL_SPLITS, Category, Split
-from .common import _checkpoints, _default_name, _limit, _one_source, model_classes
+from .common import _checkpoints, _default_name, _limit, _one_source, _pred_dir, model_classes
 from .predict import ModelSource, predict
 
 
@@ -31,7 +31,7 @@ class EvalJob:
     root: Path
     predictions: Path | None = None
     checkpoint: tuple[Path, ...] = ()  # one or more (one per category); a single Path is taken too
-    name: str | None = None  # default: the folder's / checkpoints' names
+    name: str = ""  # default: the folder's / checkpoints' names
     splits: tuple[Split, ...] = EVAL_SPLITS
     categories: tuple[Category, ...] | None = None  # default: all three, or what the checkpoints cover
     protocol: Protocol = Protocol.THESIS
@@ -39,7 +39,7 @@ class EvalJob:
     match_by: MatchBy = MatchBy.AUTO
     category_ids: CategoryIds = CategoryIds.ONE_BASED
     class_names: Path | None = None  # the model's own class list (data.yaml, COCO JSON, classes.txt)
-    output: Path | None = None  # default: results/NAME.json
+    output: Path = Path()  # default (Path()): results/NAME.json
     rrd: Destination | None = None  # a Path: that file
     rrd_limit: int = 20
     rrd_order: Order = Order.ID  # worst: most errors at the operating point first
@@ -73,7 +73,7 @@ class EvalJob:
         )
         self.category_ids = CategoryIds(int(self.category_ids))
         self.name = self.name or _default_name(self.predictions, self.checkpoint)
-        self.output = Path(self.output or Path("results") / f"{self.name}.json")
+        self.output = Path(self.output) if self.output != Path() else Path("results") / f"{self.name}.json"
 
     def source(self) -> ModelSource:
         return ModelSource(
@@ -83,7 +83,7 @@ class EvalJob:
     @property
     def predictions_dir(self) -> Path:
         """Where the predictions a checkpoint made are kept: ``OUTPUT`` with ``.predictions``."""
-        return self.output.with_suffix(".predictions")  # type: ignore[union-attr]
+        return self.output.with_suffix(".predictions")
 
 
 @dataclass
@@ -118,7 +118,7 @@ def record_eval(
     datas: Sequence[SplitData],
     doc: ResultsDoc,
     preds: Predictions,
-    out: Path,
+    out: Path | Destination,
     limit: int,
     tables_md: str,
     stage: Stage = silent,
@@ -193,16 +193,16 @@ def run_fcn_eval(job: EvalJob, data: dict, heads: GroundTruthHeads, stage: Stage
             bar.update(1)
         section[s.value] = {cfg.category.value: SemanticScores.of(rows).to_json()}
     doc.semantic = results_semantic(section)
-    write_results_file(job.output, doc)  # type: ignore[arg-type]
-    out = EvalOutcome(doc, job.output, Predictions())  # type: ignore[arg-type]
+    write_results_file(job.output, doc)
+    out = EvalOutcome(doc, job.output, Predictions())
     if job.rrd is not None:
         from ..record.semantic import MapFrame, record_semantic
 
         bar = stage("recording", len(frames))
-        tables_md = build_tables([job.output])  # type: ignore[list-item]
+        tables_md = build_tables([job.output])
         record_semantic(
             job.rrd, job.name, cfg.category, [MapFrame(*f) for f in frames], tables_md, bar.update
-        )  # type: ignore[arg-type]
+        )
         out.recording = job.rrd
     return out
 
@@ -221,7 +221,7 @@ def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
     if fcn is not None:
         return run_fcn_eval(job, fcn, heads, stage)
     model: tuple[ModelPart, ...] = ()
-    timing: Timing | None = None
+    timing: PredictTiming | None = None
     if job.checkpoint:
         t0 = time.perf_counter()
         models = job.source().load()  # before the splits are read: a bad checkpoint is named first
@@ -231,19 +231,19 @@ def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
         secs = time.perf_counter() - t0
         first = preds.categories()[0] if preds.categories() else CATEGORIES[0]
         n = sum(len(heads.get(s, first).image_ids) for s in job.splits)
-        timing = Timing(PredictTiming(n, len(job.checkpoint), round(secs, 3),
-                                      round(n / secs, 3) if secs > 0 else None, job.device, job.batch_size))  # fmt: skip
+        timing = PredictTiming(n, len(job.checkpoint), round(secs, 3), round(n / secs, 3) if secs > 0 else None,
+                               job.device, job.batch_size)  # fmt: skip
         categories = job.categories or preds.categories() or CATEGORIES
     else:
         categories = job.categories or CATEGORIES
         preds = load_predictions(
             root,
-            job.predictions,
+            _pred_dir(job.predictions),
             job.splits,
             categories,
             job.match_by,
             heads,
-            job.category_ids,  # type: ignore[arg-type]
+            job.category_ids,
             job.protocol.score_threshold,  # RLE counts decoded on the entries the protocol scores
             model_classes(job.class_names, job.category_ids),
         )
@@ -256,23 +256,23 @@ def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
         job.engine,
         model,
         job.bootstrap,
-        job.seed,  # type: ignore[arg-type]
+        job.seed,
     )
     bar = stage("eval", len(job.splits) * len(categories) * 2)
     doc = evaluate(req, preds, progress=lambda _msg: bar.update(1), heads=heads)
     if timing is not None:  # wall times apart from the scores: the same command writes the same scores
-        timing.predict.min_size, timing.predict.max_size = doc.model.first_config().sizes()  # type: ignore[union-attr]
-        doc.timing = timing
+        timing.min_size, timing.max_size = doc.model.first_config().sizes()
+        doc.timing = Timing(timing)
     if job.semantic:
         doc.semantic = results_semantic(
             semantic_section(
                 heads.splits_data(job.splits), preds, categories, job.protocol.operating_threshold
             )
         )
-    out = EvalOutcome(doc, job.output, preds)  # type: ignore[arg-type]
+    out = EvalOutcome(doc, job.output, preds)
     with all_or_none() as written:  # a failed later output takes the earlier ones with it
-        write_results_file(job.output, doc)  # type: ignore[arg-type]
-        written.append(job.output)  # type: ignore[arg-type]
+        write_results_file(job.output, doc)
+        written.append(job.output)
         if job.checkpoint and job.keep_predictions:
             existed = job.predictions_dir.exists()
             if not existed:
@@ -281,7 +281,7 @@ def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
             written += paths if existed else []
             out.predictions_dir = job.predictions_dir
         if job.rrd is not None:
-            thesis_md = "\n" + build_tables([job.output], reference="thesis")  # type: ignore[list-item]
+            thesis_md = "\n" + build_tables([job.output], reference="thesis")
             written.extend(job.rrd.files)
             record_eval(
                 heads.splits_data(job.splits), doc, preds, job.rrd, job.rrd_limit, thesis_md, stage,
@@ -289,6 +289,3 @@ def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
             )  # fmt: skip
             out.recording = job.rrd
     return out
-
-
-# ---------------------------------------------------------------------------------------- compare

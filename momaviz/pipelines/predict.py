@@ -90,6 +90,3 @@ def run_predict(
     models = source.load()
     preds, _ = predict([load_split(root, s) for s in splits], models, score_threshold, workers, stage)
     return preds, write_predictions(output, preds)
-
-
-# ------------------------------------------------------------------------------------------ eval

@@ -150,7 +150,9 @@ class _Watcher:  # (TrainObserver)
             self._watch(iteration, epoch, model)
 
     def epoch_end(self, entry: EpochRecord, model: Any) -> None:
-        it, epoch = entry.iterations, entry.epoch
+        # a live run always counts its iterations; a record without them stays at the last drawn
+        it = entry.iterations if entry.iterations is not None else max(self.last, 0)
+        epoch = entry.epoch
         self.recording.epoch_end(it, epoch, entry.val_s1_loss)
         self._watch(it, epoch, model)
 

@@ -43,14 +43,14 @@ def run_view(
         raise DatasetError(f"{root}: no MOMA split found")
     if with_check:  # the check's loaded splits (read leniently, to show their defects) are recorded
         report = check_dataset(root, list(sp))
-        findings, datas = report.findings, [s.data for s in report.splits]
+        findings, datas = report.findings, [s.data for s in report.splits if s.data is not None]
     else:
         report, findings = None, None
         try:
             datas = [load_split(root, s) for s in sp]
         except DatasetError as e:
             raise DatasetError(f"{e}; add --check to record the split with its findings") from None
-    n = record_view(output, datas, limit, findings, progress=stage("view", 0).update, tab=tab)  # type: ignore[arg-type]
+    n = record_view(output, datas, limit, findings, progress=stage("view", 0).update, tab=tab)
     if report is None:
         return ViewOutcome(n)
     return ViewOutcome(n, len(report.errors), len(report.warnings))

@@ -131,7 +131,7 @@ def record_analysis(
     doc: AnalysisDoc,
     report_md: str,
     matches: Sequence[SplitMatches],
-    progress: Callable[[int], None] | None = None,
+    progress: Callable[[int], object] | None = None,
     tab: str | None = None,
     ranked: bool = False,
 ) -> int:

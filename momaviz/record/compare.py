@@ -161,7 +161,7 @@ def record_comparison(
     docs: Sequence[ResultsDoc],
     compared: Sequence[ComparedSplit],
     tables_md: str,
-    progress: Callable[[int], None] | None = None,
+    progress: Callable[[int], object] | None = None,
     tab: str | None = None,
     ranked: bool = False,
 ) -> int:

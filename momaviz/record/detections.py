@@ -68,7 +68,7 @@ def record_detections(
     out: str | Path | Destination,
     frames: Iterable[FrameDetections],
     key: str,
-    progress: Callable[[int], None] | None = None,
+    progress: Callable[[int], object] | None = None,
 ) -> int:
     """Recording of ``frames`` (consumed as they come: a video need not fit in memory); objects are
     labelled ``class score`` with their grasp menus in the panel and in their details, grasp types

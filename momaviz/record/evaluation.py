@@ -141,7 +141,7 @@ def record_evaluation(
     matches: Sequence[SplitMatches],
     tables_md: str,
     limit: int,
-    progress: Callable[[int], None] | None = None,
+    progress: Callable[[int], object] | None = None,
     tab: str | None = None,
     ranked: bool = False,
     opens_on_first: bool = False,

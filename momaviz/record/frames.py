@@ -33,7 +33,7 @@ class Frames:
     def __init__(
         self,
         rec: rr.RecordingStream,
-        after_batch: Callable[[int], None] | None = None,
+        after_batch: Callable[[int], object] | None = None,
         timeline: str = TIMELINE,
         prefix: str = "",
     ) -> None:
@@ -183,7 +183,7 @@ def log_frames(
     frames: Frames,
     items: Iterable[Frame],
     workers: int = 0,
-    progress: Callable[[int], None] | None = None,
+    progress: Callable[[int], object] | None = None,
     opens_on_first: int | None = None,
 ) -> int:
     """Log ``items`` at frames 0, 1, ... with their layers' fills painted (``painters.render_stream``:

@@ -56,7 +56,7 @@ def record_semantic(
     category: Category,
     frames: Sequence[MapFrame],
     tables_md: str,
-    progress: Callable[[int], None] | None = None,
+    progress: Callable[[int], object] | None = None,
 ) -> int:
     """Ground-truth | predicted maps of ``category`` per image; returns the images logged."""
     rec = new_recording("semantic", f"{name}|{category.value}|{len(frames)}")

@@ -85,7 +85,7 @@ def record_view(
     datas: Sequence[SplitData],
     limit: int | None = None,
     findings: Sequence | None = None,
-    progress: Callable[[int], None] | None = None,
+    progress: Callable[[int], object] | None = None,
     tab: str | None = None,
 ) -> int:
     """Spot-check recording of the loaded splits' images with all three annotation layers; returns

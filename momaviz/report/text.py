@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 from msgspec import UNSET
 
@@ -18,8 +18,28 @@ from ..slices import FEW
 from ..taxonomy import CATEGORIES, CLASSES, Category, Split
 from ..training_meta import TrainingMeta
 
-if TYPE_CHECKING:  # the demo runs the report; its outcome is only a type here
-    from ..demo import DemoOutcome
+
+class DemoSummary(Protocol):
+    """What ``demo_text`` reads of a demo's outcome (``demo.DemoOutcome``: the demo runs the
+    report, so the report names the fields it reads rather than importing the demo)."""
+
+    @property
+    def dataset(self) -> Path: ...
+    @property
+    def checkpoints(self) -> list[Path]: ...
+    @property
+    def result_files(self) -> list[Path]: ...
+    @property
+    def recording(self) -> Path: ...
+    @property
+    def train_recording(self) -> Path: ...
+    @property
+    def tables(self) -> Path: ...
+    @property
+    def seconds(self) -> dict[str, float]: ...
+    @property
+    def results(self) -> dict[str, ResultsDoc]: ...
+
 
 IOU_LABEL = {"bbox": "box", "segm": "mask"}
 Row = tuple[str, list[float | None] | None]  # (set label, values per class + "all", or None)
@@ -215,7 +235,7 @@ def demo_headline(doc: ResultsDoc) -> list[str]:
     return lines
 
 
-def demo_text(r: DemoOutcome) -> str:
+def demo_text(r: DemoSummary) -> str:
     """``momaviz demo``'s summary: where everything went and how long it took, the headline AP
     (``demo_headline``: the first model's, the thesis's beside), then what to do next."""
     docs = list(r.results.values())

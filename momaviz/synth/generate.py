@@ -266,7 +266,10 @@ def _record(image_id: int, name: str, w: int, h: int, background: str, inst: dic
 
 
 def synthesize(
-    out: str | Path, cfg: SynthConfig, overwrite: bool = False, progress: Callable[[int], None] | None = None
+    out: str | Path,
+    cfg: SynthConfig,
+    overwrite: bool = False,
+    progress: Callable[[int], object] | None = None,
 ) -> dict[Split, SplitStatistics]:
     """Generate the dataset at ``out``; returns each split's statistics (as the manifest has them).
     Built in a temporary sibling folder and renamed into place at the end, so a failed run leaves
