@@ -22,6 +22,7 @@ from .dataset import ImageRecord, SplitData, available_splits, load_split
 from .models.fcn import LOSS_NOTE, FCNConfig, ResNet34FCN, load_encoder_weights, save_fcn
 from .semantic import instance_maps
 from .taxonomy import Split
+from .train import TrainOptions
 from .training_meta import EpochRecord, TrainingMeta
 
 log = logging.getLogger(__name__)
@@ -50,21 +51,19 @@ def train_fcn(
     root: str | Path,
     cfg: FCNConfig,
     out: str | Path,
-    epochs: int = 10,
-    batch_size: int = 8,
-    lr: float = 1e-3,
-    seed: int = 0,
-    max_iters: int | None = None,
+    options: TrainOptions,
     weights: str | Path | None = None,
-    device: str = "cpu",
-    progress: Callable[[int, int, dict[str, float]], None] | None = None,
+    progress: Callable[[int, int, dict[str, float]], object] | None = None,
     observer: Any = None,
     val_s1: SplitData | None = None,
 ) -> TrainingMeta:
     """Train on Train-S (Val-S1 loss after each epoch where present); writes ``out`` after every
-    epoch and returns its metadata. ``observer`` (a ``train.TrainObserver``) sees every step and
-    every epoch's end (the training recording); ``val_s1``: Val-S1 already loaded (the recording's)."""
+    epoch and returns its metadata. Of ``options`` the FCN takes ``epochs``, ``batch_size``, ``lr``
+    (Adam's), ``seed``, ``max_iters`` and ``device``. ``observer`` (a ``train.TrainObserver``) sees
+    every step and every epoch's end (the training recording); ``val_s1``: Val-S1 already loaded."""
     root = Path(root)
+    epochs, batch_size, lr, seed = options.epochs, options.batch_size, options.lr, options.seed
+    max_iters, device = options.max_iters, options.device
     torch.manual_seed(seed)
     train = load_split(root, Split.TRAIN_S)
     val = (

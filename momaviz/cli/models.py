@@ -89,8 +89,11 @@ def train_cmd(root: Path, output: Path, category: str | None, weights: Path | No
 
     ctx = click.get_current_context()
     given = {k for k in ctx.params if ctx.get_parameter_source(k) is click.core.ParameterSource.COMMANDLINE}
-    job = TrainJob(root, output, settings, category, weights, recipe, resume, fcn_size, frozenset(given),
-                   destination(rrd, connect, spawn, needed=False), watch_images, watch_every, rrd_tab)  # fmt: skip
+    job = TrainJob.from_settings(
+        root, output, settings, frozenset(given), category, recipe, fcn_size, weights=weights, resume=resume,
+        rrd=destination(rrd, connect, spawn, needed=False), watch_images=watch_images,
+        watch_every=watch_every, rrd_tab=rrd_tab,
+    )  # fmt: skip
     with Bars() as bars:
         r = run_train(job, bars)
     if r.summary:

@@ -7,7 +7,7 @@ import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..destination import Destination
 from ..errors import Interrupted, OutputError, UsageError
@@ -16,26 +16,29 @@ from ..progress import Stage, silent
 from ..taxonomy import parse_category
 from ..training_meta import EpochRecord, TrainingMeta
 
+if TYPE_CHECKING:  # torch-heavy modules: imported when a job is made, not when the CLI starts
+    from ..models.config import ModelConfig
+    from ..models.fcn import FCNConfig
+    from ..train import Recipe, TrainOptions
+
 MODEL_KEYS = ("kind", "backbone", "min_size", "max_size", "task_head", "roi_sampling")
-"""The job's ``settings`` that make the ``ModelConfig``; the rest make the ``TrainOptions``."""
+"""The command line's settings that make the ``ModelConfig``; the rest make the ``TrainOptions``."""
 
 
 @dataclass
 class TrainJob:
-    """``settings``: the model keys (``MODEL_KEYS``; ``kind`` ``madnet``, ``maskrcnn`` or ``fcn``)
-    and the ``TrainOptions`` fields by name; ``given``: the names set on the command line, which
-    ``recipe`` does not replace. ``category``: Mask R-CNN's or the FCN's; ``fcn_size``: the FCN's
-    square input side."""
+    """A training run: the ``model`` to train (an instance model's ``ModelConfig``, or the FCN's
+    ``FCNConfig``), its ``options`` (the FCN takes epochs, batch size, lr, seed, max_iters and the
+    device of them), the ``recipe`` they were made with (``from_settings``), ``weights`` to start
+    from, ``resume`` and the recording."""
 
     root: Path
     output: Path
-    settings: dict[str, Any]
-    category: str | None = None
+    model: ModelConfig | FCNConfig
+    options: TrainOptions
+    recipe: Recipe
     weights: Path | None = None
-    recipe: str = "default"
     resume: bool = False
-    fcn_size: int = 200
-    given: frozenset[str] = frozenset()
     rrd: Destination | None = None  # the training recording (a file, a viewer or both)
     watch_images: int = WATCH_IMAGES
     watch_every: int = WATCH_EVERY
@@ -48,6 +51,39 @@ class TrainJob:
                 raise UsageError(f"--watch-every must be at least 1, got {self.watch_every}")
             if self.watch_images < 1:
                 raise UsageError(f"--watch-images must be at least 1, got {self.watch_images}")
+
+    @classmethod
+    def from_settings(
+        cls,
+        root: Path,
+        output: Path,
+        settings: dict[str, Any],
+        given: frozenset[str] = frozenset(),
+        category: str | None = None,
+        recipe: str = "default",
+        fcn_size: int = 200,
+        **rest: Any,
+    ) -> TrainJob:
+        """The job of the command line's ``settings`` (the model keys, ``MODEL_KEYS``, with ``kind``
+        ``madnet``, ``maskrcnn`` or ``fcn``, and the ``TrainOptions`` fields by name): ``recipe``
+        applied to what is not in ``given`` (the names set on the command line), ``category`` for a
+        Mask R-CNN or the FCN, ``fcn_size`` the FCN's square input side; ``rest``: the other fields."""
+        from ..models.config import ModelConfig, default_norm
+        from ..models.fcn import FCNConfig
+        from ..train import Recipe, TrainOptions, apply_recipe
+
+        kw = dict(settings)
+        model = {k: kw.pop(k) for k in MODEL_KEYS}
+        cat = parse_category(category) if category else None
+        r = Recipe(recipe)
+        if model["kind"] == "fcn":
+            if cat is None:
+                raise UsageError("--model fcn needs --category (objects, grasp_types or task_regions)")
+            return cls(root, output, FCNConfig(cat, fcn_size), TrainOptions(**kw), r, **rest)
+        model["roi_sampling"] = str(model["roi_sampling"]).replace("-", "_")
+        model, kw = apply_recipe(r, model, kw, set(given))
+        cfg = ModelConfig(category=cat, norm=default_norm(rest.get("weights") is not None), **model)
+        return cls(root, output, cfg, TrainOptions(**kw), r, **rest)
 
     @property
     def rank0(self) -> bool:
@@ -78,21 +114,15 @@ def _progress(stage: Stage, name: str, report: bool) -> Any:
 
 def run_train(job: TrainJob, stage: Stage = silent) -> TrainOutcome:
     """Train and write the checkpoint ``job.output``; returns its metadata and the summary."""
-    if job.settings.get("kind") == "fcn":
-        return _train_fcn(job, stage)
-    from ..models.config import ModelConfig, default_norm
-    from ..report.text import training_text
-    from ..train import RANDOM_INIT_NOTE, Recipe, TrainObserver, TrainOptions, apply_recipe, train
+    from ..models.fcn import FCNConfig
 
-    kw = dict(job.settings)
-    model = {k: kw.pop(k) for k in MODEL_KEYS}
-    model["roi_sampling"] = str(model["roi_sampling"]).replace("-", "_")
-    recipe = Recipe(job.recipe)
-    model, kw = apply_recipe(recipe, model, kw, set(job.given))
+    if isinstance(job.model, FCNConfig):
+        return _train_fcn(job, job.model, stage)
+    from ..report.text import training_text
+    from ..train import RANDOM_INIT_NOTE, Recipe, TrainObserver, train
+
+    cfg, opts, recipe = job.model, job.options, job.recipe
     notes = [f"warning: {RANDOM_INIT_NOTE}"] if recipe is Recipe.THESIS and job.weights is None else []
-    cat = parse_category(job.category) if job.category else None
-    cfg = ModelConfig(category=cat, norm=default_norm(job.weights is not None), **model)
-    opts = TrainOptions(**kw)
 
     def run(observer: TrainObserver | None = None) -> TrainingMeta:
         return train(job.root, cfg, opts, job.output, resume=job.resume, weights=job.weights,
@@ -267,28 +297,18 @@ def merge_recordings(into: Path, part: Path) -> None:
     part.unlink()
 
 
-def _train_fcn(job: TrainJob, stage: Stage) -> TrainOutcome:
-    from ..models.fcn import FCNConfig
+def _train_fcn(job: TrainJob, cfg: FCNConfig, stage: Stage) -> TrainOutcome:
     from ..report.text import fcn_training_text
     from ..train_fcn import train_fcn
 
-    if job.category is None:
-        raise UsageError("--model fcn needs --category (objects, grasp_types or task_regions)")
-    cfg = FCNConfig(parse_category(job.category), job.fcn_size)
-    s = job.settings
-    from ..models.config import resolve_device
-
-    device = resolve_device(s["device"])
-
     def run(observer: Any = None) -> TrainingMeta:
-        return train_fcn(job.root, cfg, job.output, s["epochs"], s["batch_size"], s["lr"], s["seed"], s["max_iters"],
-                         job.weights, device, _progress(stage, "train fcn", True), observer,
-                         _loaded_val_s1(observer))  # fmt: skip
+        return train_fcn(job.root, cfg, job.output, job.options, job.weights, _progress(stage, "train fcn", True),
+                         observer, _loaded_val_s1(observer))  # fmt: skip
 
     if job.rrd is None:
         meta = run()
     else:
-        meta = record_fcn_training(job.rrd, job.root, job.output, cfg, run, s["lr"], job.watch_images,
+        meta = record_fcn_training(job.rrd, job.root, job.output, cfg, run, job.options.lr, job.watch_images,
                                    job.watch_every, job.resume, job.rrd_tab)  # fmt: skip
     notes = [f"note: {d}" for d in meta.departures]
     return TrainOutcome(meta, job.output, fcn_training_text(meta, cfg, job.output), notes)
