@@ -181,21 +181,30 @@ def _pair(boxes: list[Result], masks: list[Result]) -> list[Result]:
     return boxes
 
 
+@dataclass(frozen=True)
+class ReadRules:
+    """How another tool's results files are read: ``match_by`` (how entries find their image),
+    ``category_ids`` (the files' first class id: 0 for 0-based files) and ``class_names`` (the
+    model's own class list, its ids mapped to classes by name)."""
+
+    match_by: MatchBy = MatchBy.AUTO
+    category_ids: CategoryIds = CategoryIds.ONE_BASED
+    class_names: ModelClasses | None = None
+
+
 def load_predictions(
     root: str | Path,
     pred_dir: str | Path,
     splits: Iterable[Split],
     categories: Iterable[Category],
-    match_by: MatchBy = MatchBy.AUTO,
+    rules: ReadRules = ReadRules(),
     heads: GroundTruthHeads | None = None,
-    category_ids: CategoryIds = CategoryIds.ONE_BASED,
     decode_from: float = 0.0,
-    class_names: ModelClasses | None = None,
 ) -> Predictions:
     """Read and check the predictions files of ``pred_dir`` that exist for ``splits`` x ``categories``
-    (``match_by``: how entries find their image; ``category_ids``: 0 for 0-based files;
-    ``decode_from``: the lowest score whose RLE counts are decoded, i.e. the lowest scored;
-    ``class_names``: the model's own class list, its ids mapped to classes by name)."""
+    as ``rules`` say (``heads``: the ground truth already validated; ``decode_from``: the lowest
+    score whose RLE counts are decoded, i.e. the lowest scored)."""
+    match_by, category_ids, class_names = rules.match_by, rules.category_ids, rules.class_names
     pred_dir = Path(pred_dir)
     if not pred_dir.is_dir():
         what = "is not a folder" if pred_dir.exists() else "predictions folder not found"

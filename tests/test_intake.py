@@ -18,7 +18,7 @@ from momaviz.class_names import read_class_names
 from momaviz.dataset import load_split
 from momaviz.matching import match_splits
 from momaviz.oracle import write_oracle_predictions
-from momaviz.predictions import load_predictions
+from momaviz.predictions import ReadRules, load_predictions
 from momaviz.results import load_results_file
 from momaviz.taxonomy import CATEGORIES, Category, Split
 
@@ -365,9 +365,8 @@ def test_classes_a_class_list_lacks_are_left_out_of_slices_and_recordings(tiny_r
                     assert sap.ap["knife"] is None and sap.instances["knife"] == 0
                     vals = [v for v in sap.ap.values() if v is not None]
                     assert sap.all == (pytest.approx(sum(vals) / len(vals), abs=1e-6) if vals else None)
-    preds = load_predictions(
-        root, tmp_path / "pred", [S], [OBJ], class_names=read_class_names(tmp_path / "classes.txt")
-    )
+    rules = ReadRules(class_names=read_class_names(tmp_path / "classes.txt"))
+    preds = load_predictions(root, tmp_path / "pred", [S], [OBJ], rules)
     sm = match_splits([load_split(root, S)], preds, 0.5, None)[0]
     knives = sum(g.class_id == 3 for img in sm.images for g in img.of(OBJ))
     assert knives == 0  # not drawn, never missed

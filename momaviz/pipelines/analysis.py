@@ -16,7 +16,7 @@ from ..progress import Stage, silent
 from ..protocol import ANALYSIS_PREDICT_THRESHOLD, Protocol
 from ..report import analysis_markdown
 from ..taxonomy import CATEGORIES, EVAL_SPLITS, Split
-from .common import _checkpoints, _default_name, _limit, _one_source, _pred_dir, model_classes
+from .common import _checkpoints, _default_name, _limit, _one_source, _pred_dir, read_rules
 from .predict import ModelSource, predict
 
 
@@ -83,16 +83,8 @@ def run_analysis(job: AnalysisJob, stage: Stage = silent) -> AnalysisOutcome:
         models = ModelSource(job.checkpoint, None, job.min_size, job.max_size, job.device).load()
         preds, _ = predict(heads.splits_data(job.splits), models, ANALYSIS_PREDICT_THRESHOLD, stage=stage)
     else:
-        preds = load_predictions(
-            root,
-            _pred_dir(job.predictions),
-            job.splits,
-            CATEGORIES,
-            job.match_by,
-            heads,
-            job.category_ids,
-            class_names=model_classes(job.class_names, job.category_ids),
-        )
+        rules = read_rules(job.match_by, job.category_ids, job.class_names)
+        preds = load_predictions(root, _pred_dir(job.predictions), job.splits, CATEGORIES, rules, heads)
     from ..analyze import analyze
 
     bar = stage("analyze", len(job.splits) * 3)

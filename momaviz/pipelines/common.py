@@ -5,8 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..class_names import ModelClasses, read_class_names
-from ..detections import CategoryIds
+from ..detections import CategoryIds, MatchBy
 from ..errors import UsageError
+from ..predictions import ReadRules
 
 
 def _one_source(predictions: Path | None, checkpoints: tuple[Path, ...]) -> None:
@@ -41,3 +42,8 @@ def _limit(value: int, option: str) -> None:
 def model_classes(path: Path | None, base: CategoryIds) -> ModelClasses | None:
     """A model's own class list (``--class-names``), read once; ``None`` without one."""
     return None if path is None else read_class_names(path, int(base))
+
+
+def read_rules(match_by: MatchBy, category_ids: CategoryIds, class_names: Path | None) -> ReadRules:
+    """The ``ReadRules`` of a job's --match-by, --category-ids and --class-names (read here)."""
+    return ReadRules(match_by, category_ids, model_classes(class_names, category_ids))

@@ -16,7 +16,7 @@ from ..protocol import Order, Protocol
 from ..report import build_tables
 from ..results import ResultsDoc
 from ..taxonomy import CATEGORIES, EVAL_SPLITS, Category, Split
-from .common import _limit, model_classes
+from .common import _limit, read_rules
 
 
 @dataclass
@@ -94,17 +94,8 @@ def run_compare(job: CompareJob, stage: Stage = silent) -> CompareOutcome:
     docs, preds = [], []
     lists = job.class_names * len(job.predictions) if len(job.class_names) == 1 else job.class_names
     for i, (name, d) in enumerate(zip(job.names, job.predictions, strict=True)):
-        p = load_predictions(
-            root,
-            d,
-            job.splits,
-            CATEGORIES,
-            job.match_by,
-            heads,
-            job.category_ids,
-            job.protocol.score_threshold,
-            model_classes(lists[i] if lists else None, job.category_ids),
-        )
+        rules = read_rules(job.match_by, job.category_ids, lists[i] if lists else None)
+        p = load_predictions(root, d, job.splits, CATEGORIES, rules, heads, job.protocol.score_threshold)
         bar = stage(f"eval {name}", len(job.splits) * len(CATEGORIES) * 2)
         req = EvalRequest(root, name, job.splits, CATEGORIES, job.protocol, job.engine)
         docs.append(evaluate(req, p, progress=_counting(bar), heads=heads))

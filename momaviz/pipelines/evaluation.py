@@ -13,14 +13,14 @@ from ..detections import CategoryIds, MatchBy
 from ..evaluate import Engine, EvalRequest, evaluate
 from ..io import all_or_none
 from ..matching import match_splits
-from ..predictions import GroundTruthHeads, Predictions, load_predictions, write_predictions
+from ..predictions import GroundTruthHeads, Predictions, ReadRules, load_predictions, write_predictions
 from ..progress import Stage, silent
 from ..protocol import Order, Protocol
 from ..report import build_tables, results_markdown
 from ..results import ModelConfigInfo, ModelPart, PredictTiming, ResultsDoc, Timing, write_results_file
 from ..results import semantic_section as results_semantic
 from ..taxonomy import CATEGORIES, EVAL_SPLITS, Category, Split
-from .common import _checkpoints, _default_name, _limit, _one_source, _pred_dir, model_classes
+from .common import _checkpoints, _default_name, _limit, _one_source, _pred_dir, read_rules
 from .predict import ModelSource, predict
 
 
@@ -108,8 +108,9 @@ def evaluate_dir(
 ) -> ResultsDoc:
     """Load ``pred_dir``'s predictions and evaluate them (no file is written)."""
     heads = GroundTruthHeads(root)
+    rules = ReadRules(match_by, category_ids)
     preds = load_predictions(
-        root, pred_dir, splits, categories, match_by, heads, category_ids, Protocol(protocol).score_threshold
+        root, pred_dir, splits, categories, rules, heads, Protocol(protocol).score_threshold
     )
     return evaluate(EvalRequest(root, name, splits, categories, protocol, engine), preds, heads=heads)
 
@@ -236,16 +237,16 @@ def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
         categories = job.categories or preds.categories() or CATEGORIES
     else:
         categories = job.categories or CATEGORIES
+        rules = read_rules(job.match_by, job.category_ids, job.class_names)
+        # RLE counts decoded on the entries the protocol scores
         preds = load_predictions(
             root,
             _pred_dir(job.predictions),
             job.splits,
             categories,
-            job.match_by,
+            rules,
             heads,
-            job.category_ids,
-            job.protocol.score_threshold,  # RLE counts decoded on the entries the protocol scores
-            model_classes(job.class_names, job.category_ids),
+            job.protocol.score_threshold,
         )
     req = EvalRequest(
         root,
