@@ -10,7 +10,9 @@ where the reference reader refuses it too or the file reads two ways (the genera
 References: Pillow's ``ImageOps.exif_transpose`` (images), pycocotools' ``COCO`` and ``loadRes`` (COCO ground
 truth and results), Ultralytics' ``check_class_names`` and ``verify_image_label`` (YOLO), labelme's
 ``LabelFile`` (LabelMe); the last two from ``.venv/reference`` (``tests/reference_readers.py``).
-The number of files each test generated is printed at the end of the run.
+``import coco`` of files with ids under 1 is checked against pycocotools' reading of the source
+under the renumbering dataset.json records (a quarter of the count). The number of files each
+test generated is printed at the end of the run.
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ from momaviz.errors import DatasetError, PredictionsError
 from momaviz.geometry import polygon_area, polygons_bbox_xywh, polygons_to_rle
 from momaviz.import_labelme import import_labelme
 from momaviz.import_yolo import import_yolo
-from momaviz.importer import ImportOptions, OtherClasses
+from momaviz.importer import ImportOptions, OtherClasses, SplitSource, import_coco
 from momaviz.matching import result_box_xywh
 from momaviz.predictions import GroundTruthHeads
 from momaviz.taxonomy import CATEGORIES, CLASSES, Category, Split
@@ -590,3 +592,74 @@ def test_coco_results_are_read_as_pycocotools_loadres_reads_them(case):
                 assert r.segmentation is not None
                 assert (mask_utils.decode(rle_for_pycocotools(r.segmentation)) == m).all()
     ref.count("COCO results (pycocotools)", "read alike")
+
+
+# ------------------------------------------------------------------------- COCO import, renumbered
+
+
+@st.composite
+def coco_sources(draw):
+    """A COCO file as another tool writes it for the image files beside it: image ids that may be zero
+    or negative (an import renumbers them 1..), named categories with gaps, polygons."""
+    ids = draw(st.lists(st.integers(-5, 40), min_size=1, max_size=3, unique=True))
+    images = [{"id": i, "file_name": f"p{k}.png", "width": draw(st.integers(8, 24)), "height": draw(st.integers(8, 24))}
+              for k, i in enumerate(ids)]  # fmt: skip
+    cat_ids = draw(st.lists(st.integers(-3, 30), min_size=4, max_size=4, unique=True))
+    cats = [
+        {"id": i, "name": spell(n, draw(st.integers(0, 3)))}
+        for i, n in zip(cat_ids, CLASSES[OBJ], strict=True)
+    ]
+    anns = []
+    for k in range(draw(st.integers(0, 4))):
+        im = draw(st.sampled_from(images))
+        w, h = im["width"], im["height"]
+        pts = [
+            float(draw(st.integers(0, 4 * (w if j % 2 == 0 else h)))) / 4
+            for j in range(2 * draw(st.integers(3, 5)))
+        ]
+        assume(polygon_area(np.reshape(pts, (-1, 2))) > 0)
+        anns.append({"id": k + 1, "image_id": im["id"], "category_id": draw(st.sampled_from(cat_ids)),
+                     "segmentation": [pts], "iscrowd": 0})  # fmt: skip
+    return {"images": images, "annotations": anns, "categories": cats}
+
+
+@settings(SETTINGS, max_examples=max(EXAMPLES // 4, 1))
+@given(data=coco_sources())
+def test_imported_coco_files_keep_what_pycocotools_reads_under_the_renumbered_ids(data):
+    """``import coco`` of a file with ids under 1: every annotation pycocotools reads of the source
+    is in the dataset on the image the recorded map names, with its class, size and mask."""
+    with tempfile.TemporaryDirectory() as d:
+        src = Path(d) / "src"
+        src.mkdir()
+        for im in data["images"]:
+            Image.fromarray(np.zeros((im["height"], im["width"], 3), np.uint8)).save(src / im["file_name"])
+        (src / "a.json").write_text(json.dumps(data))
+        import_coco(Path(d) / "ds", [SplitSource(S, [src / "a.json"], src)])
+        manifest = json.loads((Path(d) / "ds" / "dataset.json").read_text())
+        renum = manifest["import"]["left_out"].get("renumbered_image_ids", {}).get(S.value)
+        new_id = (
+            {int(k): v for k, v in renum.items()} if renum else {i["id"]: i["id"] for i in data["images"]}
+        )
+        assert (renum is not None) == any(i["id"] < 1 for i in data["images"])
+        split = load_split(Path(d) / "ds", S)
+        coco = _pycocotools(src / "a.json")
+        recs = split.by_id()
+        got = Counter()
+        for rec in split.images:
+            for inst in rec.of(OBJ):
+                got[
+                    (
+                        rec.id,
+                        inst.class_id,
+                        mask_utils.decode(polygons_to_rle(inst.polygons, rec.height, rec.width)).tobytes(),
+                    )
+                ] += 1
+        want = Counter()
+        for a in coco.dataset["annotations"]:
+            im = coco.imgs[a["image_id"]]
+            rec = recs[new_id[a["image_id"]]]
+            assert (rec.file_name, rec.width, rec.height) == (im["file_name"], im["width"], im["height"])
+            cls = taxonomy.find_class(coco.cats[a["category_id"]]["name"], OBJ)[1]
+            want[(rec.id, cls, coco.annToMask(a).tobytes())] += 1
+        assert got == want
+    ref.count("COCO import, renumbered ids (pycocotools)", "read alike")
