@@ -4,6 +4,7 @@ categories, ids an import renumbered, and the classes a ``--class-names`` list l
 
 from __future__ import annotations
 
+import io
 import json
 import shutil
 from pathlib import Path
@@ -16,6 +17,7 @@ from momaviz import upright
 from momaviz.analysis_doc import read_analysis_file
 from momaviz.class_names import read_class_names
 from momaviz.dataset import load_split
+from momaviz.detect import iter_frames
 from momaviz.matching import match_splits
 from momaviz.oracle import write_oracle_predictions
 from momaviz.predictions import ReadRules, load_predictions
@@ -112,7 +114,7 @@ def test_a_dataset_read_in_place_uses_the_photo_upright(tmp_path):
     assert rgb.shape == (96, 64, 3)
     assert np.abs(rgb[box[1] + 3, box[0] + 3].astype(int) - RED).max() < 40
     shown = upright.display_bytes((img_dir / "p.jpg").read_bytes(), img_dir / "p.jpg")
-    with Image.open(__import__("io").BytesIO(shown)) as im:
+    with Image.open(io.BytesIO(shown)) as im:
         assert im.size == (64, 96) and upright._orientation_of(im) is upright.Orientation.NORMAL
     x0, y0, x1, y1 = box
     poly = [x0, y0, x1, y0, x1, y1, x0, y1]
@@ -425,3 +427,12 @@ def test_a_polygon_of_no_area_is_refused_where_it_was_written(tmp_path):
     labelme_file(src / "p.json", src / "p.jpg", (10, 10, 10, 40), (64, 96))  # a rectangle of no width
     code, _, err = run_cli("import", "labelme", tmp_path / "ds2", src, "--split", "test-i")
     assert_one_line_error(code, err, 2, "p.json", "shapes[0] ('cup') encloses no area")
+
+
+def test_detect_reads_a_phone_photo_upright_and_shows_it_upright(tmp_path):
+    box = phone_photo(tmp_path / "p.jpg", 8)
+    (frame,) = iter_frames([tmp_path / "p.jpg"])
+    assert frame.rgb.shape == (96, 64, 3)  # what the model sees: the photo as it was taken
+    assert np.abs(frame.rgb[box[1] + 3, box[0] + 3].astype(int) - RED).max() < 40
+    with Image.open(io.BytesIO(frame.encoded)) as im:  # what the viewer is given
+        assert im.size == (64, 96) and upright._orientation_of(im) is upright.Orientation.NORMAL
