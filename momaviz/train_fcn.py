@@ -1,4 +1,4 @@
-"""Training and inference of the ResNet-34 FCN (``models/fcn.py``) on one category's maps.
+"""Training of the ResNet-34 FCN (``models/fcn.py``, where its inference is) on one category's maps.
 
 Sec. 3.1.2's setting: images resized to ``size`` x ``size`` (200), Adam at lr 1e-3; here from random
 weights unless ``weights`` names a local ResNet-34 file, and with per-class binary cross-entropy
@@ -128,14 +128,3 @@ def _meta(cfg, epochs, batch_size, lr, seed, weights, it, secs, history) -> Trai
         departures=[LOSS_NOTE] + ([] if weights else ["encoder from random weights (the thesis's: ImageNet)"]),
         loss_history=list(history),
     )  # fmt: skip
-
-
-def fcn_maps(model: ResNet34FCN, cfg: FCNConfig, rgb: np.ndarray, device: str = "cpu") -> np.ndarray:
-    """(C, H, W) bool maps of one image (H, W, 3) uint8: the model at its square size, its logits
-    resized back to the image bilinearly, each class where its sigmoid is >= 0.5."""
-    h, w = rgb.shape[:2]
-    x = cv2.resize(rgb, (cfg.size, cfg.size), interpolation=cv2.INTER_AREA)
-    t = torch.from_numpy(x).permute(2, 0, 1).float().div_(255)[None].to(device)
-    with torch.inference_mode():
-        logits = F.interpolate(model(t), size=(h, w), mode="bilinear", align_corners=False)[0]
-    return (logits >= 0).cpu().numpy()  # sigmoid(z) >= 0.5 <=> z >= 0

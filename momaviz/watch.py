@@ -134,8 +134,8 @@ def fcn_watch_point(
     model: torch.nn.Module, cfg: object, ws: WatchSet, gt: tuple[np.ndarray, ...], iteration: int, device: str
 ) -> FcnWatchPoint:
     """The FCN's maps of the watched images (eval mode, then back) and their scores against ``gt``."""
+    from .models.fcn import fcn_maps
     from .semantic import image_scores
-    from .train_fcn import fcn_maps
 
     was_training = model.training
     model.eval()

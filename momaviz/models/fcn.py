@@ -21,6 +21,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+import cv2
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -133,3 +135,14 @@ def fcn_from(data: dict, path: str | Path) -> tuple[ResNet34FCN, FCNConfig, Trai
             f"{path}: not a usable FCN checkpoint ({str(e).splitlines()[0][:120]})"
         ) from None
     return model.eval(), cfg, meta_from(data.get("meta"), str(path))
+
+
+def fcn_maps(model: ResNet34FCN, cfg: FCNConfig, rgb: np.ndarray, device: str = "cpu") -> np.ndarray:
+    """(C, H, W) bool maps of one image (H, W, 3) uint8: the model at its square size, its logits
+    resized back to the image bilinearly, each class where its sigmoid is >= 0.5."""
+    h, w = rgb.shape[:2]
+    x = cv2.resize(rgb, (cfg.size, cfg.size), interpolation=cv2.INTER_AREA)
+    t = torch.from_numpy(x).permute(2, 0, 1).float().div_(255)[None].to(device)
+    with torch.inference_mode():
+        logits = F.interpolate(model(t), size=(h, w), mode="bilinear", align_corners=False)[0]
+    return (logits >= 0).cpu().numpy()  # sigmoid(z) >= 0.5 <=> z >= 0

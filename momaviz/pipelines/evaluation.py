@@ -165,9 +165,8 @@ def semantic_section(
 def run_fcn_eval(job: EvalJob, data: dict, heads: GroundTruthHeads, stage: Stage = silent) -> EvalOutcome:
     """A semantic model has no instances, so no AP: its results file holds the per-image mIoU of
     its maps (Eq. 3.5 and the variants of ``semantic.py``) per split, beside an empty AP section."""
-    from ..models.fcn import fcn_from
+    from ..models.fcn import fcn_from, fcn_maps
     from ..semantic import SemanticScores, image_scores, instance_maps
-    from ..train_fcn import fcn_maps
 
     root = Path(job.root)
     model, cfg, meta = fcn_from(data, job.checkpoint[0])
