@@ -25,7 +25,8 @@ from pathlib import Path
 import msgspec
 import numpy as np
 
-from .dataset import GroundTruthHead, annotation_path, class_ids_of, read_coco_file
+from .class_ids import class_ids_of
+from .dataset import GroundTruthHead, annotation_path, read_coco_file
 from .errors import DatasetError
 from .io import gc_paused
 from .rle import bad_rle_counts, bad_rle_lists, rows_of

@@ -13,8 +13,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from momaviz.class_ids import class_ids_of
 from momaviz.class_names import read_class_names
-from momaviz.dataset import class_ids_of, load_split
+from momaviz.dataset import load_split
 from momaviz.errors import UsageError
 from momaviz.oracle import write_oracle_predictions
 from momaviz.pipelines import evaluate_dir
