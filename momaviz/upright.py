@@ -103,28 +103,6 @@ def turn(pixels: np.ndarray, o: Orientation) -> np.ndarray:
     return pixels
 
 
-def turn_points(xy: np.ndarray, size: tuple[int, int], o: Orientation) -> np.ndarray:
-    """(N, 2) x, y in the stored frame of a ``size`` (w, h) image -> the upright frame (pixel
-    corners: x in [0, w]); the geometric twin of ``turn``."""
-    w, h = size
-    x, y = xy[:, 0], xy[:, 1]
-    if o is Orientation.MIRROR:
-        return np.stack([w - x, y], 1)
-    if o is Orientation.ROTATE_180:
-        return np.stack([w - x, h - y], 1)
-    if o is Orientation.FLIP:
-        return np.stack([x, h - y], 1)
-    if o is Orientation.TRANSPOSE:
-        return np.stack([y, x], 1)
-    if o is Orientation.ROTATE_CW:
-        return np.stack([h - y, x], 1)
-    if o is Orientation.TRANSVERSE:
-        return np.stack([h - y, w - x], 1)
-    if o is Orientation.ROTATE_CCW:
-        return np.stack([y, w - x], 1)
-    return xy
-
-
 def decode_rgb(raw: bytes, name: str | Path) -> np.ndarray:
     """An encoded image's bytes -> (H, W, 3) uint8 RGB, upright; ``DatasetError`` naming ``name``."""
     return np.ascontiguousarray(turn(decode_stored_rgb(raw, name), orientation_of_bytes(raw)))

@@ -114,8 +114,9 @@ def test_a_dataset_read_in_place_uses_the_photo_upright(tmp_path):
     assert rgb.shape == (96, 64, 3)
     assert np.abs(rgb[box[1] + 3, box[0] + 3].astype(int) - RED).max() < 40
     shown = upright.display_bytes((img_dir / "p.jpg").read_bytes(), img_dir / "p.jpg")
+    assert upright.orientation_of_bytes(shown) is upright.Orientation.NORMAL
     with Image.open(io.BytesIO(shown)) as im:
-        assert im.size == (64, 96) and upright._orientation_of(im) is upright.Orientation.NORMAL
+        assert im.size == (64, 96)
     x0, y0, x1, y1 = box
     poly = [x0, y0, x1, y0, x1, y1, x0, y1]
     for c in CATEGORIES:
@@ -434,5 +435,6 @@ def test_detect_reads_a_phone_photo_upright_and_shows_it_upright(tmp_path):
     (frame,) = iter_frames([tmp_path / "p.jpg"])
     assert frame.rgb.shape == (96, 64, 3)  # what the model sees: the photo as it was taken
     assert np.abs(frame.rgb[box[1] + 3, box[0] + 3].astype(int) - RED).max() < 40
+    assert upright.orientation_of_bytes(frame.encoded) is upright.Orientation.NORMAL
     with Image.open(io.BytesIO(frame.encoded)) as im:  # what the viewer is given
-        assert im.size == (64, 96) and upright._orientation_of(im) is upright.Orientation.NORMAL
+        assert im.size == (64, 96)
