@@ -174,12 +174,14 @@ def import_yolo(
                 seen: set[bytes] = set()  # Ultralytics drops a row that repeats one (as float32)
                 for ln, line in enumerate(_label_lines(label), 1):
                     if line.strip():
+                        a = _yolo_polygon_annotation(
+                            line, w, h, f"{label}:{ln}", len(names)
+                        )  # (refuses first)
                         row = np.array(line.split(), np.float32).tobytes()
                         if row in seen:
                             count_in(report.duplicates_dropped.setdefault(split, {}), str(label.name))
                             continue
                         seen.add(row)
-                        a = _yolo_polygon_annotation(line, w, h, f"{label}:{ln}", len(names))
                         mapped = ours[a["category_id"]]
                         if mapped is None:
                             count_in(left, str(names[a["category_id"]]))

@@ -210,6 +210,9 @@ def test_yolo_rows_are_read_as_ultralytics_reads_them(tmp_path):
     assert code == 0, err
     assert "left out 1 label rows that repeat another row" in out
     assert sorted(i.class_id for i in load_split(tmp_path / "ds", S).images[0].of(OBJ)) == [0, 1]
+    y3 = yolo_set(tmp_path / "y3", "[bottle, cup]", ["cup 0.1 0.1 0.5 0.1 0.5 0.5"])
+    code, _, err = run_cli("import", "yolo", tmp_path / "ds3", "--data", y3, "--category", "objects")
+    assert_one_line_error(code, err, 2, "a.txt:1", "not a YOLO segment line")
     y2 = yolo_set(tmp_path / "y2", "[bottle, cup]", ["1 0.1 0.1 1.5 0.1 1.5 0.5"])
     code, _, err = run_cli("import", "yolo", tmp_path / "ds2", "--data", y2, "--category", "objects")
     assert_one_line_error(code, err, 2, "a.txt:1", "outside 0..1")
