@@ -406,7 +406,7 @@ def analyze(
                 slice_section(gt, objects_gt, entries, c, data, bootstrap, seed, drop),
             ))  # fmt: skip
         if all((s, c) in preds for c in CATEGORIES):
-            evaluated = data.without_classes({c: preds.not_evaluated_classes(c) for c in CATEGORIES})
+            evaluated = data.without_classes(preds.not_evaluated())
             sb.grasp_menu = menu_scores(
                 evaluated, {c: preds.get(s, c) or [] for c in CATEGORIES}, max_grasps, keep_menus=keep_menus,
                 first=(first or {}).get(s, ()),

@@ -109,7 +109,7 @@ class SplitData:
         return self.dir / "images" / rec.file_name
 
     def read_rgb(self, rec: ImageRecord) -> np.ndarray:
-        """The image as (H, W, 3) uint8 RGB, upright (EXIF orientation applied, ``images``); a
+        """The image as (H, W, 3) uint8 RGB, upright (EXIF orientation applied, ``upright``); a
         ``DatasetError`` naming the file if it cannot be read."""
         return upright.read_rgb(self.image_path(rec))
 

@@ -20,7 +20,6 @@ from .importer import (
     Prepared,
     box_and_area,
     count_in,
-    image_size,
     write_import,
 )
 from .io import cannot_write, read_json, sha256_file
@@ -157,6 +156,7 @@ def import_labelme(
     images: list[dict] = []
     anns: dict[Category, list[dict]] = {c: [] for c in CATEGORIES}
     sources: dict[int, Path] = {}
+    turned: set[Path] = set()  # photos an EXIF orientation turns
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         embedded_dir = tempfile.TemporaryDirectory(prefix=f".{out.name}.embedded-", dir=out.parent)
@@ -171,7 +171,9 @@ def import_labelme(
                 img = _labelme_image(f, data, Path(embedded))
             except OutputError as e:  # the copy of an embedded image, beside OUT: name OUT
                 raise cannot_write(out, e) from None
-            w, h = image_size(img)
+            (w, h), _, o = upright.sizes(img)  # as labelme shows it: upright
+            if o is not upright.Orientation.NORMAL:
+                turned.add(img)
             jw, jh = data.get("imageWidth"), data.get("imageHeight")
             if isinstance(jw, int) and isinstance(jh, int) and (jw, jh) != (w, h):
                 raise DatasetError(
@@ -188,5 +190,11 @@ def import_labelme(
                                          "files": [{"path": str(f), "sha256": sha256_file(f)} for f in files]}}}  # fmt: skip
         owned = frozenset(p for p in sources.values() if p.parent == Path(embedded))
         return write_import(
-            out, [Prepared(split, images, anns, sources, owned)], report, mapper, opts, prov, progress
+            out,
+            [Prepared(split, images, anns, sources, owned, frozenset(turned))],
+            report,
+            mapper,
+            opts,
+            prov,
+            progress,
         )

@@ -161,10 +161,12 @@ def import_yolo(
         if not folder.is_dir():
             raise DatasetError(f"{data_yaml}: '{key}' folder {folder} not found")
         files = sorted(p for p in folder.rglob("*") if p.suffix.lower() in IMAGE_SUFFIXES)
-        images, anns, sources = [], {c: [] for c in CATEGORIES}, {}
+        images, anns, sources, turned = [], {c: [] for c in CATEGORIES}, {}, set()
         left = report.left_out.setdefault(split, {})
         for i, p in enumerate(files, 1):
-            w, h = upright.size(p)  # Ultralytics' exif_size: labels are in the upright frame
+            (w, h), _, o = upright.sizes(p)  # Ultralytics' exif_size: labels are in the upright frame
+            if o is not upright.Orientation.NORMAL:
+                turned.add(p)
             if min(w, h) < 10:
                 raise DatasetError(f"{p}: image is {w}x{h}: Ultralytics skips images under 10 px as corrupt")
             images.append({"id": i, "file_name": p.name, "width": int(w), "height": int(h)})
@@ -190,7 +192,7 @@ def import_yolo(
                         anns[category].append(a)
         if len({im["file_name"] for im in images}) != len(images):
             raise DatasetError(f"{folder}: two images share a file name in different subfolders")
-        prepared.append(Prepared(split, images, anns, sources))
+        prepared.append(Prepared(split, images, anns, sources, turned=frozenset(turned)))
         prov["splits"][split.value] = {
             "images": str(folder),
             "yaml_key": key,

@@ -167,6 +167,7 @@ class Prepared:
     anns: dict[Category, list[dict]]
     sources: dict[int, Path]
     owned: frozenset[Path] = frozenset()  # sources this import made (embedded imageData): copied
+    turned: frozenset[Path] = frozenset()  # sources an EXIF orientation turns: stored upright
 
     def settle(self, report: ImportReport, drop_empty: bool) -> Prepared:
         """Image ids under 1 renumbered 1.. in id order (COCO engines read id 0 as "none"), and,
@@ -184,11 +185,6 @@ class Prepared:
             self.sources = {new[i]: p for i, p in self.sources.items() if i in new}
             report.renumbered_images[self.split] = {str(k): v for k, v in new.items()}
         return self
-
-
-def image_size(path: Path) -> tuple[int, int]:
-    """(width, height) of the image upright (``upright.size``: EXIF orientation applied)."""
-    return upright.size(path)
 
 
 def box_and_area(seg: list[list[float]]) -> tuple[list[float], float]:
@@ -222,8 +218,9 @@ def _write_split(
     (tmp / p.split.value / "images").mkdir(parents=True)
     for im in p.images:
         src, dst = p.sources[im["id"]], tmp / p.split.value / "images" / im["file_name"]
-        if upright.orientation(src) is not upright.Orientation.NORMAL:
-            # a turned photo is stored upright, with no tag: every later reader sees one frame
+        if (
+            src in p.turned
+        ):  # a turned photo is stored upright, with no tag: every later reader sees one frame
             dst.write_bytes(upright.encode_upright(upright.read_rgb(src), dst.suffix))
             report.turned_upright[p.split] = report.turned_upright.get(p.split, 0) + 1
         else:
@@ -317,6 +314,7 @@ def import_coco(
     for src in sources:
         images: dict[int, dict] = {}
         files_of: dict[int, Path] = {}
+        turned: set[Path] = set()
         anns: dict[Category, list[dict]] = {c: [] for c in CATEGORIES}
         left = report.left_out.setdefault(src.split, {})
         for f in src.files:
@@ -352,13 +350,15 @@ def import_coco(
                     raise DatasetError(f"{f}: images[{j}] needs an integer 'id' and a 'file_name'")
                 src_file = _find_image(src.images, im["file_name"], f"{f}: images[{j}]")
                 w, h = im.get("width"), im.get("height")
-                seen, stored, turned = upright.sizes(src_file)
+                seen, stored, o = upright.sizes(src_file)
                 if not (isinstance(w, int) and isinstance(h, int)):
                     w, h = seen
                 elif (w, h) != seen:
                     raise DatasetError(
-                        f"{f}: images[{j}] ({im['file_name']}): {upright.size_mismatch(seen, stored, turned, (w, h))}"
+                        f"{f}: images[{j}] ({im['file_name']}): {upright.size_mismatch(seen, stored, o, (w, h))}"
                     )
+                if o is not upright.Orientation.NORMAL:
+                    turned.add(src_file)
                 entry = {"id": im["id"], "file_name": Path(im["file_name"]).name, "width": w, "height": h}
                 if im["id"] in images and images[im["id"]] != entry:
                     raise DatasetError(
@@ -383,7 +383,7 @@ def import_coco(
                 anns[c].append(_completed({**a, "category_id": k + 1}, im["height"], im["width"]))
         if len({im["file_name"] for im in images.values()}) != len(images):
             raise DatasetError(f"{src.files[0]}: two images share a file name in different folders")
-        prepared.append(Prepared(src.split, list(images.values()), anns, files_of))
+        prepared.append(Prepared(src.split, list(images.values()), anns, files_of, turned=frozenset(turned)))
         prov["splits"][src.split.value] = {
             "annotations": [{"path": str(f), "sha256": sha256_file(f)} for f in src.files],
             "images": str(src.images),

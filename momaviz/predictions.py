@@ -46,7 +46,6 @@ class GroundTruthHeads:
         self._done: set[Split] = set()
         self._data: dict[Split, SplitData] = {}
         self._raw: dict[Split, dict[Category, bytes]] = {}
-        self._renumbered: dict[Split, tuple[tuple[int, int], ...]] = {}
         self.warnings: list[Finding] = []
 
     def split_data(self, split: Split) -> SplitData:
@@ -70,7 +69,13 @@ class GroundTruthHeads:
         if err is not None:
             raise err
         self.warnings.extend(f for f in findings if f.severity is Severity.WARNING)
+        renumbered = renumbered_image_ids(self.root, split)  # an import's map of the ids, kept with the heads
+        where = f"{self.root / MANIFEST}: import.left_out.renumbered_image_ids.{split.value}"
         for c, cf in files.items():
+            if renumbered:
+                cf = dataclasses.replace(
+                    cf, head=dataclasses.replace(cf.head, source_ids=renumbered, source_map=where)
+                )
             self._files[(split, c)] = cf
         self._raw[split] = raw
         self._done.add(split)
@@ -83,14 +88,7 @@ class GroundTruthHeads:
             raise DatasetError(
                 f"{annotation_path(self.root, split, category)}: COCO annotation file not found"
             )
-        head = self._files[key].head
-        if split not in self._renumbered:
-            self._renumbered[split] = renumbered_image_ids(self.root, split)
-        if self._renumbered[split] and not head.source_ids:
-            where = f"{self.root / MANIFEST}: import.left_out.renumbered_image_ids.{split.value}"
-            head = dataclasses.replace(head, source_ids=self._renumbered[split], source_map=where)
-            self._files[key] = dataclasses.replace(self._files[key], head=head)
-        return head
+        return self._files[key].head
 
 
 @dataclass
@@ -114,6 +112,10 @@ class Predictions:
         """0-based classes of ``category`` the model's class list lacks (never scored)."""
         table = self.tables.get(category)
         return table.missing if table is not None else ()
+
+    def not_evaluated(self) -> dict[Category, tuple[int, ...]]:
+        """``not_evaluated_classes`` of every category (what ``SplitData.without_classes`` leaves out)."""
+        return {c: self.not_evaluated_classes(c) for c in Category}
 
     def get(self, split: Split, category: Category) -> list[Result] | None:
         """The entries (for a box + mask pair: box entries, with their masks where the two files

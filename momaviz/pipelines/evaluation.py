@@ -154,7 +154,7 @@ def semantic_section(
     out: dict[str, dict[str, dict[str, float]]] = {}
     for data in datas:
         s = data.split
-        data = data.without_classes({c: preds.not_evaluated_classes(c) for c in categories})  # not evaluated
+        data = data.without_classes(preds.not_evaluated())  # classes a class list lacks: not evaluated
         for c in categories:
             res = preds.get(s, c)
             if res is not None and all(r.segmentation is not None for r in res):
