@@ -22,8 +22,8 @@ import numpy as np
 from coco_reference import load_gt, per_class_ap, polygon_annotation
 from pycocotools import mask as mask_utils
 
+from momaviz.data.taxonomy import CATEGORIES, CLASSES, Category, Split
 from momaviz.pipelines import evaluate_dir
-from momaviz.taxonomy import CATEGORIES, CLASSES, Category, Split
 
 W, H = 960, 540
 

@@ -27,16 +27,16 @@ from pathlib import Path
 
 import torch
 
-from momaviz.dataset import load_split
-from momaviz.evaluate import EvalRequest, evaluate
+from momaviz.data.dataset import load_split
+from momaviz.data.taxonomy import CATEGORIES, Split
+from momaviz.inference.predict import load_checkpoints, predict_splits
 from momaviz.models.build import build_model
 from momaviz.models.checkpoint import save_checkpoint
 from momaviz.models.config import ModelConfig
-from momaviz.predict import load_checkpoints, predict_splits
+from momaviz.scoring.evaluate import EvalRequest, evaluate
 from momaviz.synth.generate import Preset, SynthConfig, synthesize
-from momaviz.taxonomy import CATEGORIES, Split
-from momaviz.train_data import DetectionDataset, collate
-from momaviz.training_meta import TrainingMeta
+from momaviz.training.meta import TrainingMeta
+from momaviz.training.samples import DetectionDataset, collate
 
 
 def _sync(device: str) -> None:

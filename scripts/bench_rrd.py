@@ -25,14 +25,15 @@ import tempfile
 import time
 from pathlib import Path
 
-from momaviz.dataset import load_split
-from momaviz.matching import match_splits
-from momaviz.oracle import write_oracle_predictions
+from momaviz.data.dataset import load_split
+from momaviz.data.taxonomy import CATEGORIES, Split
 from momaviz.pipelines import evaluate_dir
-from momaviz.predictions import load_predictions
-from momaviz.record import record_evaluation, record_view
+from momaviz.predictions.oracle import write_oracle_predictions
+from momaviz.predictions.store import load_predictions
+from momaviz.record.evaluation import record_evaluation
+from momaviz.record.view import record_view
+from momaviz.scoring.matching import match_splits
 from momaviz.synth.generate import Preset, SynthConfig, synthesize
-from momaviz.taxonomy import CATEGORIES, Split
 
 S = Split.VAL_S1
 

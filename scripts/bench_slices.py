@@ -11,9 +11,9 @@ import statistics
 import time
 from pathlib import Path
 
-from momaviz import analyze as analyze_mod
-from momaviz.predictions import load_predictions
-from momaviz.taxonomy import CATEGORIES, Split
+from momaviz.analysis import analyze as analyze_mod
+from momaviz.data.taxonomy import CATEGORIES, Split
+from momaviz.predictions.store import load_predictions
 
 
 def main() -> None:

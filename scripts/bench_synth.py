@@ -19,8 +19,8 @@ from pathlib import Path
 
 import cv2
 
+from momaviz.data.taxonomy import Split
 from momaviz.synth.generate import Preset, SynthConfig, synthesize
-from momaviz.taxonomy import Split
 
 
 def run(out: Path, images: int, workers: int) -> float:

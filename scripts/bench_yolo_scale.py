@@ -31,7 +31,7 @@ import numpy as np
 from coco_reference import load_gt, per_class_ap, polygon_annotation
 from pycocotools import mask as mask_utils
 
-from momaviz.taxonomy import CLASSES, Category, Split
+from momaviz.data.taxonomy import CLASSES, Category, Split
 
 W, H = 960, 540
 CAT = Category.GRASP_TYPES

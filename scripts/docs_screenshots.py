@@ -19,9 +19,9 @@ import sys
 import tempfile
 from pathlib import Path
 
-from momaviz.dataset import load_split
-from momaviz.oracle import write_oracle_predictions
-from momaviz.taxonomy import EVAL_SPLITS, Split
+from momaviz.data.dataset import load_split
+from momaviz.data.taxonomy import EVAL_SPLITS, Split
+from momaviz.predictions.oracle import write_oracle_predictions
 
 REPO = Path(__file__).resolve().parent.parent
 CLI = [sys.executable, "-m", "momaviz.cli"]

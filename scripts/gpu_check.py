@@ -30,9 +30,9 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from momaviz.data.taxonomy import CATEGORIES, CLASSES  # noqa: E402
 from momaviz.models.build import build_model  # noqa: E402
 from momaviz.models.config import ModelConfig  # noqa: E402
-from momaviz.taxonomy import CATEGORIES, CLASSES  # noqa: E402
 
 T0 = time.perf_counter()
 SMOKE = False
@@ -184,11 +184,11 @@ def eval_throughput(dev: str, budget: float) -> dict:
     if time.perf_counter() - T0 > budget * 0.75:
         return {"skipped": "time budget"}
     try:
+        from momaviz.data.taxonomy import Split
         from momaviz.models.checkpoint import save_checkpoint
         from momaviz.pipelines import EvalJob, run_eval
         from momaviz.synth.generate import Preset, SynthConfig, synthesize
-        from momaviz.taxonomy import Split
-        from momaviz.training_meta import TrainingMeta
+        from momaviz.training.meta import TrainingMeta
     except ImportError as e:
         return {"skipped": f"missing dependency: {e.name}"}
     with tempfile.TemporaryDirectory() as d:

@@ -21,10 +21,10 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from momaviz import upright
-from momaviz.dataset import load_split
+from momaviz.data import upright
+from momaviz.data.dataset import load_split
+from momaviz.data.taxonomy import CATEGORIES, CLASSES, Split
 from momaviz.synth.generate import SynthConfig, synthesize
-from momaviz.taxonomy import CATEGORIES, CLASSES, Split
 
 # the stored (sensor) pixels of an upright view, for each orientation: Pillow's inverse of exif_transpose
 _INVERSE = {6: Image.Transpose.ROTATE_90, 8: Image.Transpose.ROTATE_270}

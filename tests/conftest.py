@@ -50,7 +50,7 @@ def assert_one_line_error(code: int, err: str, expected_code: int, *needles: str
 def targets(h: int, w: int) -> dict:
     """MAD-Net training targets of one image: one box/mask per category, the last class."""
     t = {}
-    from momaviz.taxonomy import CATEGORIES, CLASSES
+    from momaviz.data.taxonomy import CATEGORIES, CLASSES
 
     for c in CATEGORIES:
         m = torch.zeros(1, h, w, dtype=torch.uint8)
@@ -78,9 +78,9 @@ def trained(tiny_root, tmp_path_factory):
 @pytest.fixture(scope="session")
 def oracle_dir(tiny_root, tmp_path_factory):
     """Noisy-oracle predictions of the tiny dataset's four evaluation splits (PRED_DIR layout)."""
-    from momaviz.dataset import load_split
-    from momaviz.oracle import write_oracle_predictions
-    from momaviz.taxonomy import EVAL_SPLITS
+    from momaviz.data.dataset import load_split
+    from momaviz.data.taxonomy import EVAL_SPLITS
+    from momaviz.predictions.oracle import write_oracle_predictions
 
     d = tmp_path_factory.mktemp("pred")
     write_oracle_predictions(d, {s: load_split(tiny_root, s) for s in EVAL_SPLITS})

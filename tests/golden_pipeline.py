@@ -97,9 +97,9 @@ def run(tmp: Path) -> dict[str, str]:
     from click.testing import CliRunner
 
     from momaviz.cli import main
-    from momaviz.dataset import load_split
-    from momaviz.oracle import write_oracle_predictions
-    from momaviz.taxonomy import EVAL_SPLITS
+    from momaviz.data.dataset import load_split
+    from momaviz.data.taxonomy import EVAL_SPLITS
+    from momaviz.predictions.oracle import write_oracle_predictions
 
     tmp = Path(tmp)
 

@@ -34,17 +34,18 @@ from hypothesis import strategies as st
 from PIL import Image, ImageOps
 from pycocotools import mask as mask_utils
 
-from momaviz import taxonomy, upright
-from momaviz.dataset import load_split
-from momaviz.detections import read_results, rle_for_pycocotools
+from momaviz.data import taxonomy, upright
+from momaviz.data.dataset import load_split
+from momaviz.data.geometry import polygon_area, polygons_bbox_xywh, polygons_to_rle
+from momaviz.data.taxonomy import CATEGORIES, CLASSES, Category, Split
 from momaviz.errors import DatasetError, PredictionsError
-from momaviz.geometry import polygon_area, polygons_bbox_xywh, polygons_to_rle
-from momaviz.import_labelme import import_labelme
-from momaviz.import_yolo import import_yolo
-from momaviz.importer import ImportOptions, OtherClasses, SplitSource, import_coco
-from momaviz.matching import result_box_xywh
-from momaviz.predictions import GroundTruthHeads
-from momaviz.taxonomy import CATEGORIES, CLASSES, Category, Split
+from momaviz.importers.coco import SplitSource, import_coco
+from momaviz.importers.common import ImportOptions, OtherClasses
+from momaviz.importers.labelme import import_labelme
+from momaviz.importers.yolo import import_yolo
+from momaviz.predictions.detections import read_results, rle_for_pycocotools
+from momaviz.predictions.store import GroundTruthHeads
+from momaviz.scoring.matching import result_box_xywh
 
 from . import reference_readers as ref
 

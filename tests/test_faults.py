@@ -227,7 +227,7 @@ def test_ctrl_c_while_synthesizing_with_workers(tmp_path):
 
 
 def test_ctrl_c_while_recording_with_painting_processes(tmp_path):
-    from momaviz.painters import PARALLEL_MIN
+    from momaviz.record.painters import PARALLEL_MIN
 
     ds = tmp_path / "ds"
     code, _, err = run_cli("synth", ds, "--preset", "mini", "--scale", "0.8", "--seed", "2")
@@ -242,7 +242,7 @@ def test_ctrl_c_while_recording_with_painting_processes(tmp_path):
     assert "Traceback" not in err
     assert took < 10, took
     assert not list(out.iterdir())
-    stray = subprocess.run(["pgrep", "-f", "momaviz.painters"], capture_output=True, timeout=30).stdout
+    stray = subprocess.run(["pgrep", "-f", "momaviz.record.painters"], capture_output=True, timeout=30).stdout
     assert not stray.strip(), stray  # no painting process outlives the command
 
 

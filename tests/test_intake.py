@@ -13,16 +13,16 @@ import numpy as np
 import pytest
 from PIL import Image, ImageOps
 
-from momaviz import upright
-from momaviz.analysis_doc import read_analysis_file
-from momaviz.class_names import read_class_names
-from momaviz.dataset import load_split
-from momaviz.detect import iter_frames
-from momaviz.matching import match_splits
-from momaviz.oracle import write_oracle_predictions
-from momaviz.predictions import ReadRules, load_predictions
-from momaviz.results import load_results_file
-from momaviz.taxonomy import CATEGORIES, Category, Split
+from momaviz.analysis.document import read_analysis_file
+from momaviz.data import upright
+from momaviz.data.dataset import load_split
+from momaviz.data.taxonomy import CATEGORIES, Category, Split
+from momaviz.inference.detect import iter_frames
+from momaviz.predictions.class_names import read_class_names
+from momaviz.predictions.oracle import write_oracle_predictions
+from momaviz.predictions.store import ReadRules, load_predictions
+from momaviz.scoring.matching import match_splits
+from momaviz.scoring.results import load_results_file
 
 from .conftest import assert_one_line_error, run_cli
 

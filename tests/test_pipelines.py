@@ -9,10 +9,10 @@ from collections import Counter
 
 import pytest
 
-import momaviz.dataset as dataset
-import momaviz.validate as validate
+import momaviz.data.dataset as dataset
+import momaviz.data.validate as validate
+from momaviz.data.taxonomy import CATEGORIES, Split
 from momaviz.pipelines import AnalysisJob, CompareJob, EvalJob, run_analysis, run_compare, run_eval, run_view
-from momaviz.taxonomy import CATEGORIES, Split
 
 SPLITS = (Split.VAL_S1, Split.TEST_I)
 

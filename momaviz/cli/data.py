@@ -9,13 +9,8 @@ from typing import Any
 
 import click
 
-from ..taxonomy import CATEGORIES, SPLITS, parse_category, parse_split
-from ..terminal import (
-    Bars,
-    PathType,
-    handle_errors,
-    parse_splits,
-)
+from ..data.taxonomy import CATEGORIES, SPLITS, parse_category, parse_split
+from ..io import write_json_atomic
 from .app import main
 from .options import (
     _import_options,
@@ -27,6 +22,12 @@ from .options import (
     recorded,
     recording_options,
     splits_option,
+)
+from .terminal import (
+    Bars,
+    PathType,
+    handle_errors,
+    parse_splits,
 )
 
 
@@ -41,8 +42,7 @@ def check(root: Path, splits: tuple[str, ...], json_out: Path | None, no_images:
 
     Exit 0 when clean (warnings may be printed), 1 when errors were found, 2 for usage errors.
     """
-    from ..check import check_dataset
-    from ..io import write_json_atomic
+    from ..data.check import check_dataset
     from ..report import check_text
 
     report = check_dataset(root, list(parse_splits(splits, ()) or ()) or None, check_images=not no_images)
@@ -173,7 +173,7 @@ def export_yolo_cmd(
 
     Train with: yolo segment train data=OUT/data.yaml; validate a split with data=OUT/<split>.yaml.
     """
-    from ..export import LinkMode, export_yolo
+    from ..importers.export import LinkMode, export_yolo
 
     sp = parse_splits(splits, None)
     with Bars() as bars:
@@ -204,7 +204,7 @@ def import_coco_cmd(out: Path, splits: tuple, **kw: Any) -> None:
     Example, a labelme2coco.py output with VOC's 21 classes, keeping bottle:
     momaviz import coco mine --split test-i voc/annotations.json voc --other-classes drop
     """
-    from ..importer import SplitSource, import_coco
+    from ..importers.coco import SplitSource, import_coco
 
     sources = [
         SplitSource(parse_split(s), [Path(p) for p in files.split(",")], Path(d)) for s, files, d in splits
@@ -224,7 +224,7 @@ def import_coco_cmd(out: Path, splits: tuple, **kw: Any) -> None:
 @handle_errors
 def import_yolo_cmd(out: Path, data_yaml: Path, category: str, split_map: tuple[str, ...], **kw: Any) -> None:
     """A YOLO segment dataset (data.yaml + TXT labels) -> OUT (checked before it is written)."""
-    from ..import_yolo import import_yolo, parse_split_map
+    from ..importers.yolo import import_yolo, parse_split_map
 
     sm = parse_split_map(split_map)
     with Bars() as bars:
@@ -248,7 +248,7 @@ def import_labelme_cmd(out: Path, folder: Path, split: str, category: str | None
     points, lines and circles are skipped and counted. Example:
     momaviz import labelme mine my-photos/ --split test-i --other-classes drop
     """
-    from ..import_labelme import import_labelme
+    from ..importers.labelme import import_labelme
 
     cat = parse_category(category) if category else None
     with Bars() as bars:

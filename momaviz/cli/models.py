@@ -7,17 +7,9 @@ from typing import Any
 
 import click
 
+from ..data.taxonomy import EVAL_SPLITS
 from ..models.config import BACKBONES, WATCH_EVERY, WATCH_IMAGES, ModelKind, RoiSampling, TaskHead
-from ..taxonomy import EVAL_SPLITS
-from ..terminal import (
-    Bars,
-    PathType,
-    choice,
-    handle_errors,
-    option_rows,
-    parse_categories,
-    parse_splits,
-)
+from ..models.family import Family
 from .app import main
 from .options import (
     _TRAIN_OPTIONS,
@@ -30,6 +22,15 @@ from .options import (
     rrd_options,
     splits_option,
 )
+from .terminal import (
+    Bars,
+    PathType,
+    choice,
+    handle_errors,
+    option_rows,
+    parse_categories,
+    parse_splits,
+)
 
 
 @main.command("train")
@@ -37,7 +38,7 @@ from .options import (
 @click.option(
     "--model",
     "kind",
-    type=click.Choice([*(k.value for k in ModelKind), "fcn"]),
+    type=click.Choice([*(k.value for k in ModelKind), Family.FCN.value]),
     default="madnet",
     show_default=True,
     help="fcn: the Sec. 3.1 ResNet-34 FCN semantic baseline (one category).",
@@ -179,7 +180,7 @@ def demo(minutes: float, baselines: bool, out: Path, seed: int) -> None:
 
     Synthesize, train, evaluate, record and tabulate; no data or network needed.
     """
-    from ..demo import DemoConfig, run_demo
+    from ..pipelines.demo import DemoConfig, run_demo
     from ..report.text import demo_text
 
     with Bars(announce=True) as bars:

@@ -7,9 +7,9 @@ from typing import Any, Literal, overload
 
 import click
 
-from ..destination import DEFAULT_VIEWER, Destination, viewer_url
-from ..detections import MatchBy
-from ..terminal import (
+from ..predictions.detections import MatchBy
+from ..record.destination import DEFAULT_VIEWER, Destination, viewer_url
+from .terminal import (
     PathType,
     choice,
 )
@@ -146,8 +146,8 @@ def _import_options(f: Any) -> Any:
 def _opts(
     class_map: Path | None, other_classes: str, drop_empty_images: bool, link: str, overwrite: bool
 ) -> Any:
-    from ..export import LinkMode
-    from ..importer import ImportOptions, OtherClasses, read_class_map
+    from ..importers.common import ImportOptions, OtherClasses, read_class_map
+    from ..importers.export import LinkMode
 
     return ImportOptions(read_class_map(class_map), OtherClasses(other_classes), drop_empty_images,
                          LinkMode(link), overwrite)  # fmt: skip

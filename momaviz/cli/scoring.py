@@ -7,16 +7,10 @@ from typing import Any
 
 import click
 
-from ..protocol import Engine, Order, Protocol
-from ..taxonomy import CATEGORIES, EVAL_SPLITS
-from ..terminal import (
-    Bars,
-    PathType,
-    choice,
-    handle_errors,
-    parse_categories,
-    parse_splits,
-)
+from ..data.taxonomy import CATEGORIES, EVAL_SPLITS
+from ..io import write_bytes_atomic
+from ..scoring.protocol import Engine, Order, Protocol
+from ..training.curves import curves_from_file
 from .app import main
 from .options import (
     bootstrap_options,
@@ -31,6 +25,14 @@ from .options import (
     rrd_limit_option,
     rrd_options,
     splits_option,
+)
+from .terminal import (
+    Bars,
+    PathType,
+    choice,
+    handle_errors,
+    parse_categories,
+    parse_splits,
 )
 
 
@@ -178,8 +180,7 @@ def curves(files: tuple[Path, ...], output: Path | None, connect: str | None, sp
 
     One line per training run, as in Figs. 4.1-4.3. Open it with: rerun FILE.rrd.
     """
-    from ..curves import curves_from_file
-    from ..record import record_curves
+    from ..record.curves import record_curves
 
     dest = destination(output, connect, spawn)
     runs = [c for f in files for c in curves_from_file(f)]
@@ -204,7 +205,6 @@ def tables(
     results: tuple[Path, ...], reference: str | None, fmt: str, output: Path | None, slices: bool
 ) -> None:
     """Build the thesis's Tables 4.1-4.9 from results files (with --slices: AP by slice from analysis files)."""
-    from ..io import write_bytes_atomic
     from ..report import build_tables
     from ..report.thesis import Format
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from torch import nn
 from torchvision.models.detection.mask_rcnn import MaskRCNN
 
-from ..taxonomy import CLASSES
+from ..data.taxonomy import CLASSES
 from .config import ModelConfig, ModelKind
 from .madnet import MADNet
 from .parts import make_backbone, make_roi_heads, make_rpn_kwargs

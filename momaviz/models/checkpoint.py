@@ -14,11 +14,12 @@ import msgspec
 import torch
 from torch import nn
 
-from .. import __version__, taxonomy
+from .. import __version__
+from ..data import taxonomy
+from ..data.taxonomy import Category
 from ..errors import CheckpointError
 from ..io import atomic_path
-from ..taxonomy import Category
-from ..training_meta import TrainingMeta, meta_from, meta_to_builtins
+from ..training.meta import TrainingMeta, meta_from, meta_to_builtins
 from . import foreign
 from .build import build_model
 from .config import ModelConfig, ModelKind

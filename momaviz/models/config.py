@@ -9,8 +9,8 @@ from dataclasses import asdict, dataclass, field
 from enum import StrEnum
 from typing import Any
 
+from ..data.taxonomy import CATEGORIES, CLASSES, Category
 from ..errors import UsageError
-from ..taxonomy import CATEGORIES, Category
 
 WATCH_IMAGES = 4  # train --rrd: the Val-S1 images its recording watches (--watch-images)
 WATCH_EVERY = 50  # train --rrd: iterations between two looks at them (--watch-every)
@@ -134,6 +134,23 @@ class ModelConfig:
         return cls(**{k: v for k, v in d.items() if k in cls.__dataclass_fields__})
 
 
+@dataclass(frozen=True)
+class FCNConfig:
+    """What rebuilds the model: its category and the square input side (Sec. 3.1.2: 200)."""
+
+    category: Category
+    size: int = 200
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "category", Category(self.category))
+        if self.size < 32:
+            raise UsageError(f"--fcn-size must be at least 32, got {self.size}")
+
+    @property
+    def classes(self) -> int:
+        return len(CLASSES[self.category])
+
+
 def default_norm(pretrained: bool) -> str:
     """FrozenBatchNorm for pretrained weights (their statistics are kept), GroupNorm from scratch."""
     return "frozen" if pretrained else "group"
@@ -143,8 +160,6 @@ def resolve_device(name: str) -> str:
     """``--device``: ``auto`` is ``cuda`` where a CUDA device is there, else ``cpu``; any other name
     is checked (``cpu``, ``cuda``, ``cuda:1``, ``mps``). A bad one is a ``UsageError``."""
     import torch
-
-    from ..errors import UsageError
 
     if name == "auto":
         return "cuda" if torch.cuda.is_available() else "cpu"

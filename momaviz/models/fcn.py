@@ -17,7 +17,7 @@ carry several classes (``semantic.py`` reads Eq. 3.5 for such maps).
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -27,32 +27,15 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ..errors import CheckpointError, UsageError
+from ..errors import CheckpointError
 from ..io import atomic_path
-from ..taxonomy import CLASSES, Category
-from ..training_meta import TrainingMeta, meta_from, meta_to_builtins
+from ..training.meta import TrainingMeta, meta_from, meta_to_builtins
+from .config import FCNConfig
 
 FORMAT = "momaviz-fcn"
 LOSS_NOTE = "per-class sigmoid maps with binary cross-entropy (the thesis: softmax, one label per pixel)"
 _MEAN = (0.485, 0.456, 0.406)
 _STD = (0.229, 0.224, 0.225)
-
-
-@dataclass(frozen=True)
-class FCNConfig:
-    """What rebuilds the model: its category and the square input side (Sec. 3.1.2: 200)."""
-
-    category: Category
-    size: int = 200
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "category", Category(self.category))
-        if self.size < 32:
-            raise UsageError(f"--fcn-size must be at least 32, got {self.size}")
-
-    @property
-    def classes(self) -> int:
-        return len(CLASSES[self.category])
 
 
 class ResNet34FCN(nn.Module):

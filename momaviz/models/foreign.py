@@ -14,8 +14,8 @@ from typing import Any
 
 import torch
 
+from ..data.taxonomy import CLASSES, Category
 from ..errors import CheckpointError
-from ..taxonomy import CLASSES, Category
 from .config import TORCHVISION_BUILDERS
 
 # where training scripts keep the weights beside optimizer state, epochs, ...

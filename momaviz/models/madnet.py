@@ -17,7 +17,7 @@ from torch import Tensor, nn
 from torchvision.models.detection.mask_rcnn import MaskRCNN
 from torchvision.models.detection.roi_heads import maskrcnn_inference
 
-from ..taxonomy import CATEGORIES, CLASSES, Category
+from ..data.taxonomy import CATEGORIES, CLASSES, Category
 from .config import ModelConfig, RoiSampling, TaskHead
 from .parts import make_roi_heads, make_rpn_kwargs
 from .shared_rois import shared_losses

@@ -12,7 +12,7 @@ from .evaluation import (
     evaluate_dir,
     record_eval,
     run_eval,
-    run_fcn_eval,
+    run_map_eval,
     semantic_section,
 )
 from .predict import ModelSource, predict, run_predict
@@ -33,7 +33,7 @@ __all__ = [
     "run_analysis",
     "run_compare",
     "run_eval",
-    "run_fcn_eval",
+    "run_map_eval",
     "run_predict",
     "run_view",
     "semantic_section",

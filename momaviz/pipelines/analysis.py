@@ -5,17 +5,18 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..analysis_doc import AnalysisDoc, analysis_json
-from ..destination import Destination
-from ..detections import CategoryIds, MatchBy
+from ..analysis.document import AnalysisDoc, analysis_json
+from ..data.taxonomy import CATEGORIES, EVAL_SPLITS, Split
 from ..errors import UsageError
 from ..io import all_or_none, write_files_atomic
-from ..matching import match_splits
-from ..predictions import GroundTruthHeads, load_predictions
+from ..models.config import resolve_device
+from ..predictions.detections import CategoryIds, MatchBy
+from ..predictions.store import GroundTruthHeads, load_predictions
 from ..progress import Stage, silent
-from ..protocol import ANALYSIS_PREDICT_THRESHOLD, Protocol
+from ..record.destination import Destination
 from ..report import analysis_markdown
-from ..taxonomy import CATEGORIES, EVAL_SPLITS, Split
+from ..scoring.matching import match_splits
+from ..scoring.protocol import ANALYSIS_PREDICT_THRESHOLD, Protocol
 from .common import _checkpoints, _default_name, _limit, _one_source, _pred_dir, read_rules
 from .predict import ModelSource, predict
 
@@ -44,8 +45,6 @@ class AnalysisJob:
 
     def __post_init__(self) -> None:
         if self.checkpoint:
-            from ..models.config import resolve_device
-
             self.device = resolve_device(self.device)
         self.checkpoint = _checkpoints(self.checkpoint)
         _one_source(self.predictions, self.checkpoint)
@@ -55,7 +54,7 @@ class AnalysisJob:
         if self.bootstrap < 0 or self.bootstrap == 1:
             raise UsageError(f"--bootstrap must be 0 (none) or at least 2 resamples, got {self.bootstrap}")
         if self.rrd_slice is not None:
-            from ..slices import find_slice
+            from ..scoring.slices import find_slice
 
             find_slice(self.rrd_slice)  # a bad name fails before any work
         if self.rrd is not None:
@@ -85,14 +84,14 @@ def run_analysis(job: AnalysisJob, stage: Stage = silent) -> AnalysisOutcome:
     else:
         rules = read_rules(job.match_by, job.category_ids, job.class_names)
         preds = load_predictions(root, _pred_dir(job.predictions), job.splits, CATEGORIES, rules, heads)
-    from ..analyze import analyze
+    from ..analysis.analyze import analyze
 
     bar = stage("analyze", len(job.splits) * 3)
     keep = job.rrd_limit if job.rrd else 0
     datas = {s: heads.split_data(s) for s in job.splits}  # read once: predictions, analysis, recording
     first = None
     if job.rrd_slice is not None and keep:
-        from ..slices import find_slice, slice_images
+        from ..scoring.slices import find_slice, slice_images
 
         sl = find_slice(job.rrd_slice)
         first = {s: slice_images(d, sl) for s, d in datas.items()}
@@ -105,7 +104,7 @@ def run_analysis(job: AnalysisJob, stage: Stage = silent) -> AnalysisOutcome:
     md_path = job.output.with_suffix(".md")
     with all_or_none() as written:  # the recording goes with the report it shows
         if job.rrd is not None:
-            from ..record import record_analysis
+            from ..record.analysis import record_analysis
 
             written.extend(job.rrd.files)
             # the objects coded as eval codes them, at its operating point (every image: the menus

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..class_names import ModelClasses, read_class_names
-from ..detections import CategoryIds, MatchBy
 from ..errors import UsageError
-from ..predictions import ReadRules
+from ..predictions.class_names import ModelClasses, read_class_names
+from ..predictions.detections import CategoryIds, MatchBy
+from ..predictions.store import ReadRules
 
 
 def _one_source(predictions: Path | None, checkpoints: tuple[Path, ...]) -> None:

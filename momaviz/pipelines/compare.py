@@ -6,16 +6,16 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..destination import Destination
-from ..detections import CategoryIds, MatchBy
+from ..data.taxonomy import CATEGORIES, EVAL_SPLITS, Category, Split
 from ..errors import UsageError
-from ..evaluate import Engine, EvalRequest, evaluate
-from ..predictions import GroundTruthHeads, load_predictions
+from ..predictions.detections import CategoryIds, MatchBy
+from ..predictions.store import GroundTruthHeads, load_predictions
 from ..progress import Stage, Tracker, silent
-from ..protocol import Order, Protocol
+from ..record.destination import Destination
 from ..report import build_tables
-from ..results import ResultsDoc
-from ..taxonomy import CATEGORIES, EVAL_SPLITS, Category, Split
+from ..scoring.evaluate import Engine, EvalRequest, evaluate
+from ..scoring.protocol import Order, Protocol
+from ..scoring.results import ResultsDoc
 from .common import _limit, read_rules
 
 
@@ -84,8 +84,8 @@ def _counting(bar: Tracker) -> Callable[[str], object]:
 def run_compare(job: CompareJob, stage: Stage = silent) -> CompareOutcome:
     """Evaluate each model as ``eval`` does (nothing written but the recording), match them all at
     the operating point on the same images, and record them side by side."""
-    from ..matching import match_models
-    from ..record import record_comparison
+    from ..record.compare import record_comparison
+    from ..scoring.matching import match_models
 
     root = Path(job.root)
     heads = GroundTruthHeads(root)

@@ -6,10 +6,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..destination import Destination
 from ..errors import UsageError
+from ..models.config import resolve_device
 from ..progress import Stage, silent
-from ..protocol import THESIS_SCORE
+from ..record.destination import Destination
+from ..scoring.protocol import THESIS_SCORE
 
 
 @dataclass
@@ -27,7 +28,6 @@ class DetectJob:
     max_size: int | None = None
 
     def __post_init__(self) -> None:
-        from ..models.config import resolve_device
 
         self.device = resolve_device(self.device)
         if not self.checkpoint:
@@ -44,8 +44,8 @@ class DetectJob:
 
 def run_detect(job: DetectJob, stage: Stage = silent) -> int:
     """Detect on every frame and record it; returns the frames recorded."""
-    from ..detect import detect
-    from ..record import record_detections
+    from ..inference.detect import detect
+    from ..record.detect import record_detections
 
     frames = detect(job.sources, job.checkpoint, job.score, job.device, job.every, job.min_size, job.max_size)
     return record_detections(job.output, frames, job.key, stage("detect", 0).update)

@@ -7,19 +7,30 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..dataset import SplitData
-from ..destination import Destination
-from ..detections import CategoryIds, MatchBy
-from ..evaluate import Engine, EvalRequest, evaluate
+from ..data.dataset import SplitData
+from ..data.taxonomy import CATEGORIES, EVAL_SPLITS, Category, Split
 from ..io import all_or_none
-from ..matching import match_splits
-from ..predictions import GroundTruthHeads, Predictions, ReadRules, load_predictions, write_predictions
+from ..models.config import resolve_device
+from ..models.family import Produces, checkpoint_family
+from ..predictions.detections import CategoryIds, MatchBy
+from ..predictions.store import GroundTruthHeads, Predictions, ReadRules, load_predictions, write_predictions
 from ..progress import Stage, silent
-from ..protocol import Order, Protocol
+from ..record.destination import Destination
 from ..report import build_tables, results_markdown
-from ..results import ModelConfigInfo, ModelPart, PredictTiming, ResultsDoc, Timing, write_results_file
-from ..results import semantic_section as results_semantic
-from ..taxonomy import CATEGORIES, EVAL_SPLITS, Category, Split
+from ..scoring.evaluate import Engine, EvalRequest, evaluate
+from ..scoring.matching import match_splits
+from ..scoring.metric import MetricInputs
+from ..scoring.protocol import Order, Protocol
+from ..scoring.results import (
+    ModelConfigInfo,
+    ModelPart,
+    PredictTiming,
+    ResultsDoc,
+    Timing,
+    write_results_file,
+)
+from ..scoring.results import semantic_section as results_semantic
+from ..scoring.semantic import SEMANTIC, SemanticScores, image_scores, instance_maps
 from .common import _checkpoints, _default_name, _limit, _one_source, _pred_dir, read_rules
 from .predict import ModelSource, predict
 
@@ -57,8 +68,6 @@ class EvalJob:
 
     def __post_init__(self) -> None:
         if self.checkpoint:
-            from ..models.config import resolve_device
-
             self.device = resolve_device(self.device)
         self.checkpoint = _checkpoints(self.checkpoint)
         _one_source(self.predictions, self.checkpoint)
@@ -132,7 +141,7 @@ def record_eval(
     """The evaluation recording of ``doc`` on the loaded splits: matches at the protocol's operating point (images in
     ``order``, see ``matching.match_splits``), then logging. A ranked order opens the viewer on its
     first image; ``opens_on_first`` does so for the file order too (the demo: Val-S1's first)."""
-    from ..record import record_evaluation
+    from ..record.evaluation import record_evaluation
 
     thr = Protocol(doc.protocol.name).operating_threshold
     matches = match_splits(datas, preds, thr, limit, order, worst_by, errors_only)
@@ -147,10 +156,8 @@ def semantic_section(
     categories: tuple[Category, ...],
     threshold: float,
 ) -> dict[str, dict[str, dict[str, float]]]:
-    """Per split and category with predictions: instance masks (score >= ``threshold``) as
-    per-class maps against the ground truth's, Eq. 3.5 and its variants averaged over images."""
-    from ..semantic import split_scores
-
+    """Per split and category with masks: the ``semantic.SEMANTIC`` metric (instance masks at score
+    >= ``threshold`` as per-class maps against the ground truth's)."""
     out: dict[str, dict[str, dict[str, float]]] = {}
     for data in datas:
         s = data.split
@@ -158,15 +165,15 @@ def semantic_section(
         for c in categories:
             res = preds.get(s, c)
             if res is not None and all(r.segmentation is not None for r in res):
-                out.setdefault(s.value, {})[c.value] = split_scores(data.images, c, res, threshold).to_json()
+                x = MetricInputs(data, c, res, score_threshold=threshold)
+                out.setdefault(s.value, {})[c.value] = SEMANTIC.compute(x).to_json()
     return out
 
 
-def run_fcn_eval(job: EvalJob, data: dict, heads: GroundTruthHeads, stage: Stage = silent) -> EvalOutcome:
-    """A semantic model has no instances, so no AP: its results file holds the per-image mIoU of
-    its maps (Eq. 3.5 and the variants of ``semantic.py``) per split, beside an empty AP section."""
+def run_map_eval(job: EvalJob, data: dict, heads: GroundTruthHeads, stage: Stage = silent) -> EvalOutcome:
+    """A model that produces maps (``Produces.MAPS``: the FCN) has no instances, so no AP: its
+    results file holds the per-image mIoU of its maps (Eq. 3.5 and the variants of ``semantic.py``) per split, beside an empty AP section."""
     from ..models.fcn import fcn_from, fcn_maps
-    from ..semantic import SemanticScores, image_scores, instance_maps
 
     root = Path(job.root)
     model, cfg, meta = fcn_from(data, job.checkpoint[0])
@@ -196,7 +203,7 @@ def run_fcn_eval(job: EvalJob, data: dict, heads: GroundTruthHeads, stage: Stage
     write_results_file(job.output, doc)
     out = EvalOutcome(doc, job.output, Predictions())
     if job.rrd is not None:
-        from ..record.semantic import MapFrame, record_semantic
+        from ..record.maps import MapFrame, record_semantic
 
         bar = stage("recording", len(frames))
         tables_md = build_tables([job.output])
@@ -207,68 +214,26 @@ def run_fcn_eval(job: EvalJob, data: dict, heads: GroundTruthHeads, stage: Stage
     return out
 
 
-def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
-    """Predict (with a checkpoint) or load predictions, evaluate, write the results file and, with
-    ``job.rrd``, the recording (its Tables tab holds the thesis's tables with this row). A ResNet-34
-    FCN checkpoint is scored by its maps only (``run_fcn_eval``)."""
-    root = Path(job.root)
-    heads = GroundTruthHeads(root)
-    for s in job.splits:  # the ground truth first: a refused file costs no prediction time
-        heads.validate(s)
-    from ..models.fcn import fcn_checkpoint
+def _predicted(
+    job: EvalJob, heads: GroundTruthHeads, stage: Stage
+) -> tuple[Predictions, tuple[ModelPart, ...], PredictTiming, tuple[Category, ...]]:
+    """The checkpoints' predictions on the splits, their model blocks, the prediction's timing and
+    the categories to score."""
+    t0 = time.perf_counter()
+    models = job.source().load()  # before the splits are read: a bad checkpoint is named first
+    preds, model = predict(heads.splits_data(job.splits), models, job.protocol.predict_threshold, 0, stage)
+    secs = time.perf_counter() - t0
+    first = preds.categories()[0] if preds.categories() else CATEGORIES[0]
+    n = sum(len(heads.get(s, first).image_ids) for s in job.splits)
+    timing = PredictTiming(n, len(job.checkpoint), round(secs, 3), round(n / secs, 3) if secs > 0 else None,
+                           job.device, job.batch_size)  # fmt: skip
+    return preds, model, timing, job.categories or preds.categories() or CATEGORIES
 
-    fcn = fcn_checkpoint(job.checkpoint)
-    if fcn is not None:
-        return run_fcn_eval(job, fcn, heads, stage)
-    model: tuple[ModelPart, ...] = ()
-    timing: PredictTiming | None = None
-    if job.checkpoint:
-        t0 = time.perf_counter()
-        models = job.source().load()  # before the splits are read: a bad checkpoint is named first
-        preds, model = predict(
-            heads.splits_data(job.splits), models, job.protocol.predict_threshold, 0, stage
-        )
-        secs = time.perf_counter() - t0
-        first = preds.categories()[0] if preds.categories() else CATEGORIES[0]
-        n = sum(len(heads.get(s, first).image_ids) for s in job.splits)
-        timing = PredictTiming(n, len(job.checkpoint), round(secs, 3), round(n / secs, 3) if secs > 0 else None,
-                               job.device, job.batch_size)  # fmt: skip
-        categories = job.categories or preds.categories() or CATEGORIES
-    else:
-        categories = job.categories or CATEGORIES
-        rules = read_rules(job.match_by, job.category_ids, job.class_names)
-        # RLE counts decoded on the entries the protocol scores
-        preds = load_predictions(
-            root,
-            _pred_dir(job.predictions),
-            job.splits,
-            categories,
-            rules,
-            heads,
-            job.protocol.score_threshold,
-        )
-    req = EvalRequest(
-        root,
-        job.name,
-        job.splits,
-        categories,
-        job.protocol,
-        job.engine,
-        model,
-        job.bootstrap,
-        job.seed,
-    )
-    bar = stage("eval", len(job.splits) * len(categories) * 2)
-    doc = evaluate(req, preds, progress=lambda _msg: bar.update(1), heads=heads)
-    if timing is not None:  # wall times apart from the scores: the same command writes the same scores
-        timing.min_size, timing.max_size = doc.model.first_config().sizes()
-        doc.timing = Timing(timing)
-    if job.semantic:
-        doc.semantic = results_semantic(
-            semantic_section(
-                heads.splits_data(job.splits), preds, categories, job.protocol.operating_threshold
-            )
-        )
+
+def _write_eval(
+    job: EvalJob, doc: ResultsDoc, preds: Predictions, heads: GroundTruthHeads, stage: Stage
+) -> EvalOutcome:
+    """The results file, the kept predictions and the recording: all written, or none."""
     out = EvalOutcome(doc, job.output, preds)
     with all_or_none() as written:  # a failed later output takes the earlier ones with it
         write_results_file(job.output, doc)
@@ -289,3 +254,42 @@ def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
             )  # fmt: skip
             out.recording = job.rrd
     return out
+
+
+def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
+    """Predict (with a checkpoint) or load predictions, evaluate, write the results file and, with
+    ``job.rrd``, the recording (its Tables tab holds the thesis's tables with this row). A ResNet-34
+    FCN checkpoint is scored by its maps only (``run_map_eval``)."""
+    root = Path(job.root)
+    heads = GroundTruthHeads(root)
+    for s in job.splits:  # the ground truth first: a refused file costs no prediction time
+        heads.validate(s)
+    family, loaded = checkpoint_family(job.checkpoint)
+    if family.produces is Produces.MAPS:  # no instances, so no AP: its maps' mIoU
+        assert loaded is not None
+        return run_map_eval(job, loaded, heads, stage)
+    model: tuple[ModelPart, ...] = ()
+    timing: PredictTiming | None = None
+    if job.checkpoint:
+        preds, model, timing, categories = _predicted(job, heads, stage)
+    else:
+        categories = job.categories or CATEGORIES
+        rules = read_rules(job.match_by, job.category_ids, job.class_names)
+        # RLE counts decoded on the entries the protocol scores
+        preds = load_predictions(root, _pred_dir(job.predictions), job.splits, categories, rules, heads,
+                                 job.protocol.score_threshold)  # fmt: skip
+    req = EvalRequest(
+        root, job.name, job.splits, categories, job.protocol, job.engine, model, job.bootstrap, job.seed
+    )
+    bar = stage("eval", len(job.splits) * len(categories) * 2)
+    doc = evaluate(req, preds, progress=lambda _msg: bar.update(1), heads=heads)
+    if timing is not None:  # wall times apart from the scores: the same command writes the same scores
+        timing.min_size, timing.max_size = doc.model.first_config().sizes()
+        doc.timing = Timing(timing)
+    if job.semantic:
+        doc.semantic = results_semantic(
+            semantic_section(
+                heads.splits_data(job.splits), preds, categories, job.protocol.operating_threshold
+            )
+        )
+    return _write_eval(job, doc, preds, heads, stage)

@@ -7,14 +7,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ..dataset import SplitData, load_split
-from ..predictions import Predictions, write_predictions
+from ..data.dataset import SplitData, load_split
+from ..data.taxonomy import Category, Split
+from ..models.config import resolve_device
+from ..predictions.store import Predictions, write_predictions
 from ..progress import Stage, silent
-from ..results import ModelPart
-from ..taxonomy import Category, Split
+from ..scoring.results import ModelPart
 
 if TYPE_CHECKING:  # predict imports torch: not at import time
-    from ..predict import LoadedCheckpoint
+    from ..inference.predict import LoadedCheckpoint
 
 
 @dataclass(frozen=True)
@@ -30,14 +31,13 @@ class ModelSource:
     batch_size: int = 4
 
     def __post_init__(self) -> None:
-        from ..models.config import resolve_device
 
         object.__setattr__(self, "device", resolve_device(self.device))
 
     def load(self) -> LoadedModels:
         """The checkpoints read and checked. A job loads them before it reads the dataset, so a
         checkpoint that does not load is named before any split is read."""
-        from ..predict import load_checkpoints
+        from ..inference.predict import load_checkpoints
 
         return LoadedModels(
             self, load_checkpoints(self.checkpoints, self.categories, self.min_size, self.max_size)
@@ -61,7 +61,7 @@ def predict(
 ) -> tuple[Predictions, tuple[ModelPart, ...]]:
     """The loaded checkpoints' predictions on the loaded splits and each checkpoint's block (see
     ``predict.predict_splits``)."""
-    from ..predict import predict_splits
+    from ..inference.predict import predict_splits
 
     bar = stage("predict", 0)
     src = models.source

@@ -4,22 +4,22 @@ recipe where asked (an option given on the command line still wins)."""
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
-from ..destination import Destination
+from ..data.taxonomy import parse_category
 from ..errors import Interrupted, OutputError, UsageError
-from ..models.config import WATCH_EVERY, WATCH_IMAGES
+from ..io import atomic_path
+from ..models.config import WATCH_EVERY, WATCH_IMAGES, FCNConfig, ModelConfig, default_norm
+from ..models.family import Family, family_of
 from ..progress import Stage, silent
-from ..taxonomy import parse_category
-from ..training_meta import EpochRecord, TrainingMeta
-
-if TYPE_CHECKING:  # torch-heavy modules: imported when a job is made, not when the CLI starts
-    from ..models.config import ModelConfig
-    from ..models.fcn import FCNConfig
-    from ..train import Recipe, TrainOptions
+from ..record.destination import Destination
+from ..training.meta import EpochRecord, TrainingMeta
+from ..training.recipe import RANDOM_INIT_NOTE, Recipe, TrainOptions, apply_recipe
 
 MODEL_KEYS = ("kind", "backbone", "min_size", "max_size", "task_head", "roi_sampling")
 """The command line's settings that make the ``ModelConfig``; the rest make the ``TrainOptions``."""
@@ -68,15 +68,11 @@ class TrainJob:
         ``madnet``, ``maskrcnn`` or ``fcn``, and the ``TrainOptions`` fields by name): ``recipe``
         applied to what is not in ``given`` (the names set on the command line), ``category`` for a
         Mask R-CNN or the FCN, ``fcn_size`` the FCN's square input side; ``rest``: the other fields."""
-        from ..models.config import ModelConfig, default_norm
-        from ..models.fcn import FCNConfig
-        from ..train import Recipe, TrainOptions, apply_recipe
-
         kw = dict(settings)
         model = {k: kw.pop(k) for k in MODEL_KEYS}
         cat = parse_category(category) if category else None
         r = Recipe(recipe)
-        if model["kind"] == "fcn":
+        if model["kind"] == Family.FCN:
             if cat is None:
                 raise UsageError("--model fcn needs --category (objects, grasp_types or task_regions)")
             return cls(root, output, FCNConfig(cat, fcn_size), TrainOptions(**kw), r, **rest)
@@ -99,7 +95,7 @@ class TrainOutcome:
     notes: list[str] = field(default_factory=list)  # warnings for the terminal's stderr
 
 
-def _progress(stage: Stage, name: str, report: bool) -> Any:
+def _progress(stage: Stage, name: str, report: bool) -> Callable[[int, int, dict[str, float]], None]:
     """A ``train`` progress callback: the iteration bar with the running loss."""
     bar = stage(name, 0) if report else None
 
@@ -112,34 +108,112 @@ def _progress(stage: Stage, name: str, report: bool) -> Any:
     return progress
 
 
+Run = Callable[[Any], TrainingMeta]  # train with the given observer (None: unrecorded)
+Start = Callable[[Any], Any]  # the run's observer on a recording stream
+
+
+class Trainer(Protocol):
+    """How one model family is trained, recorded while it trains and summed up: the same steps
+    for every family (``run_train``, the demo)."""
+
+    def run(self, job: TrainJob, progress: Callable[[int, int, dict[str, float]], None]) -> Run: ...
+
+    def recording(
+        self, root: Path, model: Any, watch_images: int, watch_every: int, lr: float
+    ) -> tuple[Any, Start]:
+        """The recording's blueprint and its observer's maker: the curves and ``watch_images``
+        Val-S1 images drawn every ``watch_every`` iterations."""
+        ...
+
+    def outcome(self, job: TrainJob, meta: TrainingMeta) -> TrainOutcome: ...
+
+
+class _InstanceTrainer:
+    """MAD-Net and the per-category Mask R-CNN: the training loop of ``training.loop`` (DDP-aware),
+    the watched images' detections matched to their ground truth."""
+
+    def run(self, job: TrainJob, progress: Callable[[int, int, dict[str, float]], None]) -> Run:
+        from ..training.loop import train
+
+        cfg = job.model
+        assert isinstance(cfg, ModelConfig)
+        return lambda observer: train(job.root, cfg, job.options, job.output, resume=job.resume, weights=job.weights,
+                                      progress=progress, recipe=job.recipe, observer=observer,
+                                      val_s1=_loaded_val_s1(observer))  # fmt: skip
+
+    def recording(
+        self, root: Path, model: Any, watch_images: int, watch_every: int, lr: float
+    ) -> tuple[Any, Start]:
+        from ..record.train import TrainingRecording, training_blueprint
+        from ..training.watch import watch_set
+
+        ws = watch_set(root, watch_images, model.categories)
+        bp = training_blueprint(model.categories, len(ws.images))
+        return bp, lambda rec: _Watcher(TrainingRecording(rec, ws), ws, model, watch_every)
+
+    def outcome(self, job: TrainJob, meta: TrainingMeta) -> TrainOutcome:
+        from ..report.text import training_text
+
+        opts = job.options
+        notes = (
+            [f"warning: {RANDOM_INIT_NOTE}"] if job.recipe is Recipe.THESIS and job.weights is None else []
+        )
+        if opts.minutes and meta.stopped_by == "epochs":
+            notes.append(f"note: --epochs {opts.epochs} ended the run before --minutes {opts.minutes:g}; "
+                         "raise --epochs to train for the whole time budget")  # fmt: skip
+        return TrainOutcome(meta, job.output, training_text(meta, job.output), notes)
+
+
+class _FcnTrainer:
+    """The ResNet-34 FCN: ``training.fcn_loop``, the watched images' maps scored against theirs."""
+
+    def run(self, job: TrainJob, progress: Callable[[int, int, dict[str, float]], None]) -> Run:
+        from ..training.fcn_loop import train_fcn
+
+        cfg = job.model
+        assert isinstance(cfg, FCNConfig)
+        return lambda observer: train_fcn(job.root, cfg, job.output, job.options, job.weights, progress, observer,
+                                          _loaded_val_s1(observer))  # fmt: skip
+
+    def recording(
+        self, root: Path, model: Any, watch_images: int, watch_every: int, lr: float
+    ) -> tuple[Any, Start]:
+        from ..record.train import FcnTrainingRecording, fcn_training_blueprint
+        from ..training.watch import fcn_ground_truth, watch_set
+
+        ws = watch_set(root, watch_images, (model.category,))
+        gt = fcn_ground_truth(ws, model.category)
+        bp = fcn_training_blueprint(model.category, len(ws.images), lr)
+        return bp, lambda rec: _FcnWatcher(
+            FcnTrainingRecording(rec, ws, model.category, gt), ws, model, watch_every, gt
+        )
+
+    def outcome(self, job: TrainJob, meta: TrainingMeta) -> TrainOutcome:
+        from ..report.text import fcn_training_text
+
+        notes = [f"note: {d}" for d in meta.departures]
+        return TrainOutcome(meta, job.output, fcn_training_text(meta, job.model, job.output), notes)
+
+
+TRAINERS: dict[Family, Trainer] = {Family.INSTANCE: _InstanceTrainer(), Family.FCN: _FcnTrainer()}
+
+
 def run_train(job: TrainJob, stage: Stage = silent) -> TrainOutcome:
-    """Train and write the checkpoint ``job.output``; returns its metadata and the summary."""
-    from ..models.fcn import FCNConfig
-
-    if isinstance(job.model, FCNConfig):
-        return _train_fcn(job, job.model, stage)
-    from ..report.text import training_text
-    from ..train import RANDOM_INIT_NOTE, Recipe, TrainObserver, train
-
-    cfg, opts, recipe = job.model, job.options, job.recipe
-    notes = [f"warning: {RANDOM_INIT_NOTE}"] if recipe is Recipe.THESIS and job.weights is None else []
-
-    def run(observer: TrainObserver | None = None) -> TrainingMeta:
-        return train(job.root, cfg, opts, job.output, resume=job.resume, weights=job.weights,
-                     progress=_progress(stage, "train", job.rank0), recipe=recipe, observer=observer,
-                     val_s1=_loaded_val_s1(observer))  # fmt: skip
-
+    """Train and write the checkpoint ``job.output`` through its family's trainer; returns its
+    metadata and the summary."""
+    family = family_of(job.model)
+    trainer = TRAINERS[family]
+    run = trainer.run(
+        job, _progress(stage, "train" if family is Family.INSTANCE else f"train {family}", job.rank0)
+    )
     if job.rrd is None or not job.rank0:
-        meta = run()
+        meta = run(None)
     else:
-        meta = record_training(job.rrd, job.root, job.output, cfg, run, job.watch_images, job.watch_every,
-                               job.resume, job.rrd_tab)  # fmt: skip
+        meta = record_training(job.rrd, job.root, job.output, job.model, run, job.watch_images, job.watch_every,
+                               job.resume, job.rrd_tab, job.options.lr)  # fmt: skip
     if not job.rank0:
         return TrainOutcome(meta, job.output, "")
-    if opts.minutes and meta.stopped_by == "epochs":
-        notes.append(f"note: --epochs {opts.epochs} ended the run before --minutes {opts.minutes:g}; "
-                     "raise --epochs to train for the whole time budget")  # fmt: skip
-    return TrainOutcome(meta, job.output, training_text(meta, job.output), notes)
+    return trainer.outcome(job, meta)
 
 
 def _loaded_val_s1(observer: Any) -> Any:
@@ -170,7 +244,7 @@ class _Watcher:  # (TrainObserver)
 
     def draw(self, iteration: int, epoch: int, model: Any, device: Any) -> None:
         """The watched images at ``iteration``: the instance models' detections, matched."""
-        from ..watch import watch_point
+        from ..training.watch import watch_point
 
         self.recording.watch(watch_point(model, self.cfg, self.ws, iteration, device), epoch)
 
@@ -187,63 +261,42 @@ class _Watcher:  # (TrainObserver)
         self._watch(it, epoch, model)
 
 
+class _FcnWatcher(_Watcher):
+    """The FCN's observer: its maps of the watched images, scored against their ground truth."""
+
+    def __init__(self, recording: Any, ws: Any, cfg: Any, every: int, gt: Any) -> None:
+        super().__init__(recording, ws, cfg, every)
+        self.gt = gt
+
+    def draw(self, iteration: int, epoch: int, model: Any, device: Any) -> None:
+        from ..training.watch import fcn_watch_point
+
+        self.recording.watch_maps(
+            fcn_watch_point(model, self.cfg, self.ws, self.gt, iteration, str(device)), epoch
+        )
+
+
 def record_training(
     dest: Destination,
     root: Path,
     output: Path,
-    cfg: Any,
-    run: Callable[[Any], TrainingMeta],
+    model: ModelConfig | FCNConfig,
+    run: Run,
     watch_images: int = WATCH_IMAGES,
     watch_every: int = WATCH_EVERY,
     resume: bool = False,
     tab: str | None = None,
+    lr: float = 0.0,
 ) -> TrainingMeta:
-    """A MAD-Net or Mask R-CNN training (``run(observer)``, ``cfg`` its ``ModelConfig``) recorded
-    into ``dest``: the curves, and ``watch_images`` Val-S1 images of ``root`` drawn every
-    ``watch_every`` iterations (``train --rrd``, and the demo's training recording)."""
-    from ..record.training_run import TrainingRecording, training_blueprint
-    from ..watch import watch_set
-
-    ws = watch_set(Path(root), watch_images, cfg.categories)
-    bp = training_blueprint(cfg.categories, len(ws.images))
-    start = lambda rec: _Watcher(TrainingRecording(rec, ws), ws, cfg, watch_every)  # noqa: E731
-    return _recorded(dest, root, output, resume, tab, run, bp, start)
-
-
-def record_fcn_training(
-    dest: Destination,
-    root: Path,
-    output: Path,
-    cfg: Any,
-    run: Callable[[Any], TrainingMeta],
-    lr: float,
-    watch_images: int = WATCH_IMAGES,
-    watch_every: int = WATCH_EVERY,
-    resume: bool = False,
-    tab: str | None = None,
-) -> TrainingMeta:
-    """The FCN's training (``run(observer)``, ``cfg`` its ``FCNConfig``, ``lr`` its constant learning
-    rate) recorded into ``dest``: the curves, and ``watch_images`` Val-S1 images' maps against their
-    ground truth every ``watch_every`` iterations (``record_training``'s counterpart)."""
-    from ..record.training_run import FcnTrainingRecording, fcn_training_blueprint
-    from ..watch import fcn_ground_truth, watch_set
-
-    ws = watch_set(Path(root), watch_images, (cfg.category,))
-    gt = fcn_ground_truth(ws, cfg.category)
-    bp = fcn_training_blueprint(cfg.category, len(ws.images), lr)
-    start = lambda rec: _FcnWatcher(FcnTrainingRecording(rec, ws, cfg.category, gt), ws, cfg, watch_every, gt)  # noqa: E731
-    return _recorded(dest, root, output, resume, tab, run, bp, start)
-
-
-def _recorded(
-    dest: Destination, root: Path, output: Path, resume: bool, tab: str | None, run: Any, bp: Any, start: Any
-) -> TrainingMeta:
-    """Train (``run(observer)``) with the training recording going to ``dest``, laid out by ``bp``;
-    ``start(rec)`` makes the run's observer on the recording stream. With ``resume`` into an
-    existing file the new part is recorded beside it and merged into it (``rerun rrd merge``): the
-    timeline goes on from the iteration the run stopped at. Ctrl+C keeps what was recorded."""
+    """A training (``run(observer)``, ``model`` its configuration) recorded into ``dest`` by its
+    family's trainer: the curves, and ``watch_images`` Val-S1 images of ``root`` drawn every
+    ``watch_every`` iterations (``train --rrd``, and the demo's training recording; ``lr``: the
+    FCN's constant learning rate, drawn as a note). With ``resume`` into an existing file the new
+    part is recorded beside it and merged into it (``rerun rrd merge``): the timeline goes on from
+    the iteration the run stopped at. Ctrl+C keeps what was recorded."""
     from ..record.save import new_recording, save
 
+    bp, start = TRAINERS[family_of(model)].recording(Path(root), model, watch_images, watch_every, lr)
     rec = new_recording("training", f"{Path(root).resolve()}|{Path(output).resolve()}")
     merge_into = dest.path if resume and dest.path is not None and dest.path.is_file() else None
     if merge_into is not None:
@@ -266,28 +319,8 @@ def _recorded(
     return meta
 
 
-class _FcnWatcher(_Watcher):
-    """The FCN's observer: its maps of the watched images, scored against their ground truth."""
-
-    def __init__(self, recording: Any, ws: Any, cfg: Any, every: int, gt: Any) -> None:
-        super().__init__(recording, ws, cfg, every)
-        self.gt = gt
-
-    def draw(self, iteration: int, epoch: int, model: Any, device: Any) -> None:
-        from ..watch import fcn_watch_point
-
-        self.recording.watch_maps(
-            fcn_watch_point(model, self.cfg, self.ws, self.gt, iteration, str(device)), epoch
-        )
-
-
 def merge_recordings(into: Path, part: Path) -> None:
     """``into`` + ``part`` -> ``into`` (written beside and renamed), ``part`` removed."""
-    import subprocess
-    import sys
-
-    from ..io import atomic_path
-
     exe = Path(sys.executable).with_name("rerun")
     with atomic_path(into, "the recording") as tmp:
         r = subprocess.run([str(exe), "rrd", "merge", str(into), str(part), "-o", str(tmp)],
@@ -295,20 +328,3 @@ def merge_recordings(into: Path, part: Path) -> None:
         if r.returncode != 0:
             raise OutputError(f"{into}: cannot add the resumed run's recording ({r.stderr.strip()[-200:]})")
     part.unlink()
-
-
-def _train_fcn(job: TrainJob, cfg: FCNConfig, stage: Stage) -> TrainOutcome:
-    from ..report.text import fcn_training_text
-    from ..train_fcn import train_fcn
-
-    def run(observer: Any = None) -> TrainingMeta:
-        return train_fcn(job.root, cfg, job.output, job.options, job.weights, _progress(stage, "train fcn", True),
-                         observer, _loaded_val_s1(observer))  # fmt: skip
-
-    if job.rrd is None:
-        meta = run()
-    else:
-        meta = record_fcn_training(job.rrd, job.root, job.output, cfg, run, job.options.lr, job.watch_images,
-                                   job.watch_every, job.resume, job.rrd_tab)  # fmt: skip
-    notes = [f"note: {d}" for d in meta.departures]
-    return TrainOutcome(meta, job.output, fcn_training_text(meta, cfg, job.output), notes)

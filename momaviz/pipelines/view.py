@@ -5,12 +5,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..check import check_dataset
-from ..dataset import available_splits, load_split
-from ..destination import Destination
+from ..data.check import check_dataset
+from ..data.dataset import available_splits, load_split
+from ..data.taxonomy import Split
 from ..errors import DatasetError, UsageError
 from ..progress import Stage, silent
-from ..taxonomy import Split
+from ..record.destination import Destination
 
 
 @dataclass
@@ -32,7 +32,7 @@ def run_view(
     """The spot-check recording. With ``with_check`` the findings of ``check`` are drawn (a split
     with defects is still recorded); without it a split ``load_split`` refuses is a one-line error
     that says to add ``--check``."""
-    from ..record import record_view
+    from ..record.view import record_view
 
     if limit is not None and limit < 1:
         raise UsageError(f"--limit must be at least 1, got {limit}")

@@ -26,23 +26,7 @@ sent only by entities that have them (``Frames``), and a grid of plots in one en
 
 Rerun stamps every row with a time-based unique id, so two recordings of the same data differ in
 those ids only: the recording id, the timeline and every logged value are fixed.
+
+The package imports nothing itself: ``record.destination`` is read at the CLI's start-up, and
+Rerun only where a recording is made. Each recording is imported from its module.
 """
-
-from .analysis import menu_label, record_analysis
-from .compare import record_comparison
-from .detections import record_detections
-from .evaluation import record_evaluation
-from .save import new_recording
-from .training import record_curves
-from .view import record_view
-
-__all__ = [
-    "menu_label",
-    "new_recording",
-    "record_analysis",
-    "record_comparison",
-    "record_curves",
-    "record_detections",
-    "record_evaluation",
-    "record_view",
-]

@@ -9,11 +9,11 @@ from pathlib import Path
 import rerun as rr
 import rerun.blueprint as rrb
 
-from ..analysis_doc import AnalysisDoc, MenuObject
-from ..dataset import ImageRecord
-from ..detections import Result
-from ..matching import ImageMatch, SplitMatches
-from ..taxonomy import CLASSES, Category, Split
+from ..analysis.document import AnalysisDoc, MenuObject
+from ..data.dataset import ImageRecord
+from ..data.taxonomy import CLASSES, Category, Split
+from ..predictions.detections import Result
+from ..scoring.matching import ImageMatch, SplitMatches
 from .evaluation import EVAL_CODES, drawn_ground_truth, drawn_predictions
 from .frames import Frame, Frames, log_frames, read_image
 from .layout import Drawn, ImageGrid, image_md, make_layer

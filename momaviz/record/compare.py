@@ -12,12 +12,12 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from .. import painters
-from ..curves import curves_from_doc
-from ..dataset import ImageRecord
-from ..matching import ComparedSplit, ImageMatch, disagreements
-from ..results import ResultsDoc
-from ..taxonomy import CATEGORIES, CLASSES, Category, Split
+from ..data.dataset import ImageRecord
+from ..data.taxonomy import CATEGORIES, CLASSES, Category, Split
+from ..scoring.matching import ComparedSplit, ImageMatch, disagreements
+from ..scoring.results import ResultsDoc
+from ..training.curves import curves_from_doc
+from . import painters
 from .evaluation import EVAL_CODES, drawn_predictions
 from .frames import Frame, Frames, log_frames, read_image
 from .layout import Drawn, ImageGrid, drawn_from_instance, image_md, make_layer

@@ -9,14 +9,14 @@ from pathlib import Path
 import rerun as rr
 import rerun.blueprint as rrb
 
-from .. import painters
-from ..curves import curves_from_doc
-from ..dataset import ImageRecord
-from ..detections import rle_for_pycocotools
-from ..matching import ImageMatch, SplitMatches, image_errors
-from ..protocol import IOU_TYPES
-from ..results import ResultsDoc
-from ..taxonomy import CATEGORIES, CLASSES, Category
+from ..data.dataset import ImageRecord
+from ..data.taxonomy import CATEGORIES, CLASSES, Category
+from ..predictions.detections import rle_for_pycocotools
+from ..scoring.matching import ImageMatch, SplitMatches, image_errors
+from ..scoring.protocol import IOU_TYPES
+from ..scoring.results import ResultsDoc
+from ..training.curves import curves_from_doc
+from . import painters
 from .frames import Frame, Frames, log_frames, read_image
 from .layout import Drawn, ImageGrid, drawn_from_instance, image_md, make_layer
 from .legend import legend_rows, legend_view, log_legend

@@ -8,8 +8,9 @@ from dataclasses import dataclass
 import numpy as np
 import rerun as rr
 
-from .. import painters, upright
-from ..dataset import ImageRecord, SplitData
+from ..data import upright
+from ..data.dataset import ImageRecord, SplitData
+from . import painters
 from .layout import Boxes, Layer
 from .style import FILL_ROOT, IMAGE, INFO, TIMELINE, fill_path
 

@@ -10,10 +10,11 @@ from enum import Enum
 
 import numpy as np
 
-from .. import fills
-from ..dataset import ImageRecord, Instance
-from ..detections import rle_for_pycocotools
-from ..taxonomy import CATEGORIES, CLASSES, Category, Split
+from ..data.dataset import ImageRecord, Instance
+from ..data.taxonomy import CATEGORIES, CLASSES, Category, Split
+from ..predictions.detections import rle_for_pycocotools
+from . import fills
+from .fills import RGB
 from .style import Code, class_color, class_name, label_color, recording_class_id
 
 
@@ -177,6 +178,57 @@ def label_room(
 POINT_LABEL_DROP_PX = 3.0  # a point's label hangs about this far below the point (screenshots)
 
 
+def _fill_of(category: Category, width: int, height: int, items: Sequence[Drawn]) -> fills.Fill | None:
+    """The translucent class fills of the items that have a shape, outlined in their mask code."""
+    shaped = []
+    for d in items:
+        if d.shape is None:
+            continue
+        col = class_color(category, d.class_id)
+        shaped.append((d.shape, col, d.mask_code.color or col, d.mask_code.width))
+    return fills.Fill(width, height, tuple(shaped), fills.scale_for(width, height)) if shaped else None
+
+
+def _placed(
+    items: Sequence[Drawn], scale: float, height: int
+) -> tuple[list[Drawn], list[Drawn], dict[int, Place]]:
+    """Where each label goes (``label_room``, by rank, ties in ``items``' order): the items (those
+    without room unlabelled, their text leading the details), those drawn off their box's top left
+    corner, and where (by ``id``)."""
+    wanted = sorted((d for d in items if d.shown), key=lambda d: -d.rank)  # stable: ties as given
+    fits = label_room([(d.box_xyxy, d.shown or "") for d in wanted], scale, height)
+    room = {id(d): ok for d, ok in zip(wanted, fits, strict=True)}
+    out, moved, places = [], [], {}
+    for d in items:
+        at = room.get(id(d), Place.BELOW)
+        if at is Place.NONE:
+            d = replace(d, detail=_lead(d.shown or "", d.detail), shown="")  # heavier, unlabelled
+        elif at is not Place.BELOW:
+            moved.append(d)
+            places[id(d)] = at
+        out.append(d)
+    return out, moved, places
+
+
+def _moved_labels(moved: list[Drawn], places: dict[int, Place], color_of: dict[int, RGB],
+                  scale: float | None) -> tuple[tuple[str, tuple[float, float], RGB], ...]:  # fmt: skip
+    """(text, anchor xy in image px, colour) of the labels drawn above or below their box."""
+    lift = POINT_LABEL_DROP_PX / scale if scale else 0.0
+    return tuple(
+        (
+            d.shown or "",
+            (
+                (d.box_xyxy[0] + d.box_xyxy[2]) / 2,
+                (d.box_xyxy[1] if places[id(d)] is Place.ABOVE else d.box_xyxy[3])
+                - (LABEL_PX + LABEL_GAP_PX) / (scale or 1.0)
+                - lift,
+            ),
+            color_of[id(d)],
+        )
+        for d in moved
+    )
+
+
 def make_layer(
     path: str,
     category: Category,
@@ -194,33 +246,15 @@ def make_layer(
     ``scale`` (screen px per image px of the view, ``ImageGrid.scale``), a label that would overlap
     one of a higher ``rank`` (or, at equal rank, earlier in ``items``) is not drawn: ``label_room``;
     its text leads its details instead."""
-    shaped = []
-    for d in items:
-        if d.shape is None:
-            continue
-        col = class_color(category, d.class_id)
-        shaped.append((d.shape, col, d.mask_code.color or col, d.mask_code.width))
-    fill = fills.Fill(width, height, tuple(shaped), fills.scale_for(width, height)) if shaped else None
+    fill = _fill_of(category, width, height, items)
     moved: list[Drawn] = []
     places: dict[int, Place] = {}
     if labelled and scale is not None:
-        wanted = sorted((d for d in items if d.shown), key=lambda d: -d.rank)  # stable: ties as given
-        fits = label_room([(d.box_xyxy, d.shown or "") for d in wanted], scale, height)
-        room = {id(d): ok for d, ok in zip(wanted, fits, strict=True)}
-        out = []
-        for d in items:
-            at = room.get(id(d), Place.BELOW)
-            if at is Place.NONE:
-                d = replace(d, detail=_lead(d.shown or "", d.detail), shown="")  # heavier, unlabelled
-            elif at is not Place.BELOW:
-                moved.append(d)
-                places[id(d)] = at
-            out.append(d)
-        items = out
+        items, moved, places = _placed(items, scale, height)
     its = sorted(items, key=lambda d: labelled and d.shown is not None)  # stable: quiet, then shown
     shown = [(d.shown or "") if labelled and id(d) not in places else "" for d in its]
 
-    def box_color(d: Drawn, label: str) -> tuple[int, int, int]:
+    def box_color(d: Drawn, label: str) -> RGB:
         # a label in the class colour is drawn in its readable shade, and so is its box
         if d.box_code.color is not None:
             return d.box_code.color
@@ -231,20 +265,6 @@ def make_layer(
         box_color(d, t or (d.shown if id(d) in places else "")) for d, t in zip(its, shown, strict=True)
     ]
     color_of = {id(d): c for d, c in zip(its, colors, strict=True)}
-    lift = POINT_LABEL_DROP_PX / scale if scale else 0.0
-    moved_labels = tuple(
-        (
-            d.shown or "",
-            (
-                (d.box_xyxy[0] + d.box_xyxy[2]) / 2,
-                (d.box_xyxy[1] if places[id(d)] is Place.ABOVE else d.box_xyxy[3])
-                - (LABEL_PX + LABEL_GAP_PX) / (scale or 1.0)
-                - lift,
-            ),
-            color_of[id(d)],
-        )
-        for d in moved
-    )
     # a code's colour is never a class colour: any box not in its class colour needs the column
     coded = any(c != class_color(category, d.class_id) for d, c in zip(its, colors, strict=True))
     boxes = Boxes(
@@ -258,7 +278,7 @@ def make_layer(
         np.array(colors, np.uint8).reshape(-1, 3) if coded else None,
         shown if any(shown) else None,
         [d.detail for d in its] if any(d.detail for d in its) else None,
-        moved_labels,
+        _moved_labels(moved, places, color_of, scale),
     )
     return Layer(path, fill, boxes)
 

@@ -9,7 +9,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from ..taxonomy import CATEGORIES, CLASSES, COLORS
+from ..data.taxonomy import CATEGORIES, CLASSES, COLORS
 from .style import LABEL_TEXT, LEGEND, LEGEND_LABEL_DROP, LEGEND_SWATCH_X, SWATCH_RING, Code
 
 

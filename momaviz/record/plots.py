@@ -18,10 +18,10 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from ..analysis_doc import SplitAnalysis
-from ..curves import LossCurve
-from ..results import ResultsDoc
-from ..taxonomy import CATEGORIES, CLASSES, COLORS, Category, Split
+from ..analysis.document import SplitAnalysis
+from ..data.taxonomy import CATEGORIES, CLASSES, COLORS, Category, Split
+from ..scoring.results import ResultsDoc
+from ..training.curves import LossCurve
 from .layout import LABEL_PX, label_px
 from .legend import LEGEND_SWATCH_HALF, LegendEntry, legend_entries, legend_marks, swatch_boxes
 from .style import LABEL_TEXT, LEGEND_LABEL_DROP
@@ -217,90 +217,105 @@ def fill_columns(path: str, cells: Sequence[Cell], legend: Sequence[LegendEntry]
     return best or Grid(path, (), tuple(legend))
 
 
+@dataclass
+class _Marks:
+    """What a grid draws, gathered column-wise: line strips (points, colour, ui radius, hidden
+    label), text points (position, text) and solid boxes (xywh, colour, radius in scene units)."""
+
+    strips: list[np.ndarray] = field(default_factory=list)
+    scol: list[RGB] = field(default_factory=list)
+    srad: list[float] = field(default_factory=list)
+    slab: list[str] = field(default_factory=list)
+    pts: list[tuple[float, float]] = field(default_factory=list)
+    labels: list[str] = field(default_factory=list)
+    boxes: list[tuple[float, float, float, float]] = field(default_factory=list)
+    bcol: list[RGB] = field(default_factory=list)
+    brad: list[float] = field(default_factory=list)
+
+    def strip(self, xy: np.ndarray, col: RGB, radius: float, label: str = "") -> None:
+        self.strips.append(np.asarray(xy, np.float32))
+        self.scol.append(col)
+        self.srad.append(radius)
+        self.slab.append(label)
+
+    def text(self, x: float, y: float, text: str) -> None:
+        self.pts.append((x, y))
+        self.labels.append(text)
+
+
+def _frame_marks(m: _Marks, grid: Grid, c: Cell, ox: float, oy: float) -> None:
+    """A cell's frame, grid lines, tick labels and title."""
+    m.strip(np.array([[0, 0], [PLOT, 0], [PLOT, PLOT], [0, PLOT], [0, 0]], np.float32) + (ox, oy),
+            (200, 200, 200), 0.6)  # fmt: skip
+    for v in (25, 50, 75):
+        m.strip(np.array([[ox + v, oy], [ox + v, oy + PLOT]]), (90, 90, 90), 0.6)
+        m.strip(np.array([[ox, oy + v], [ox + PLOT, oy + v]]), (90, 90, 90), 0.6)
+    for v, t in zip((0, 0.5, 1), c.x_ticks, strict=True):
+        m.text(ox + v * PLOT, oy + PLOT + 5, t)
+    for v, t in zip((0, 0.5, 1), c.y_ticks, strict=True):
+        m.text(grid.y_tick_x(c, t), oy + PLOT - v * PLOT, t)
+    m.text(ox + PLOT / 2, oy - grid.title_dy, c.title)
+
+
+def _data_marks(m: _Marks, grid: Grid, c: Cell, ox: float, oy: float) -> None:
+    """A cell's curves, its key (a stroke and a name per entry) and its bars (with their counts)."""
+    f = grid.fit
+    for lab, col, x, y in c.lines:
+        m.strip(Cell.to_scene((ox, oy), x, y), col, 2.0, lab)
+    row = min(KEY_ROW_PX * f.units_per_px, PLOT / max(1, len(c.key)))
+    for i, (text, col) in enumerate(c.key):
+        y = oy + (i + 0.5) * row
+        x = ox + PLOT + KEY_GAP
+        m.strip(np.array([[x, y], [x + KEY_STROKE, y]]), col, 2.0)
+        m.text(
+            x + KEY_STROKE + KEY_TEXT_GAP + KEY_SLACK * f.half(text), y - LABEL_DROP_PX * f.units_per_px, text
+        )
+    rh = PLOT / max(1, len(c.bars), len(c.row_names))
+    for k, name in enumerate(c.row_names):
+        m.text(grid.y_tick_x(c, name), oy + (k + 0.5) * rh - LABEL_DROP_PX * f.units_per_px, name)
+    for k, (lab, col, length) in enumerate(c.bars):
+        y, half = oy + (k + 0.5) * rh, BAR_FILL * rh / 2
+        end = ox + max(0.0, min(length, 1.0)) * PLOT
+        # solid: a thin box outlined thicker than it is high (an outline no thicker left a seam
+        # of background along the bar's middle, seen)
+        r, b = 0.6 * half, 0.4 * half
+        if end - ox > 2 * r:
+            m.boxes.append((ox + r, y - b, end - ox - 2 * r, 2 * b))
+            m.bcol.append(col)
+            m.brad.append(r)
+        # its count: grey text after it (a yellow label is unreadable on light grey)
+        m.text(end + BAR_LABEL_DX + f.half(lab), y - LABEL_DROP_PX * f.units_per_px, lab)
+
+
 def log_grid(rec: rr.RecordingStream, grid: Grid) -> None:
     """``grid`` as one static entity (one chunk, one set of columns): frames, grid lines, curves
     (their labels in their details, not drawn) and key strokes as LineStrips2D; titles, tick
     labels, notes, key texts, the bars' counts (under each bar) and the legend's names as Points2D;
     bars and the legend's swatches as Boxes2D; the layout is ``grid.fit``'s."""
-    f = grid.fit
-    strips, scol, srad, slab = [], [], [], []
-    pts, labels = [], []
-    boxes, bcol, brad = [], [], []
-
-    def strip(xy: np.ndarray, col: RGB, radius: float, label: str = "") -> None:
-        strips.append(np.asarray(xy, np.float32))
-        scol.append(col)
-        srad.append(radius)
-        slab.append(label)
-
+    m = _Marks()
     for c in grid.cells:
         ox, oy = grid.origin(c)
-        strip(
-            np.array([[0, 0], [PLOT, 0], [PLOT, PLOT], [0, PLOT], [0, 0]], np.float32) + (ox, oy),
-            (200, 200, 200),
-            0.6,
-        )
-        for v in (25, 50, 75):
-            strip(np.array([[ox + v, oy], [ox + v, oy + PLOT]]), (90, 90, 90), 0.6)
-            strip(np.array([[ox, oy + v], [ox + PLOT, oy + v]]), (90, 90, 90), 0.6)
-        for v, t in zip((0, 0.5, 1), c.x_ticks, strict=True):
-            pts.append((ox + v * PLOT, oy + PLOT + 5))
-            labels.append(t)
-        for v, t in zip((0, 0.5, 1), c.y_ticks, strict=True):
-            pts.append((grid.y_tick_x(c, t), oy + PLOT - v * PLOT))
-            labels.append(t)
-        pts.append((ox + PLOT / 2, oy - grid.title_dy))
-        labels.append(c.title)
+        _frame_marks(m, grid, c, ox, oy)
         if c.note is not None:
-            pts.append((ox + PLOT / 2, oy + PLOT / 2))
-            labels.append(c.note)
-            continue
-        for lab, col, x, y in c.lines:
-            strip(Cell.to_scene((ox, oy), x, y), col, 2.0, lab)
-        row = min(KEY_ROW_PX * f.units_per_px, PLOT / max(1, len(c.key)))
-        for i, (text, col) in enumerate(c.key):
-            y = oy + (i + 0.5) * row
-            x = ox + PLOT + KEY_GAP
-            strip(np.array([[x, y], [x + KEY_STROKE, y]]), col, 2.0)
-            at = x + KEY_STROKE + KEY_TEXT_GAP + KEY_SLACK * f.half(text)
-            pts.append((at, y - LABEL_DROP_PX * f.units_per_px))
-            labels.append(text)
-        rh = PLOT / max(1, len(c.bars), len(c.row_names))
-        for k, name in enumerate(c.row_names):
-            pts.append((grid.y_tick_x(c, name), oy + (k + 0.5) * rh - LABEL_DROP_PX * f.units_per_px))
-            labels.append(name)
-        for k, (lab, col, length) in enumerate(c.bars):
-            y, half = oy + (k + 0.5) * rh, BAR_FILL * rh / 2
-            end = ox + max(0.0, min(length, 1.0)) * PLOT
-            # solid: a thin box outlined thicker than it is high (an outline no thicker left a seam
-            # of background along the bar's middle, seen)
-            r, b = 0.6 * half, 0.4 * half
-            if end - ox > 2 * r:
-                boxes.append((ox + r, y - b, end - ox - 2 * r, 2 * b))
-                bcol.append(col)
-                brad.append(r)
-            # its count: grey text after it (a yellow label is unreadable on light grey)
-            pts.append((end + BAR_LABEL_DX + f.half(lab), y - LABEL_DROP_PX * f.units_per_px))
-            labels.append(lab)
-    bxy = np.array(boxes, np.float32).reshape(-1, 4)
-    bradius = np.array(brad, np.float32)  # bars and swatches: scene units
+            m.text(ox + PLOT / 2, oy + PLOT / 2, c.note)
+        else:
+            _data_marks(m, grid, c, ox, oy)
+    bxy = np.array(m.boxes, np.float32).reshape(-1, 4)
+    bradius = np.array(m.brad, np.float32)  # bars and swatches: scene units
+    bcol, pts, labels = list(m.bcol), list(m.pts), list(m.labels)
     if grid.legend:
-        k = f.scale
-        m = legend_marks(grid.legend, grid.legend_x, k, f.swatch_x)
-        sb, sc, sr = swatch_boxes(m, k)
+        k = grid.fit.scale
+        lm = legend_marks(grid.legend, grid.legend_x, k, grid.fit.swatch_x)
+        sb, sc, sr = swatch_boxes(lm, k)
         bxy, bradius = np.concatenate([bxy, sb]), np.concatenate([bradius, sr])  # swatches: scene units
         bcol += sc
-        pts += [tuple(p) for p in m.name_points.tolist()]
-        labels += m.names
+        pts += [tuple(p) for p in lm.name_points.tolist()]
+        labels += lm.names
     parts: list = [
-        rr.LineStrips2D(
-            strips,
-            colors=scol,
-            radii=rr.Radius.ui_points(np.array(srad, np.float32)),
-            **({"labels": slab, "show_labels": False} if any(slab) else {}),
-        ),
+        rr.LineStrips2D(m.strips, colors=m.scol, radii=rr.Radius.ui_points(np.array(m.srad, np.float32)),
+                        **({"labels": m.slab, "show_labels": False} if any(m.slab) else {})),
         rr.Points2D(pts, labels=labels, radii=0.01, colors=[LABEL_TEXT] * len(pts), show_labels=True),
-    ]
+    ]  # fmt: skip
     if len(bxy):
         parts.append(rr.Boxes2D(array=bxy, array_format=rr.Box2DFormat.XYWH, colors=bcol, radii=bradius))
     rec.log(grid.path, *parts, static=True)
@@ -423,7 +438,7 @@ def slices_grid(split: Split, block: SplitAnalysis | None) -> Grid | None:
     ``/slices/<split>``: a row per slice kind, a column per category, a horizontal bar per slice
     (its box AP "all" at IoU 0.5, with the slice's instances), the slices named left of their
     bars; a kind the data does not have says so. None when the split has no slices."""
-    from ..slices import SliceKind
+    from ..scoring.slices import SliceKind
 
     kinds = [k.value for k in SliceKind]
     cells = []

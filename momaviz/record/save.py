@@ -3,6 +3,7 @@ into a running Rerun viewer (``Destination``)."""
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import os
 import shutil
@@ -14,7 +15,9 @@ from pathlib import Path
 import rerun as rr
 import rerun.blueprint as rrb
 
-from ..destination import (
+from ..errors import OutputError, UsageError
+from ..io import atomic_path
+from .destination import (
     DEFAULT_VIEWER,
     VIEWER_PROGRAM_ENV,
     Destination,
@@ -22,8 +25,6 @@ from ..destination import (
     no_viewer,
     reachable,
 )
-from ..errors import OutputError, UsageError
-from ..io import atomic_path
 from .frames import Frames
 from .style import APP_ID
 
@@ -211,7 +212,6 @@ def _keep_dead(rec: rr.RecordingStream) -> None:
     hung the process at exit (seen: the whole suite passed, then never ended); so one reference is
     leaked outright (the process's end frees the memory). Its at-exit flush would wait too:
     unregistered."""
-    import ctypes
 
     rr.unregister_shutdown()
     ctypes.pythonapi.Py_IncRef(ctypes.py_object(rec))

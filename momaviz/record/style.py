@@ -7,7 +7,7 @@ from enum import Enum
 
 import rerun as rr
 
-from ..taxonomy import CATEGORIES, CLASSES, COLORS, Category
+from ..data.taxonomy import CATEGORIES, CLASSES, COLORS, Category
 
 APP_ID = "momaviz"
 TIMELINE = "image"

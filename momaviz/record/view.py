@@ -9,11 +9,11 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from .. import painters
-from ..dataset import ImageRecord, SplitData
+from ..data.dataset import ImageRecord, SplitData
+from ..data.findings import Finding
+from ..data.taxonomy import CATEGORIES, CLASSES, Category, Split
 from ..errors import UsageError
-from ..taxonomy import CATEGORIES, CLASSES, Category, Split
-from ..validate import Finding
+from . import painters
 from .frames import Frame, Frames, log_frames, read_image
 from .layout import Drawn, ImageGrid, drawn_from_instance, image_md, make_layer
 from .legend import legend_rows, legend_view, log_legend

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from ..taxonomy import CATEGORIES, CLASSES
+from ..data.taxonomy import CATEGORIES, CLASSES
 
 SLACK = 0.002  # three printed decimals: a mean of rounded values may differ from the rounded mean by this
 

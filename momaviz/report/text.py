@@ -9,14 +9,15 @@ from typing import Any, Protocol
 
 from msgspec import UNSET
 
-from ..analysis_doc import AnalysisDoc, SliceKindBlock, read_analysis_file
-from ..analyze import ERROR_TYPES
+from ..analysis.document import AnalysisDoc, SliceKindBlock, read_analysis_file
+from ..analysis.tide import ERROR_TYPES
+from ..data.taxonomy import CATEGORIES, CLASSES, Category, Split
 from ..errors import UsageError
-from ..protocol import IOU_TYPES
-from ..results import ResultsDoc
-from ..slices import FEW
-from ..taxonomy import CATEGORIES, CLASSES, Category, Split
-from ..training_meta import TrainingMeta
+from ..scoring.protocol import IOU_TYPES
+from ..scoring.results import ResultsDoc
+from ..scoring.slices import FEW
+from ..training.meta import TrainingMeta
+from .thesis import semantic_rows, thesis_reference
 
 
 class DemoSummary(Protocol):
@@ -101,14 +102,6 @@ def results_text(doc: ResultsDoc) -> str:
 
 
 SEMANTIC_HEAD = ("mIoU 3.5", "+ bg", "present", "pres.+bg", "pixel acc")
-
-
-def semantic_rows(doc: ResultsDoc) -> list[tuple[str, str, list[float]]]:
-    """(split, category, [Eq. 3.5, with background, present classes, present + background, pixel
-    accuracy]) of ``doc``'s semantic section (``eval --semantic``)."""
-    if doc.semantic is UNSET or not doc.semantic:
-        return []
-    return [(Split(s).display, c, v.values()) for s, per in doc.semantic.items() for c, v in per.items()]
 
 
 def semantic_lines(doc: ResultsDoc) -> list[str]:
@@ -211,8 +204,6 @@ def training_text(meta: TrainingMeta, checkpoint: object) -> str:
 def demo_headline(doc: ResultsDoc) -> list[str]:
     """The demo's headline: per category, box AP "all" per split with its 95% interval (where the
     results hold one), and the thesis's MAD-Net beside (Tables 4.1-4.6, as printed)."""
-    from .thesis import thesis_reference
-
     ref = {
         (t["category"], t["iou_type"]): t["models"].get("MAD-Net", {})
         for t in thesis_reference()["per_class"]

@@ -12,9 +12,11 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from msgspec import UNSET
+
+from ..data.taxonomy import CATEGORIES, CLASSES, EVAL_SPLITS, Category, Split, parse_split
 from ..errors import ResultsError, UsageError
-from ..results import ResultsDoc, load_results_file
-from ..taxonomy import CATEGORIES, CLASSES, EVAL_SPLITS, Category, parse_split
+from ..scoring.results import ResultsDoc, load_results_file
 from .errata import TOTALS_HEADER, hms, thesis_notes, totals_rows
 
 SETS = (*(s.display for s in EVAL_SPLITS), "Average mAP")
@@ -53,6 +55,14 @@ SUMMARY_HEADERS = (
 PAPER_FPS = {"Mask R-CNN": "~5 (paper)", "YOLACT": ">30 (paper)", "YOLOv5s-Seg": ">30 (paper)"}
 
 
+def semantic_rows(doc: ResultsDoc) -> list[tuple[str, str, list[float]]]:
+    """(split, category, [Eq. 3.5, with background, present classes, present + background, pixel
+    accuracy]) of ``doc``'s semantic section (``eval --semantic``)."""
+    if doc.semantic is UNSET or not doc.semantic:
+        return []
+    return [(Split(s).display, c, v.values()) for s, per in doc.semantic.items() for c, v in per.items()]
+
+
 class Format(StrEnum):
     MD = "md"
     CSV = "csv"
@@ -79,8 +89,6 @@ def rows_from_results(paths: list[Path]) -> list[ModelRow]:
 
 def rows_from_docs(docs: list[tuple[str, ResultsDoc]]) -> list[ModelRow]:
     """``rows_from_results`` for documents in memory, each with where it came from (for errors)."""
-    from .text import semantic_rows
-
     rows: dict[str, ModelRow] = {}
     for p, doc in docs:
         name = doc.model.name
@@ -125,8 +133,6 @@ def rows_from_docs(docs: list[tuple[str, ResultsDoc]]) -> list[ModelRow]:
 
 def _inference_ips(doc: Any) -> float | None:
     """Images/s of the run's ``eval --checkpoint`` (its timing block), if it predicted."""
-    from msgspec import UNSET
-
     predict = UNSET if doc.timing is UNSET else doc.timing.predict
     ips = None if predict is UNSET else predict.images_per_second
     return round(float(ips), 1) if ips is not None else None
@@ -135,7 +141,7 @@ def _inference_ips(doc: Any) -> float | None:
 def thesis_reference(path: Path | None = None) -> dict:
     if path is not None:
         return json.loads(Path(path).read_text())
-    return json.loads(resources.files("momaviz").joinpath("data/thesis_results.json").read_text())
+    return json.loads(resources.files("momaviz.report").joinpath("thesis_results.json").read_text())
 
 
 def rows_from_thesis(ref: dict | None = None, suffix: str = " (thesis)") -> list[ModelRow]:
@@ -273,8 +279,8 @@ def all_tables(rows: list[ModelRow]) -> list[tuple[str, str, list[str], list[lis
     return out
 
 
-def render(rows: list[ModelRow], fmt: Format = Format.MD) -> str:
-    tables = all_tables(rows)
+def _render_data(tables: list, fmt: Format) -> str:
+    """The tables as JSON (one object per table) or CSV (a title row, the header, the rows, a blank)."""
     if fmt is Format.JSON:
         return (
             json.dumps(
@@ -282,16 +288,75 @@ def render(rows: list[ModelRow], fmt: Format = Format.MD) -> str:
             )
             + "\n"
         )
-    if fmt is Format.CSV:
-        buf = io.StringIO()
-        w = csv.writer(buf, lineterminator="\n")
-        for n, ti, h, b in tables:
-            w.writerow([f"Table {n}", ti])
-            w.writerow(h)
-            for r in b:
-                w.writerow(["" if v is None else (f"{v:.3f}" if isinstance(v, float) else v) for v in r])
-            w.writerow([])
-        return buf.getvalue()
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    for n, ti, h, b in tables:
+        w.writerow([f"Table {n}", ti])
+        w.writerow(h)
+        for r in b:
+            w.writerow(["" if v is None else (f"{v:.3f}" if isinstance(v, float) else v) for v in r])
+        w.writerow([])
+    return buf.getvalue()
+
+
+_CI_NOTE = (
+    "All: `value [lo, hi]`, the 95% bootstrap interval over the split's images (`eval "
+    "--bootstrap`); ≈: within the 95% bootstrap interval of the best row of that set (or "
+    "the best within its own): a difference the image sample cannot tell from noise.\n"
+)
+_JOINT_NOTE = "† MAD-Net trains all three categories in one run; its time is that run divided by three.\n"
+_SUMMARY_NOTE = (
+    "GPU memory: peak allocated by tensors (`max_memory_allocated`; the checkpoint also keeps "
+    "the reserved peak). Inference: images/s of the results' `eval --checkpoint` run (all of "
+    "its checkpoints; device, batch and sizes in the results file's timing block); the "
+    "thesis's rows give the frame rates its Sec. 5.1 quotes from the models' papers, not "
+    "measured on MOMA.\n"
+)
+
+
+def _table_md(table: tuple, rows: list[ModelRow], notes: list) -> list[str]:
+    """One table as markdown: best values bold, the errata marks and notes, what its columns mean."""
+    n, ti, h, b = table
+    is_summary = n in SUMMARY_TABLES.values()
+    cells = _bold_best(h, b, first=5 if is_summary else 2, group_col=None if is_summary else 1)
+    mine = [x for x in notes if x.table == n]
+    for k, note in enumerate(mine):
+        for row, cell in zip(b, cells, strict=True):
+            if row[0] == note.model and (is_summary or row[1] == note.set):
+                cell[0 if is_summary else 1] += f" [{chr(97 + k)}]"
+    parts = [f"## Table {n}: {ti}\n\n{_md(h, cells)}\n"]
+    if not is_summary and any(isinstance(row[-1], WithCI) for row in b):
+        parts.append(_CI_NOTE)
+    if mine:
+        parts.append("\n".join(f"[{chr(97 + k)}] {note.model}, {note.set or 'all sets'}: {note.text}."
+                                for k, note in enumerate(mine)) + "\n")  # fmt: skip
+    if is_summary and any(r.joint for r in rows if any(row[0] == r.name for row in b)):
+        parts.append(_JOINT_NOTE)
+    if is_summary:
+        parts.append(_SUMMARY_NOTE)
+    return parts
+
+
+def _semantic_md(rows: list[ModelRow]) -> list[str]:
+    sem = [[r.name, s_, c, *vals] for r in rows for s_, c, vals in r.semantic]
+    if not sem:
+        return []
+    head = ["Model", "Set", "Category", "mIoU (Eq. 3.5)", "+ background", "present classes",
+            "present + background", "pixel accuracy"]  # fmt: skip
+    return [
+        "## Per-pixel maps (in the style of Sec. 3.1.3; MOMA, not IIT-AFF)\n\n"
+        + _md(head, [[_fmt(v) for v in row] for row in sem])
+        + "\n\nPer-image mIoU averaged over the set's images: Eq. 3.5 over all C classes (a class absent "
+        "from both counted as 1), over the classes present in prediction or truth, each with and "
+        "without background; maps: one binary map per class (instance masks at score >= 0.5, or an "
+        "FCN's sigmoid >= 0.5).\n"
+    ]
+
+
+def render(rows: list[ModelRow], fmt: Format = Format.MD) -> str:
+    tables = all_tables(rows)
+    if fmt is not Format.MD:
+        return _render_data(tables, fmt)
     parts = [
         "# MOMA comparison tables\n",
         "AP at IoU 0.5 per class (thesis protocol); rows marked (thesis) are the "
@@ -299,50 +364,10 @@ def render(rows: list[ModelRow], fmt: Format = Format.MD) -> str:
     ]
     ref = thesis_reference()
     notes = thesis_notes(rows, PER_CLASS_TABLES, SUMMARY_TABLES, ref.get("totals", {}))
-    for n, ti, h, b in tables:
-        if not b:
-            continue
-        is_summary = n in SUMMARY_TABLES.values()
-        cells = _bold_best(h, b, first=5 if is_summary else 2, group_col=None if is_summary else 1)
-        mine = [x for x in notes if x.table == n]
-        for k, note in enumerate(mine):
-            for row, cell in zip(b, cells, strict=True):
-                if row[0] == note.model and (is_summary or row[1] == note.set):
-                    cell[0 if is_summary else 1] += f" [{chr(97 + k)}]"
-        parts.append(f"## Table {n}: {ti}\n\n{_md(h, cells)}\n")
-        if not is_summary and any(isinstance(row[-1], WithCI) for row in b):
-            parts.append(
-                "All: `value [lo, hi]`, the 95% bootstrap interval over the split's images (`eval "
-                "--bootstrap`); ≈: within the 95% bootstrap interval of the best row of that set (or "
-                "the best within its own): a difference the image sample cannot tell from noise.\n"
-            )
-        if mine:
-            parts.append("\n".join(f"[{chr(97 + k)}] {note.model}, {note.set or 'all sets'}: {note.text}."
-                                    for k, note in enumerate(mine)) + "\n")  # fmt: skip
-        if is_summary and any(r.joint for r in rows if any(row[0] == r.name for row in b)):
-            parts.append(
-                "† MAD-Net trains all three categories in one run; its time is that run divided by three.\n"
-            )
-        if is_summary:
-            parts.append(
-                "GPU memory: peak allocated by tensors (`max_memory_allocated`; the checkpoint also keeps "
-                "the reserved peak). Inference: images/s of the results' `eval --checkpoint` run (all of "
-                "its checkpoints; device, batch and sizes in the results file's timing block); the "
-                "thesis's rows give the frame rates its Sec. 5.1 quotes from the models' papers, not "
-                "measured on MOMA.\n"
-            )
-    sem = [[r.name, s_, c, *vals] for r in rows for s_, c, vals in r.semantic]
-    if sem:
-        head = ["Model", "Set", "Category", "mIoU (Eq. 3.5)", "+ background", "present classes",
-                "present + background", "pixel accuracy"]  # fmt: skip
-        parts.append(
-            "## Per-pixel maps (in the style of Sec. 3.1.3; MOMA, not IIT-AFF)\n\n"
-            + _md(head, [[_fmt(v) for v in row] for row in sem])
-            + "\n\nPer-image mIoU averaged over the set's images: Eq. 3.5 over all C classes (a class absent "
-            "from both counted as 1), over the classes present in prediction or truth, each with and "
-            "without background; maps: one binary map per class (instance masks at score >= 0.5, or an "
-            "FCN's sigmoid >= 0.5).\n"
-        )
+    for table in tables:
+        if table[3]:
+            parts += _table_md(table, rows, notes)
+    parts += _semantic_md(rows)
     tot = totals_rows(rows, ref.get("totals", {}))
     if tot:
         parts.append(

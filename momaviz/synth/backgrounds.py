@@ -9,7 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .. import upright
+from ..data import upright
 from ..errors import DatasetError, UsageError
 from .library import _stable_seed
 

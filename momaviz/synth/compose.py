@@ -7,8 +7,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ..geometry import mask_to_polygons
-from ..taxonomy import CATEGORIES, Category
+from ..data.geometry import mask_to_polygons
+from ..data.taxonomy import CATEGORIES, Category
 from .foreground import Foreground
 
 
@@ -32,6 +32,50 @@ def scaled_size(fg: Foreground, scale: float) -> tuple[int, int]:
     return max(int(round(w * scale)), 1), max(int(round(h * scale)), 1)
 
 
+_Found = dict[
+    Category, list[tuple[int, list[np.ndarray], float, int]]
+]  # (class, polygons, visible share, px)
+
+
+def _visible_parts(masks: np.ndarray, keys: tuple[tuple[Category, int], ...], vis: np.ndarray,
+                   offset: tuple[int, int]) -> _Found:  # fmt: skip
+    """Each annotation of one pasted object (bit ``j`` of ``masks`` is ``keys[j]``) clipped to its
+    visible pixels ``vis``: polygons in image coordinates, the share of its pasted area kept and
+    its visible pixel count; those with no visible pixel left out."""
+    found: _Found = {c: [] for c in CATEGORIES}
+    for j, (c, cid) in enumerate(keys):
+        full = ((masks >> j) & 1).astype(np.uint8)
+        n_full = cv2.countNonZero(full)
+        if n_full == 0:
+            continue
+        v = cv2.bitwise_and(full, vis)
+        n_vis = cv2.countNonZero(v)
+        if n_vis == 0:
+            continue
+        polys = mask_to_polygons(v, offset=offset)
+        if polys:
+            found[c].append((cid, polys, n_vis / n_full, n_vis))
+    return found
+
+
+def _kept(found: _Found, min_visible: float, min_pixels: int) -> _Found:
+    """What stays of one object: nothing if the object (or every grasp-type part) is hidden, else
+    the parts and regions visible enough, and at least its largest visible grasp-type part."""
+
+    def enough(fs: list) -> list:
+        return [f for f in fs if f[2] >= min_visible and f[3] >= min_pixels]
+
+    objs = enough(found[Category.OBJECTS])
+    if not objs or not found[Category.GRASP_TYPES]:
+        return {}
+    parts = enough(found[Category.GRASP_TYPES]) or [max(found[Category.GRASP_TYPES], key=lambda f: f[3])]
+    return {
+        Category.OBJECTS: objs,
+        Category.GRASP_TYPES: parts,
+        Category.TASK_REGIONS: enough(found[Category.TASK_REGIONS]),
+    }
+
+
 def composite(
     background: np.ndarray, placements: list[Placement], min_visible: float = 0.25, min_pixels: int = 12
 ) -> tuple[np.ndarray, dict[Category, list[VisibleInstance]]]:
@@ -47,9 +91,8 @@ def composite(
     canvas = background.copy()
     H, W = canvas.shape[:2]
     owner = np.zeros((H, W), np.uint8)
-    pasted: list[
-        tuple[Placement, int, int, np.ndarray, tuple[tuple[Category, int], ...]]
-    ] = []  # masks: bit planes
+    # (placement, x0, y0, its annotations' masks as bit planes, the planes' (category, class))
+    pasted: list[tuple[Placement, int, int, np.ndarray, tuple[tuple[Category, int], ...]]] = []
     for k, p in enumerate(placements, start=1):
         fw, fh = scaled_size(p.fg, p.scale)
         x0, y0 = p.tx, p.ty
@@ -70,30 +113,6 @@ def composite(
     for k, (p, x0, y0, masks, keys) in enumerate(pasted, start=1):
         h, w = masks.shape[:2]
         vis = (owner[y0 : y0 + h, x0 : x0 + w] == k).view(np.uint8)
-        found: dict[Category, list[tuple[int, list[np.ndarray], float, int]]] = {c: [] for c in CATEGORIES}
-        for j, (c, cid) in enumerate(keys):
-            full = ((masks >> j) & 1).astype(np.uint8)
-            n_full = cv2.countNonZero(full)
-            if n_full == 0:
-                continue
-            v = cv2.bitwise_and(full, vis)
-            n_vis = cv2.countNonZero(v)
-            if n_vis == 0:
-                continue
-            polys = mask_to_polygons(v, offset=(x0, y0))
-            if polys:
-                found[c].append((cid, polys, n_vis / n_full, n_vis))
-        objs = [f for f in found[Category.OBJECTS] if f[2] >= min_visible and f[3] >= min_pixels]
-        if not objs or not found[Category.GRASP_TYPES]:
-            continue
-        parts = [f for f in found[Category.GRASP_TYPES] if f[2] >= min_visible and f[3] >= min_pixels]
-        if not parts:
-            parts = [max(found[Category.GRASP_TYPES], key=lambda f: f[3])]
-        tasks = [f for f in found[Category.TASK_REGIONS] if f[2] >= min_visible and f[3] >= min_pixels]
-        for c, items in (
-            (Category.OBJECTS, objs),
-            (Category.GRASP_TYPES, parts),
-            (Category.TASK_REGIONS, tasks),
-        ):
-            out[c].extend((cid, polys, p.fg.pose_id, round(vis, 4)) for cid, polys, vis, _ in items)
+        for c, items in _kept(_visible_parts(masks, keys, vis, (x0, y0)), min_visible, min_pixels).items():
+            out[c].extend((cid, polys, p.fg.pose_id, round(share, 4)) for cid, polys, share, _ in items)
     return canvas, out

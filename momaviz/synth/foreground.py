@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ..taxonomy import CATEGORIES, Category
+from ..data.taxonomy import CATEGORIES, Category
 
 
 @dataclass(frozen=True, eq=False)

@@ -14,18 +14,19 @@ import cv2
 import msgspec
 import numpy as np
 
-from .. import __version__, taxonomy
-from ..dataset import (
+from .. import __version__
+from ..data import taxonomy
+from ..data.dataset import (
     FORMAT_VERSION,
     MANIFEST,
     ImageRecord,
     Instance,
 )
+from ..data.labels import write_split_annotations, write_yolo_labels
+from ..data.split_stats import SplitStatistics, split_statistics
+from ..data.taxonomy import CATEGORIES, CLASSES, Category, Split
 from ..errors import UsageError
 from ..io import atomic_dir, write_json_atomic
-from ..labels import write_split_annotations, write_yolo_labels
-from ..split_stats import SplitStatistics, split_statistics
-from ..taxonomy import CATEGORIES, CLASSES, Category, Split
 from .backgrounds import POOL_SIZE, Pool, folder_pools, load_background, procedural
 from .compose import Placement, composite, scaled_size
 from .library import PART_TABLE, _stable_seed

@@ -16,9 +16,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ..taxonomy import CLASSES, Category
+from ..data.taxonomy import CLASSES, Category
 from .foreground import Foreground
-from .shapes import _parts
+from .shapes import Parts, part_polygons
 
 GT = CLASSES[Category.GRASP_TYPES]
 TK = CLASSES[Category.TASK_REGIONS]
@@ -171,14 +171,11 @@ def _shade(
     return img, box
 
 
-def render(spec: ObjectSpec, pose: Pose, pose_id: str, resolution: float = 1.0) -> Foreground:
-    """Render ``spec`` in ``pose``; ``resolution`` 1.0 gives objects of about 300-750 px.
-
-    Small renders (resolution < 0.5) are drawn at 2x and area-averaged; larger ones are drawn once
-    with anti-aliased polygon edges in the alpha channel (4x less work, same look at that size)."""
-    ss = 2 if resolution < 0.5 else 1  # supersampling factor
-    u = 230.0 * resolution * ss
-    parts = _parts(spec, u)
+def _painted(
+    spec: ObjectSpec, parts: Parts, light: float, ss: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The upright object: colour (H, W, 3) float32, alpha (H, W) float32 0..255 (anti-aliased
+    edges when not supersampled) and the part labels (H, W) uint8 (1-based, in ``parts`` order)."""
     rng = np.random.default_rng(spec.seed + 1)
     pts = np.concatenate([p for _, polys, _ in parts for p in polys])
     pad = 4 * ss
@@ -190,7 +187,7 @@ def render(spec: ObjectSpec, pose: Pose, pose_id: str, resolution: float = 1.0) 
     colours = {mat: _colour(np.random.default_rng(spec.seed + 7 + j), mat) for j, mat in enumerate(MATERIALS)}
     rgb = np.zeros((H, W, 3), np.float32)
     for i, (_name, _, mat) in enumerate(parts, start=1):
-        shaded = _shade(label == i, colours[mat], mat, rng, pose.light)
+        shaded = _shade(label == i, colours[mat], mat, rng, light)
         if shaded is not None:
             rgb[shaded[1]] += shaded[0]
     if spec.kind == "bottle":  # a printed label band on the body
@@ -202,21 +199,23 @@ def render(spec: ObjectSpec, pose: Pose, pose_id: str, resolution: float = 1.0) 
         band &= label == bi
         lab_col = np.asarray(_colour(np.random.default_rng(spec.seed + 99), "plastic"), np.float32)
         rgb[band] = rgb[band] * 0.3 + lab_col * 0.7
-    if ss == 1:
-        aa = np.zeros((H, W), np.uint8)
-        cv2.fillPoly(
-            aa,
-            [np.round(p * 16).astype(np.int32) for _, polys, _ in parts for p in polys],
-            255,
-            cv2.LINE_AA,
-            shift=4,
-        )
-        alpha = aa.astype(np.float32)
-        # spread the colour two pixels past the hard label edge so the soft alpha fringe is not dark
-        rgb = np.where((label > 0)[..., None], rgb, cv2.dilate(rgb, np.ones((5, 5), np.uint8)))
-    else:
-        alpha = (label > 0).astype(np.float32) * 255
-    # pose: foreshortening along y, flip, rotation; one affine for colour/alpha (linear) and labels (nearest)
+    if ss != 1:
+        return rgb, (label > 0).astype(np.float32) * 255, label
+    aa = np.zeros((H, W), np.uint8)
+    cv2.fillPoly(aa, [np.round(p * 16).astype(np.int32) for _, polys, _ in parts for p in polys], 255,
+                 cv2.LINE_AA, shift=4)  # fmt: skip
+    # spread the colour two pixels past the hard label edge so the soft alpha fringe is not dark
+    rgb = np.where((label > 0)[..., None], rgb, cv2.dilate(rgb, np.ones((5, 5), np.uint8)))
+    return rgb, aa.astype(np.float32), label
+
+
+def _posed(
+    rgb: np.ndarray, alpha: np.ndarray, label: np.ndarray, pose: Pose, ss: int
+) -> tuple[np.ndarray, ...]:
+    """Colour, alpha and labels in ``pose`` (foreshortening along y, flip, rotation: one affine,
+    linear for colour and alpha, nearest for labels), reduced ``ss`` times, cropped to the object,
+    the colour straight (not premultiplied) again."""
+    H, W = label.shape
     c = np.array([W / 2, H / 2])
     A = np.array([[1.0, 0, 0], [0, pose.squash, 0]])
     A[:, 2] = c - A[:, :2] @ c
@@ -228,21 +227,30 @@ def render(spec: ObjectSpec, pose: Pose, pose_id: str, resolution: float = 1.0) 
     mn, mx = corners.min(0), corners.max(0)
     M[:, 2] -= mn
     size = (int(np.ceil(mx[0] - mn[0])), int(np.ceil(mx[1] - mn[1])))
-    rgb_w = cv2.warpAffine(rgb, M, size, flags=cv2.INTER_LINEAR)
-    a_w = cv2.warpAffine(alpha, M, size, flags=cv2.INTER_LINEAR)
-    lab_w = cv2.warpAffine(label, M, size, flags=cv2.INTER_NEAREST)
-    if ss == 1:
-        rgb_s, a_s, lab_s = rgb_w, a_w, lab_w
-    else:
+    rgb_s = cv2.warpAffine(rgb, M, size, flags=cv2.INTER_LINEAR)
+    a_s = cv2.warpAffine(alpha, M, size, flags=cv2.INTER_LINEAR)
+    lab_s = cv2.warpAffine(label, M, size, flags=cv2.INTER_NEAREST)
+    if ss != 1:
         out = (size[0] // ss, size[1] // ss)
-        rgb_s = cv2.resize(rgb_w, out, interpolation=cv2.INTER_AREA)
-        a_s = cv2.resize(a_w, out, interpolation=cv2.INTER_AREA)
-        lab_s = cv2.resize(lab_w, out, interpolation=cv2.INTER_NEAREST)
+        rgb_s = cv2.resize(rgb_s, out, interpolation=cv2.INTER_AREA)
+        a_s = cv2.resize(a_s, out, interpolation=cv2.INTER_AREA)
+        lab_s = cv2.resize(lab_s, out, interpolation=cv2.INTER_NEAREST)
     ys, xs = np.nonzero(a_s >= 128)
     x0, x1, y0, y1 = xs.min(), xs.max() + 1, ys.min(), ys.max() + 1
     rgb_s, a_s, lab_s = rgb_s[y0:y1, x0:x1], a_s[y0:y1, x0:x1], lab_s[y0:y1, x0:x1]
     if ss == 2:  # area averaging premultiplied the colour by coverage: divide it back out (straight alpha)
         rgb_s = rgb_s / np.maximum(a_s[..., None] / 255, 1e-3)
+    return rgb_s, a_s, lab_s
+
+
+def render(spec: ObjectSpec, pose: Pose, pose_id: str, resolution: float = 1.0) -> Foreground:
+    """Render ``spec`` in ``pose``; ``resolution`` 1.0 gives objects of about 300-750 px.
+
+    Small renders (resolution < 0.5) are drawn at 2x and area-averaged; larger ones are drawn once
+    with anti-aliased polygon edges in the alpha channel (4x less work, same look at that size)."""
+    ss = 2 if resolution < 0.5 else 1  # supersampling factor
+    parts = part_polygons(spec.kind, spec.seed, 230.0 * resolution * ss)
+    rgb_s, a_s, lab_s = _posed(*_painted(spec, parts, pose.light, ss), pose, ss)
     rgba = np.dstack([np.clip(rgb_s, 0, 255), a_s]).astype(np.uint8)
     obj = a_s >= 128
     table = PART_TABLE[spec.kind]

@@ -24,12 +24,12 @@ from typing import Protocol
 import cv2
 import numpy as np
 
-from .. import upright
+from ..data import upright
+from ..data.geometry import mask_to_polygons, rasterize
+from ..data.labels import labelme_dict, read_labelme
+from ..data.taxonomy import CATEGORIES, CLASSES, Category, Split
 from ..errors import DatasetError
-from ..geometry import mask_to_polygons, rasterize
 from ..io import atomic_dir, read_json, write_bytes_atomic, write_json_atomic
-from ..labels import labelme_dict, read_labelme
-from ..taxonomy import CATEGORIES, CLASSES, Category, Split
 from .foreground import Foreground
 from .library import build_library, render
 

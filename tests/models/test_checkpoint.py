@@ -8,7 +8,7 @@ from momaviz.errors import CheckpointError
 from momaviz.models.build import build_model
 from momaviz.models.checkpoint import load_checkpoint, save_checkpoint
 from momaviz.models.config import ModelConfig
-from momaviz.training_meta import TrainingMeta
+from momaviz.training.meta import TrainingMeta
 
 from ..conftest import TINY, assert_one_line_error, run_cli
 

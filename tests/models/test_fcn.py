@@ -4,10 +4,11 @@ import json
 
 import torch
 
+from momaviz.data.taxonomy import Category
 from momaviz.models.checkpoint import read_raw
-from momaviz.models.fcn import FCNConfig, ResNet34FCN, fcn_from
-from momaviz.results import load_results_file
-from momaviz.taxonomy import Category
+from momaviz.models.config import FCNConfig
+from momaviz.models.fcn import ResNet34FCN, fcn_from
+from momaviz.scoring.results import load_results_file
 
 from ..conftest import assert_one_line_error, run_cli
 
@@ -44,7 +45,7 @@ def test_train_round_trip_and_eval_through_the_cli(tiny_root, tmp_path):
     code, out, err = run_cli("eval", tiny_root, "--checkpoint", ck, "--split", "val-s1", "-o", res,
                              "--rrd", rrd, "--rrd-limit", "3")  # fmt: skip
     assert code == 0, err
-    from ..test_record import _rows, _summary
+    from ..record.test_recordings import _rows, _summary
 
     assert (
         _rows(rrd, "/image") == 3 and _rows(rrd, "/fill/maps/gt") == 3 and _rows(rrd, "/fill/maps/pred") == 3

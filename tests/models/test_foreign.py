@@ -16,8 +16,8 @@ import torch
 from pycocotools import mask as mask_utils
 from torchvision.models.detection import fasterrcnn_resnet50_fpn, mask_rcnn
 
-from momaviz.dataset import load_split
-from momaviz.taxonomy import Split
+from momaviz.data.dataset import load_split
+from momaviz.data.taxonomy import Split
 from tests.conftest import assert_one_line_error, run_cli
 
 SIZE = ["--min-size", "96", "--max-size", "128"]  # small inputs: resnet50 on CPU in well under a second

@@ -1,9 +1,9 @@
 import pytest
 import torch
 
+from momaviz.data.taxonomy import CATEGORIES, CLASSES
 from momaviz.models.build import build_model
 from momaviz.models.config import ModelConfig
-from momaviz.taxonomy import CATEGORIES, CLASSES
 
 from ..conftest import TINY
 from ..conftest import targets as _targets

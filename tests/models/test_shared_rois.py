@@ -1,7 +1,7 @@
 import torch
 
+from momaviz.data.taxonomy import CATEGORIES, CLASSES
 from momaviz.models.config import ModelConfig
-from momaviz.taxonomy import CATEGORIES, CLASSES
 
 from ..conftest import TINY
 

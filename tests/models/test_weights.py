@@ -1,10 +1,10 @@
 import pytest
 import torch
 
+from momaviz.data.taxonomy import CATEGORIES
 from momaviz.errors import CheckpointError
 from momaviz.models.build import build_model
 from momaviz.models.config import ModelConfig
-from momaviz.taxonomy import CATEGORIES
 
 from ..conftest import TINY
 
