@@ -22,6 +22,8 @@ def test_help_lists_every_command():
         "detect",
         "export",
         "import",
+        "audit",
+        "plant",
     ):
         assert f"  {cmd} " in out
 

@@ -45,6 +45,9 @@ def _commands(root: Path, oracle: Path, ck: Path, out: Path) -> dict[str, list]:
         "analyze": ["analyze", root, "--predictions", oracle, "--split", "val-s1", "-o", out / "a.json",
                     "--rrd", out / "a.rrd", "--rrd-limit", "2"],
         "check": ["check", root, "--split", "val-s1", "--json", out / "f.json"],
+        "audit": ["audit", root, "--predictions", oracle, "--split", "val-s1", "-o", out / "au.json",
+                  "--md", out / "au.md"],
+        "plant": ["plant", root, out / "p", "--rate", "0.1", "--split", "val-s1"],
     }  # fmt: skip
 
 
@@ -101,7 +104,7 @@ WRITES_A_RECORDING = {"eval", "compare", "view", "curves", "detect", "analyze"}
 )
 @pytest.mark.parametrize(
     "command", ["synth", "foregrounds", "export", "import-coco", "import-labelme", "train", "predict", "eval",
-                "compare", "view", "curves", "detect", "analyze", "check"],
+                "compare", "view", "curves", "detect", "analyze", "check", "audit", "plant"],
 )  # fmt: skip
 def test_a_failing_write_is_one_line_and_leaves_nothing(
     command, kind, n, tiny_root, oracle_dir, trained, tmp_path, monkeypatch

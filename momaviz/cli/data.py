@@ -13,11 +13,11 @@ from ..data.taxonomy import CATEGORIES, SPLITS, parse_category, parse_split
 from ..io import write_json_atomic
 from .app import main
 from .options import (
-    _import_options,
-    _import_summary,
-    _link_option,
-    _opts,
     destination,
+    import_options,
+    import_opts,
+    import_summary,
+    link_option,
     open_tab_option,
     recorded,
     recording_options,
@@ -163,7 +163,7 @@ def export() -> None:
 @click.argument("out", type=PathType)
 @click.option("--category", required=True, help="objects, grasp_types or task_regions.")
 @click.option("--split", "splits", multiple=True, help="Splits (default: all present).")
-@_link_option
+@link_option
 @click.option("--overwrite", is_flag=True, help="Replace OUT if it exists.")
 @handle_errors
 def export_yolo_cmd(
@@ -196,7 +196,7 @@ def import_group() -> None:
 @click.argument("out", type=PathType)
 @click.option("--split", "splits", nargs=3, multiple=True, required=True, metavar="SPLIT FILES DIR",
               help="A split, its COCO file(s) (comma-separated: one per category, or one with all), its images.")  # fmt: skip
-@_import_options
+@import_options
 @handle_errors
 def import_coco_cmd(out: Path, splits: tuple, **kw: Any) -> None:
     """COCO instances files and image folders -> OUT (checked before it is written).
@@ -210,8 +210,8 @@ def import_coco_cmd(out: Path, splits: tuple, **kw: Any) -> None:
         SplitSource(parse_split(s), [Path(p) for p in files.split(",")], Path(d)) for s, files, d in splits
     ]
     with Bars() as bars:
-        r = import_coco(out, sources, _opts(**kw), bars("import", 0).update)
-    _import_summary(r)
+        r = import_coco(out, sources, import_opts(**kw), bars("import", 0).update)
+    import_summary(r)
 
 
 @import_group.command("yolo")
@@ -220,7 +220,7 @@ def import_coco_cmd(out: Path, splits: tuple, **kw: Any) -> None:
 @click.option("--category", required=True, help="What its classes are: objects, grasp_types or task_regions.")
 @click.option("--split-map", multiple=True, metavar="KEY=SPLIT",
               help="yaml folder -> split (default: train=train-s val=val-s1 test=test-s, where present).")  # fmt: skip
-@_import_options
+@import_options
 @handle_errors
 def import_yolo_cmd(out: Path, data_yaml: Path, category: str, split_map: tuple[str, ...], **kw: Any) -> None:
     """A YOLO segment dataset (data.yaml + TXT labels) -> OUT (checked before it is written)."""
@@ -228,8 +228,10 @@ def import_yolo_cmd(out: Path, data_yaml: Path, category: str, split_map: tuple[
 
     sm = parse_split_map(split_map)
     with Bars() as bars:
-        r = import_yolo(out, data_yaml, parse_category(category), sm, _opts(**kw), bars("import", 0).update)
-    _import_summary(r)
+        r = import_yolo(
+            out, data_yaml, parse_category(category), sm, import_opts(**kw), bars("import", 0).update
+        )
+    import_summary(r)
 
 
 @import_group.command("labelme")
@@ -239,7 +241,7 @@ def import_yolo_cmd(out: Path, data_yaml: Path, category: str, split_map: tuple[
     "--split", "split", required=True, help="The split the photos are (test-i: real, unseen objects)."
 )
 @click.option("--category", help="Only this category's classes (default: each label's class decides).")
-@_import_options
+@import_options
 @handle_errors
 def import_labelme_cmd(out: Path, folder: Path, split: str, category: str | None, **kw: Any) -> None:
     """A folder of LabelMe JSON files (your own photos, annotated) -> OUT with one split.
@@ -252,5 +254,38 @@ def import_labelme_cmd(out: Path, folder: Path, split: str, category: str | None
 
     cat = parse_category(category) if category else None
     with Bars() as bars:
-        r = import_labelme(out, folder, parse_split(split), cat, _opts(**kw), bars("import", 0).update)
-    _import_summary(r)
+        r = import_labelme(out, folder, parse_split(split), cat, import_opts(**kw), bars("import", 0).update)
+    import_summary(r)
+
+
+@main.command()
+@click.argument("root", type=PathType)
+@click.argument("out", type=PathType)
+@click.option("--rate", type=float, default=0.05, show_default=True,
+              help="Errors of each kind, as a share of each category's instances per split.")  # fmt: skip
+@click.option("--seed", type=int, default=0, show_default=True)
+@splits_option("Splits to plant errors in (default: the evaluation splits; the others are copied).")
+@click.option("--overwrite", is_flag=True, help="Replace OUT if it exists.")
+@handle_errors
+def plant(root: Path, out: Path, rate: float, seed: int, splits: tuple[str, ...], overwrite: bool) -> None:
+    """Copy a dataset with known annotation errors planted.
+
+    Each kind (missing, wrong_class, bad_location, spurious) at --rate of each category's instances
+    per split; OUT/planted.json says exactly which. What `momaviz audit` is measured against.
+
+    \b
+    Example:
+      momaviz plant data planted --rate 0.05 --seed 1
+    """
+    from ..data.plant import plant_errors
+
+    with Bars() as bars:
+        doc = plant_errors(
+            root, out, rate, seed, parse_splits(splits, None), overwrite, bars("copy", 0).update
+        )
+    per = {
+        k: sum(e.kind == k for e in doc.errors)
+        for k in ("missing", "wrong_class", "bad_location", "spurious")
+    }
+    click.echo(f"{out}: {len(doc.errors)} errors planted ({', '.join(f'{n} {k}' for k, n in per.items())}); "
+               f"which: {out / 'planted.json'}")  # fmt: skip

@@ -126,15 +126,15 @@ def class_names_option(multiple: bool = False) -> Any:
                         "its ids map to classes by name; other classes are dropped and counted." + more)  # fmt: skip
 
 
-def _link_option(f: Any) -> Any:
+def link_option(f: Any) -> Any:
     return click.option("--link", type=click.Choice(["auto", "hardlink", "symlink", "copy"]), default="auto",
                         show_default=True, help="How images are placed: auto tries a hard link, a symlink, a copy.")(f)  # fmt: skip
 
 
-def _import_options(f: Any) -> Any:
+def import_options(f: Any) -> Any:
     """The options every importer takes: class names, what to leave out, how images are placed."""
     f = click.option("--overwrite", is_flag=True, help="Replace OUT if it exists.")(f)
-    f = _link_option(f)
+    f = link_option(f)
     f = click.option("--drop-empty-images", is_flag=True,
                      help="Leave out images without annotations (default: kept, scored as COCO scores them).")(f)  # fmt: skip
     f = click.option("--other-classes", type=click.Choice(["refuse", "drop"]), default="refuse", show_default=True,
@@ -143,7 +143,7 @@ def _import_options(f: Any) -> Any:
                         help='JSON {"their name": "our name"}; null leaves that class out.')(f)  # fmt: skip
 
 
-def _opts(
+def import_opts(
     class_map: Path | None, other_classes: str, drop_empty_images: bool, link: str, overwrite: bool
 ) -> Any:
     from ..importers.common import ImportOptions, OtherClasses, read_class_map
@@ -153,7 +153,7 @@ def _opts(
                          LinkMode(link), overwrite)  # fmt: skip
 
 
-def _import_summary(r: Any) -> None:
+def import_summary(r: Any) -> None:
     for s, n in r.images.items():
         inst = "  ".join(f"{k} {v}" for k, v in r.instances[s].items())
         click.echo(f"  {s.display:<7} {n:>6} images  {inst}")

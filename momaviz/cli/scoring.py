@@ -269,3 +269,41 @@ def analyze_cmd(
     click.echo(f"analysis written to {job.output} and {job.output.with_suffix('.md')}")
     if job.rrd is not None:
         click.echo(recorded(job.rrd))
+
+
+@main.command("audit")
+@click.argument("root", type=PathType)
+@click.option("--predictions", type=PathType, help="PRED_DIR/<split>/<category>.json (COCO results).")
+@checkpoint_options
+@click.option("--name", help="Model name in the audit file (default: folder / checkpoint name).")
+@splits_option()
+@click.option("--category", "categories", multiple=True, help="Categories (default: all three).")
+@match_by_options
+@class_names_option()
+@device_option()
+@click.option("-o", "--output", type=PathType, required=True, help="The audit file (JSON).")
+@click.option("--md", type=PathType, help="Also the candidates as a markdown list, for a reviewer.")
+@handle_errors
+def audit_cmd(root: Path, splits: tuple[str, ...], categories: tuple[str, ...], **kw: Any) -> None:
+    """Likely annotation mistakes, ranked with a model's help.
+
+    Where a confident model and the ground truth disagree as a labelling error would explain it
+    (missing, wrong_class, bad_location, spurious), and where MOMA's structure is broken (a region
+    on no object, an object with no grasp-type region); each with a score in [0, 1], most likely
+    first (docs/audit.md).
+
+    \b
+    Examples:
+      momaviz audit data --predictions preds/madnet -o audit.json --md audit.md
+      momaviz audit data --checkpoint madnet.pt --split val-s1 -o audit.json
+    """
+    from ..pipelines.audit import AuditJob, run_audit
+    from ..report.text import audit_markdown
+
+    job = AuditJob(
+        root, splits=parse_splits(splits, EVAL_SPLITS), categories=parse_categories(categories), **kw
+    )
+    with Bars() as bars:
+        r = run_audit(job, bars)
+    click.echo(audit_markdown(r.doc, top=10), nl=False)
+    click.echo(f"audit written to {', '.join(str(p) for p in r.outputs)}")

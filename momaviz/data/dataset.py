@@ -378,7 +378,7 @@ def load_split(
     return SplitData(root=root, split=split, images=recs, raw=raw)
 
 
-def _round(v: float) -> float:
+def round_coord(v: float) -> float:
     return round(float(v), 2)
 
 
@@ -409,7 +409,7 @@ def to_coco(images: Iterable[ImageRecord], category: Category) -> dict:
                     "image_id": rec.id,
                     "category_id": inst.class_id + 1,
                     "segmentation": seg,
-                    "area": _round(inst.area or 0.0),
+                    "area": round_coord(inst.area or 0.0),
                     "bbox": _round_list(inst.bbox_xywh),  # type: ignore[arg-type]
                     "iscrowd": int(inst.iscrowd),
                 }

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..errors import DatasetError
 from ..io import read_json, write_json_atomic
-from .dataset import ImageRecord, Instance, _round, annotation_path, split_dir, to_coco
+from .dataset import ImageRecord, Instance, annotation_path, round_coord, split_dir, to_coco
 from .geometry import merge_polygons
 from .taxonomy import CATEGORIES, CLASSES, Category, Split
 
@@ -105,7 +105,7 @@ def labelme_dict(image_path: str, width: int, height: int, shapes: Iterable[tupl
         "shapes": [
             {
                 "label": label,
-                "points": [[_round(x), _round(y)] for x, y in pts],
+                "points": [[round_coord(x), round_coord(y)] for x, y in pts],
                 "group_id": None,
                 "shape_type": "polygon",
                 "flags": {},

@@ -17,7 +17,7 @@ from ..record.destination import Destination
 from ..report import analysis_markdown
 from ..scoring.matching import match_splits
 from ..scoring.protocol import ANALYSIS_PREDICT_THRESHOLD, Protocol
-from .common import _checkpoints, _default_name, _limit, _one_source, _pred_dir, read_rules
+from .common import check_limit, checkpoint_paths, default_name, one_source, predictions_folder, read_rules
 from .predict import ModelSource, predict
 
 
@@ -46,8 +46,8 @@ class AnalysisJob:
     def __post_init__(self) -> None:
         if self.checkpoint:
             self.device = resolve_device(self.device)
-        self.checkpoint = _checkpoints(self.checkpoint)
-        _one_source(self.predictions, self.checkpoint)
+        self.checkpoint = checkpoint_paths(self.checkpoint)
+        one_source(self.predictions, self.checkpoint)
         self.category_ids = CategoryIds(int(self.category_ids))
         if self.max_grasps < 1:
             raise UsageError("--max-grasps must be at least 1")
@@ -59,8 +59,8 @@ class AnalysisJob:
             find_slice(self.rrd_slice)  # a bad name fails before any work
         if self.rrd is not None:
             self.rrd = Destination.of(self.rrd)
-            _limit(self.rrd_limit, "--rrd-limit")
-        self.name = self.name or _default_name(self.predictions, self.checkpoint)
+            check_limit(self.rrd_limit, "--rrd-limit")
+        self.name = self.name or default_name(self.predictions, self.checkpoint)
 
 
 @dataclass
@@ -83,7 +83,9 @@ def run_analysis(job: AnalysisJob, stage: Stage = silent) -> AnalysisOutcome:
         preds, _ = predict(heads.splits_data(job.splits), models, ANALYSIS_PREDICT_THRESHOLD, stage=stage)
     else:
         rules = read_rules(job.match_by, job.category_ids, job.class_names)
-        preds = load_predictions(root, _pred_dir(job.predictions), job.splits, CATEGORIES, rules, heads)
+        preds = load_predictions(
+            root, predictions_folder(job.predictions), job.splits, CATEGORIES, rules, heads
+        )
     from ..analysis.analyze import analyze
 
     bar = stage("analyze", len(job.splits) * 3)

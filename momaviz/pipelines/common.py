@@ -10,31 +10,31 @@ from ..predictions.detections import CategoryIds, MatchBy
 from ..predictions.store import ReadRules
 
 
-def _one_source(predictions: Path | None, checkpoints: tuple[Path, ...]) -> None:
+def one_source(predictions: Path | None, checkpoints: tuple[Path, ...]) -> None:
     if (predictions is None) == (not checkpoints):
         raise UsageError("give exactly one of --predictions PRED_DIR or --checkpoint CKPT (repeatable)")
 
 
-def _checkpoints(value: Path | tuple[Path, ...] | list[Path] | None) -> tuple[Path, ...]:
+def checkpoint_paths(value: Path | tuple[Path, ...] | list[Path] | None) -> tuple[Path, ...]:
     if value is None:
         return ()
     return (Path(value),) if isinstance(value, str | Path) else tuple(Path(v) for v in value)
 
 
-def _pred_dir(predictions: Path | None) -> Path:
-    """The predictions folder of a job without checkpoints (``_one_source`` made sure there is one)."""
+def predictions_folder(predictions: Path | None) -> Path:
+    """The predictions folder of a job without checkpoints (``one_source`` made sure there is one)."""
     if predictions is None:
         raise UsageError("give exactly one of --predictions PRED_DIR or --checkpoint CKPT (repeatable)")
     return predictions
 
 
-def _default_name(predictions: Path | None, checkpoints: tuple[Path, ...]) -> str:
+def default_name(predictions: Path | None, checkpoints: tuple[Path, ...]) -> str:
     if predictions is not None:
         return predictions.name
     return "+".join(c.stem for c in checkpoints)
 
 
-def _limit(value: int, option: str) -> None:
+def check_limit(value: int, option: str) -> None:
     if value < 0:
         raise UsageError(f"{option} must be >= 0, got {value}")
 

@@ -16,7 +16,7 @@ from ..report import build_tables
 from ..scoring.evaluate import Engine, EvalRequest, evaluate
 from ..scoring.protocol import Order, Protocol
 from ..scoring.results import ResultsDoc
-from .common import _limit, read_rules
+from .common import check_limit, read_rules
 
 
 @dataclass
@@ -45,7 +45,7 @@ class CompareJob:
         self.output = Destination.of(self.output)
         if len(self.predictions) < 2:
             raise UsageError("compare needs two or more --predictions PRED_DIR")
-        _limit(self.limit, "--limit")
+        check_limit(self.limit, "--limit")
         if self.names and len(self.names) != len(self.predictions):
             raise UsageError(
                 f"give one --name per --predictions: {len(self.names)} names, {len(self.predictions)} models"

@@ -31,7 +31,7 @@ from ..scoring.results import (
 )
 from ..scoring.results import semantic_section as results_semantic
 from ..scoring.semantic import SEMANTIC, SemanticScores, image_scores, instance_maps
-from .common import _checkpoints, _default_name, _limit, _one_source, _pred_dir, read_rules
+from .common import check_limit, checkpoint_paths, default_name, one_source, predictions_folder, read_rules
 from .predict import ModelSource, predict
 
 
@@ -69,11 +69,11 @@ class EvalJob:
     def __post_init__(self) -> None:
         if self.checkpoint:
             self.device = resolve_device(self.device)
-        self.checkpoint = _checkpoints(self.checkpoint)
-        _one_source(self.predictions, self.checkpoint)
+        self.checkpoint = checkpoint_paths(self.checkpoint)
+        one_source(self.predictions, self.checkpoint)
         if self.rrd is not None:
             self.rrd = Destination.of(self.rrd)
-            _limit(self.rrd_limit, "--rrd-limit")
+            check_limit(self.rrd_limit, "--rrd-limit")
         self.protocol, self.engine, self.match_by, self.rrd_order = (
             Protocol(self.protocol),
             Engine(self.engine),
@@ -81,7 +81,7 @@ class EvalJob:
             Order(self.rrd_order),
         )
         self.category_ids = CategoryIds(int(self.category_ids))
-        self.name = self.name or _default_name(self.predictions, self.checkpoint)
+        self.name = self.name or default_name(self.predictions, self.checkpoint)
         self.output = Path(self.output) if self.output != Path() else Path("results") / f"{self.name}.json"
 
     def source(self) -> ModelSource:
@@ -276,7 +276,7 @@ def run_eval(job: EvalJob, stage: Stage = silent) -> EvalOutcome:
         categories = job.categories or CATEGORIES
         rules = read_rules(job.match_by, job.category_ids, job.class_names)
         # RLE counts decoded on the entries the protocol scores
-        preds = load_predictions(root, _pred_dir(job.predictions), job.splits, categories, rules, heads,
+        preds = load_predictions(root, predictions_folder(job.predictions), job.splits, categories, rules, heads,
                                  job.protocol.score_threshold)  # fmt: skip
     req = EvalRequest(
         root, job.name, job.splits, categories, job.protocol, job.engine, model, job.bootstrap, job.seed

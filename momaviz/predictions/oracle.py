@@ -24,11 +24,12 @@ def oracle_results(
     jitter: float = 0.08,
     with_masks: bool = True,
     score_range: tuple[float, float] = (0.3, 1.0),
+    false_pos_scores: tuple[float, float] = (0.0, 0.9),
 ) -> list[dict]:
     """COCO results entries for ``category`` of ``data``: each GT instance is detected with probability
     1 - ``miss`` (class swapped with probability ``swap``), box corners jittered by ``jitter`` of its
     size; ``false_pos`` extra random boxes per instance on average; true detections score uniformly in
-    ``score_range``, false positives in [0, 0.9)."""
+    ``score_range``, false positives in ``false_pos_scores``."""
     rng = np.random.default_rng([seed, list(Category).index(category), len(data.images)])
     k = len(CLASSES[category])
     out: list[dict] = []
@@ -62,7 +63,7 @@ def oracle_results(
             e = {
                 "image_id": rec.id,
                 "category_id": int(rng.integers(k)) + 1,
-                "score": round(float(rng.uniform(0, 0.9)), 6),
+                "score": round(float(rng.uniform(*false_pos_scores)), 6),
                 "bbox": [round(float(v), 2) for v in (x, y, w, h)],
             }
             if with_masks:

@@ -9,7 +9,6 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-import rerun as rr
 import rerun.blueprint as rrb
 
 from ..data.dataset import ImageRecord
@@ -17,14 +16,14 @@ from ..data.taxonomy import CATEGORIES, CLASSES, Category, Split
 from ..scoring.matching import ComparedSplit, ImageMatch, disagreements
 from ..scoring.results import ResultsDoc
 from ..training.curves import curves_from_doc
-from . import painters
 from .evaluation import EVAL_CODES, drawn_predictions
-from .frames import Frame, Frames, log_frames, read_image
+from .frames import Frame, read_image
 from .layout import Drawn, ImageGrid, drawn_from_instance, image_md, make_layer
-from .legend import legend_rows, legend_view, log_legend
-from .plots import MODEL_COLORS, Cell, Grid, ap_text, fill_columns, log_grid, loss_grid, pr_line, pr_root
-from .save import PANELS, Destination, new_recording, save
-from .style import INFO, TABLES, Code, gt_path, layer_contents, log_contexts
+from .legend import legend_rows, legend_view
+from .matched import save_matched
+from .plots import MODEL_COLORS, Cell, Grid, ap_text, fill_columns, loss_grid, pr_line, pr_root
+from .save import PANELS, Destination, new_recording
+from .style import INFO, TABLES, Code, gt_path, layer_contents
 
 
 def model_root(k: int) -> str:
@@ -179,37 +178,24 @@ def record_comparison(
             colors.append(MODEL_COLORS[k % len(MODEL_COLORS)])
     pr = {t: compare_pr_grids(docs, t, splits) for t in ("bbox", "segm")}
     loss = loss_grid(curves, colors) if curves else None
-    n = 0
+    jobs = [(cs, img) for cs in compared for img in cs.images]
 
-    def fill(rec: rr.RecordingStream, frames: Frames) -> None:
-        nonlocal n
-        log_contexts(rec)
-        log_legend(rec, EVAL_CODES)
-        for g in [*pr["bbox"], *pr["segm"], *([loss] if loss is not None else [])]:
-            log_grid(rec, g)
-        rec.log(TABLES, rr.TextDocument(tables_md, media_type=rr.MediaType.MARKDOWN), static=True)
-        jobs = [(cs, img) for cs in compared for img in cs.images]
+    def frame(job: tuple[int, tuple[ComparedSplit, ImageRecord]]) -> Frame:
+        k0, (cs, img) = job
+        rank = f"**#{k0 + 1} of {len(jobs)}** (back in time: the next)\n\n" if ranked else ""
+        layers = []
+        scale = image_grid(len(names)).scale(img.width, img.height)
+        for c in CATEGORIES:
+            ms = [m[(img.id, c)] for m in cs.models]
+            gt = drawn_compared_truth(img, c, ms, names)
+            layers.append(make_layer(gt_path(c), c, img.width, img.height, gt, scale=scale))
+            for k, m in enumerate(ms):
+                drawn = drawn_predictions(img, c, m)
+                layers.append(make_layer(model_path(k, c), c, img.width, img.height, drawn, scale=scale))
+        return Frame(
+            read_image(cs.data, img), rank + image_md(cs.split, img, compare_summary(cs, img, names)), layers
+        )
 
-        def frame(job: tuple[int, tuple[ComparedSplit, ImageRecord]]) -> Frame:
-            k0, (cs, img) = job
-            rank = f"**#{k0 + 1} of {len(jobs)}** (back in time: the next)\n\n" if ranked else ""
-            layers = []
-            scale = image_grid(len(names)).scale(img.width, img.height)
-            for c in CATEGORIES:
-                ms = [m[(img.id, c)] for m in cs.models]
-                gt = drawn_compared_truth(img, c, ms, names)
-                layers.append(make_layer(gt_path(c), c, img.width, img.height, gt, scale=scale))
-                for k, m in enumerate(ms):
-                    drawn = drawn_predictions(img, c, m)
-                    layers.append(make_layer(model_path(k, c), c, img.width, img.height, drawn, scale=scale))
-            return Frame(
-                read_image(cs.data, img),
-                rank + image_md(cs.split, img, compare_summary(cs, img, names)),
-                layers,
-            )
-
-        n = log_frames(frames, map(frame, enumerate(jobs)), painters.workers_for(len(jobs)), progress,
-                       len(jobs) if ranked else None)  # fmt: skip
-
-    save(Destination.of(out), rec, compare_blueprint(names, pr, loss), fill, tab)
-    return n
+    grids = [*pr["bbox"], *pr["segm"], *([loss] if loss is not None else [])]
+    return save_matched(out, rec, compare_blueprint(names, pr, loss), EVAL_CODES, grids, tables_md, jobs, frame,
+                        progress, tab, ranked)  # fmt: skip

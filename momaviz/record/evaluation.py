@@ -6,7 +6,6 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-import rerun as rr
 import rerun.blueprint as rrb
 
 from ..data.dataset import ImageRecord
@@ -16,13 +15,13 @@ from ..scoring.matching import ImageMatch, SplitMatches, image_errors
 from ..scoring.protocol import IOU_TYPES
 from ..scoring.results import ResultsDoc
 from ..training.curves import curves_from_doc
-from . import painters
-from .frames import Frame, Frames, log_frames, read_image
+from .frames import Frame, read_image
 from .layout import Drawn, ImageGrid, drawn_from_instance, image_md, make_layer
-from .legend import legend_rows, legend_view, log_legend
-from .plots import MODEL_COLORS, Grid, log_grid, loss_grid, pr_grid
-from .save import PANELS, Destination, new_recording, save
-from .style import INFO, TABLES, Code, gt_path, layer_contents, log_contexts, pred_path
+from .legend import legend_rows, legend_view
+from .matched import save_matched
+from .plots import MODEL_COLORS, Grid, loss_grid, pr_grid
+from .save import PANELS, Destination, new_recording
+from .style import INFO, TABLES, Code, gt_path, layer_contents, pred_path
 
 IMAGE_GRID = ImageGrid(views=2 * len(CATEGORIES), columns=2, shares=(4, 1))
 
@@ -156,34 +155,20 @@ def record_evaluation(
     curves = curves_from_doc(doc)
     box, mask = (pr_grid(doc, t, splits) for t in ("bbox", "segm"))
     loss = loss_grid(curves, MODEL_COLORS) if curves else None
-    n = 0
+    jobs = [(sm, img) for sm in matches for img in sm.images]
 
-    def fill(rec: rr.RecordingStream, frames: Frames) -> None:
-        nonlocal n
-        log_contexts(rec)
-        log_legend(rec, EVAL_CODES)
-        for g in (box, mask, loss):
-            if g is not None:
-                log_grid(rec, g)
-        rec.log(TABLES, rr.TextDocument(tables_md, media_type=rr.MediaType.MARKDOWN), static=True)
-        jobs = [(sm, img) for sm in matches for img in sm.images]
+    def frame(job: tuple[int, tuple[SplitMatches, ImageRecord]]) -> Frame:
+        k, (sm, img) = job
+        rank = f"**#{k + 1} of {len(jobs)}** by errors (back in time: the next)\n\n" if ranked else ""
+        layers = []
+        scale = IMAGE_GRID.scale(img.width, img.height)
+        for c in CATEGORIES:
+            m = sm.matches[(img.id, c)]
+            gt, pred = drawn_ground_truth(img, c, m), drawn_predictions(img, c, m)
+            layers.append(make_layer(gt_path(c), c, img.width, img.height, gt, scale=scale))
+            layers.append(make_layer(pred_path(c), c, img.width, img.height, pred, scale=scale))
+        return Frame(read_image(sm.data, img), rank + image_md(sm.split, img, image_summary(sm, img)), layers)
 
-        def frame(job: tuple[int, tuple[SplitMatches, ImageRecord]]) -> Frame:
-            k, (sm, img) = job
-            rank = f"**#{k + 1} of {len(jobs)}** by errors (back in time: the next)\n\n" if ranked else ""
-            layers = []
-            scale = IMAGE_GRID.scale(img.width, img.height)
-            for c in CATEGORIES:
-                m = sm.matches[(img.id, c)]
-                gt, pred = drawn_ground_truth(img, c, m), drawn_predictions(img, c, m)
-                layers.append(make_layer(gt_path(c), c, img.width, img.height, gt, scale=scale))
-                layers.append(make_layer(pred_path(c), c, img.width, img.height, pred, scale=scale))
-            return Frame(
-                read_image(sm.data, img), rank + image_md(sm.split, img, image_summary(sm, img)), layers
-            )
-
-        n = log_frames(frames, map(frame, enumerate(jobs)), painters.workers_for(len(jobs)), progress,
-                       len(jobs) if ranked or opens_on_first else None)  # fmt: skip
-
-    save(Destination.of(out), rec, eval_blueprint(box, mask, loss), fill, tab)
-    return n
+    grids = [g for g in (box, mask, loss) if g is not None]
+    return save_matched(out, rec, eval_blueprint(box, mask, loss), EVAL_CODES, grids, tables_md, jobs, frame,
+                        progress, tab, ranked or opens_on_first)  # fmt: skip

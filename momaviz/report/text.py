@@ -9,6 +9,7 @@ from typing import Any, Protocol
 
 from msgspec import UNSET
 
+from ..analysis.audit import AuditDoc, why
 from ..analysis.document import AnalysisDoc, SliceKindBlock, read_analysis_file
 from ..analysis.tide import ERROR_TYPES
 from ..data.taxonomy import CATEGORIES, CLASSES, Category, Split
@@ -407,3 +408,21 @@ _KIND_TITLES = {
     "crowding": "objects in the image",
     "parent": "the object it lies on",
 }
+
+
+def audit_markdown(doc: AuditDoc, top: int | None = None) -> str:
+    """The audit as a reviewer reads it: counts per kind, then every candidate (or the ``top``
+    first) by rank, with the suggested fix and why (``momaviz audit``'s ``--md``)."""
+    counts = ", ".join(f"{n} {k}" for k, n in doc.counts.items() if n) or "no candidates"
+    lines = [f"# Audit of {doc.source.dataset} with {doc.source.model}", "",
+             f"{len(doc.candidates)} candidates ({counts}), most likely first. Splits: {', '.join(doc.splits)}.", "",
+             "| rank | score | kind | split | category | image | annotation | class | suggested | why |",
+             "|---:|---:|---|---|---|---|---:|---|---|---|"]  # fmt: skip
+    for c in doc.candidates[:top]:
+        fix = c.suggested_class or ("the model's geometry" if c.suggested_segmentation is not None else "")
+        ann = "" if c.annotation_id is None else str(c.annotation_id)
+        lines.append(f"| {c.rank} | {c.score:.3f} | {c.kind} | {c.split} | {c.category} | {c.file_name} | {ann} | "
+                     f"{c.class_name} | {fix} | {why(c)} |")  # fmt: skip
+    if top is not None and len(doc.candidates) > top:
+        lines.append(f"\n... and {len(doc.candidates) - top} more in the audit file.")
+    return "\n".join(lines) + "\n"

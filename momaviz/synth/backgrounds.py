@@ -11,7 +11,7 @@ import numpy as np
 
 from ..data import upright
 from ..errors import DatasetError, UsageError
-from .library import _stable_seed
+from .library import stable_seed
 
 
 class Pool(StrEnum):
@@ -43,7 +43,7 @@ def procedural(
 
 @functools.lru_cache(maxsize=256)
 def _procedural_base(seed: int, pool: Pool, index: int, w: int, h: int) -> np.ndarray:
-    r = np.random.default_rng(_stable_seed(seed, "background", pool.value, index))
+    r = np.random.default_rng(stable_seed(seed, "background", pool.value, index))
     style = r.integers(0, 4)
     c0, c1 = r.uniform(30, 230, 3), r.uniform(30, 230, 3)
     grad = cv2.resize(

@@ -29,7 +29,7 @@ from ..errors import UsageError
 from ..io import atomic_dir, write_json_atomic
 from .backgrounds import POOL_SIZE, Pool, folder_pools, load_background, procedural
 from .compose import Placement, composite, scaled_size
-from .library import PART_TABLE, _stable_seed
+from .library import PART_TABLE, stable_seed
 from .sources import BuiltinSource, FolderSource, ForegroundSource
 
 log = logging.getLogger(__name__)
@@ -189,7 +189,7 @@ def _make_image(job: tuple[Split, int, int]) -> tuple[str, int, int, str, dict]:
     split, index, group = job
     cfg: SynthConfig = _STATE["cfg"]
     g = SPEC_GROUPS[group]
-    rng = np.random.default_rng(_stable_seed(cfg.seed, "image", split.value, index))
+    rng = np.random.default_rng(stable_seed(cfg.seed, "image", split.value, index))
     w0, h0 = g.sizes[int(rng.integers(len(g.sizes)))]
     W, H = max(int(round(w0 * cfg.res)), 16), max(int(round(h0 * cfg.res)), 16)
     if cfg.size is not None:

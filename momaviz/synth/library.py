@@ -114,7 +114,7 @@ class Pose:
     light: float  # -1 (light from the left) .. 1
 
 
-def _stable_seed(*parts: object) -> int:
+def stable_seed(*parts: object) -> int:
     return int.from_bytes(hashlib.sha256("/".join(map(str, parts)).encode()).digest()[:8], "little")
 
 
@@ -317,9 +317,9 @@ def build_library(
         for role, kind, oset, n in groups:
             for j in range(n):
                 oid = f"{cls}-{role}-{j:02d}"
-                spec = ObjectSpec(oid, kind, oset, _stable_seed(seed, oid) % (2**31))
+                spec = ObjectSpec(oid, kind, oset, stable_seed(seed, oid) % (2**31))
                 poses = tuple(
-                    _pose(_stable_seed(seed, oid, "pose", p)) for p in range(train_poses + val_poses)
+                    _pose(stable_seed(seed, oid, "pose", p)) for p in range(train_poses + val_poses)
                 )
                 vp = poses[train_poses:] if role == "train" else ()
                 entries.append(LibraryEntry(spec, role, poses[:train_poses], vp))
@@ -327,7 +327,7 @@ def build_library(
         for j in range(irregular_objects):
             kind = kinds[j % len(kinds)]
             oid = f"{cls}-irregular-{j:02d}"
-            spec = ObjectSpec(oid, kind, "irregular", _stable_seed(seed, oid) % (2**31))
-            poses = tuple(_pose(_stable_seed(seed, oid, "pose", p)) for p in range(train_poses))
+            spec = ObjectSpec(oid, kind, "irregular", stable_seed(seed, oid) % (2**31))
+            poses = tuple(_pose(stable_seed(seed, oid, "pose", p)) for p in range(train_poses))
             entries.append(LibraryEntry(spec, "irregular", poses, ()))
     return tuple(entries)

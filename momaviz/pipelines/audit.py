@@ -1,0 +1,94 @@
+"""The ``audit`` job: likely annotation mistakes ranked with a model's help (``analysis.audit``),
+written as the audit file and its markdown list (``--md``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..analysis.audit import AuditDoc, AuditSource, audit, audit_json
+from ..data.dataset import MANIFEST
+from ..data.taxonomy import CATEGORIES, EVAL_SPLITS, Category, Split
+from ..errors import PredictionsError
+from ..io import sha256_file, write_files_atomic
+from ..models.config import resolve_device
+from ..predictions.detections import CategoryIds, MatchBy
+from ..predictions.store import GroundTruthHeads, Predictions, load_predictions
+from ..progress import Stage, silent
+from ..report.text import audit_markdown
+from .common import checkpoint_paths, default_name, one_source, predictions_folder, read_rules
+from .predict import ModelSource, predict
+
+AUDIT_PREDICT_THRESHOLD = 0.05  # the audit looks at weak detections too: "the model saw something here"
+
+
+@dataclass
+class AuditJob:
+    root: Path
+    output: Path  # the audit JSON
+    predictions: Path | None = None
+    checkpoint: tuple[Path, ...] = ()
+    name: str = ""
+    splits: tuple[Split, ...] = EVAL_SPLITS
+    categories: tuple[Category, ...] = CATEGORIES
+    md: Path | None = None  # the candidates as a markdown list a reviewer reads
+    match_by: MatchBy = MatchBy.AUTO
+    category_ids: CategoryIds = CategoryIds.ONE_BASED
+    class_names: Path | None = None
+    device: str = "auto"
+    min_size: int | None = None
+    max_size: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.checkpoint:
+            self.device = resolve_device(self.device)
+        self.checkpoint = checkpoint_paths(self.checkpoint)
+        one_source(self.predictions, self.checkpoint)
+        self.category_ids = CategoryIds(int(self.category_ids))
+        self.name = self.name or default_name(self.predictions, self.checkpoint)
+
+
+@dataclass
+class AuditOutcome:
+    doc: AuditDoc
+    markdown: str
+    outputs: list[Path]
+
+
+def _source(job: AuditJob, preds: Predictions) -> AuditSource:
+    manifest = Path(job.root) / MANIFEST
+    files = {str(f): sha256_file(f) for f in preds.files.values()}
+    return AuditSource(str(job.root), sha256_file(manifest) if manifest.is_file() else None, job.name, files,
+                       [str(c) for c in job.checkpoint])  # fmt: skip
+
+
+def run_audit(job: AuditJob, stage: Stage = silent) -> AuditOutcome:
+    """Validate the ground truth, predict (checkpoints, down to ``AUDIT_PREDICT_THRESHOLD``) or load
+    the predictions, rank the candidates; writes the audit file and, with ``job.md``, its list."""
+    root = Path(job.root)
+    heads = GroundTruthHeads(root)
+    for s in job.splits:  # eval's rules: a file eval refuses is not audited either
+        heads.validate(s)
+    datas = heads.splits_data(job.splits)
+    if job.checkpoint:
+        models = ModelSource(job.checkpoint, None, job.min_size, job.max_size, job.device).load()
+        preds, _ = predict(datas, models, AUDIT_PREDICT_THRESHOLD, stage=stage)
+    else:
+        rules = read_rules(job.match_by, job.category_ids, job.class_names)
+        preds = load_predictions(root, predictions_folder(job.predictions), job.splits, job.categories, rules, heads,
+                                 AUDIT_PREDICT_THRESHOLD)  # fmt: skip
+    bar = stage("audit", len(job.splits))
+    cats = tuple(c for c in job.categories if any((s, c) in preds for s in job.splits))
+    if not cats:
+        what = ", ".join(str(p) for p in job.checkpoint) or str(job.predictions)
+        raise PredictionsError(
+            f"{what}: no predictions of {', '.join(c.value for c in job.categories)} to audit with"
+        )
+    doc = audit([d for d in datas], preds, cats, _source(job, preds))
+    bar.update(len(job.splits))
+    md = audit_markdown(doc)
+    files = {job.output: audit_json(doc)}
+    if job.md is not None:
+        files[job.md] = md.encode()
+    write_files_atomic(files)
+    return AuditOutcome(doc, md, list(files))

@@ -1,0 +1,137 @@
+"""``momaviz audit``: planted errors of every kind found with a good model's predictions, the
+ranking, the structural checks, the audit file and its list, and the bad inputs."""
+
+import json
+
+import msgspec
+import pytest
+
+from momaviz.analysis.audit import AuditDoc, AuditSource, Kind, audit, rank, read_audit_file
+from momaviz.data.dataset import load_split
+from momaviz.data.plant import plant_errors
+from momaviz.data.taxonomy import CATEGORIES, Category, Split
+from momaviz.predictions.detections import Result
+from momaviz.predictions.oracle import oracle_results, write_oracle_predictions
+from momaviz.predictions.store import Predictions
+
+from ..conftest import assert_one_line_error, run_cli
+
+S = Split.VAL_S1
+PERFECT = dict(miss=0.0, swap=0.0, false_pos=0.0, jitter=0.0, score_range=(0.9, 1.0))
+
+
+def _perfect(data) -> Predictions:
+    return Predictions(
+        {(S, c): [msgspec.convert(e, Result) for e in oracle_results(data, c, **PERFECT)] for c in CATEGORIES}
+    )
+
+
+@pytest.fixture(scope="module")
+def planted(tiny_root, tmp_path_factory):
+    out = tmp_path_factory.mktemp("planted") / "ds"
+    doc = plant_errors(tiny_root, out, 0.1, seed=3, splits=(S,))
+    return out, doc
+
+
+def test_perfect_predictions_on_a_clean_set_raise_no_model_candidate(tiny_root):
+    data = load_split(tiny_root, S)
+    doc = audit([data], _perfect(data), CATEGORIES, AuditSource(str(tiny_root), None, "perfect"))
+    model_kinds = {Kind.MISSING, Kind.WRONG_CLASS, Kind.BAD_LOCATION, Kind.SPURIOUS}
+    assert not [c for c in doc.candidates if c.kind in model_kinds]
+
+
+def test_every_planted_error_is_found_with_a_good_models_predictions(tiny_root, planted):
+    root, doc = planted
+    assert {e.kind for e in doc.errors} == {"missing", "wrong_class", "bad_location", "spurious"}
+    res = audit(
+        [load_split(root, S)],
+        _perfect(load_split(tiny_root, S)),
+        CATEGORIES,
+        AuditSource(str(root), None, "p"),
+    )
+    by_ann = {(c.kind, c.category, c.image_id, c.annotation_id) for c in res.candidates}
+    for e in doc.errors:
+        if e.kind == "missing":  # found where the removed instance was, with its class
+            hits = [c for c in res.candidates if c.kind == "missing" and c.category == e.category
+                    and c.image_id == e.image_id and c.class_name == e.class_name]  # fmt: skip
+            assert hits, e
+        else:
+            assert (e.kind, e.category, e.image_id, e.annotation_id) in by_ann, e
+    wrong = {(c.image_id, c.annotation_id): c for c in res.candidates if c.kind == "wrong_class"}
+    for e in doc.errors:
+        if e.kind == "wrong_class":  # the class it should have is suggested
+            assert wrong[(e.image_id, e.annotation_id)].suggested_class == e.original_class
+
+
+def test_candidates_are_ranked_by_score_with_evidence(tiny_root, planted):
+    root, _ = planted
+    res = audit(
+        [load_split(root, S)],
+        _perfect(load_split(tiny_root, S)),
+        CATEGORIES,
+        AuditSource(str(root), None, "p"),
+    )
+    scores = [c.score for c in res.candidates]
+    assert scores == sorted(scores, reverse=True) and all(0 <= s <= 1 for s in scores)
+    assert [c.rank for c in res.candidates] == list(range(1, len(scores) + 1))
+    assert rank(list(reversed(res.candidates))) == res.candidates  # the same inputs, the same ranking
+    assert res.counts == {k.value: sum(c.kind == k.value for c in res.candidates) for k in Kind}
+    for c in res.candidates:
+        if c.kind in ("missing", "wrong_class", "bad_location"):
+            assert c.evidence.detection_score is not None and c.evidence.iou is not None
+        if c.kind in ("missing", "bad_location"):
+            assert c.suggested_bbox is not None and c.suggested_segmentation is not None
+
+
+def test_the_structure_is_checked_without_a_model(tiny_root, planted):
+    """A removed object leaves its grasp-type regions on no object: the model-free check says so,
+    with predictions of the grasp types only."""
+    root, doc = planted
+    data = load_split(root, S)
+    gone = [e for e in doc.errors if e.kind == "missing" and e.category == Category.OBJECTS.value]
+    assert gone
+    preds = Predictions({(S, Category.GRASP_TYPES): []})
+    res = audit([data], preds, (Category.GRASP_TYPES,), AuditSource(str(root), None, "none"))
+    outside = [c for c in res.candidates if c.kind == "region_outside_objects"]
+    assert {c.image_id for c in outside} & {e.image_id for e in gone}
+    assert all(c.evidence.inside_share is not None and c.evidence.inside_share < 0.5 for c in outside)
+
+
+def test_audit_through_the_cli_writes_the_file_and_the_list(tiny_root, planted, tmp_path):
+    root, doc = planted
+    pred = tmp_path / "pred"
+    write_oracle_predictions(pred, {S: load_split(tiny_root, S)}, **PERFECT)
+    out, md = tmp_path / "a.json", tmp_path / "a.md"
+    code, stdout, err = run_cli(
+        "audit", root, "--predictions", pred, "--split", "val-s1", "-o", out, "--md", md
+    )
+    assert code == 0, err
+    a = read_audit_file(out)
+    assert isinstance(a, AuditDoc) and a.candidates and a.candidates[0].rank == 1
+    assert a.source.dataset_sha256 and len(a.source.predictions) == 3
+    text = md.read_text()
+    assert text.count("\n| ") >= len(a.candidates) and "| rank | score | kind |" in text
+    assert "audit written to" in stdout and "| 1 |" in stdout
+    code2, _, _ = run_cli(
+        "audit", root, "--predictions", pred, "--split", "val-s1", "-o", tmp_path / "b.json"
+    )
+    assert code2 == 0 and (tmp_path / "b.json").read_bytes() == out.read_bytes()  # deterministic
+
+
+def test_bad_inputs_are_refused_in_one_line_and_nothing_is_written(tiny_root, tmp_path):
+    pred = tmp_path / "pred"
+    write_oracle_predictions(pred, {S: load_split(tiny_root, S)})
+    for c in CATEGORIES:  # another dataset's predictions: no image in common
+        f = pred / S.value / f"{c.value}.json"
+        f.write_text(
+            json.dumps([{**e, "image_id": e["image_id"] + 10_000} for e in json.loads(f.read_text())])
+        )
+    out = tmp_path / "a.json"
+    code, _, err = run_cli("audit", tiny_root, "--predictions", pred, "--split", "val-s1", "--match-by", "image_id",
+                           "-o", out)  # fmt: skip
+    assert_one_line_error(code, err, 1, "unknown image id")  # read as eval reads them: refused
+    assert not out.exists()
+    code, _, err = run_cli("audit", tiny_root, "-o", out)
+    assert_one_line_error(code, err, 2, "exactly one of --predictions")
+    code, _, err = run_cli("audit", tmp_path / "nothing", "--predictions", pred, "-o", out)
+    assert code != 0 and "Traceback" not in err and not out.exists()
