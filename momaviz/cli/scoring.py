@@ -8,6 +8,7 @@ from typing import Any
 import click
 
 from ..data.taxonomy import CATEGORIES, EVAL_SPLITS
+from ..errors import UsageError
 from ..io import write_bytes_atomic
 from ..scoring.protocol import Engine, Order, Protocol
 from ..training.curves import curves_from_file
@@ -28,6 +29,7 @@ from .options import (
 )
 from .terminal import (
     Bars,
+    DefaultGroup,
     PathType,
     choice,
     handle_errors,
@@ -271,7 +273,17 @@ def analyze_cmd(
         click.echo(recorded(job.rrd))
 
 
-@main.command("audit")
+@main.group("audit", cls=DefaultGroup, default="run")
+def audit_group() -> None:
+    """Likely annotation mistakes, ranked with a model's help; apply the reviewed fixes.
+
+    \b
+    momaviz audit ROOT ...          rank the candidates (audit run)
+    momaviz audit apply ROOT FILE   write a corrected copy with the accepted ones
+    """
+
+
+@audit_group.command("run")
 @click.argument("root", type=PathType)
 @click.option("--predictions", type=PathType, help="PRED_DIR/<split>/<category>.json (COCO results).")
 @checkpoint_options
@@ -283,8 +295,12 @@ def analyze_cmd(
 @device_option()
 @click.option("-o", "--output", type=PathType, required=True, help="The audit file (JSON).")
 @click.option("--md", type=PathType, help="Also the candidates as a markdown list, for a reviewer.")
+@rrd_options("Also a recording: one frame per candidate in rank order, opening on rank 1.")
+@click.option("--rrd-top", type=int, default=200, show_default=True, help="Candidates recorded.")
+@open_tab_option()
 @handle_errors
-def audit_cmd(root: Path, splits: tuple[str, ...], categories: tuple[str, ...], **kw: Any) -> None:
+def audit_cmd(root: Path, splits: tuple[str, ...], categories: tuple[str, ...], rrd: Path | None,
+              connect: str | None, spawn: bool, **kw: Any) -> None:  # fmt: skip
     """Likely annotation mistakes, ranked with a model's help.
 
     Where a confident model and the ground truth disagree as a labelling error would explain it
@@ -294,16 +310,53 @@ def audit_cmd(root: Path, splits: tuple[str, ...], categories: tuple[str, ...], 
 
     \b
     Examples:
-      momaviz audit data --predictions preds/madnet -o audit.json --md audit.md
+      momaviz audit data --predictions preds/madnet -o audit.json --md audit.md --rrd audit.rrd
       momaviz audit data --checkpoint madnet.pt --split val-s1 -o audit.json
     """
     from ..pipelines.audit import AuditJob, run_audit
     from ..report.text import audit_markdown
 
-    job = AuditJob(
-        root, splits=parse_splits(splits, EVAL_SPLITS), categories=parse_categories(categories), **kw
-    )
+    job = AuditJob(root, splits=parse_splits(splits, EVAL_SPLITS), categories=parse_categories(categories),
+                   rrd=destination(rrd, connect, spawn, needed=False), **kw)  # fmt: skip
     with Bars() as bars:
         r = run_audit(job, bars)
     click.echo(audit_markdown(r.doc, top=10), nl=False)
-    click.echo(f"audit written to {', '.join(str(p) for p in r.outputs)}")
+    click.echo(f"audit written to {', '.join(str(p) for p in r.outputs if isinstance(p, Path))}")
+    if job.rrd is not None:
+        click.echo(recorded(job.rrd))
+
+
+@audit_group.command("apply")
+@click.argument("root", type=PathType)
+@click.argument("audit_file", type=PathType)
+@click.option("--accept", help="Ranks to apply: 1,3,7-12.")
+@click.option("--decisions", type=PathType, help="A rank,accept CSV a reviewer filled in from the --md list.")
+@click.option("-o", "--output", type=PathType, required=True, help="The corrected copy (never ROOT itself).")
+@click.option("--overwrite", is_flag=True, help="Replace OUTPUT if it exists.")
+@handle_errors
+def audit_apply_cmd(root: Path, audit_file: Path, accept: str | None, decisions: Path | None, output: Path,
+                    overwrite: bool) -> None:  # fmt: skip
+    """Write a corrected copy of ROOT with the audit candidates a reviewer accepts.
+
+    missing adds the model's mask as an annotation, wrong_class relabels, bad_location takes the
+    model's geometry, spurious removes; the copy's dataset.json records every change.
+
+    \b
+    Example:
+      momaviz audit apply data audit.json --accept 1,3,7-12 -o data-fixed
+    """
+    from ..analysis.audit import read_audit_file
+    from ..analysis.review import apply_audit, parse_ranks, read_decisions
+
+    if (accept is None) == (decisions is None):
+        raise UsageError("give one of --accept RANKS or --decisions FILE")
+    if output.resolve() == root.resolve():
+        raise UsageError("-o must not be ROOT: the corrected dataset is a copy")
+    doc = read_audit_file(audit_file)
+    n = len(doc.candidates)
+    ranks = parse_ranks(accept, n) if accept is not None else read_decisions(Path(str(decisions)), n)
+    with Bars() as bars:
+        changes = apply_audit(root, audit_file, doc, ranks, output, overwrite, bars("copy", 0).update)
+    kinds = {k: sum(c["kind"] == k for c in changes) for k in dict.fromkeys(str(c["kind"]) for c in changes)}
+    click.echo(f"{output}: {len(changes)} changes ({', '.join(f'{n} {k}' for k, n in kinds.items())}); "
+               f"recorded in {output / 'dataset.json'}")  # fmt: skip

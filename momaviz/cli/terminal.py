@@ -109,3 +109,18 @@ def option_rows(rows: list[tuple[str, Any, Any, str | None]]) -> Callable:
         return f
 
     return deco
+
+
+class DefaultGroup(click.Group):
+    """A group whose first argument, where it names none of its commands, goes to the ``default``
+    one: ``momaviz audit ROOT ...`` is ``momaviz audit run ROOT ...``, and ``momaviz audit apply ...``
+    the other command."""
+
+    def __init__(self, *args: Any, default: str, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.default = default
+
+    def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
+        if args and args[0] not in self.commands and args[0] not in ("--help", "-h"):
+            args = [self.default, *args]
+        return super().parse_args(ctx, args)

@@ -29,10 +29,10 @@ import numpy as np
 from pycocotools import mask as mask_utils
 
 from ..errors import UsageError
-from ..importers.export import LinkMode, place
-from ..io import atomic_dir, read_json, write_json_atomic
-from .dataset import MANIFEST, annotation_path, available_splits, split_dir
-from .taxonomy import CATEGORIES, CLASSES, EVAL_SPLITS, Category, Split
+from ..io import read_json
+from .dataset import available_splits
+from .edits import edited_copy
+from .taxonomy import CLASSES, EVAL_SPLITS, Category, Split
 
 PLANTED = "planted.json"
 KINDS = ("missing", "wrong_class", "bad_location", "spurious")
@@ -217,37 +217,32 @@ def plant_errors(
             f"--rate must be in (0, 0.2] (a share of each category's instances per kind), got {rate}"
         )
     present = available_splits(root)
-    if not present:
-        raise UsageError(f"{root}: no MOMA split found")
     chosen = [s for s in (splits or EVAL_SPLITS) if s in present]
     rng = np.random.default_rng(seed)
     errors: list[Planted] = []
-    with atomic_dir(out, overwrite) as tmp:
-        for s in present:
-            (tmp / s.value / "annotations").mkdir(parents=True)
-            (tmp / s.value / "images").mkdir()
-            for img in sorted((split_dir(root, s) / "images").iterdir()):
-                place(img, tmp / s.value / "images" / img.name, LinkMode.AUTO)
-                if progress:
-                    progress(1)
-            for c in CATEGORIES:
-                doc = read_json(annotation_path(root, s, c), UsageError, "annotation file")
-                if s in chosen:
-                    errors += _plant_file(doc, s, c, rate, rng)
-                write_json_atomic(annotation_path(tmp, s, c), doc)
-        manifest = (
-            read_json(root / MANIFEST, UsageError, "dataset manifest") if (root / MANIFEST).is_file() else {}
-        )
-        manifest["planted"] = {
-            "source": str(root),
-            "rate": rate,
-            "seed": seed,
-            "errors": len(errors),
-            "file": PLANTED,
+
+    def edit(s: Split, c: Category, doc: dict) -> None:
+        if s in chosen:
+            errors.extend(_plant_file(doc, s, c, rate, rng))
+
+    def record() -> dict[str, object]:
+        return {
+            "planted": {
+                "source": str(root),
+                "rate": rate,
+                "seed": seed,
+                "errors": len(errors),
+                "file": PLANTED,
+            }
         }
-        write_json_atomic(tmp / MANIFEST, manifest, indent=1)
-        result = PlantDoc(str(root), rate, seed, errors)
-        (tmp / PLANTED).write_text(json.dumps(msgspec.to_builtins(result), indent=1))
+
+    def finish(tmp: Path) -> None:
+        (tmp / PLANTED).write_text(
+            json.dumps(msgspec.to_builtins(PlantDoc(str(root), rate, seed, errors)), indent=1)
+        )
+
+    edited_copy(root, out, edit, record, overwrite, progress, finish)
+    result = PlantDoc(str(root), rate, seed, errors)
     return result
 
 

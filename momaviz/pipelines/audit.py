@@ -10,13 +10,14 @@ from ..analysis.audit import AuditDoc, AuditSource, audit, audit_json
 from ..data.dataset import MANIFEST
 from ..data.taxonomy import CATEGORIES, EVAL_SPLITS, Category, Split
 from ..errors import PredictionsError
-from ..io import sha256_file, write_files_atomic
+from ..io import all_or_none, sha256_file, write_files_atomic
 from ..models.config import resolve_device
 from ..predictions.detections import CategoryIds, MatchBy
 from ..predictions.store import GroundTruthHeads, Predictions, load_predictions
 from ..progress import Stage, silent
+from ..record.destination import Destination
 from ..report.text import audit_markdown
-from .common import checkpoint_paths, default_name, one_source, predictions_folder, read_rules
+from .common import check_limit, checkpoint_paths, default_name, one_source, predictions_folder, read_rules
 from .predict import ModelSource, predict
 
 AUDIT_PREDICT_THRESHOLD = 0.05  # the audit looks at weak detections too: "the model saw something here"
@@ -38,6 +39,9 @@ class AuditJob:
     device: str = "auto"
     min_size: int | None = None
     max_size: int | None = None
+    rrd: Destination | None = None  # the recording of the candidates (a file, a viewer or both)
+    rrd_top: int = 200  # candidates recorded, in rank order
+    rrd_tab: str | None = None
 
     def __post_init__(self) -> None:
         if self.checkpoint:
@@ -46,13 +50,16 @@ class AuditJob:
         one_source(self.predictions, self.checkpoint)
         self.category_ids = CategoryIds(int(self.category_ids))
         self.name = self.name or default_name(self.predictions, self.checkpoint)
+        if self.rrd is not None:
+            self.rrd = Destination.of(self.rrd)
+            check_limit(self.rrd_top, "--rrd-top")
 
 
 @dataclass
 class AuditOutcome:
     doc: AuditDoc
     markdown: str
-    outputs: list[Path]
+    outputs: list[Path | Destination]
 
 
 def _source(job: AuditJob, preds: Predictions) -> AuditSource:
@@ -90,5 +97,15 @@ def run_audit(job: AuditJob, stage: Stage = silent) -> AuditOutcome:
     files = {job.output: audit_json(doc)}
     if job.md is not None:
         files[job.md] = md.encode()
-    write_files_atomic(files)
-    return AuditOutcome(doc, md, list(files))
+    outputs: list[Path | Destination] = list(files)
+    with all_or_none() as written:  # the recording goes with the file it shows
+        if job.rrd is not None:
+            from ..record.audit import record_audit
+
+            written.extend(job.rrd.files)
+            bar = stage("recording", min(job.rrd_top, len(doc.candidates)))
+            record_audit(job.rrd, doc, {d.split: d for d in datas}, preds, audit_markdown(doc, job.rrd_top),
+                         job.rrd_top, bar.update, job.rrd_tab)  # fmt: skip
+            outputs.append(job.rrd)
+        write_files_atomic(files)
+    return AuditOutcome(doc, md, outputs)

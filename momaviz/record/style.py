@@ -38,6 +38,7 @@ class Code(Enum):
     FP = "false positive (FP)"
     FN = "missed (FN)"
     PROBLEM = "check finding"
+    SUSPECT = "audit candidate"
 
     @property
     def color(self) -> tuple[int, int, int] | None:
@@ -55,6 +56,7 @@ _CODE_COLORS: dict[Code, tuple[int, int, int] | None] = {
     Code.FP: (255, 0, 255),
     Code.FN: (0, 0, 0),
     Code.PROBLEM: (255, 0, 255),
+    Code.SUSPECT: (255, 0, 255),
 }
 PROBLEM_COLOR = _CODE_COLORS[Code.PROBLEM]
 

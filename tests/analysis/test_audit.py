@@ -9,7 +9,7 @@ import pytest
 from momaviz.analysis.audit import AuditDoc, AuditSource, Kind, audit, rank, read_audit_file
 from momaviz.data.dataset import load_split
 from momaviz.data.plant import plant_errors
-from momaviz.data.taxonomy import CATEGORIES, Category, Split
+from momaviz.data.taxonomy import CATEGORIES, CLASSES, Category, Split
 from momaviz.predictions.detections import Result
 from momaviz.predictions.oracle import oracle_results, write_oracle_predictions
 from momaviz.predictions.store import Predictions
@@ -135,3 +135,127 @@ def test_bad_inputs_are_refused_in_one_line_and_nothing_is_written(tiny_root, tm
     assert_one_line_error(code, err, 2, "exactly one of --predictions")
     code, _, err = run_cli("audit", tmp_path / "nothing", "--predictions", pred, "-o", out)
     assert code != 0 and "Traceback" not in err and not out.exists()
+
+
+def _true_error_ranks(res, planted_doc) -> list[int]:
+    """The ranks of the candidates that name a planted error (kind and annotation; a missing one by place)."""
+    keys = {
+        (e.kind, e.category, e.image_id, e.annotation_id) for e in planted_doc.errors if e.kind != "missing"
+    }
+    gone = [e for e in planted_doc.errors if e.kind == "missing"]
+    ranks = []
+    for c in res.candidates:
+        if (
+            (c.kind, c.category, c.image_id, c.annotation_id) in keys
+            or c.kind == "missing"
+            and any(
+                e.category == c.category and e.image_id == c.image_id and _box_iou(e.bbox, c.bbox) >= 0.5
+                for e in gone
+            )
+        ):
+            ranks.append(c.rank)
+    return ranks
+
+
+def _box_iou(a, b) -> float:
+    from pycocotools import mask as mask_utils
+
+    return float(mask_utils.iou([a], [b], [0])[0][0])
+
+
+def _mask_iou(seg_a, seg_b, h, w) -> float:
+    from pycocotools import mask as mask_utils
+
+    ra = mask_utils.merge(mask_utils.frPyObjects(seg_a, h, w))
+    rb = mask_utils.merge(mask_utils.frPyObjects(seg_b, h, w))
+    return float(mask_utils.iou([ra], [rb], [0])[0][0])
+
+
+def test_applying_the_true_candidates_restores_the_clean_ground_truth(tiny_root, planted, tmp_path):
+    root, pdoc = planted
+    pred = tmp_path / "pred"
+    write_oracle_predictions(pred, {S: load_split(tiny_root, S)}, **PERFECT)
+    code, _, err = run_cli(
+        "audit", root, "--predictions", pred, "--split", "val-s1", "-o", tmp_path / "a.json"
+    )
+    assert code == 0, err
+    res = read_audit_file(tmp_path / "a.json")
+    ranks = _true_error_ranks(res, pdoc)
+    assert len(ranks) >= len(pdoc.errors)
+    fixed = tmp_path / "fixed"
+    code, out, err = run_cli(
+        "audit", "apply", root, tmp_path / "a.json", "--accept", ",".join(map(str, ranks)), "-o", fixed
+    )
+    assert code == 0, err
+    assert f"{len(ranks)} changes" in out
+    clean = {(c, r.id): r for c in CATEGORIES for r in load_split(tiny_root, S).images}
+    now = load_split(fixed, S)
+    for e in pdoc.errors:
+        c = next(k for k in CATEGORIES if k.value == e.category)
+        rec = next(r for r in now.images if r.id == e.image_id)
+        ours = {g.id: g for g in rec.of(c)}
+        theirs = {g.id: g for g in clean[(c, e.image_id)].of(c)}
+        if e.kind == "spurious":
+            assert e.annotation_id not in ours
+        elif e.kind == "wrong_class":
+            assert ours[e.annotation_id].class_id == theirs[e.annotation_id].class_id
+        elif e.kind == "bad_location":
+            seg = [p.reshape(-1).tolist() for p in ours[e.annotation_id].polygons]
+            want = [p.reshape(-1).tolist() for p in theirs[e.annotation_id].polygons]
+            assert _mask_iou(seg, want, rec.height, rec.width) >= 0.8
+        else:  # missing: added back where it was, with its class (the model's mask as a polygon:
+            # the same place up to the outline of a tiny image's pixels)
+            best = max((_mask_iou([p.reshape(-1).tolist() for p in g.polygons], e.original_segmentation, rec.height,
+                                  rec.width), g) for g in ours.values() if g.id not in theirs or g.id > max(theirs))  # fmt: skip
+            assert best[0] >= 0.8 and CLASSES[c][best[1].class_id] == e.original_class
+    manifest = json.loads((fixed / "dataset.json").read_text())
+    assert len(manifest["audit_applied"]["changes"]) == len(ranks)
+    code, _, err = run_cli("check", fixed, "--split", "val-s1", "--no-images")
+    assert code == 0, err
+
+
+def test_apply_refuses_what_it_cannot_do_in_one_line(tiny_root, planted, tmp_path):
+    root, _ = planted
+    pred = tmp_path / "pred"
+    write_oracle_predictions(pred, {S: load_split(tiny_root, S)}, **PERFECT)
+    a = tmp_path / "a.json"
+    assert run_cli("audit", root, "--predictions", pred, "--split", "val-s1", "-o", a)[0] == 0
+    n = len(read_audit_file(a).candidates)
+    out = tmp_path / "fixed"
+    code, _, err = run_cli("audit", "apply", root, a, "--accept", f"{n + 1}", "-o", out)
+    assert_one_line_error(code, err, 2, f"the audit has ranks 1..{n}")
+    code, _, err = run_cli("audit", "apply", tiny_root, a, "--accept", "1", "-o", out)  # another dataset
+    assert_one_line_error(code, err, 2, "audits another dataset")
+    structural = next(c.rank for c in read_audit_file(a).candidates if c.kind == "region_outside_objects")
+    code, _, err = run_cli("audit", "apply", root, a, "--accept", str(structural), "-o", out)
+    assert_one_line_error(code, err, 2, "has no automatic fix")
+    code, _, err = run_cli("audit", "apply", root, a, "--accept", "1", "-o", root)
+    assert_one_line_error(code, err, 2, "must not be ROOT")
+    d = tmp_path / "d.csv"
+    d.write_text("rank,accept\n1,maybe\n")
+    code, _, err = run_cli("audit", "apply", root, a, "--decisions", d, "-o", out)
+    assert_one_line_error(code, err, 2, "d.csv:2")
+    assert not out.exists()
+    d.write_text("rank,accept\n1,yes\n2,\n")
+    code, stdout, err = run_cli("audit", "apply", root, a, "--decisions", d, "-o", out)
+    assert code == 0 and "1 changes" in stdout, err
+
+
+def test_the_recording_opens_on_rank_1_one_frame_per_candidate(tiny_root, planted, tmp_path):
+    from ..conftest import info_texts
+
+    root, _ = planted
+    pred = tmp_path / "pred"
+    write_oracle_predictions(pred, {S: load_split(tiny_root, S)}, **PERFECT)
+    rrd = tmp_path / "a.rrd"
+    code, out, err = run_cli("audit", root, "--predictions", pred, "--split", "val-s1", "-o", tmp_path / "a.json",
+                             "--rrd", rrd, "--rrd-top", "5")  # fmt: skip
+    assert code == 0, err
+    assert "recording written to" in out
+    doc = read_audit_file(tmp_path / "a.json")
+    texts = info_texts(rrd)
+    assert len(texts) == min(5, len(doc.candidates))
+    first = texts[max(texts)]  # the viewer opens on the timeline's last frame
+    top = doc.candidates[0]
+    assert first.startswith(f"**#1 of {len(doc.candidates)}**: {top.kind}") and top.file_name in first
+    assert "**#2 of" in texts[max(texts) - 1]
