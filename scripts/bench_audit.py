@@ -3,7 +3,8 @@
 Synthesizes a set (the mini preset at ``--scale``: 10 gives 400 Val-S1 images), plants errors of
 each kind at ``--rate`` of each category's instances (``momaviz plant``), makes noisy-oracle
 predictions from the *clean* ground truth (a good model: ``--oracle-miss`` of the instances
-missed, no class swaps), runs ``audit`` on the planted copy, and prints per kind: the number
+missed, no class swaps; ``--noisy``: the oracle's defaults; ``--checkpoint``: a trained model's
+predictions instead), runs ``audit`` on the planted copy, and prints per kind: the number
 planted, recall in the top K (K = twice the planted count, in that kind's ranking) and precision at
 K, beside hotcoco's ``image_diagnostics()`` label-error candidates (``missing_annotation``,
 ``wrong_label``, ranked by their detection's score) on the same files; and the audit's wall time.
@@ -92,6 +93,7 @@ def main() -> None:
     ap.add_argument(
         "--noisy", action="store_true", help="the oracle's defaults instead (confident false positives)"
     )
+    ap.add_argument("--checkpoint", type=Path, help="a trained model's predictions instead of the oracle's")
     ap.add_argument("--work", type=Path, default=None)
     a = ap.parse_args()
     work = a.work or Path(tempfile.mkdtemp(prefix="bench-audit-"))
@@ -100,19 +102,27 @@ def main() -> None:
         synthesize(clean, SynthConfig(scale=a.scale, seed=a.seed, splits=(S,)), overwrite=True)
     doc = plant_errors(clean, planted_root, a.rate, a.seed + 1, (S,), overwrite=True)
     data_clean = load_split(clean, S)
-    good = (
-        {}
-        if a.noisy
-        else dict(miss=a.oracle_miss, swap=0.0, score_range=(0.5, 1.0), false_pos_scores=(0.0, 0.5))
-    )
-    preds = Predictions({(S, c): [msgspec.convert(e, Result) for e in oracle_results(data_clean, c, seed=a.seed + 2, **good)]
-                         for c in CATEGORIES})  # fmt: skip
-    print(f"oracle: {good or 'the defaults'} (boxes and masks jittered by 8% of their size)")
     heads = GroundTruthHeads(planted_root)
     heads.validate(S)
     data = heads.split_data(S)
+    if a.checkpoint is not None:  # the model predicts on the planted images (the clean ones' pixels)
+        from momaviz.pipelines.predict import ModelSource, predict
+
+        preds, _ = predict([data], ModelSource((a.checkpoint,)).load(), 0.05)
+        print(f"model: {a.checkpoint}")
+    else:
+        good = (
+            {}
+            if a.noisy
+            else dict(miss=a.oracle_miss, swap=0.0, score_range=(0.5, 1.0), false_pos_scores=(0.0, 0.5))
+        )
+        preds = Predictions({(S, c): [msgspec.convert(e, Result) for e in oracle_results(data_clean, c, seed=a.seed + 2, **good)]
+                             for c in CATEGORIES})  # fmt: skip
+        print(f"oracle: {good or 'the defaults'} (boxes and masks jittered by 8% of their size)")
     t0 = time.perf_counter()
-    res = audit([data], preds, CATEGORIES, AuditSource(str(planted_root), None, "noisy oracle"))
+    res = audit(
+        [data], preds, CATEGORIES, AuditSource(str(planted_root), None, str(a.checkpoint or "noisy oracle"))
+    )
     secs = time.perf_counter() - t0
     theirs = _hotcoco(planted_root, preds)
     n_inst = sum(len(r.of(c)) for r in data_clean.images for c in CATEGORIES)
