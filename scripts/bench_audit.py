@@ -33,7 +33,7 @@ from momaviz.data.taxonomy import CATEGORIES, CLASSES, Split
 from momaviz.predictions.detections import Result
 from momaviz.predictions.oracle import oracle_results
 from momaviz.predictions.store import GroundTruthHeads, Predictions
-from momaviz.synth.generate import SynthConfig, synthesize
+from momaviz.synth.generate import Preset, SynthConfig, synthesize
 
 S = Split.VAL_S1
 KINDS = ("missing", "wrong_class", "bad_location", "spurious")
@@ -87,6 +87,9 @@ def _hotcoco(root: Path, preds: Predictions) -> dict[str, list]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scale", type=float, default=10)
+    ap.add_argument(
+        "--preset", default="mini", help="synth's preset (full: the thesis's sizes, Val-S1 2,000 images)"
+    )
     ap.add_argument("--rate", type=float, default=0.05)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--oracle-miss", type=float, default=0.03)
@@ -99,7 +102,11 @@ def main() -> None:
     work = a.work or Path(tempfile.mkdtemp(prefix="bench-audit-"))
     clean, planted_root = work / "clean", work / "planted"
     if not clean.is_dir():
-        synthesize(clean, SynthConfig(scale=a.scale, seed=a.seed, splits=(S,)), overwrite=True)
+        synthesize(
+            clean,
+            SynthConfig(Preset(a.preset), scale=a.scale, seed=a.seed, splits=(S,), workers=2),
+            overwrite=True,
+        )
     doc = plant_errors(clean, planted_root, a.rate, a.seed + 1, (S,), overwrite=True)
     data_clean = load_split(clean, S)
     heads = GroundTruthHeads(planted_root)
