@@ -48,13 +48,12 @@ from pycocotools import mask as mask_utils
 from ..data.check import structure_checks
 from ..data.dataset import ImageRecord, Instance, SplitData, share_inside
 from ..data.findings import FindingKind
-from ..data.geometry import polygons_to_rle
 from ..data.taxonomy import CATEGORIES, CLASSES, Category, Split
 from ..errors import ResultsError
 from ..io import read_json
 from ..predictions.detections import Result, rle_for_pycocotools
 from ..predictions.store import Predictions
-from ..scoring.matching import match_one, result_box_xywh
+from ..scoring.matching import instance_rle, match_one, result_box_xywh
 from ..scoring.protocol import MATCH_IOU, THESIS_SCORE
 
 SCHEMA_VERSION = 1
@@ -136,35 +135,13 @@ THRESHOLDS = {"confident": CONFIDENT, "any_score": ANY_SCORE, "match_iou": MATCH
               "off_mask_iou": OFF_MASK_IOU}  # fmt: skip
 
 
-@dataclass
-class _Found:
-    """A candidate before it is ranked (rank 0)."""
-
-    c: Candidate
-
-    @property
-    def key(self) -> tuple:
-        c = self.c
-        return (
-            -c.score,
-            list(Kind).index(Kind(c.kind)),
-            c.split,
-            c.category,
-            c.image_id,
-            c.annotation_id or 0,
-        )
+def _order(c: Candidate) -> tuple:
+    """Ranking order: score, highest first, ties in kind, split, category, image, annotation order."""
+    return (-c.score, list(Kind).index(Kind(c.kind)), c.split, c.category, c.image_id, c.annotation_id or 0)
 
 
 def _r(v: float) -> float:
     return round(float(v), 6)
-
-
-def _gt_rle(rec: ImageRecord, g: Instance) -> dict:
-    return (
-        rle_for_pycocotools(g.rle)
-        if g.rle is not None
-        else polygons_to_rle(g.polygons, rec.height, rec.width)
-    )
 
 
 def _ious(
@@ -182,7 +159,7 @@ def _ious(
     if not masks:
         return box, box
     m = mask_utils.iou(
-        [rle_for_pycocotools(d.segmentation) for d in dets], [_gt_rle(rec, g) for g in gts], crowd
+        [rle_for_pycocotools(d.segmentation) for d in dets], [instance_rle(rec, g) for g in gts], crowd
     )
     return box, np.asarray(m, np.float64).reshape(len(dets), len(gts))
 
@@ -207,11 +184,11 @@ class _Image:
     masks: bool
 
     def candidate(self, kind: Kind, score: float, g: Instance | None, d: Result | None, evidence: Evidence,
-                  suggest_class: bool = False, suggest_geometry: bool = False) -> _Found:  # fmt: skip
+                  suggest_class: bool = False, suggest_geometry: bool = False) -> Candidate:  # fmt: skip
         names = CLASSES[self.category]
         box = list(g.bbox_xywh) if g is not None else list(result_box_xywh(d))  # type: ignore[arg-type]
         seg = d.segmentation if d is not None and suggest_geometry and d.segmentation is not None else None
-        return _Found(Candidate(
+        return Candidate(
             0, _r(min(max(score, 0.0), 1.0)), kind.value, self.split.value, self.category.value, self.rec.id,
             self.rec.file_name, g.id if g is not None else None,
             names[g.class_id] if g is not None else names[d.category_id - 1],  # type: ignore[union-attr]
@@ -219,7 +196,7 @@ class _Image:
             suggested_class=names[d.category_id - 1] if suggest_class and d is not None else None,
             suggested_bbox=[_r(v) for v in result_box_xywh(d)] if suggest_geometry and d is not None else None,
             suggested_segmentation=msgspec.to_builtins(seg) if seg is not None else None,
-        ))  # fmt: skip
+        )  # fmt: skip
 
 
 def _image(split: Split, c: Category, rec: ImageRecord, dets: Sequence[Result]) -> _Image:
@@ -240,10 +217,10 @@ def _image(split: Split, c: Category, rec: ImageRecord, dets: Sequence[Result]) 
     )
 
 
-def _instance_candidates(im: _Image, recall: float) -> tuple[list[_Found], set[int]]:
+def _instance_candidates(im: _Image, recall: float) -> tuple[list[Candidate], set[int]]:
     """``wrong_class``, ``bad_location`` and ``spurious`` of one image, and the detections they
     rest on (not also a ``missing``)."""
-    out: list[_Found] = []
+    out: list[Candidate] = []
     used: set[int] = set()
     conf = np.array([d.score >= CONFIDENT for d in im.dets], bool)
     cls = np.array([d.category_id - 1 for d in im.dets], int)
@@ -288,7 +265,7 @@ def _instance_candidates(im: _Image, recall: float) -> tuple[list[_Found], set[i
     return out, used
 
 
-def _missing_candidates(im: _Image, used: set[int]) -> list[_Found]:
+def _missing_candidates(im: _Image, used: set[int]) -> list[Candidate]:
     """Confident detections on no instance of their class, one per object (the best of those
     overlapping each other). One lying on an instance of another class counts only where regions
     of two classes coincide by design (a handle's carry and use: grasp types and task regions) and
@@ -297,7 +274,7 @@ def _missing_candidates(im: _Image, used: set[int]) -> list[_Found]:
         (i for i, d in enumerate(im.dets) if d.score >= CONFIDENT and not im.det_tp[i] and i not in used),
         key=lambda i: -im.dets[i].score,
     )
-    out: list[_Found] = []
+    out: list[Candidate] = []
     kept: list[int] = []
     boxes = [list(result_box_xywh(d)) for d in im.dets]
     cls = np.array([g.class_id for g in im.gts], int)
@@ -322,9 +299,11 @@ def _missing_candidates(im: _Image, used: set[int]) -> list[_Found]:
     return out
 
 
-def _structure_candidates(data: SplitData, rec: ImageRecord, categories: Sequence[Category]) -> list[_Found]:
+def _structure_candidates(
+    data: SplitData, rec: ImageRecord, categories: Sequence[Category]
+) -> list[Candidate]:
     """MOMA's own rules, no model: regions on no object, objects with no grasp-type region."""
-    out: list[_Found] = []
+    out: list[Candidate] = []
     by_id = {(c, g.id): g for c in CATEGORIES for g in rec.of(c)}
     objects = [o for o in rec.of(Category.OBJECTS) if o.polygons]
     for f in structure_checks(data, rec):
@@ -339,15 +318,15 @@ def _structure_candidates(data: SplitData, rec: ImageRecord, categories: Sequenc
             kind, score, ev = Kind.OBJECT_WITHOUT_GRASP_TYPES, STRUCTURE_SCORE, Evidence()
         else:
             continue
-        out.append(_Found(Candidate(0, _r(score), kind.value, data.split.value, f.category.value, rec.id, rec.file_name,
-                                    g.id, names[g.class_id], [_r(v) for v in g.bbox_xywh], ev)))  # type: ignore[union-attr]  # fmt: skip
+        out.append(Candidate(0, _r(score), kind.value, data.split.value, f.category.value, rec.id, rec.file_name,
+                                    g.id, names[g.class_id], [_r(v) for v in g.bbox_xywh], ev))  # type: ignore[union-attr]  # fmt: skip
     return out
 
 
 def audit_split(data: SplitData, preds: Predictions, categories: Sequence[Category]) -> list[Candidate]:
     """The candidates of one split, unranked (rank 0), for the categories with predictions (the
     structural ones for every category asked)."""
-    found: list[_Found] = []
+    found: list[Candidate] = []
     for c in categories:
         entries = preds.get(data.split, c)
         if entries is None:
@@ -363,14 +342,13 @@ def audit_split(data: SplitData, preds: Predictions, categories: Sequence[Catego
             found += inst + _missing_candidates(im, used)
     for rec in data.images:
         found += _structure_candidates(data, rec, categories)
-    return [f.c for f in found]
+    return found
 
 
 def rank(candidates: Sequence[Candidate]) -> list[Candidate]:
     """Candidates by score, highest first (ties in split, category, image, annotation order),
     numbered from 1."""
-    ordered = sorted((_Found(c) for c in candidates), key=lambda f: f.key)
-    return [msgspec.structs.replace(f.c, rank=k) for k, f in enumerate(ordered, 1)]
+    return [msgspec.structs.replace(c, rank=k) for k, c in enumerate(sorted(candidates, key=_order), 1)]
 
 
 def audit(
@@ -386,25 +364,6 @@ def audit(
 def audit_json(doc: AuditDoc) -> bytes:
     """The audit file's bytes (indented JSON, one key order)."""
     return msgspec.json.format(msgspec.json.encode(doc), indent=1) + b"\n"
-
-
-def why(c: Candidate) -> str:
-    """A candidate in words, with its evidence."""
-    e = c.evidence
-    masks = f", mask IoU {e.mask_iou:.2f}" if e.mask_iou is not None else ""
-    if c.kind == Kind.MISSING:
-        return f"a {c.class_name} detection at {e.detection_score:.2f} on no annotated {c.class_name} (IoU {e.iou:.2f})"
-    if c.kind == Kind.WRONG_CLASS:
-        return (f"labelled {c.class_name}; the model sees {c.suggested_class} there at {e.detection_score:.2f} "
-                f"(box IoU {e.iou:.2f}{masks}) and no {c.class_name}")  # fmt: skip
-    if c.kind == Kind.BAD_LOCATION:
-        return f"the model's {c.class_name} at {e.detection_score:.2f} overlaps it only partly (box IoU {e.iou:.2f}{masks})"
-    if c.kind == Kind.SPURIOUS:
-        return (f"nothing the model sees overlaps it (IoU {e.iou:.2f}), while it finds {e.reliability:.0%} of "
-                "the image's other instances")  # fmt: skip
-    if c.kind == Kind.REGION_OUTSIDE_OBJECTS:
-        return f"at most {e.inside_share:.0%} of it lies inside an annotated object"
-    return "an object with no grasp-type region on it"
 
 
 def read_audit_file(path: Path) -> AuditDoc:

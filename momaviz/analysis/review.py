@@ -21,6 +21,7 @@ from ..data.geometry import mask_to_polygons
 from ..data.taxonomy import CLASSES, Category, Split, parse_split
 from ..data.validate import validate_split
 from ..errors import DatasetError, UsageError
+from ..importers.common import box_and_area
 from ..io import sha256_file
 from ..predictions.detections import rle_for_pycocotools
 from .audit import AuditDoc, Candidate, Kind
@@ -79,15 +80,9 @@ def _polygons(rle: dict) -> list[list[float]]:
     return [[round(float(v), 2) for v in p.reshape(-1)] for p in mask_to_polygons(m)]
 
 
-def _box_area(seg: list[list[float]], h: int, w: int) -> tuple[list[float], float]:
-    rle = mask_utils.merge(mask_utils.frPyObjects(seg, h, w))
-    return [round(float(v), 2) for v in mask_utils.toBbox(rle)], round(float(mask_utils.area(rle)), 2)
-
-
 def _apply(doc: dict, cands: Sequence[Candidate], category: Category) -> list[dict[str, object]]:
     """The accepted candidates of one annotation file applied to it (a COCO dict, in place)."""
     anns = {a["id"]: a for a in doc["annotations"]}
-    ims = {im["id"]: im for im in doc["images"]}
     names = CLASSES[category]
     changes: list[dict[str, object]] = []
     next_id = max(anns, default=0) + 1
@@ -102,11 +97,10 @@ def _apply(doc: dict, cands: Sequence[Candidate], category: Category) -> list[di
         if c.kind in (Kind.MISSING, Kind.BAD_LOCATION):
             if c.suggested_segmentation is None:
                 raise UsageError(f"{where}: the audit suggests no geometry (predictions without masks)")
-            im = ims[c.image_id]
             seg = _polygons(c.suggested_segmentation)
             if not seg:
                 raise UsageError(f"{where}: the suggested mask is empty")
-            box, area = _box_area(seg, im["height"], im["width"])
+            box, area = box_and_area(seg)
             if c.kind == Kind.MISSING:
                 a = {"id": next_id, "image_id": c.image_id, "category_id": names.index(c.class_name) + 1,
                      "segmentation": seg, "bbox": box, "area": area, "iscrowd": 0}  # fmt: skip

@@ -29,6 +29,7 @@ import numpy as np
 from pycocotools import mask as mask_utils
 
 from ..errors import UsageError
+from ..importers.common import box_and_area
 from ..io import read_json
 from .dataset import available_splits
 from .edits import edited_copy
@@ -65,14 +66,7 @@ class PlantDoc(msgspec.Struct):
 
 
 def _box(seg: list[list[float]]) -> list[float]:
-    xy = np.concatenate([np.asarray(p, np.float64).reshape(-1, 2) for p in seg])
-    x0, y0 = xy.min(0)
-    x1, y1 = xy.max(0)
-    return [round(float(v), 2) for v in (x0, y0, x1 - x0, y1 - y0)]
-
-
-def _area(seg: list[list[float]], h: int, w: int) -> float:
-    return round(float(mask_utils.area(mask_utils.merge(mask_utils.frPyObjects(seg, h, w)))), 2)
+    return box_and_area(seg)[0]
 
 
 def _moved(seg: list[list[float]], dx: float, dy: float, w: int, h: int) -> list[list[float]]:
@@ -171,13 +165,13 @@ def _plant_file(doc: dict, split: Split, c: Category, rate: float, rng: np.rando
         out.append(Planted("wrong_class", split.value, c.value, a["image_id"], a["id"], names[a["category_id"] - 1],
                            a["bbox"], names[old - 1], a["bbox"]))  # fmt: skip
     for a in moved:
-        im = ims[a["image_id"]]
         others = [b["bbox"] for b in doc["annotations"] if b["image_id"] == a["image_id"] and b is not a]
-        seg = _shift(a, im, others, rng)
+        seg = _shift(a, ims[a["image_id"]], others, rng)
         if seg is None:
             continue
         before = a["bbox"]
-        a["segmentation"], a["bbox"], a["area"] = seg, _box(seg), _area(seg, im["height"], im["width"])
+        a["segmentation"] = seg
+        a["bbox"], a["area"] = box_and_area(seg)
         by_img[a["image_id"]].append(a["bbox"])
         out.append(Planted("bad_location", split.value, c.value, a["image_id"], a["id"], names[a["category_id"] - 1],
                            a["bbox"], names[a["category_id"] - 1], before))  # fmt: skip
@@ -191,8 +185,9 @@ def _plant_file(doc: dict, split: Split, c: Category, rate: float, rng: np.rando
         if seg is None:
             continue
         cls = int(rng.integers(1, len(names) + 1))
-        a = {"id": next_id, "image_id": iid, "category_id": cls, "segmentation": seg, "bbox": _box(seg),
-             "area": _area(seg, im["height"], im["width"]), "iscrowd": 0}  # fmt: skip
+        box, area = box_and_area(seg)
+        a = {"id": next_id, "image_id": iid, "category_id": cls, "segmentation": seg, "bbox": box, "area": area,
+             "iscrowd": 0}  # fmt: skip
         next_id += 1
         doc["annotations"].append(a)
         by_img.setdefault(iid, []).append(a["bbox"])

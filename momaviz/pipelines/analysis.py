@@ -11,14 +11,14 @@ from ..errors import UsageError
 from ..io import all_or_none, write_files_atomic
 from ..models.config import resolve_device
 from ..predictions.detections import CategoryIds, MatchBy
-from ..predictions.store import GroundTruthHeads, load_predictions
+from ..predictions.store import GroundTruthHeads
 from ..progress import Stage, silent
 from ..record.destination import Destination
 from ..report import analysis_markdown
 from ..scoring.matching import match_splits
 from ..scoring.protocol import ANALYSIS_PREDICT_THRESHOLD, Protocol
-from .common import check_limit, checkpoint_paths, default_name, one_source, predictions_folder, read_rules
-from .predict import ModelSource, predict
+from .common import check_limit, checkpoint_paths, default_name, one_source
+from .predict import job_predictions
 
 
 @dataclass
@@ -78,14 +78,7 @@ def run_analysis(job: AnalysisJob, stage: Stage = silent) -> AnalysisOutcome:
     heads = GroundTruthHeads(root)
     for s in job.splits:  # eval's rules: a file eval refuses is not analysed either
         heads.validate(s)
-    if job.checkpoint:
-        models = ModelSource(job.checkpoint, None, job.min_size, job.max_size, job.device).load()
-        preds, _ = predict(heads.splits_data(job.splits), models, ANALYSIS_PREDICT_THRESHOLD, stage=stage)
-    else:
-        rules = read_rules(job.match_by, job.category_ids, job.class_names)
-        preds = load_predictions(
-            root, predictions_folder(job.predictions), job.splits, CATEGORIES, rules, heads
-        )
+    preds = job_predictions(job, heads, CATEGORIES, ANALYSIS_PREDICT_THRESHOLD, stage=stage)
     from ..analysis.analyze import analyze
 
     bar = stage("analyze", len(job.splits) * 3)

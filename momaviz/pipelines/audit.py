@@ -6,21 +6,19 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..analysis.audit import AuditDoc, AuditSource, audit, audit_json
+from ..analysis.audit import ANY_SCORE, AuditDoc, AuditSource, audit, audit_json
 from ..data.dataset import MANIFEST
 from ..data.taxonomy import CATEGORIES, EVAL_SPLITS, Category, Split
 from ..errors import PredictionsError
 from ..io import all_or_none, sha256_file, write_files_atomic
 from ..models.config import resolve_device
 from ..predictions.detections import CategoryIds, MatchBy
-from ..predictions.store import GroundTruthHeads, Predictions, load_predictions
+from ..predictions.store import GroundTruthHeads, Predictions
 from ..progress import Stage, silent
 from ..record.destination import Destination
 from ..report.text import audit_markdown
-from .common import check_limit, checkpoint_paths, default_name, one_source, predictions_folder, read_rules
-from .predict import ModelSource, predict
-
-AUDIT_PREDICT_THRESHOLD = 0.05  # the audit looks at weak detections too: "the model saw something here"
+from .common import check_limit, checkpoint_paths, default_name, one_source
+from .predict import job_predictions
 
 
 @dataclass
@@ -70,20 +68,14 @@ def _source(job: AuditJob, preds: Predictions) -> AuditSource:
 
 
 def run_audit(job: AuditJob, stage: Stage = silent) -> AuditOutcome:
-    """Validate the ground truth, predict (checkpoints, down to ``AUDIT_PREDICT_THRESHOLD``) or load
+    """Validate the ground truth, predict (checkpoints, down to ``ANY_SCORE``) or load
     the predictions, rank the candidates; writes the audit file and, with ``job.md``, its list."""
     root = Path(job.root)
     heads = GroundTruthHeads(root)
     for s in job.splits:  # eval's rules: a file eval refuses is not audited either
         heads.validate(s)
     datas = heads.splits_data(job.splits)
-    if job.checkpoint:
-        models = ModelSource(job.checkpoint, None, job.min_size, job.max_size, job.device).load()
-        preds, _ = predict(datas, models, AUDIT_PREDICT_THRESHOLD, stage=stage)
-    else:
-        rules = read_rules(job.match_by, job.category_ids, job.class_names)
-        preds = load_predictions(root, predictions_folder(job.predictions), job.splits, job.categories, rules, heads,
-                                 AUDIT_PREDICT_THRESHOLD)  # fmt: skip
+    preds = job_predictions(job, heads, job.categories, ANY_SCORE, ANY_SCORE, stage)
     bar = stage("audit", len(job.splits))
     cats = tuple(c for c in job.categories if any((s, c) in preds for s in job.splits))
     if not cats:

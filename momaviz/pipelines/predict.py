@@ -5,14 +5,16 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 from ..data.dataset import SplitData, load_split
 from ..data.taxonomy import Category, Split
 from ..models.config import resolve_device
-from ..predictions.store import Predictions, write_predictions
+from ..predictions.detections import CategoryIds, MatchBy
+from ..predictions.store import GroundTruthHeads, Predictions, load_predictions, write_predictions
 from ..progress import Stage, silent
 from ..scoring.results import ModelPart
+from .common import predictions_folder, read_rules
 
 if TYPE_CHECKING:  # predict imports torch: not at import time
     from ..inference.predict import LoadedCheckpoint
@@ -90,3 +92,32 @@ def run_predict(
     models = source.load()
     preds, _ = predict([load_split(root, s) for s in splits], models, score_threshold, workers, stage)
     return preds, write_predictions(output, preds)
+
+
+class SourceJob(Protocol):
+    """A job that predicts with checkpoints or reads a predictions folder (analyze, audit)."""
+
+    root: Path
+    predictions: Path | None
+    checkpoint: tuple[Path, ...]
+    splits: tuple[Split, ...]
+    match_by: MatchBy
+    category_ids: CategoryIds
+    class_names: Path | None
+    device: str
+    min_size: int | None
+    max_size: int | None
+
+
+def job_predictions(
+    job: SourceJob, heads: GroundTruthHeads, categories: tuple[Category, ...], threshold: float,
+    decode_from: float = 0.0, stage: Stage = silent,
+) -> Predictions:  # fmt: skip
+    """``job``'s predictions on its (validated) splits: its checkpoints' down to ``threshold``, or
+    its folder's read as eval reads them (RLE counts decoded from ``decode_from``)."""
+    if job.checkpoint:
+        models = ModelSource(job.checkpoint, None, job.min_size, job.max_size, job.device).load()
+        return predict(heads.splits_data(job.splits), models, threshold, stage=stage)[0]
+    rules = read_rules(job.match_by, job.category_ids, job.class_names)
+    return load_predictions(Path(job.root), predictions_folder(job.predictions), job.splits, categories, rules,
+                            heads, decode_from)  # fmt: skip

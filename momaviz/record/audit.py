@@ -12,11 +12,12 @@ from pathlib import Path
 import rerun.blueprint as rrb
 from pycocotools import mask as mask_utils
 
-from ..analysis.audit import CONFIDENT, AuditDoc, Candidate, Kind, why
+from ..analysis.audit import CONFIDENT, AuditDoc, Candidate, Kind
 from ..data.dataset import ImageRecord, SplitData
 from ..data.taxonomy import CLASSES, Category, Split
 from ..predictions.detections import Result, rle_for_pycocotools
 from ..predictions.store import Predictions
+from ..report.text import why
 from ..scoring.matching import result_box_xywh
 from .frames import Frame, read_image
 from .layout import Drawn, ImageGrid, drawn_from_instance, image_md, make_layer

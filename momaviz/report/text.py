@@ -9,7 +9,7 @@ from typing import Any, Protocol
 
 from msgspec import UNSET
 
-from ..analysis.audit import AuditDoc, why
+from ..analysis.audit import AuditDoc, Candidate, Kind
 from ..analysis.document import AnalysisDoc, SliceKindBlock, read_analysis_file
 from ..analysis.tide import ERROR_TYPES
 from ..data.taxonomy import CATEGORIES, CLASSES, Category, Split
@@ -426,3 +426,22 @@ def audit_markdown(doc: AuditDoc, top: int | None = None) -> str:
     if top is not None and len(doc.candidates) > top:
         lines.append(f"\n... and {len(doc.candidates) - top} more in the audit file.")
     return "\n".join(lines) + "\n"
+
+
+def why(c: Candidate) -> str:
+    """A candidate in words, with its evidence."""
+    e = c.evidence
+    masks = f", mask IoU {e.mask_iou:.2f}" if e.mask_iou is not None else ""
+    if c.kind == Kind.MISSING:
+        return f"a {c.class_name} detection at {e.detection_score:.2f} on no annotated {c.class_name} (IoU {e.iou:.2f})"
+    if c.kind == Kind.WRONG_CLASS:
+        return (f"labelled {c.class_name}; the model sees {c.suggested_class} there at {e.detection_score:.2f} "
+                f"(box IoU {e.iou:.2f}{masks}) and no {c.class_name}")  # fmt: skip
+    if c.kind == Kind.BAD_LOCATION:
+        return f"the model's {c.class_name} at {e.detection_score:.2f} overlaps it only partly (box IoU {e.iou:.2f}{masks})"
+    if c.kind == Kind.SPURIOUS:
+        return (f"nothing the model sees overlaps it (IoU {e.iou:.2f}), while it finds {e.reliability:.0%} of "
+                "the image's other instances")  # fmt: skip
+    if c.kind == Kind.REGION_OUTSIDE_OBJECTS:
+        return f"at most {e.inside_share:.0%} of it lies inside an annotated object"
+    return "an object with no grasp-type region on it"

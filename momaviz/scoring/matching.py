@@ -167,7 +167,8 @@ class SplitMatches:
     matches: dict[tuple[int, Category], ImageMatch]
 
 
-def _gt_rle(img: ImageRecord, g: Instance) -> dict:
+def instance_rle(img: ImageRecord, g: Instance) -> dict:
+    """A ground-truth instance's mask as a pycocotools RLE (its polygons', or its own RLE)."""
     return (
         rle_for_pycocotools(g.rle)
         if g.rle is not None
@@ -194,7 +195,7 @@ def match_one(img: ImageRecord, category: Category, dets: Sequence[Result]) -> I
         mask = match_image(
             *args,
             iou_threshold=MATCH_IOU,
-            gt_rles=[_gt_rle(img, g) for g in gts] if dets else [],
+            gt_rles=[instance_rle(img, g) for g in gts] if dets else [],
             det_rles=[d.segmentation for d in dets],
         )
     return ImageMatch(
