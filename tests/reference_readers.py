@@ -9,7 +9,9 @@ Where the readers are missing the tests skip, except under CI (``CI`` set), wher
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
 import sys
 import tempfile
 import types
@@ -42,7 +44,10 @@ def _on_path() -> None:
         _need("the reference readers")
     if str(REFERENCE) not in sys.path:
         sys.path.append(str(REFERENCE))  # after the venv: numpy, torch, cv2 and Pillow stay the project's
-    os.environ.setdefault("YOLO_CONFIG_DIR", tempfile.mkdtemp(prefix="ultralytics-settings-"))
+    if "YOLO_CONFIG_DIR" not in os.environ:  # one settings folder a process, removed at its exit
+        folder = tempfile.mkdtemp(prefix="ultralytics-settings-")
+        atexit.register(shutil.rmtree, folder, True)
+        os.environ["YOLO_CONFIG_DIR"] = folder
     os.environ.setdefault("YOLO_OFFLINE", "1")
 
 

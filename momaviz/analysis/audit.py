@@ -36,6 +36,7 @@ category, image and annotation order), so the same inputs give the same ranking.
 
 from __future__ import annotations
 
+from collections import Counter, defaultdict
 from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import StrEnum
@@ -65,6 +66,12 @@ LOCATION_IOU = 0.1  # partial box overlap from here to MATCH_IOU: a badly drawn 
 OFF_MASK_IOU = 0.25  # a matched box whose best mask overlaps less than this: a polygon drawn off
 STRUCTURE_SCORE = 0.9  # an object with no grasp-type region: the rule is sure, the fix is not
 TWIN_SCORE = 0.9  # a missing twin region: the model's other-class region there is matched, so less sure
+TWIN_PAIR_IOU = 0.5  # a region of another class overlapping one this much (mask IoU): its twin
+TWIN_USUAL = (
+    0.75  # regions of one class on one object class with a twin of one class this often: twins by design
+)
+TWIN_SUPPORT = 4  # ... among at least this many of them in the split
+TWIN_MARGIN = 0.15  # a twin pair overlapping this much less than the median of its kind: shapes disagree
 
 
 class Kind(StrEnum):
@@ -74,18 +81,27 @@ class Kind(StrEnum):
     SPURIOUS = "spurious"
     REGION_OUTSIDE_OBJECTS = "region_outside_objects"
     OBJECT_WITHOUT_GRASP_TYPES = "object_without_grasp_types"
+    MISSING_TWIN = "missing_twin"
+    TWINS_DISAGREE = "twins_disagree"
 
 
 class Evidence(msgspec.Struct, omit_defaults=True):
     """What made a candidate: the detection's score, its box IoU with the instance (for
-    ``missing`` and ``spurious``: the largest mask IoU, the box's without masks), its mask IoU, the model's share of
-    the image's other instances, the region's largest share inside an object."""
+    ``missing`` and ``spurious``: the largest mask IoU, the box's without masks; for the twin kinds:
+    the mask IoU with the closest region of the twin's class), its mask IoU, the model's share of
+    the image's other instances, the region's largest share inside an object; for the twin kinds,
+    the share of the split's regions of its class on its object class that have a twin of that
+    class, and those twins' median mask IoU, the twin's class and the object class it lies on."""
 
     detection_score: float | None = None
     iou: float | None = None
     mask_iou: float | None = None
     reliability: float | None = None
     inside_share: float | None = None
+    twin_share: float | None = None
+    twin_iou: float | None = None
+    twin_class: str | None = None
+    on_object: str | None = None
 
 
 class Candidate(msgspec.Struct, omit_defaults=True):
@@ -132,7 +148,8 @@ class AuditDoc(msgspec.Struct):
 
 THRESHOLDS = {"confident": CONFIDENT, "any_score": ANY_SCORE, "match_iou": MATCH_IOU,
               "missing_iou": MISSING_IOU, "spurious_iou": SPURIOUS_IOU, "location_iou": LOCATION_IOU,
-              "off_mask_iou": OFF_MASK_IOU}  # fmt: skip
+              "off_mask_iou": OFF_MASK_IOU, "twin_pair_iou": TWIN_PAIR_IOU, "twin_usual": TWIN_USUAL,
+              "twin_support": TWIN_SUPPORT, "twin_margin": TWIN_MARGIN}  # fmt: skip
 
 
 def _order(c: Candidate) -> tuple:
@@ -145,10 +162,10 @@ def _r(v: float) -> float:
 
 
 def _ious(
-    rec: ImageRecord, gts: Sequence[Instance], dets: Sequence[Result], masks: bool
+    gts: Sequence[Instance], dets: Sequence[Result], rles: Sequence[dict] | None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(D, G) float64 box IoUs and mask IoUs (the box's without ``masks``) of every detection
-    against every instance, classes ignored."""
+    """(D, G) float64 box IoUs and mask IoUs of every detection against every instance, classes
+    ignored (``rles``: the instances' masks; without them the mask IoUs are the box's)."""
     if not gts or not dets:
         z = np.zeros((len(dets), len(gts)))
         return z, z
@@ -156,11 +173,9 @@ def _ious(
     gb = [list(g.bbox_xywh) for g in gts]  # type: ignore[arg-type]
     db = [list(result_box_xywh(d)) for d in dets]
     box = np.asarray(mask_utils.iou(db, gb, crowd), np.float64).reshape(len(dets), len(gts))
-    if not masks:
+    if rles is None:
         return box, box
-    m = mask_utils.iou(
-        [rle_for_pycocotools(d.segmentation) for d in dets], [instance_rle(rec, g) for g in gts], crowd
-    )
+    m = mask_utils.iou([rle_for_pycocotools(d.segmentation) for d in dets], list(rles), crowd)
     return box, np.asarray(m, np.float64).reshape(len(dets), len(gts))
 
 
@@ -199,15 +214,30 @@ class _Image:
         )  # fmt: skip
 
 
-def _image(split: Split, c: Category, rec: ImageRecord, dets: Sequence[Result]) -> _Image:
+class _Masks:
+    """Each instance's mask (``instance_rle``), made once per image and category when first asked."""
+
+    def __init__(self) -> None:
+        self._made: dict[tuple[int, Category], list[dict]] = {}
+
+    def of(self, rec: ImageRecord, c: Category) -> list[dict]:
+        """The masks of ``rec.of(c)``, in that order."""
+        key = (rec.id, c)
+        if key not in self._made:
+            self._made[key] = [instance_rle(rec, g) for g in rec.of(c)]
+        return self._made[key]
+
+
+def _image(split: Split, c: Category, rec: ImageRecord, dets: Sequence[Result], made: _Masks) -> _Image:
     every = rec.of(c)
     keep = [k for k, g in enumerate(every) if not g.iscrowd]
     gts = tuple(every[k] for k in keep)
     seen = tuple(d for d in dets if d.score >= ANY_SCORE)
     masks = bool(seen) and all(d.segmentation is not None for d in seen)
-    box, mask = _ious(rec, gts, seen, masks)
+    rles = made.of(rec, c) if masks else None
+    box, mask = _ious(gts, seen, [rles[k] for k in keep] if rles is not None else None)
     conf = [i for i, d in enumerate(seen) if d.score >= CONFIDENT]
-    m = match_one(rec, c, [seen[i] for i in conf])  # as eval matches at the operating point
+    m = match_one(rec, c, [seen[i] for i in conf], rles)  # as eval matches at the operating point
     tp, _, gm = m.outcome("bbox")
     gm_mask = m.outcome("segm")[2] if masks else gm
     det_tp = np.zeros(len(seen), bool)
@@ -323,10 +353,90 @@ def _structure_candidates(
     return out
 
 
+@dataclass(frozen=True)
+class _Region:
+    """A grasp-type or task region as the twin checks see it: the object class it lies on (the
+    object holding the most of its mask, at least half) and, per class of its category, the mask IoU
+    of the closest region of that class on the image (0 where none) and that region's id (-1)."""
+
+    rec: ImageRecord
+    inst: Instance
+    on: int
+    closest: np.ndarray  # (K,) float64, K = the category's classes
+    partner: np.ndarray  # (K,) int64 annotation ids
+
+
+def _regions(data: SplitData, c: Category, made: _Masks) -> list[_Region]:
+    out: list[_Region] = []
+    n_cls = len(CLASSES[c])
+    for rec in data.images:
+        regs = [(g, m) for g, m in zip(rec.of(c), made.of(rec, c), strict=True) if not g.iscrowd]
+        objs = [(o, m) for o, m in zip(rec.of(Category.OBJECTS), made.of(rec, Category.OBJECTS), strict=True)
+                if not o.iscrowd]  # fmt: skip
+        if not regs or not objs:
+            continue
+        rl = [m for _, m in regs]
+        crowd = [1] * len(objs)  # pycocotools' IoU with a crowd region: |R & O| / |R|, the share inside
+        inside = np.asarray(mask_utils.iou(rl, [m for _, m in objs], crowd)).reshape(len(rl), len(objs))
+        pair = np.asarray(mask_utils.iou(rl, rl, [0] * len(rl))).reshape(len(rl), len(rl))
+        cls = np.array([g.class_id for g, _ in regs])
+        for a, (g, _) in enumerate(regs):
+            o = int(np.argmax(inside[a]))
+            if inside[a, o] < 0.5:
+                continue  # on no object: region_outside_objects says so
+            closest, partner = np.zeros(n_cls), np.full(n_cls, -1, np.int64)
+            for b in np.flatnonzero(cls != g.class_id):
+                if pair[a, b] > closest[cls[b]]:
+                    closest[cls[b]], partner[cls[b]] = pair[a, b], regs[b][0].id
+            out.append(_Region(rec, g, objs[o][0].class_id, closest, partner))
+    return out
+
+
+def _twin_candidates(data: SplitData, c: Category, made: _Masks) -> list[Candidate]:
+    """Twins by design (regions of class A on objects of class O that have a region of class B
+    over them, mask IoU >= ``TWIN_PAIR_IOU``, at least ``TWIN_USUAL`` of the time, among at least
+    ``TWIN_SUPPORT``): one without its twin (``missing_twin``, score: that share), and a pair
+    overlapping ``TWIN_MARGIN`` less than the median of its kind (``twins_disagree``, once a pair)."""
+    regions = _regions(data, c, made)
+    count = Counter((r.on, r.inst.class_id) for r in regions)
+    ious: dict[tuple[int, int, int], list[float]] = defaultdict(list)
+    for r in regions:
+        for b in np.flatnonzero(r.closest >= TWIN_PAIR_IOU):
+            ious[(r.on, r.inst.class_id, int(b))].append(float(r.closest[b]))
+    usual: dict[tuple[int, int], list[tuple[int, float, float]]] = defaultdict(list)
+    for (o, a, b), v in sorted(ious.items()):
+        if count[(o, a)] >= TWIN_SUPPORT and len(v) / count[(o, a)] >= TWIN_USUAL:
+            usual[(o, a)].append((b, len(v) / count[(o, a)], float(np.median(v))))
+    names, objects = CLASSES[c], CLASSES[Category.OBJECTS]
+    out: list[Candidate] = []
+    flagged: set[frozenset[int]] = set()
+    for r in regions:
+        g = r.inst
+        for b, share, med in usual[(r.on, g.class_id)]:
+            x = float(r.closest[b])
+            ev = Evidence(iou=_r(x), twin_share=_r(share), twin_iou=_r(med), twin_class=names[b],
+                          on_object=objects[r.on])  # fmt: skip
+            if x < TWIN_PAIR_IOU:
+                kind, score, suggest = Kind.MISSING_TWIN, share, names[b]
+            elif x < med - TWIN_MARGIN and frozenset((g.id, int(r.partner[b]))) not in flagged:
+                flagged.add(frozenset((g.id, int(r.partner[b]))))
+                kind, score, suggest = (
+                    Kind.TWINS_DISAGREE,
+                    share * min(1.0, (med - x) / (med - TWIN_PAIR_IOU)),
+                    None,
+                )
+            else:
+                continue
+            out.append(Candidate(0, _r(score), kind.value, data.split.value, c.value, r.rec.id, r.rec.file_name, g.id,
+                                 names[g.class_id], [_r(v) for v in g.bbox_xywh], ev, suggested_class=suggest))  # type: ignore[union-attr]  # fmt: skip
+    return out
+
+
 def audit_split(data: SplitData, preds: Predictions, categories: Sequence[Category]) -> list[Candidate]:
     """The candidates of one split, unranked (rank 0), for the categories with predictions (the
     structural ones for every category asked)."""
     found: list[Candidate] = []
+    made = _Masks()
     for c in categories:
         entries = preds.get(data.split, c)
         if entries is None:
@@ -334,7 +444,7 @@ def audit_split(data: SplitData, preds: Predictions, categories: Sequence[Catego
         by_img: dict[int, list[Result]] = {}
         for e in entries:
             by_img.setdefault(int(e.image_id), []).append(e)
-        images = [_image(data.split, c, rec, by_img.get(rec.id, [])) for rec in data.images]
+        images = [_image(data.split, c, rec, by_img.get(rec.id, []), made) for rec in data.images]
         n = sum(len(im.gts) for im in images)
         recall = sum(int(im.gt_matched.sum()) for im in images) / n if n else 0.0
         for im in images:
@@ -342,6 +452,9 @@ def audit_split(data: SplitData, preds: Predictions, categories: Sequence[Catego
             found += inst + _missing_candidates(im, used)
     for rec in data.images:
         found += _structure_candidates(data, rec, categories)
+    for c in (Category.GRASP_TYPES, Category.TASK_REGIONS):
+        if c in categories:
+            found += _twin_candidates(data, c, made)
     return found
 
 

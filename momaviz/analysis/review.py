@@ -1,7 +1,8 @@
 """The review loop (``momaviz audit apply``): the audit candidates a reviewer accepts, applied to a
 corrected copy of the dataset, never in place. ``missing`` adds the detection's mask as a polygon
 annotation, ``wrong_class`` relabels, ``bad_location`` takes the suggested geometry, ``spurious``
-removes; the model-free kinds have no automatic fix (refused: they are fixed by hand). The copy's
+removes, ``missing_twin`` adds the region again as its twin's class; the other model-free kinds
+have no automatic fix (refused: they are fixed by hand). The copy's
 ``dataset.json`` records every change (rank, kind, where, the annotation id before and after) and
 the copy is validated by ``eval``'s rules before it is renamed into place.
 """
@@ -26,7 +27,7 @@ from ..io import sha256_file
 from ..predictions.detections import rle_for_pycocotools
 from .audit import AuditDoc, Candidate, Kind
 
-FIXABLE = (Kind.MISSING, Kind.WRONG_CLASS, Kind.BAD_LOCATION, Kind.SPURIOUS)
+FIXABLE = (Kind.MISSING, Kind.WRONG_CLASS, Kind.BAD_LOCATION, Kind.SPURIOUS, Kind.MISSING_TWIN)
 _YES, _NO = {"1", "y", "yes", "true", "x", "accept"}, {"0", "n", "no", "false", "", "reject"}
 
 
@@ -108,6 +109,10 @@ def _apply(doc: dict, cands: Sequence[Candidate], category: Category) -> list[di
                 after, next_id = next_id, next_id + 1
             else:
                 a.update(segmentation=seg, bbox=box, area=area)  # type: ignore[union-attr]
+        elif c.kind == Kind.MISSING_TWIN:  # the region again, as its twin's class
+            twin = dict(a, id=next_id, category_id=names.index(c.suggested_class or c.class_name) + 1)  # type: ignore[arg-type]
+            doc["annotations"].append(twin)
+            after, next_id = next_id, next_id + 1
         elif c.kind == Kind.WRONG_CLASS:
             a["category_id"] = names.index(c.suggested_class or c.class_name) + 1  # type: ignore[index]
         elif c.kind == Kind.SPURIOUS:

@@ -19,7 +19,7 @@ from .dataset import (
     available_splits,
     load_split,
     read_split_bytes,
-    share_inside,
+    shares_inside,
 )
 from .findings import Finding, FindingKind, Severity
 from .split_stats import SplitStatistics, split_statistics
@@ -117,10 +117,8 @@ def structure_checks(data: SplitData, rec: ImageRecord) -> list[Finding]:
     has_part = [False] * len(objects)
     for c in (Category.GRASP_TYPES, Category.TASK_REGIONS):
         rel = str(annotation_path(data.root, split, c).relative_to(data.root))
-        for inst in rec.of(c):
-            if not inst.polygons or inst.area == 0:
-                continue
-            shares = share_inside(inst, objects) if objects else []
+        regions = [g for g in rec.of(c) if g.polygons and g.area != 0]
+        for inst, shares in zip(regions, shares_inside(regions, objects), strict=True):
             if not shares or max(shares) < INSIDE_SHARE:
                 out.append(Finding(FindingKind.REGION_OUTSIDE_OBJECTS, split, rel,
                                    f"annotation {inst.id} on {rec.file_name}: {c.value} region lies outside every object",

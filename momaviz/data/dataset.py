@@ -296,14 +296,37 @@ def _instance_from_coco(a: dict) -> Instance:
 def share_inside(region: Instance, objects: Sequence[Instance]) -> list[float]:
     """For each object, the share of ``region``'s polygon pixels that lie inside its polygons
     (rasterised on the region's box); zeros for a region without pixels."""
-    x, y, w, h = region.bbox_xywh  # type: ignore[misc]
-    x0, y0 = int(np.floor(x)), int(np.floor(y))
-    W, H = int(np.ceil(x + w)) - x0 + 1, int(np.ceil(y + h)) - y0 + 1
-    rm = rasterize(region.polygons, H, W, offset=(x0, y0))
-    total = int(rm.sum())
-    if total == 0:
-        return [0.0] * len(objects)
-    return [float((rm & rasterize(o.polygons, H, W, offset=(x0, y0))).sum()) / total for o in objects]
+    return shares_inside([region], objects)[0]
+
+
+def shares_inside(regions: Sequence[Instance], objects: Sequence[Instance]) -> list[list[float]]:
+    """``share_inside`` of each region (one list per region, one share per object), the objects'
+    extents found once: an object drawn wholly off a region's box holds none of it and is not drawn."""
+    extents = [_drawn_extent(o.polygons) for o in objects]
+    out = []
+    for region in regions:
+        x, y, w, h = region.bbox_xywh  # type: ignore[misc]
+        x0, y0 = int(np.floor(x)), int(np.floor(y))
+        W, H = int(np.ceil(x + w)) - x0 + 1, int(np.ceil(y + h)) - y0 + 1
+        rm = rasterize(region.polygons, H, W, offset=(x0, y0))
+        total = int(np.count_nonzero(rm))
+        row = [0.0] * len(objects)
+        for k, (o, (lx, ly, hx, hy)) in enumerate(zip(objects, extents, strict=True)):
+            if total and hx >= x0 and hy >= y0 and lx < x0 + W and ly < y0 + H:
+                row[k] = int(np.count_nonzero(rm & rasterize(o.polygons, H, W, offset=(x0, y0)))) / total
+        out.append(row)
+    return out
+
+
+def _drawn_extent(polys: Sequence[np.ndarray]) -> tuple[float, float, float, float]:
+    """The pixels ``rasterize`` can fill for ``polys``: lowest x, y and highest x, y of their rounded
+    points (an empty extent where there is nothing to fill)."""
+    pts = [p for p in polys if len(p) >= 3]
+    if not pts:
+        return (np.inf, np.inf, -np.inf, -np.inf)
+    r = np.round(np.concatenate(pts))
+    (lx, ly), (hx, hy) = r.min(axis=0), r.max(axis=0)
+    return float(lx), float(ly), float(hx), float(hy)
 
 
 def parent_objects(data: SplitData, category: Category) -> dict[int, int | None]:
@@ -312,8 +335,10 @@ def parent_objects(data: SplitData, category: Category) -> dict[int, int | None]
     out: dict[int, int | None] = {}
     for rec in data.images:
         objs = [o for o in rec.of(Category.OBJECTS) if o.polygons and not o.iscrowd]
-        for inst in rec.of(category):
-            shares = share_inside(inst, objs) if objs and inst.polygons else []
+        insts = rec.of(category)
+        rows = iter(shares_inside([g for g in insts if g.polygons], objs))
+        for inst in insts:
+            shares = next(rows) if inst.polygons else []
             best = max(range(len(shares)), key=shares.__getitem__, default=None)
             out[inst.id] = objs[best].class_id if best is not None and shares[best] >= 0.5 else None
     return out

@@ -52,7 +52,8 @@ def audit_blueprint() -> rrb.Blueprint:
 
 def _label(c: Candidate) -> str:
     """Short enough to stay on a line or two: rank, kind, class (and the suggested one)."""
-    what = f"{c.class_name}>{c.suggested_class}" if c.suggested_class else c.class_name
+    join = "+" if c.kind == Kind.MISSING_TWIN else ">"  # a twin to add, or the class to take
+    what = f"{c.class_name}{join}{c.suggested_class}" if c.suggested_class else c.class_name
     return f"#{c.rank} {c.kind}: {what}"
 
 

@@ -419,7 +419,9 @@ def audit_markdown(doc: AuditDoc, top: int | None = None) -> str:
              "| rank | score | kind | split | category | image | annotation | class | suggested | why |",
              "|---:|---:|---|---|---|---|---:|---|---|---|"]  # fmt: skip
     for c in doc.candidates[:top]:
-        fix = c.suggested_class or ("the model's geometry" if c.suggested_segmentation is not None else "")
+        fix = (f"add a {c.suggested_class} twin" if c.kind == Kind.MISSING_TWIN else c.suggested_class) or (
+            "the model's geometry" if c.suggested_segmentation is not None else ""
+        )
         ann = "" if c.annotation_id is None else str(c.annotation_id)
         lines.append(f"| {c.rank} | {c.score:.3f} | {c.kind} | {c.split} | {c.category} | {c.file_name} | {ann} | "
                      f"{c.class_name} | {fix} | {why(c)} |")  # fmt: skip
@@ -444,4 +446,10 @@ def why(c: Candidate) -> str:
                 "the image's other instances")  # fmt: skip
     if c.kind == Kind.REGION_OUTSIDE_OBJECTS:
         return f"at most {e.inside_share:.0%} of it lies inside an annotated object"
+    if c.kind == Kind.MISSING_TWIN:
+        return (f"no {e.twin_class} region over it (IoU {e.iou:.2f}), where {e.twin_share:.0%} of the split's "
+                f"{c.class_name} regions on a {e.on_object} have one")  # fmt: skip
+    if c.kind == Kind.TWINS_DISAGREE:
+        return (f"its {e.twin_class} twin overlaps it at IoU {e.iou:.2f}, where the split's {c.class_name} and "
+                f"{e.twin_class} regions on a {e.on_object} overlap at {e.twin_iou:.2f} (median)")  # fmt: skip
     return "an object with no grasp-type region on it"

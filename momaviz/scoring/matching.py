@@ -176,9 +176,12 @@ def instance_rle(img: ImageRecord, g: Instance) -> dict:
     )
 
 
-def match_one(img: ImageRecord, category: Category, dets: Sequence[Result]) -> ImageMatch:
+def match_one(
+    img: ImageRecord, category: Category, dets: Sequence[Result], gt_rles: Sequence[dict] | None = None
+) -> ImageMatch:
     """Greedy COCO matching of ``dets`` against ``img``'s ground truth of ``category``, under box IoU
-    and, when every detection has a mask, under mask IoU."""
+    and, when every detection has a mask, under mask IoU (``gt_rles``: the instances' masks as
+    ``instance_rle`` gives them, in ``img.of(category)`` order, when the caller has them already)."""
     gts = img.of(category)
     boxes = np.array([result_box_xywh(d) for d in dets], np.float64).reshape(-1, 4)
     args = (
@@ -192,10 +195,13 @@ def match_one(img: ImageRecord, category: Category, dets: Sequence[Result]) -> I
     box = match_image(*args, iou_threshold=MATCH_IOU)
     mask = None
     if all(d.segmentation is not None for d in dets):
+        rles = (
+            [] if not dets else list(gt_rles) if gt_rles is not None else [instance_rle(img, g) for g in gts]
+        )
         mask = match_image(
             *args,
             iou_threshold=MATCH_IOU,
-            gt_rles=[instance_rle(img, g) for g in gts] if dets else [],
+            gt_rles=rles,
             det_rles=[d.segmentation for d in dets],
         )
     return ImageMatch(

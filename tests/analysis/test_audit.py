@@ -259,3 +259,78 @@ def test_the_recording_opens_on_rank_1_one_frame_per_candidate(tiny_root, plante
     top = doc.candidates[0]
     assert first.startswith(f"**#1 of {len(doc.candidates)}**: {top.kind}") and top.file_name in first
     assert "**#2 of" in texts[max(texts) - 1]
+
+
+def _twins(root):
+    """The tiny set's Val-S1 task-region file, and the (image, kept, other) annotation ids of every
+    twin pair (different classes, mask IoU >= 0.9), the closest pairs first."""
+    from momaviz.data.dataset import annotation_path
+    from momaviz.data.twins import twin_pairs
+
+    path = annotation_path(root, S, Category.TASK_REGIONS)
+    data = load_split(root, S)
+    pairs = [(rec.id, rec.of(Category.TASK_REGIONS)[i].id, rec.of(Category.TASK_REGIONS)[j].id)
+             for rec in data.images for i, j in twin_pairs(rec, Category.TASK_REGIONS)]  # fmt: skip
+    assert pairs
+    return path, pairs
+
+
+def _twin_audit(root):
+    preds = Predictions({(S, Category.TASK_REGIONS): []})
+    res = audit([load_split(root, S)], preds, (Category.TASK_REGIONS,), AuditSource(str(root), None, "none"))
+    return [c for c in res.candidates if c.kind in (Kind.MISSING_TWIN, Kind.TWINS_DISAGREE)]
+
+
+def test_a_clean_set_raises_no_twin_candidate(tiny_root):
+    assert _twin_audit(tiny_root) == []
+
+
+def test_a_removed_twin_is_found_without_a_model_and_apply_adds_it_back(tiny_copy, tmp_path):
+    path, pairs = _twins(tiny_copy)
+    image, kept, gone = pairs[0]
+    doc = json.loads(path.read_text())
+    removed = next(a for a in doc["annotations"] if a["id"] == gone)
+    doc["annotations"] = [a for a in doc["annotations"] if a["id"] != gone]
+    path.write_text(json.dumps(doc))
+    names = CLASSES[Category.TASK_REGIONS]
+    found = _twin_audit(tiny_copy)
+    assert [(c.kind, c.image_id, c.annotation_id) for c in found] == [("missing_twin", image, kept)]
+    c = found[0]
+    assert c.suggested_class == names[removed["category_id"] - 1]
+    assert c.evidence.iou < 0.5 and 0.75 <= c.evidence.twin_share < 1 and c.evidence.twin_iou >= 0.9
+    # through the CLI: the file, the list's words, and apply adds the region back as the twin's class
+    a, pred = tmp_path / "a.json", tmp_path / "pred"
+    write_oracle_predictions(pred, {S: load_split(tiny_copy, S)}, **PERFECT)
+    code, _, err = run_cli("audit", tiny_copy, "--predictions", pred, "--split", "val-s1",
+                           "--category", "task_regions", "-o", a, "--md", tmp_path / "a.md")  # fmt: skip
+    assert code == 0, err
+    twin = next(x for x in read_audit_file(a).candidates if x.kind == "missing_twin")
+    assert f"no {twin.suggested_class} region over it" in (tmp_path / "a.md").read_text()
+    fixed = tmp_path / "fixed"
+    code, _, err = run_cli("audit", "apply", tiny_copy, a, "--accept", str(twin.rank), "-o", fixed)
+    assert code == 0, err
+    back = json.loads((fixed / path.relative_to(tiny_copy)).read_text())["annotations"]
+    kept_ann = next(x for x in back if x["id"] == kept)
+    added = [x for x in back if x["image_id"] == image and x["segmentation"] == kept_ann["segmentation"]
+             and x["id"] != kept]  # fmt: skip
+    assert len(added) == 1 and added[0]["category_id"] == removed["category_id"]
+    assert run_cli("check", fixed, "--split", "val-s1", "--no-images")[0] == 0
+    assert _twin_audit(fixed) == []
+
+
+def test_twins_whose_shapes_disagree_are_found_once_a_pair(tiny_copy):
+    import numpy as np
+
+    path, pairs = _twins(tiny_copy)
+    image, kept, moved = pairs[0]
+    doc = json.loads(path.read_text())
+    a = next(a for a in doc["annotations"] if a["id"] == moved)
+    pts = np.asarray(a["segmentation"][0], float).reshape(-1, 2)
+    c0 = pts.mean(axis=0)
+    a["segmentation"] = [((pts - c0) * 0.8 + c0).round(2).reshape(-1).tolist()]  # 64% of its area, inside
+    path.write_text(json.dumps(doc))
+    found = _twin_audit(tiny_copy)
+    assert [(c.kind, c.image_id) for c in found] == [("twins_disagree", image)]
+    c = found[0]
+    assert c.annotation_id in (kept, moved) and c.suggested_class is None
+    assert 0.5 <= c.evidence.iou < c.evidence.twin_iou - 0.15 and 0 < c.score <= 1
