@@ -15,7 +15,8 @@ candidate finds a removed instance when its box overlaps the removed one's at Io
 ``--images N`` audits the first N images only. ``--against TREE`` also times the audit alone, in
 fresh processes, with the package of another checkout (``git worktree add TREE REV``) and with this
 one, interleaved, ``--pairs`` times on the same files and predictions: the seconds of each, their
-median ratio, and whether the two audit files are the same bytes.
+median ratio, and whether the two give the same candidates of the kinds both have (the model's
+four and the two structural ones: kind, image, annotation, score, box, in rank order).
 
 usage: python scripts/bench_audit.py [--scale 10] [--preset mini] [--rate 0.05] [--seed 0]
        [--work DIR] [--images N] [--against TREE --pairs 3]
@@ -38,7 +39,7 @@ from pathlib import Path
 import msgspec
 from pycocotools import mask as mask_utils
 
-from momaviz.analysis.audit import AuditSource, audit, audit_json
+from momaviz.analysis.audit import AuditSource, audit
 from momaviz.data.dataset import load_split
 from momaviz.data.plant import plant_errors
 from momaviz.data.taxonomy import CATEGORIES, CLASSES, Category, Split
@@ -133,7 +134,9 @@ def _time_only(a: argparse.Namespace) -> None:
     t0 = time.perf_counter()
     res = audit([data], preds, CATEGORIES, AuditSource(str(a.work / "planted"), None, "noisy oracle"))
     secs = time.perf_counter() - t0
-    print(f"{secs:.3f} {hashlib.sha256(audit_json(res)).hexdigest()}")
+    common = [(c.kind, c.category, c.image_id, c.annotation_id, c.score, c.bbox) for c in res.candidates
+              if c.kind in KINDS or c.kind in ("region_outside_objects", "object_without_grasp_types")]  # fmt: skip
+    print(f"{secs:.3f} {hashlib.sha256(repr(common).encode()).hexdigest()}")
 
 
 def _against(a: argparse.Namespace, here: Path) -> None:
@@ -152,7 +155,7 @@ def _against(a: argparse.Namespace, here: Path) -> None:
     ratios = [b / n for b, n in zip(secs["before"], secs["now"], strict=True)]
     print(f"audit alone, {a.pairs} pairs: before ({a.against}) {statistics.median(secs['before']):.1f} s, "
           f"now {statistics.median(secs['now']):.1f} s (medians), before/now x{statistics.median(ratios):.2f} "
-          f"({', '.join(f'{r:.2f}' for r in ratios)}); same audit file: {shas['before'] == shas['now'] and len(shas['now']) == 1}")  # fmt: skip
+          f"({', '.join(f'{r:.2f}' for r in ratios)}); same candidates: {shas['before'] == shas['now'] and len(shas['now']) == 1}")  # fmt: skip
 
 
 def main() -> None:

@@ -43,9 +43,13 @@ class DetectJob:
 
 
 def run_detect(job: DetectJob, stage: Stage = silent) -> int:
-    """Detect on every frame and record it; returns the frames recorded."""
-    from ..inference.detect import detect
-    from ..record.detect import record_detections
+    """Detect on every frame and record it; returns the frames recorded. Photos (no video, at most
+    ``record.detect.RANK_MAX``) are recorded by their detections, most first (the viewer opens on
+    the one with the most); a video's frames in their order."""
+    from ..inference.detect import VIDEO_SUFFIXES, detect, list_sources
+    from ..record.detect import RANK_MAX, record_detections
 
+    files = list_sources(job.sources)
+    photos = all(f.suffix.lower() not in VIDEO_SUFFIXES for f in files) and len(files) <= RANK_MAX
     frames = detect(job.sources, job.checkpoint, job.score, job.device, job.every, job.min_size, job.max_size)
-    return record_detections(job.output, frames, job.key, stage("detect", 0).update)
+    return record_detections(job.output, frames, job.key, stage("detect", 0).update, ranked=photos)

@@ -148,7 +148,7 @@ class _InstanceTrainer:
         from ..training.watch import watch_set
 
         ws = watch_set(root, watch_images, model.categories)
-        bp = training_blueprint(model.categories, len(ws.images))
+        bp = training_blueprint(model.categories, [(i.width, i.height) for i in ws.images])
         return bp, lambda rec: _Watcher(TrainingRecording(rec, ws), ws, model, watch_every)
 
     def outcome(self, job: TrainJob, meta: TrainingMeta) -> TrainOutcome:
@@ -183,7 +183,7 @@ class _FcnTrainer:
 
         ws = watch_set(root, watch_images, (model.category,))
         gt = fcn_ground_truth(ws, model.category)
-        bp = fcn_training_blueprint(model.category, len(ws.images), lr)
+        bp = fcn_training_blueprint(model.category, [(i.width, i.height) for i in ws.images], lr)
         return bp, lambda rec: _FcnWatcher(
             FcnTrainingRecording(rec, ws, model.category, gt), ws, model, watch_every, gt
         )

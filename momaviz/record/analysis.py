@@ -13,16 +13,19 @@ from ..analysis.document import AnalysisDoc, MenuObject
 from ..data.dataset import ImageRecord
 from ..data.taxonomy import CLASSES, Category, Split
 from ..predictions.detections import Result
-from ..scoring.matching import ImageMatch, SplitMatches
+from ..scoring.matching import ImageMatch, SplitMatches, image_errors
 from .evaluation import EVAL_CODES, drawn_ground_truth, drawn_predictions
 from .frames import Frame, Frames, log_frames, read_image
-from .layout import Drawn, ImageGrid, image_md, make_layer
+from .layout import Drawn, ImageGrid, image_bounds, image_md, image_view, make_layer
 from .legend import legend_rows, legend_view, log_legend
 from .plots import Grid, log_grid, slices_grid
 from .save import PANELS, Destination, new_recording, save
 from .style import INFO, TABLES, Code, gt_path, layer_contents, log_contexts, pred_path
 
 IMAGE_GRID = ImageGrid(views=2, columns=2, shares=(4, 1))
+
+
+NO_GRASP = "no grasp offered: no grasp region on this object"
 
 
 def menu_label(o: MenuObject) -> str:
@@ -36,7 +39,7 @@ def menu_detail(o: MenuObject) -> str:
     """An object's grasp menu on one line, for its details:
     ``carry: cylindrical, light_tool | handover: hook``."""
     parts = [f"{t}: {', '.join(g.grasp for g in opts)}" for t, opts in o.menu.items() if opts]
-    return " | ".join(parts) if parts else "no menu"
+    return " | ".join(parts) if parts else NO_GRASP
 
 
 def numbered(k: int, o: MenuObject) -> str:
@@ -54,6 +57,8 @@ def menus_md(objs: Sequence[MenuObject], codes: Sequence[str] = ()) -> str:
         for t, opts in o.menu.items():
             grasps = ", ".join(g.grasp + " " + format(g.score, ".2f") for g in opts) or "none"
             lines.append(f"  - {t}: {grasps}")
+        if not any(o.menu.values()):
+            lines.append(f"  - {NO_GRASP}")
     return "\n".join(lines) or "no object detected"
 
 
@@ -94,21 +99,29 @@ def menu_drawn(
         fp = d.box_code is Code.FP
         codes[k] = "FP" if fp else "TP" if d.box_code is Code.TP else ""
         label = f"{'FP ' if fp else ''}{numbered(k + 1, objs[k])} {r.score:.2f}"
-        out.append(replace(d, shown=label, detail=f"{d.detail} | {menu_detail(objs[k])}"))
+        out.append(
+            replace(
+                d,
+                shown=label,
+                short=f"{'FP ' if fp else ''}#{k + 1}",
+                detail=f"{d.detail} | {menu_detail(objs[k])}",
+            )
+        )
     return out, codes
 
 
-def analysis_blueprint(slices: Sequence[tuple[Split, Grid]] = ()) -> rrb.Blueprint:
+def analysis_blueprint(
+    slices: Sequence[tuple[Split, Grid]] = (), bounds: rrb.VisualBounds2D | None = None
+) -> rrb.Blueprint:
     """Tabs: the grasp menus (the objects' ground truth coded TP / FN, the detections coded TP / FP
-    and numbered as in the menu list beside them, with the legend), AP by slice (a tab per split),
-    and the report."""
+    and numbered as in the menu list beside them, both framed by ``bounds``, with the legend), AP by
+    slice (a tab per split), and the report."""
     obj = Category.OBJECTS
     return rrb.Blueprint(
         rrb.Tabs(
             rrb.Horizontal(
-                rrb.Spatial2DView(name="objects: ground truth", origin="/", contents=layer_contents(gt_path(obj))),
-                rrb.Spatial2DView(name="objects: detected, numbered as in the menus", origin="/",
-                                  contents=layer_contents(pred_path(obj))),
+                image_view("objects: ground truth", layer_contents(gt_path(obj)), bounds),
+                image_view("objects: detected, numbered as in the menus", layer_contents(pred_path(obj)), bounds),
                 rrb.Vertical(
                     rrb.TextDocumentView(origin=f"/{INFO}", name="menus"), legend_view(legend_rows(EVAL_CODES))
                 ),
@@ -126,6 +139,23 @@ def analysis_blueprint(slices: Sequence[tuple[Split, Grid]] = ()) -> rrb.Bluepri
     )  # fmt: skip
 
 
+def _menu_images(
+    doc: AnalysisDoc, matches: Sequence[SplitMatches], ranked: bool
+) -> list[tuple[SplitMatches, ImageRecord, Sequence[MenuObject]]]:
+    """(split's matches, image, its menus): in the menus' order where it is ``ranked``, else worst
+    first (the objects' FP + FN; ties in the menus' order)."""
+    shown = []
+    for sm in matches:
+        sb = doc.splits.get(sm.split.value)
+        by_id = sm.data.by_id()
+        menus = sb.grasp_menu.menus if sb is not None and sb.grasp_menu is not None else None
+        shown += [(sm, by_id[int(iid)], objs) for iid, objs in (menus or {}).items()]
+    if not ranked:  # (an image without matches: none to count)
+        obj = Category.OBJECTS
+        shown.sort(key=lambda j: -image_errors(j[0], j[1], (obj,)) if (j[1].id, obj) in j[0].matches else 0)
+    return shown
+
+
 def record_analysis(
     out: str | Path | Destination,
     doc: AnalysisDoc,
@@ -140,7 +170,8 @@ def record_analysis(
     with a grasp menu numbered as in the menu list beside; AP by slice; and the report (error
     breakdown, confusion matrices, twins) as a document. Needs ``analyze(keep_menus=N)``. ``tab``:
     the tab the viewer opens on; ``ranked``: the menus' order matters (a chosen slice's images
-    first), so the viewer opens on the first."""
+    first): kept; else the images go worst first (the objects' FP + FN at the operating point, ties
+    in the menus' order). The viewer opens on the first; each panel says its place."""
     root = Path(matches[0].data.root) if matches else Path(".")
     rec = new_recording("analysis", f"{root.resolve()}|{doc.model}")
     n = 0
@@ -151,24 +182,21 @@ def record_analysis(
         if (g := slices_grid(sm.split, doc.splits.get(sm.split.value))) is not None
     ]
 
+    shown = _menu_images(doc, matches, ranked)
+    order = "in the chosen slice's order" if ranked else "by errors (objects' FP + FN), most first"
+
     def items() -> Iterator[Frame]:
-        for sm in matches:
-            sb = doc.splits.get(sm.split.value)
-            menus = sb.grasp_menu.menus if sb is not None and sb.grasp_menu is not None else None
-            if not menus:
-                continue
-            by_id = sm.data.by_id()
-            for iid, objs in menus.items():
-                img = by_id[int(iid)]
-                m = sm.matches.get((img.id, obj))
-                drawn, codes = menu_drawn(objs, m, img)
-                scale = IMAGE_GRID.scale(img.width, img.height)
-                layers = [make_layer(pred_path(obj), obj, img.width, img.height, drawn, scale=scale)]
-                if m is not None:
-                    gt = drawn_ground_truth(img, obj, m)
-                    layers.insert(0, make_layer(gt_path(obj), obj, img.width, img.height, gt, scale=scale))
-                md = "\n### Grasp menus\n" + menus_md(objs, codes)
-                yield Frame(read_image(sm.data, img), image_md(sm.split, img, md), layers)
+        for k, (sm, img, objs) in enumerate(shown):
+            m = sm.matches.get((img.id, obj))
+            drawn, codes = menu_drawn(objs, m, img)
+            scale = IMAGE_GRID.scale(img.width, img.height)
+            layers = [make_layer(pred_path(obj), obj, img.width, img.height, drawn, scale=scale)]
+            if m is not None:
+                gt = drawn_ground_truth(img, obj, m)
+                layers.insert(0, make_layer(gt_path(obj), obj, img.width, img.height, gt, scale=scale))
+            md = "\n### Grasp menus\n" + menus_md(objs, codes)
+            rank = f"**#{k + 1} of {len(shown)}** {order} (back in time: the next)\n\n"
+            yield Frame(read_image(sm.data, img), rank + image_md(sm.split, img, md), layers)
 
     def fill(rec: rr.RecordingStream, frames: Frames) -> None:
         nonlocal n
@@ -177,8 +205,8 @@ def record_analysis(
         rec.log(TABLES, rr.TextDocument(report_md, media_type=rr.MediaType.MARKDOWN), static=True)
         for _, g in grids:
             log_grid(rec, g)
-        total = sum(len(sb.grasp_menu.menus or {}) for sb in doc.splits.values() if sb.grasp_menu is not None)
-        n = log_frames(frames, items(), 0, progress, total if ranked else None)  # a few: painted in line
+        n = log_frames(frames, items(), 0, progress, len(shown))  # a few: painted in line
 
-    save(Destination.of(out), rec, analysis_blueprint(grids), fill, tab)
+    bounds = image_bounds((img.width, img.height) for _, img, _ in shown)
+    save(Destination.of(out), rec, analysis_blueprint(grids, bounds), fill, tab)
     return n

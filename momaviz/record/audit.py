@@ -20,7 +20,7 @@ from ..predictions.store import Predictions
 from ..report.text import why
 from ..scoring.matching import result_box_xywh
 from .frames import Frame, read_image
-from .layout import Drawn, ImageGrid, drawn_from_instance, image_md, make_layer
+from .layout import Drawn, ImageGrid, drawn_from_instance, image_bounds, image_md, image_view, make_layer
 from .legend import legend_rows, legend_view
 from .matched import save_matched
 from .save import PANELS, Destination, new_recording
@@ -31,11 +31,12 @@ AUDIT_GRID = ImageGrid(views=2, columns=2, shares=(4, 1))
 AUDIT_CODES = (Code.SUSPECT, Code.PLAIN)
 
 
-def audit_blueprint() -> rrb.Blueprint:
-    """Tabs: the candidates (annotations | model, the panel and the legend beside) and the list."""
+def audit_blueprint(bounds: rrb.VisualBounds2D | None = None) -> rrb.Blueprint:
+    """Tabs: the candidates (annotations | model, both framed by ``bounds``, the panel and the legend
+    beside) and the list."""
     views = [
-        rrb.Spatial2DView(name="annotations", origin="/", contents=layer_contents(GT)),
-        rrb.Spatial2DView(name="model", origin="/", contents=layer_contents(PRED)),
+        image_view("annotations", layer_contents(GT), bounds),
+        image_view("model", layer_contents(PRED), bounds),
     ]
     cand = rrb.Horizontal(
         rrb.Grid(*views, grid_columns=AUDIT_GRID.columns),
@@ -129,5 +130,8 @@ def record_audit(
               f" (back in time: the next)\n\n{why(c)}.\n\n")  # fmt: skip
         return Frame(read_image(datas[s], img), md + image_md(s, img), layers)
 
-    return save_matched(out, rec, audit_blueprint(), AUDIT_CODES, [], list_md, cands, frame, progress, tab,
-                        opens_on_first=True)  # fmt: skip
+    sizes = (
+        (by_id[Split(c.split)][c.image_id].width, by_id[Split(c.split)][c.image_id].height) for c in cands
+    )
+    return save_matched(out, rec, audit_blueprint(image_bounds(sizes)), AUDIT_CODES, [], list_md, cands, frame,
+                        progress, tab, opens_on_first=True)  # fmt: skip

@@ -18,12 +18,12 @@ from ..scoring.results import ResultsDoc
 from ..training.curves import curves_from_doc
 from .evaluation import EVAL_CODES, drawn_predictions
 from .frames import Frame, read_image
-from .layout import Drawn, ImageGrid, drawn_from_instance, image_md, make_layer
+from .layout import Drawn, ImageGrid, drawn_from_instance, image_bounds, image_md, image_view, make_layer
 from .legend import legend_rows, legend_view
 from .matched import save_matched
 from .plots import MODEL_COLORS, Cell, Grid, ap_text, fill_columns, loss_grid, pr_line, pr_root
 from .save import PANELS, Destination, new_recording
-from .style import INFO, TABLES, Code, gt_path, layer_contents
+from .style import INFO, TABLES, Code, class_name, gt_path, layer_contents
 
 
 def model_root(k: int) -> str:
@@ -41,13 +41,16 @@ def image_grid(models: int) -> ImageGrid:
 
 
 def compare_blueprint(
-    names: Sequence[str], pr: dict[str, list[Grid]], loss: Grid | None = None
+    names: Sequence[str],
+    pr: dict[str, list[Grid]],
+    loss: Grid | None = None,
+    bounds: rrb.VisualBounds2D | None = None,
 ) -> rrb.Blueprint:
-    """Tabs: ground truth and each model per category side by side with the image panel and the
-    legend, the PR curves per IoU type (``pr``: a tab per category), the tables and, with ``loss``,
-    the loss curves."""
+    """Tabs: ground truth and each model per category side by side (every view framed by
+    ``bounds``) with the image panel and the legend, the PR curves per IoU type (``pr``: a tab per
+    category), the tables and, with ``loss``, the loss curves."""
     views = [
-        rrb.Spatial2DView(name=f"{c.value}: {n}", origin="/", contents=layer_contents(path))
+        image_view(f"{c.value}: {n}", layer_contents(path), bounds)
         for c in CATEGORIES
         for n, path in [("ground truth", gt_path(c))] + [(n, model_path(k, c)) for k, n in enumerate(names)]
     ]
@@ -114,7 +117,8 @@ def drawn_compared_truth(
     img: ImageRecord, c: Category, ms: Sequence[ImageMatch], names: Sequence[str]
 ) -> list[Drawn]:
     """``img``'s ground truth of ``c`` as ``eval`` codes it, against every model at once: found by
-    all white; missed by any black, labelled with who missed it (``FN oracle-b``, or ``FN all``);
+    all white; missed by any black, labelled with its class and who missed it (``FN cup: oracle-b``,
+    or ``FN cup: all``);
     the outline by the mask matches likewise (crowd plain)."""
     out = []
     for j, g in enumerate(img.of(c)):
@@ -126,7 +130,7 @@ def drawn_compared_truth(
         box = Code.FN if missed else Code.TP
         mask = Code.FN if not all(gm[j] for gm in masks) else Code.TP
         who = "all" if len(missed) == len(names) and len(names) > 1 else ", ".join(missed)
-        shown = f"FN {who}" if missed else None
+        shown = f"FN {class_name(c, g.class_id)}: {who}" if missed else None
         detail = f"missed by {', '.join(missed)}" if missed else "found by every model"
         d = drawn_from_instance(c, g, img.width, img.height, box, mask, shown)
         out.append(replace(d, detail=_join(d.detail, detail)))
@@ -197,5 +201,5 @@ def record_comparison(
         )
 
     grids = [*pr["bbox"], *pr["segm"], *([loss] if loss is not None else [])]
-    return save_matched(out, rec, compare_blueprint(names, pr, loss), EVAL_CODES, grids, tables_md, jobs, frame,
-                        progress, tab, ranked)  # fmt: skip
+    bp = compare_blueprint(names, pr, loss, image_bounds((img.width, img.height) for _, img in jobs))
+    return save_matched(out, rec, bp, EVAL_CODES, grids, tables_md, jobs, frame, progress, tab, ranked)

@@ -3,7 +3,9 @@ the detections of every head and each object's grasp menu."""
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable, Iterable
+from dataclasses import replace
 from pathlib import Path
 
 import rerun as rr
@@ -15,7 +17,7 @@ from ..inference.detect import FrameDetections
 from ..predictions.detections import Result, rle_for_pycocotools
 from .analysis import menu_detail, menu_label, menus_md
 from .frames import Frame, Frames, log_frames
-from .layout import Drawn, ImageGrid, make_layer
+from .layout import Drawn, ImageGrid, image_bounds, image_view, make_layer
 from .legend import legend_rows, legend_view, log_legend
 from .save import PANELS, Destination, new_recording, save
 from .style import INFO, layer_contents, log_contexts, pred_path
@@ -24,15 +26,13 @@ LEGEND_ROWS = legend_rows(())
 IMAGE_GRID = ImageGrid(views=len(CATEGORIES) + 1, columns=2, shares=(1, 0))  # the menus: a fourth view
 
 
-def detect_blueprint() -> rrb.Blueprint:
+def detect_blueprint(bounds: rrb.VisualBounds2D | None = None) -> rrb.Blueprint:
+    """The views of every head (framed by ``bounds``), the grasp menus and the legend beside."""
     views = [
-        rrb.Spatial2DView(
-            name="objects and grasp menus" if c is Category.OBJECTS else c.value,
-            origin="/",
-            contents=layer_contents(pred_path(c)),
-        )
+        image_view("objects and grasp menus" if c is Category.OBJECTS else c.value, layer_contents(pred_path(c)),
+                   bounds)
         for c in CATEGORIES
-    ]
+    ]  # fmt: skip
     side = rrb.Horizontal(
         rrb.TextDocumentView(origin=f"/{INFO}", name="grasp menus"), legend_view(LEGEND_ROWS)
     )
@@ -55,6 +55,7 @@ def _drawn(r: Result, menu: MenuObject | None, k: int = 0) -> Drawn:
         detail=menu_detail(menu),
         shown=f"#{k} {menu_label(menu)}",
         rank=r.score,
+        short=f"#{k}",  # where the label finds no room: its number, as in the menu list
     )
 
 
@@ -64,15 +65,21 @@ def menus_markdown(fd: FrameDetections) -> str:
     return "\n".join(head) + "\n" + menus_md(fd.menus)
 
 
+RANK_MAX = 200  # photos ranked by their detections: their recording frames are held until all are made
+
+
 def record_detections(
     out: str | Path | Destination,
     frames: Iterable[FrameDetections],
     key: str,
     progress: Callable[[int], object] | None = None,
+    ranked: bool = False,
 ) -> int:
-    """Recording of ``frames`` (consumed as they come: a video need not fit in memory); objects are
-    labelled ``class score`` with their grasp menus in the panel and in their details, grasp types
-    and task regions with their scores in theirs.
+    """Recording of ``frames``; objects are labelled ``class score`` with their grasp menus in the
+    panel and in their details, grasp types and task regions with their scores in theirs.
+    ``ranked`` (photos, at most ``RANK_MAX``): the frames are held (drawn, not their pixels) and
+    logged by their detections, most first (ties in file order), the viewer opening on the first;
+    else they are logged as they come (a video need not fit in memory), framed by the first's size.
     ``key`` fixes the recording id. Returns the frames logged."""
     rec = new_recording("detect", key)
     n = 0
@@ -92,11 +99,39 @@ def record_detections(
         ]  # fmt: skip
         return Frame(fd.frame.encoded, menus_markdown(fd), layers)
 
+    it = iter(frames)
+    held: list[tuple[int, tuple[int, int], Frame]] = []
+    if ranked:  # the detections first (the progress counts them), then the frames in their order
+        for fd in it:
+            held.append((_count(fd), (fd.frame.rgb.shape[1], fd.frame.rgb.shape[0]), frame(fd)))
+            if progress:
+                progress(1)
+        held.sort(key=lambda h: -h[0])
+        items: Iterable[Frame] = (_ranked(f, k, len(held)) for k, (_, _, f) in enumerate(held))
+        bounds = image_bounds(size for _, size, _ in held)
+    else:
+        first = next(it, None)
+        items = map(frame, itertools.chain([first] if first is not None else [], it))
+        bounds = image_bounds(
+            [(first.frame.rgb.shape[1], first.frame.rgb.shape[0])] if first is not None else []
+        )
+
     def fill(rec: rr.RecordingStream, rows: Frames) -> None:
         nonlocal n
         log_contexts(rec)
         log_legend(rec, ())
-        n = log_frames(rows, map(frame, frames), 0, progress)  # a stream: painted in line
+        n = log_frames(rows, items, 0, None if ranked else progress, len(held) if ranked else None)  # in line
 
-    save(Destination.of(out), rec, detect_blueprint(), fill)
+    save(Destination.of(out), rec, detect_blueprint(bounds), fill)
     return n
+
+
+def _count(fd: FrameDetections) -> int:
+    """A frame's detections, all heads."""
+    return sum(len(v) for v in fd.results.values())
+
+
+def _ranked(f: Frame, k: int, n: int) -> Frame:
+    return replace(
+        f, info_md=f"**#{k + 1} of {n}** by detections, most first (back in time: the next)\n\n{f.info_md}"
+    )

@@ -16,22 +16,24 @@ from ..scoring.protocol import IOU_TYPES
 from ..scoring.results import ResultsDoc
 from ..training.curves import curves_from_doc
 from .frames import Frame, read_image
-from .layout import Drawn, ImageGrid, drawn_from_instance, image_md, make_layer
+from .layout import Drawn, ImageGrid, drawn_from_instance, image_bounds, image_md, image_view, make_layer
 from .legend import legend_rows, legend_view
 from .matched import save_matched
 from .plots import MODEL_COLORS, Grid, loss_grid, pr_grid
 from .save import PANELS, Destination, new_recording
-from .style import INFO, TABLES, Code, gt_path, layer_contents, pred_path
+from .style import INFO, TABLES, Code, class_name, gt_path, layer_contents, pred_path
 
 IMAGE_GRID = ImageGrid(views=2 * len(CATEGORIES), columns=2, shares=(4, 1))
 
 
-def eval_blueprint(box: Grid, mask: Grid, loss: Grid | None = None) -> rrb.Blueprint:
-    """Tabs: ground truth | predictions per category (a 3 x 2 grid) with the image panel and the
-    legend beside, the PR curves (``box``, ``mask``), the tables and, with ``loss``, the loss
-    curves."""
+def eval_blueprint(
+    box: Grid, mask: Grid, loss: Grid | None = None, bounds: rrb.VisualBounds2D | None = None
+) -> rrb.Blueprint:
+    """Tabs: ground truth | predictions per category (a 3 x 2 grid, every view framed by ``bounds``)
+    with the image panel and the legend beside, the PR curves (``box``, ``mask``), the tables and,
+    with ``loss``, the loss curves."""
     views = [
-        rrb.Spatial2DView(name=f"{c.value}: {side}", origin="/", contents=layer_contents(path(c)))
+        image_view(f"{c.value}: {side}", layer_contents(path(c)), bounds)
         for c in CATEGORIES
         for side, path in (("ground truth", gt_path), ("predictions", pred_path))
     ]
@@ -70,7 +72,8 @@ def drawn_ground_truth(img: ImageRecord, c: Category, m: ImageMatch) -> list[Dra
         if g.iscrowd:
             out.append(drawn_from_instance(c, g, img.width, img.height))
             continue
-        shown = None if ok_box else "FN"  # a miss under mask IoU only: the black outline, no label
+        # the miss named, as a false positive is (a miss under mask IoU only: the black outline, no label)
+        shown = None if ok_box else f"FN {class_name(c, g.class_id)}"
         out.append(
             drawn_from_instance(
                 c,
@@ -170,5 +173,6 @@ def record_evaluation(
         return Frame(read_image(sm.data, img), rank + image_md(sm.split, img, image_summary(sm, img)), layers)
 
     grids = [g for g in (box, mask, loss) if g is not None]
-    return save_matched(out, rec, eval_blueprint(box, mask, loss), EVAL_CODES, grids, tables_md, jobs, frame,
-                        progress, tab, ranked or opens_on_first)  # fmt: skip
+    bp = eval_blueprint(box, mask, loss, image_bounds((img.width, img.height) for _, img in jobs))
+    return save_matched(out, rec, bp, EVAL_CODES, grids, tables_md, jobs, frame, progress, tab,
+                        ranked or opens_on_first)  # fmt: skip

@@ -4,11 +4,12 @@ the boxes and fill of a layer (``make_layer``), the image grid a blueprint lays 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
 from enum import Enum
 
 import numpy as np
+import rerun.blueprint as rrb
 
 from ..data.dataset import ImageRecord, Instance
 from ..data.taxonomy import CATEGORIES, CLASSES, Category, Split
@@ -25,7 +26,8 @@ class Drawn:
     ``mask_code`` its standing under box IoU and mask IoU; ``detail`` text in its details (the
     selection panel lists them when it is clicked) besides the class (which the annotation context
     names), ``shown`` a short label drawn on the image (only where it is the news) or None;
-    ``rank``: where labels compete for room, the higher keeps its label (a prediction's score)."""
+    ``rank``: where labels compete for room, the higher keeps its label (a prediction's score);
+    ``short``: what is drawn where ``shown`` finds no room (``#3`` for ``#3 cup 0.91``), if it does."""
 
     class_id: int  # 0-based
     box_xyxy: tuple[float, float, float, float]
@@ -35,6 +37,7 @@ class Drawn:
     detail: str = ""
     shown: str | None = None
     rank: float = 0.0
+    short: str | None = None
 
 
 def drawn_from_instance(
@@ -146,33 +149,54 @@ def label_room(
     height: float | None = None,
 ) -> list[Place]:
     """Where each of ``items`` ((box xyxy in image px, label), in priority order) has its label
-    drawn in a view at ``scale`` screen px per image px. Its place is under its box's bottom edge,
-    centred and wrapped to the box's width; where that would reach below an image ``height`` px
-    high, above the box (a point label, not wrapped), or where that would leave the image's top,
-    inside the box along its bottom edge. A label whose place overlaps, with ``LABEL_GAP_PX`` to
-    spare, one kept before it is not drawn (``Place.NONE``: its text goes to the instance's
-    details). Overlapping labels could not be read anyway; the boxes stay, heavier and coded."""
+    drawn in a view at ``scale`` screen px per image px (``place_labels`` with one text each)."""
+    return [p for p, _ in place_labels([(box, (text,)) for box, text in items], scale, height)]
+
+
+def place_labels(
+    items: Sequence[tuple[tuple[float, float, float, float], Sequence[str]]],
+    scale: float,
+    height: float | None = None,
+) -> list[tuple[Place, str]]:
+    """Where each of ``items`` ((box xyxy in image px, its label's texts, longest first), in priority
+    order) has its label drawn in a view at ``scale`` screen px per image px, and which text. Its
+    place is under its box's bottom edge, centred and wrapped to the box's width; where that would
+    reach below an image ``height`` px high, above the box (a point label, not wrapped), or where
+    that would leave the image's top, inside the box along its bottom edge. A text whose place
+    overlaps, with ``LABEL_GAP_PX`` to spare, a label kept before it gives way to the item's next,
+    shorter text (``#3`` for ``#3 cup 0.91``), and the last to ``(Place.NONE, "")``: its text goes
+    to the instance's details. Overlapping labels could not be read anyway; the boxes stay, heavier
+    and coded."""
     kept: list[tuple[float, float, float, float]] = []
-    out = []
-    for (x0, y0, x1, y1), text in items:
-        wrap = max((x1 - x0) * scale - 4, WRAP_MIN_PX)
-        lines = max(1, math.ceil((label_px(text) - LABEL_PAD_PX) / wrap))
-        half = (min(label_px(text), wrap + LABEL_PAD_PX) + LABEL_GAP_PX) / 2 / scale
-        high = (LABEL_PX + LINE_PX * (lines - 1) + LABEL_GAP_PX) / scale
-        cx = (x0 + x1) / 2
-        place, top = Place.BELOW, y1
-        if height is not None and y1 + high > height:
-            one = (LABEL_PX + LABEL_GAP_PX) / scale  # a point label: one line
-            half = (label_px(text) + LABEL_GAP_PX) / 2 / scale
-            place, top, high = (
-                (Place.ABOVE, y0 - one, one) if y0 - one >= 0 else (Place.INSIDE, y1 - one, one)
-            )
-        r = (cx - half, top, cx + half, top + high)
-        free = all(r[0] >= k[2] or r[2] <= k[0] or r[1] >= k[3] or r[3] <= k[1] for k in kept)
-        if free:
-            kept.append(r)
-        out.append(place if free else Place.NONE)
+    out: list[tuple[Place, str]] = []
+    for box, texts in items:
+        got: tuple[Place, str] = (Place.NONE, "")
+        for text in texts:
+            place, r = _label_rect(box, text, scale, height)
+            if all(r[0] >= k[2] or r[2] <= k[0] or r[1] >= k[3] or r[3] <= k[1] for k in kept):
+                kept.append(r)
+                got = (place, text)
+                break
+        out.append(got)
     return out
+
+
+def _label_rect(
+    box: tuple[float, float, float, float], text: str, scale: float, height: float | None
+) -> tuple[Place, tuple[float, float, float, float]]:
+    """Where ``text``'s label for ``box`` goes, and the rectangle (image px) it takes there."""
+    x0, y0, x1, y1 = box
+    wrap = max((x1 - x0) * scale - 4, WRAP_MIN_PX)
+    lines = max(1, math.ceil((label_px(text) - LABEL_PAD_PX) / wrap))
+    half = (min(label_px(text), wrap + LABEL_PAD_PX) + LABEL_GAP_PX) / 2 / scale
+    high = (LABEL_PX + LINE_PX * (lines - 1) + LABEL_GAP_PX) / scale
+    cx = (x0 + x1) / 2
+    place, top = Place.BELOW, y1
+    if height is not None and y1 + high > height:
+        one = (LABEL_PX + LABEL_GAP_PX) / scale  # a point label: one line
+        half = (label_px(text) + LABEL_GAP_PX) / 2 / scale
+        place, top, high = (Place.ABOVE, y0 - one, one) if y0 - one >= 0 else (Place.INSIDE, y1 - one, one)
+    return place, (cx - half, top, cx + half, top + high)
 
 
 POINT_LABEL_DROP_PX = 3.0  # a point's label hangs about this far below the point (screenshots)
@@ -196,16 +220,20 @@ def _placed(
     without room unlabelled, their text leading the details), those drawn off their box's top left
     corner, and where (by ``id``)."""
     wanted = sorted((d for d in items if d.shown), key=lambda d: -d.rank)  # stable: ties as given
-    fits = label_room([(d.box_xyxy, d.shown or "") for d in wanted], scale, height)
+    texts = [(d.shown or "",) + ((d.short,) if d.short else ()) for d in wanted]
+    fits = place_labels([(d.box_xyxy, t) for d, t in zip(wanted, texts, strict=True)], scale, height)
     room = {id(d): ok for d, ok in zip(wanted, fits, strict=True)}
     out, moved, places = [], [], {}
     for d in items:
-        at = room.get(id(d), Place.BELOW)
-        if at is Place.NONE:
-            d = replace(d, detail=_lead(d.shown or "", d.detail), shown="")  # heavier, unlabelled
-        elif at is not Place.BELOW:
-            moved.append(d)
-            places[id(d)] = at
+        if id(d) in room:
+            at, text = room[id(d)]
+            if at is Place.NONE:
+                d = replace(d, detail=_lead(d.shown or "", d.detail), shown="")  # heavier, unlabelled
+            elif text != d.shown:  # only its short text fits: the whole label leads the details
+                d = replace(d, detail=_lead(d.shown or "", d.detail), shown=text)
+            if at not in (Place.NONE, Place.BELOW):
+                moved.append(d)
+                places[id(d)] = at
         out.append(d)
     return out, moved, places
 
@@ -293,3 +321,24 @@ def image_md(split: Split, img: ImageRecord, extra_md: str = "") -> str:
     """The per-image panel: split, file, id, size, instances per category, then ``extra_md``."""
     counts = " | ".join(f"{c.value}: {len(img.of(c))}" for c in CATEGORIES)
     return f"**{split.display}** `{img.file_name}` (id {img.id}, {img.width}x{img.height})\n\n{counts}\n{extra_md}"
+
+
+def image_bounds(sizes: Iterable[tuple[int, int]]) -> rrb.VisualBounds2D | None:
+    """The visual bounds every image view of a recording shares: the images' (width, height), all of
+    them inside (0 .. the widest, 0 .. the tallest), whatever else is drawn; None without images.
+
+    Without them the viewer fits each view to its own contents, so a view whose labels or boxes
+    reach past the image (a prediction's label above its box) frames the same image smaller and
+    lower than the view beside it."""
+    got = list(sizes)
+    if not got:
+        return None
+    return rrb.VisualBounds2D(
+        x_range=[0.0, float(max(w for w, _ in got))], y_range=[0.0, float(max(h for _, h in got))]
+    )
+
+
+def image_view(name: str, contents: Sequence[str], bounds: rrb.VisualBounds2D | None,
+               origin: str = "/") -> rrb.Spatial2DView:  # fmt: skip
+    """A 2D view of an image and its layers (``contents``) framed by ``bounds`` (``image_bounds``)."""
+    return rrb.Spatial2DView(name=name, origin=origin, contents=list(contents), visual_bounds=bounds)

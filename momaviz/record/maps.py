@@ -16,7 +16,7 @@ from ..data.dataset import ImageRecord, SplitData
 from ..data.taxonomy import COLORS, Category, Split
 from . import fills
 from .frames import Frames, read_image
-from .layout import image_md
+from .layout import image_bounds, image_md, image_view
 from .legend import legend_rows, legend_view, log_legend
 from .save import PANELS, Destination, new_recording, save
 from .style import INFO, TABLES, fill_path
@@ -82,18 +82,15 @@ def record_semantic(
             if progress:
                 progress(1)
 
+    bounds = image_bounds((f.image.width, f.image.height) for f in frames)
     bp = rrb.Blueprint(
         rrb.Tabs(
             rrb.Horizontal(
-                rrb.Spatial2DView(
-                    name=f"{category.value}: ground-truth maps",
-                    origin="/",
-                    contents=["/image", f"/{fill_path(GT_MAPS)}"],
+                image_view(
+                    f"{category.value}: ground-truth maps", ["/image", f"/{fill_path(GT_MAPS)}"], bounds
                 ),
-                rrb.Spatial2DView(
-                    name=f"{category.value}: {name}'s maps",
-                    origin="/",
-                    contents=["/image", f"/{fill_path(PRED_MAPS)}"],
+                image_view(
+                    f"{category.value}: {name}'s maps", ["/image", f"/{fill_path(PRED_MAPS)}"], bounds
                 ),
                 rrb.Vertical(
                     rrb.TextDocumentView(origin=f"/{INFO}", name="image"), legend_view(legend_rows(()))

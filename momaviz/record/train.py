@@ -31,7 +31,7 @@ from ..training.watch import FcnWatchPoint, WatchPoint, WatchSet
 from . import fills
 from .evaluation import EVAL_CODES, drawn_ground_truth, drawn_predictions
 from .frames import IMAGE_DRAW_ORDER, Frames, read_image
-from .layout import ImageGrid, make_layer
+from .layout import ImageGrid, image_bounds, image_view, make_layer
 from .legend import legend_rows, legend_view, log_legend
 from .maps import GT_MAPS, PRED_MAPS, maps_png
 from .save import PANELS
@@ -70,28 +70,31 @@ def _curves_tab(ap_views: Sequence[rrb.View], constant_lr: float | None = None) 
     )
 
 
-def fcn_training_blueprint(category: Category, watched: int, lr: float) -> rrb.Blueprint:
+def fcn_training_blueprint(category: Category, sizes: Sequence[tuple[int, int]], lr: float) -> rrb.Blueprint:
     """The FCN's (Adam at the constant ``lr``): the Curves tab (with the watched images' mIoU), and a
-    Maps tab: each watched image's ground-truth maps above its predicted maps, the scores and the
-    class legend beside."""
+    Maps tab: each watched image's ground-truth maps above its predicted maps (``sizes``: the watched
+    images' (width, height), each view framed to its image), the scores and the class legend beside."""
+    watched = len(sizes)
     miou = rrb.TimeSeriesView(origin=f"/{WATCH_MIOU}/{category.value}", name=f"{category.value}: mIoU (Eq. 3.5) of the watched images",
                               axis_y=rrb.ScalarAxis(range=(0.0, 1.0)))  # fmt: skip
     views = []
     for layer, what in ((GT_MAPS, "ground-truth maps"), (PRED_MAPS, "predicted maps")):
         for k in range(watched):
             p = f"/{watch_prefix(k)}"
-            views.append(rrb.Spatial2DView(name=f"#{k + 1} {what}", origin=p.rstrip("/"),
-                                           contents=[f"{p}{IMAGE}", f"{p}{fill_path(layer)}", f"{p}fill"]))  # fmt: skip
+            views.append(image_view(f"#{k + 1} {what}", [f"{p}{IMAGE}", f"{p}{fill_path(layer)}", f"{p}fill"],
+                                    image_bounds([sizes[k]]), origin=p.rstrip("/")))  # fmt: skip
     side = rrb.Vertical(rrb.TextDocumentView(origin=f"/{WATCH_INFO}", name="the watched images"),
                         legend_view(legend_rows(())), row_shares=[1, 2])  # fmt: skip
     maps = rrb.Horizontal(rrb.Grid(*views, grid_columns=watched), side, column_shares=[4, 1], name="Maps")
     return rrb.Blueprint(rrb.Tabs(_curves_tab([miou], lr), maps), *PANELS)
 
 
-def training_blueprint(categories: Sequence[Category], watched: int) -> rrb.Blueprint:
+def training_blueprint(categories: Sequence[Category], sizes: Sequence[tuple[int, int]]) -> rrb.Blueprint:
     """Tabs: the curves (loss terms, learning rate, Val-S1 loss, the watched images' AP), then a tab
     per category: each watched image's ground truth (TP white / FN black) above its detections (TP
-    white / FP magenta), with the legend."""
+    white / FP magenta), each view framed to its image (``sizes``: the watched images' (width,
+    height)), with the legend."""
+    watched = len(sizes)
     curves = _curves_tab(
         [
             rrb.TimeSeriesView(
@@ -110,12 +113,9 @@ def training_blueprint(categories: Sequence[Category], watched: int) -> rrb.Blue
                 p = f"/{watch_prefix(k)}"
                 what = "ground truth" if layer == gt_path(c) else "detections"
                 views.append(
-                    rrb.Spatial2DView(
-                        name=f"#{k + 1} {what}",
-                        origin=p.rstrip("/"),
-                        contents=[f"{p}{IMAGE}", f"{p}{layer}/**", f"{p}fill/{layer}", f"{p}fill"],
-                    )
-                )
+                    image_view(f"#{k + 1} {what}", [f"{p}{IMAGE}", f"{p}{layer}/**", f"{p}fill/{layer}", f"{p}fill"],
+                               image_bounds([sizes[k]]), origin=p.rstrip("/"))
+                )  # fmt: skip
         side = rrb.Vertical(
             rrb.TextDocumentView(origin=f"/{WATCH_INFO}", name="the watched images"),
             legend_view(legend_rows(EVAL_CODES)),

@@ -13,6 +13,7 @@ from momaviz.data.taxonomy import CATEGORIES, EVAL_SPLITS, Category, Split
 from momaviz.data.twins import twin_pairs as find_twins
 from momaviz.predictions.detections import Result
 from momaviz.predictions.oracle import oracle_results, write_oracle_predictions
+from momaviz.record.analysis import NO_GRASP
 
 from ..conftest import assert_one_line_error, run_cli
 
@@ -168,6 +169,18 @@ def test_analyze_cli(tiny_root, tmp_path):
     moved = _column(rrd, "/objects/pred/labels", "Points2D:labels") or [[]] * len(labels)
     panels = [t[0] for t in _column(rrd, "/info", "TextDocument:text")]
     assert len(labels) == len(details) == len(panels) == 3
+    # worst first, the viewer opening on the worst (the timeline's last frame)
+    ranks = [int(re.match(r"\*\*#(\d+) of 3\*\* by errors \(objects' FP \+ FN\), most first", t).group(1))
+             for t in panels]  # fmt: skip
+    assert ranks == [3, 2, 1]
+    from momaviz.predictions.store import load_predictions
+    from momaviz.scoring.matching import image_errors, match_splits
+
+    val = load_split(tiny_root, Split.VAL_S1)
+    (sm,) = match_splits([val], load_predictions(tiny_root, pred, [Split.VAL_S1], CATEGORIES), 0.5, None)
+    errors = {img.file_name: image_errors(sm, img, (Category.OBJECTS,)) for img in val.images}
+    shown = [errors[re.search(r"`(\d+\.jpg)`", t).group(1)] for t in panels]
+    assert shown == sorted(shown)  # the most at the last frame
     numbered = 0
     for ls, ds, cs, mv, md in zip(labels, details, colors, moved, panels, strict=True):
         listed = {
@@ -180,6 +193,9 @@ def test_analyze_cli(tiny_root, tmp_path):
         said = list(mv)  # labels drawn above their boxes (under them would leave the image)
         for lab, det, c in zip(ls or [""] * len(ds), ds, cs, strict=True):
             lead = det.split(" | ")[0]
+            if re.fullmatch(r"(FP )?#\d+", lab or ""):  # only its number fits: the whole label leads
+                assert lead.startswith(lab + " "), (lab, det)
+                lab = ""
             if lab or re.match(r"(FP )?#\d", lead):  # on the image, or (no room) leading its details
                 said.append(lab or lead)
                 assert _rgba(c)[:3] == (Code.FP.color if (lab or lead).startswith("FP") else Code.TP.color)
@@ -192,7 +208,7 @@ def test_analyze_cli(tiny_root, tmp_path):
         menus = set()
         for _, _, _, sub in listed.values():
             opts = [(t, re.sub(r" \d\.\d\d", "", g)) for t, g in re.findall(r"\n  - (\w+): (.*)", sub)]
-            menus.add(" | ".join(f"{t}: {g}" for t, g in opts if g != "none") or "no menu")
+            menus.add(" | ".join(f"{t}: {g}" for t, g in opts if g != "none") or NO_GRASP)
         tails = set()
         for d in ds:
             if d.startswith(("#", "FP #")):

@@ -12,6 +12,7 @@ from momaviz.data.taxonomy import CLASSES, COLORS, Category
 from momaviz.errors import UsageError
 from momaviz.inference.detect import frame_menus, iter_frames, list_sources
 from momaviz.predictions.detections import Result, Rle
+from momaviz.record.analysis import NO_GRASP
 from momaviz.record.style import label_color
 
 from ..conftest import assert_one_line_error, run_cli
@@ -91,14 +92,20 @@ def test_detect_command_records_all_heads_and_menus(trained, photos, tmp_path):
     moved = _column(out, "/objects/pred/labels", "Points2D:labels") or [[]] * len(labels)
     info = _column(out, "/info", "TextDocument:text")
     names = "|".join(CLASSES[Category.OBJECTS])
-    menu = r"(no menu|\w+: [\w, ]+( \| \w+: [\w, ]+)*)"
+    menu = rf"({NO_GRASP}|\w+: [\w, ]+( \| \w+: [\w, ]+)*)"
     short = rf"#(\d+) ({names}) ([01]\.\d\d)"  # numbered as in the menu list
     rows = list(zip(labels, details, colors, moved, info, strict=True))
-    drawn = hidden = 0
+    drawn = hidden = numbers = 0
     for ls, ds, cs, mv, (md,) in rows:
         said = []
         for lab, det, c in zip(ls, ds, cs, strict=True):
-            if lab:  # a short label on the image, the menu in the details (and in the panel)
+            if re.fullmatch(r"#\d+", lab or ""):  # only its number fits: the whole label leads the details
+                numbers += 1
+                full, _, rest = det.partition(" | ")
+                assert re.fullmatch(short, full) and full.startswith(lab + " "), det
+                assert re.fullmatch(menu, rest or NO_GRASP), det
+                said.append(full)
+            elif lab:  # a short label on the image, the menu in the details (and in the panel)
                 drawn += 1
                 assert re.fullmatch(short, lab), lab
                 assert re.fullmatch(menu, det), det
@@ -111,14 +118,18 @@ def test_detect_command_records_all_heads_and_menus(trained, photos, tmp_path):
             ):  # no room (it would overlap a higher-scoring one's): it leads the details
                 hidden += 1
                 lab, _, rest = det.partition(" | ")
-                assert re.fullmatch(short, lab) and re.fullmatch(menu, rest or "no menu"), det
+                assert re.fullmatch(short, lab) and re.fullmatch(menu, rest or NO_GRASP), det
                 said.append(lab)
-        said += mv  # drawn above its box: under it would leave the image
+        said += mv  # drawn above its box: under it would leave the image (its number alone, if need be)
         for lab in said:
+            if re.fullmatch(r"#\d+", lab):
+                assert f"**{lab} " in md
+                continue
             k, name, score = re.fullmatch(short, lab).groups()
             assert f"**#{k} {name}** ({score})" in md  # the same number in the menu list
-        assert sorted(int(re.fullmatch(short, t).group(1)) for t in said) == list(range(1, len(said) + 1))
-    assert drawn and hidden  # --score 0 on these photos: some labels would overlap
+        nums = sorted({int(re.match(r"#(\d+)", t).group(1)) for t in said})  # a number drawn above its box
+        assert nums == list(range(1, len(nums) + 1))  # leads its details too: counted once
+    assert drawn and numbers + hidden  # --score 0 on these photos: some labels would overlap
     assert "clip.avi#4" in info[-1][0]
 
 
@@ -133,3 +144,19 @@ def test_detect_refusals(trained, tmp_path):
     code, _, err = run_cli("detect", bad, "--checkpoint", trained, "-o", tmp_path / "d.rrd")
     assert_one_line_error(code, err, 2, "bad.jpg")
     assert not (tmp_path / "d.rrd").exists()
+
+
+def test_photos_are_recorded_by_detections_and_open_on_the_most(trained, photos, tmp_path):
+    """Photos only: the viewer opens (the timeline's last frame) on the photo with the most
+    detections, the rest back in time by their count; a video keeps its frames' order (above)."""
+    d, _ = photos
+    out = tmp_path / "d.rrd"
+    code, _, err = run_cli("detect", d, "--checkpoint", trained, "--score", "0", "-o", out)
+    assert code == 0, err
+    info = [t[0] for t in _column(out, "/info", "TextDocument:text")]  # timeline order
+    ranks = [int(re.match(r"\*\*#(\d+) of 3\*\* by detections", t).group(1)) for t in info]
+    assert ranks == [3, 2, 1]
+    counts = [
+        sum(int(n) for n in re.findall(r"(?:objects|grasp_types|task_regions): (\d+)", t)) for t in info
+    ]
+    assert counts == sorted(counts) and counts[-1] == max(counts)

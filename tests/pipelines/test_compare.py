@@ -177,10 +177,10 @@ def test_compare_marks_misses_on_the_ground_truth_naming_whose(tiny_root, two_mo
     for c in CATEGORIES:
         ma, mb = cs.models[0][(img.id, c)], cs.models[1][(img.id, c)]
         want = []
-        for x, y, crowd in zip(ma.gt_matched, mb.gt_matched, ma.gt_crowd, strict=True):
+        for g, x, y, crowd in zip(img.of(c), ma.gt_matched, mb.gt_matched, ma.gt_crowd, strict=True):
             if not crowd and not (x and y):
                 who = "all" if not x and not y else names[0] if not x else names[1]
-                want.append(f"FN {who}")
+                want.append(f"FN {CLASSES[c][g.class_id]}: {who}")
         gt = f"/{c.value}/gt/boxes"
         colors = [_rgba(v)[:3] for v in _column(out, gt, "Boxes2D:colors")[0]]
         labels = _column(out, gt, "Boxes2D:labels")[0] or [""] * len(colors)

@@ -100,11 +100,20 @@ def test_view_recording_has_images_layers_and_blueprint(tiny_root, tmp_path):
     assert {v for row in _column(out, "/objects/gt/boxes", "Boxes2D:show_labels") for v in row} == {False}
     assert len(RrdReader(out).blueprints()) == 1
     # class ids: the taxonomy's, 1-based, made unique across categories (100 * category index + id)
-    data = load_split(tiny_root, Split.VAL_S1)
-    for k, c in enumerate(CATEGORIES):
-        ids = [v for row in _column(out, f"/{c.value}/gt/boxes", "Boxes2D:class_ids") for v in row]
-        expect = [100 * k + i.class_id + 1 for r in data.images[:4] for i in r.of(c)]
-        assert ids[: len(expect)] == expect
+    import re
+
+    recs = {
+        (s.display, r.file_name): r
+        for s in (Split.VAL_S1, Split.TEST_I)
+        for r in load_split(tiny_root, s).images
+    }
+    shown = [
+        recs[re.search(r"\*\*(\S+)\*\* `(\S+)`", t[0]).groups()]
+        for t in _column(out, "/info", "TextDocument:text")
+    ]
+    for k, c in enumerate(CATEGORIES):  # frame by frame (the images in the recording's order)
+        rows = _column(out, f"/{c.value}/gt/boxes", "Boxes2D:class_ids")
+        assert [list(row) for row in rows] == [[100 * k + i.class_id + 1 for i in r.of(c)] for r in shown]
     (context,) = [v for _, v in _static(out, "/", "AnnotationContext:context")]
     named = {e["class_id"]: e["class_description"]["info"]["label"] for e in context[0]}
     assert named[1] == CLASSES[CATEGORIES[0]][0] and named[201] == CLASSES[CATEGORIES[2]][0]
@@ -126,11 +135,11 @@ def test_view_check_logs_findings(tiny_copy, tmp_path):
     assert "1 error(s)" in stdout and out.is_file()
     text = _column(out, "/findings", "TextDocument:text")
     assert "missing_image" in repr(text)
-    # the missing image's frame clears /image (the previous image does not linger); the other shows
-    names = [i.file_name for i in load_split(tiny_copy, Split.VAL_S1, strict=False).images[:2]]
+    # the missing image's frame clears /image (the previous image does not linger); the other shows.
+    # It has the findings, so it is #1: at the last frame, where the viewer opens
     cleared = {t for t, _ in _raw_rows(out, "/image", "Clear:is_recursive")}
     shown = {t for t, v in _raw_rows(out, "/image", "EncodedImage:blob") if v}
-    assert cleared == {names.index("000001.jpg")} and shown == {1 - names.index("000001.jpg")}
+    assert cleared == {1} and shown == {0}
 
 
 def _raw_rows(path, entity, column):
@@ -528,7 +537,9 @@ def test_eval_recording_codes_tp_fp_fn_by_box_and_by_mask(tiny_root, tmp_path):
     out = tmp_path / "e.rrd"
     record_evaluation(out, doc, matches, "# tables", 2)
     gt = _drawn(out, "/objects/gt/boxes")
-    assert [(t, c, r) for t, c, r, _ in gt if t] == [("FN", Code.FN.color, -2.0)]  # the news: labelled
+    missed = [(t, c, r) for t, c, r, _ in gt if t]  # the news, labelled with its class as FPs are
+    assert len(missed) == 1 and missed[0][1:] == (Code.FN.color, -2.0)
+    assert missed[0][0].startswith("FN ") and missed[0][0][3:] in CLASSES[Category.OBJECTS]
     assert {(c, r) for t, c, r, _ in gt if not t} == {(Code.TP.color, -1.0)}  # quiet, unlabelled
     pred = _drawn(out, "/objects/pred/boxes")
     assert [(t, c, r) for t, c, r, _ in pred if t] == [
@@ -730,3 +741,87 @@ def test_fills_leave_the_photo_recognisable(tiny_root):
                 changes.append(fills.colour_change(photo, png))
     assert len(changes) >= 6
     assert 5 < np.mean(changes) <= fills.FILL_CHANGE_BOUND  # visible, and not a different photo
+
+
+def _image_view_bounds(path) -> dict[str, dict]:
+    """Each 2D view of the embedded blueprint that shows an image: its name and visual bounds (None:
+    the viewer fits the view to what it holds)."""
+    r = RrdReader(path)
+    views: dict[str, dict] = {}
+    for ch in r.stream(store=r.blueprints()[0]).to_chunks():
+        rb = ch.to_record_batch()
+        path_ = ch.entity_path
+        vid = path_.split("/")[2] if path_.startswith("/view/") else None
+        if vid is None:
+            continue
+        v = views.setdefault(vid, {})
+        for n in rb.schema.names:
+            if n in ("ViewBlueprint:display_name", "ViewContents:query", "VisualBounds2D:range"):
+                v[n] = (
+                    rb.column(n).to_pylist()[0][0]
+                    if n != "ViewContents:query"
+                    else rb.column(n).to_pylist()[0]
+                )
+    return {
+        v["ViewBlueprint:display_name"]: v.get("VisualBounds2D:range")
+        for v in views.values()
+        if any(q.endswith("image") for q in v.get("ViewContents:query", []))
+    }
+
+
+@pytest.mark.parametrize("command", ["eval", "compare", "view", "audit", "analyze"])
+def test_every_image_view_of_a_recording_frames_the_image_alike(tiny_root, oracle_dir, tmp_path, command):
+    """Ground truth, each model's panel, analyze's and audit's: the same visual bounds, the images'
+    own (0 .. width, 0 .. height), whatever labels and boxes are drawn on each (the viewer fits a
+    view without them to its contents, labels above boxes and boxes past the border included)."""
+    out = tmp_path / "r.rrd"
+    args = {
+        "eval": ["eval", tiny_root, "--predictions", oracle_dir, "-o", tmp_path / "r.json", "--rrd", out],
+        "compare": ["compare", tiny_root, "--predictions", oracle_dir, "--predictions", oracle_dir,
+                    "--name", "a", "--name", "b", "-o", out],
+        "view": ["view", tiny_root, "-o", out],
+        "audit": ["audit", tiny_root, "--predictions", oracle_dir, "-o", tmp_path / "a.json", "--rrd", out],
+        "analyze": ["analyze", tiny_root, "--predictions", oracle_dir, "-o", tmp_path / "a.json", "--rrd", out],
+    }[command]  # fmt: skip
+    code, _, err = run_cli(*args, "--split", "val-s1")
+    assert code == 0, err
+    images = json.loads((tiny_root / "val-s1/annotations/objects.json").read_text())["images"]
+    want = {
+        "x_range": [0.0, max(i["width"] for i in images)],
+        "y_range": [0.0, max(i["height"] for i in images)],
+    }
+    bounds = _image_view_bounds(out)
+    assert len(bounds) >= (2 if command in ("audit", "analyze") else 3), bounds
+    assert all(b == want for b in bounds.values()), bounds
+
+
+@pytest.mark.parametrize("check", [False, True])
+def test_view_opens_on_the_image_with_the_most_to_see(tiny_copy, tmp_path, check):
+    """``view`` orders its images by instances (with ``--check``: findings), most first, and the
+    viewer opens on the first (the timeline's last frame); each panel says the rule."""
+    import re
+
+    if check:  # two findings on one image, one on another
+        p = tiny_copy / "val-s1/annotations/objects.json"
+        doc = json.loads(p.read_text())
+        for a in doc["annotations"][:2] + [
+            next(a for a in doc["annotations"] if a["image_id"] != doc["annotations"][0]["image_id"])
+        ]:
+            a["bbox"] = [a["bbox"][0], a["bbox"][1], a["bbox"][2] + 9999, a["bbox"][3]]  # past the border
+        p.write_text(json.dumps(doc))
+    out = tmp_path / "v.rrd"
+    code, _, err = run_cli("view", tiny_copy, "--split", "val-s1", "-o", out, *(["--check"] if check else []))
+    assert code == 0, err
+    texts = [t[0] for t in _column(out, "/info", "TextDocument:text")]
+    what = "findings" if check else "instances"
+    ranks = [
+        int(re.match(rf"\*\*#(\d+) of {len(texts)}\*\* by {what}, most first", t).group(1)) for t in texts
+    ]
+    assert ranks == list(range(len(texts), 0, -1))
+    if check:
+        seen = [t.count("- **") for t in texts]
+    else:
+        seen = [
+            sum(int(n) for n in re.findall(r"(?:objects|grasp_types|task_regions): (\d+)", t)) for t in texts
+        ]
+    assert seen == sorted(seen) and seen[-1] == max(seen) and seen[-1] > seen[0]
