@@ -292,8 +292,9 @@ def record_training(
     family's trainer: the curves, and ``watch_images`` Val-S1 images of ``root`` drawn every
     ``watch_every`` iterations (``train --rrd``, and the demo's training recording; ``lr``: the
     FCN's constant learning rate, drawn as a note). With ``resume`` into an existing file the new
-    part is recorded beside it and merged into it (``rerun rrd merge``): the timeline goes on from
-    the iteration the run stopped at. Ctrl+C keeps what was recorded."""
+    part is recorded beside it and merged into it: the timeline goes on from the iteration the run
+    stopped at. A file is compacted at the end (``compact_recording``). Ctrl+C keeps what was
+    recorded."""
     from ..record.save import new_recording, save
 
     bp, start = TRAINERS[family_of(model)].recording(Path(root), model, watch_images, watch_every, lr)
@@ -313,18 +314,26 @@ def record_training(
 
     save(dest, rec, bp, fill, tab)
     if merge_into is not None and dest.path is not None:
-        merge_recordings(merge_into, dest.path)
+        compact_recording(merge_into, dest.path)
+    elif dest.path is not None:
+        compact_recording(dest.path)
     if stopped is not None:
         raise stopped
     return meta
 
 
-def merge_recordings(into: Path, part: Path) -> None:
-    """``into`` + ``part`` -> ``into`` (written beside and renamed), ``part`` removed."""
+def compact_recording(into: Path, part: Path | None = None) -> None:
+    """``into`` (+ ``part``, a resumed run's, then removed) rewritten with its chunks merged
+    (``rerun rrd optimize``; written beside and renamed). A run logs its rows as they come, a watch
+    point's each in its own chunk for a viewer watching live: 780 chunks for the demo's run, which
+    the web viewer took 63 s to draw the curves of, 21 s once merged into 249 (docs/recordings.md)."""
     exe = Path(sys.executable).with_name("rerun")
+    srcs = [str(into)] + ([str(part)] if part is not None else [])
     with atomic_path(into, "the recording") as tmp:
-        r = subprocess.run([str(exe), "rrd", "merge", str(into), str(part), "-o", str(tmp)],
+        r = subprocess.run([str(exe), "rrd", "optimize", *srcs, "-o", str(tmp)],
                            capture_output=True, text=True, timeout=600)  # fmt: skip
         if r.returncode != 0:
-            raise OutputError(f"{into}: cannot add the resumed run's recording ({r.stderr.strip()[-200:]})")
-    part.unlink()
+            what = "add the resumed run's recording" if part is not None else "merge the recording's chunks"
+            raise OutputError(f"{into}: cannot {what} ({r.stderr.strip()[-200:]})")
+    if part is not None:
+        part.unlink()

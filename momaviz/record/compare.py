@@ -84,8 +84,8 @@ def compare_blueprint(
 def compare_pr_grids(docs: Sequence[ResultsDoc], iou_type: str, splits: Sequence[Split]) -> list[Grid]:
     """A grid per category at ``/pr/<iou_type>/<category>``: a cell per split and class, in that
     order, laid out in as many columns as fill the view best (``fill_columns``: one split's 7 classes
-    in 4 x 2, not 7 x 1), a line per model in its colour with its AP in the cell's key, the models'
-    names and colours as the legend; a cell without curves says why (no ground truth, or not
+    in 4 x 2, not 7 x 1), a line per model in its colour with its name (the first ``KEY_NAME``
+    characters) and AP in the cell's key, the models' names and colours as the legend; a cell without curves says why (no ground truth, or not
     evaluated)."""
     grids = []
     legend = tuple((d.model.name, MODEL_COLORS[k % len(MODEL_COLORS)]) for k, d in enumerate(docs))
@@ -104,7 +104,7 @@ def compare_pr_grids(docs: Sequence[ResultsDoc], iou_type: str, splits: Sequence
                     text = ap_text(ap)
                     color = MODEL_COLORS[k % len(MODEL_COLORS)]
                     cell.lines.append((f"{doc.model.name} AP {text}", color, *pr_line(recall, np.array(p))))
-                    cell.key.append((text, color))
+                    cell.key.append((f"{_short(doc.model.name)} {text}", color))  # whose AP, named
                 if not cell.lines:  # say which (the longer note ran into the y ticks at this zoom)
                     evaluated = any(d.block(s, c, iou_type) is not None for d in docs)  # type: ignore[arg-type]
                     cell.note = "no ground truth" if evaluated else "not evaluated"
@@ -135,6 +135,13 @@ def drawn_compared_truth(
         d = drawn_from_instance(c, g, img.width, img.height, box, mask, shown)
         out.append(replace(d, detail=_join(d.detail, detail)))
     return out
+
+
+KEY_NAME = 10  # characters of a model's name in a PR cell's key (the legend has it whole)
+
+
+def _short(name: str) -> str:
+    return name if len(name) <= KEY_NAME else name[: KEY_NAME - 1] + "…"
 
 
 def _join(*parts: str) -> str:

@@ -407,8 +407,9 @@ def loss_cells(curves: Sequence[LossCurve], colors: Sequence[RGB]) -> list[Cell]
     last epoch)."""
     last = max([max(c.epochs, default=0) for c in curves] + [1])
     last = math.ceil(last)  # epochs are whole on the axis (a run stopped mid-epoch ends inside it)
+    last += last % 2  # ... and even, so that the middle tick is a whole epoch too (13 runs on 0..14)
     top = nice_top(max([v for c in curves for v in (*c.train, *c.val) if v is not None] + [1e-9]))
-    mid = f"{last // 2}" if last % 2 == 0 else ""  # ticks at whole epochs only
+    mid = f"{last // 2}"
     ticks = dict(x_ticks=("0", mid, f"{last} epochs"), y_ticks=("0", f"{top / 2:.3g}", f"loss {top:.3g}"))
     train, val = Cell(0, 0, "train loss per epoch", **ticks), Cell(0, 1, "Val-S1 loss per epoch", **ticks)  # type: ignore[arg-type]
     for c, col in zip(curves, colors, strict=False):

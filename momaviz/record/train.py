@@ -5,7 +5,8 @@ detections drawn as ``eval --rrd`` draws them, every ``--watch-every`` iteration
 
 Entity tree::
 
-    /train/loss/<term>          Scalars per iteration (the sum is ``loss``)
+    /train/loss/<group>/<term>  Scalars per iteration: group ``shared`` (the sum ``loss`` and the
+                                RPN's terms) or a head's category (its box, class and mask terms)
     /train/lr                   Scalars per iteration
     /val/loss                   Scalars at each epoch's end (Val-S1 loss)
     /watch_ap/<category>/<class|all>   box AP at IoU 0.5 over the watched images, per watch point
@@ -26,7 +27,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from ..data.taxonomy import CLASSES, Category
+from ..data.taxonomy import CATEGORIES, CLASSES, Category
 from ..training.watch import FcnWatchPoint, WatchPoint, WatchSet
 from . import fills
 from .evaluation import EVAL_CODES, drawn_ground_truth, drawn_predictions
@@ -35,7 +36,7 @@ from .layout import ImageGrid, image_bounds, image_view, make_layer
 from .legend import legend_rows, legend_view, log_legend
 from .maps import GT_MAPS, PRED_MAPS, maps_png
 from .save import PANELS
-from .style import FILL_ROOT, IMAGE, Code, fill_path, gt_path, log_contexts, pred_path
+from .style import FILL_ROOT, IMAGE, Code, class_color, fill_path, gt_path, log_contexts, pred_path
 
 ITERATION = "iteration"
 EPOCH = "epoch"
@@ -46,6 +47,7 @@ WATCH = "watch"
 WATCH_AP = "watch_ap"
 WATCH_INFO = "watch_info"
 WATCH_MIOU = "watch_miou"
+ALL_COLOR = (90, 90, 90)  # the "all" line: neutral, no class's colour (thicker)
 
 
 def watch_prefix(k: int) -> str:
@@ -53,17 +55,37 @@ def watch_prefix(k: int) -> str:
     return f"{WATCH}/{k}/"
 
 
-def _curves_tab(ap_views: Sequence[rrb.View], constant_lr: float | None = None) -> rrb.Vertical:
-    """The Curves tab: loss terms, learning rate and Val-S1 loss, then the watched images' scores.
-    A ``constant_lr`` is drawn on a 0 .. 2 x lr axis (rerun's own range for a flat line is its value
-    +- 1, where 1e-3 reads as 0) and named in the view's title."""
+SHARED = "shared"  # the loss terms of no one head: the sum and the RPN's
+FALLING = rrb.PlotLegend(rrb.Corner2D.RightTop)  # a falling curve leaves the top right empty
+RISING = rrb.PlotLegend(rrb.Corner2D.RightBottom)  # a rising one (AP from 0) the bottom right
+AP_AXIS = rrb.ScalarAxis(range=(0.0, 1.05))  # an AP of 1.0 drawn below the frame, not on it
+
+
+def loss_group(term: str) -> str:
+    """The view a loss term is drawn in: its head's category (``objects_loss_mask``), else
+    ``SHARED`` (``loss``, the sum; ``loss_objectness``; a one-head model's terms)."""
+    return next((c.value for c in CATEGORIES if term.startswith(f"{c.value}_")), SHARED)
+
+
+def _curves_tab(
+    ap_views: Sequence[rrb.View], groups: Sequence[str] = (SHARED,), constant_lr: float | None = None
+) -> rrb.Vertical:
+    """The Curves tab: the loss terms (a view per ``groups``: the sum and the RPN's, then each
+    head's: few enough lines for a legend that stays whole), learning rate and Val-S1 loss, then
+    the watched images' scores. A ``constant_lr`` is drawn on a 0 .. 2 x lr axis (rerun's own range
+    for a flat line is its value +- 1, where 1e-3 reads as 0) and named in the view's title."""
     lr_axis = None if constant_lr is None else rrb.ScalarAxis(range=(0.0, 2 * constant_lr))
     lr_name = "learning rate" if constant_lr is None else f"learning rate (constant {constant_lr:g})"
+    losses = [
+        rrb.TimeSeriesView(origin=f"/{LOSS}/{g}", plot_legend=FALLING,
+                           name="loss: the sum and the RPN's terms" if g == SHARED else f"loss: the {g} head's terms")
+        for g in groups
+    ]  # fmt: skip
     return rrb.Vertical(
-        rrb.TimeSeriesView(origin=f"/{LOSS}", name="loss terms (per iteration)"),
+        rrb.Horizontal(*losses),
         rrb.Horizontal(
-            rrb.TimeSeriesView(origin=f"/{LR}", name=lr_name, axis_y=lr_axis),
-            rrb.TimeSeriesView(origin=f"/{VAL_LOSS}", name="Val-S1 loss (per epoch)"),
+            rrb.TimeSeriesView(origin=f"/{LR}", name=lr_name, axis_y=lr_axis, plot_legend=FALLING),
+            rrb.TimeSeriesView(origin=f"/{VAL_LOSS}", name="Val-S1 loss (per epoch)", plot_legend=FALLING),
         ),
         rrb.Horizontal(*ap_views),
         name="Curves",
@@ -76,7 +98,7 @@ def fcn_training_blueprint(category: Category, sizes: Sequence[tuple[int, int]],
     images' (width, height), each view framed to its image), the scores and the class legend beside."""
     watched = len(sizes)
     miou = rrb.TimeSeriesView(origin=f"/{WATCH_MIOU}/{category.value}", name=f"{category.value}: mIoU (Eq. 3.5) of the watched images",
-                              axis_y=rrb.ScalarAxis(range=(0.0, 1.0)))  # fmt: skip
+                              axis_y=AP_AXIS, plot_legend=RISING)  # fmt: skip
     views = []
     for layer, what in ((GT_MAPS, "ground-truth maps"), (PRED_MAPS, "predicted maps")):
         for k in range(watched):
@@ -86,7 +108,7 @@ def fcn_training_blueprint(category: Category, sizes: Sequence[tuple[int, int]],
     side = rrb.Vertical(rrb.TextDocumentView(origin=f"/{WATCH_INFO}", name="the watched images"),
                         legend_view(legend_rows(())), row_shares=[1, 2])  # fmt: skip
     maps = rrb.Horizontal(rrb.Grid(*views, grid_columns=watched), side, column_shares=[4, 1], name="Maps")
-    return rrb.Blueprint(rrb.Tabs(_curves_tab([miou], lr), maps), *PANELS)
+    return rrb.Blueprint(rrb.Tabs(_curves_tab([miou], constant_lr=lr), maps), *PANELS)
 
 
 def training_blueprint(categories: Sequence[Category], sizes: Sequence[tuple[int, int]]) -> rrb.Blueprint:
@@ -100,10 +122,12 @@ def training_blueprint(categories: Sequence[Category], sizes: Sequence[tuple[int
             rrb.TimeSeriesView(
                 origin=f"/{WATCH_AP}/{c.value}",
                 name=f"{c.value}: box AP@0.5 of the watched images",
-                axis_y=rrb.ScalarAxis(range=(0.0, 1.0)),
+                axis_y=AP_AXIS,
+                plot_legend=RISING,
             )
             for c in categories
-        ]
+        ],
+        [SHARED, *(c.value for c in categories if len(categories) > 1)],
     )
     tabs = [curves]
     for c in categories:
@@ -141,6 +165,15 @@ class TrainingRecording:
         ]
         log_contexts(rec)
         log_legend(rec, codes)
+        for c in ws.categories if ws is not None else ():  # each class's line in its class colour
+            for i, name in enumerate(CLASSES[c]):
+                rec.log(
+                    f"{WATCH_AP}/{c.value}/{name}",
+                    rr.SeriesLines(colors=[class_color(c, i)], names=[name]),
+                    static=True,
+                )
+            rec.log(f"{WATCH_AP}/{c.value}/all", rr.SeriesLines(colors=[ALL_COLOR], names=["all"], widths=[2.0]),
+                    static=True)  # fmt: skip
         for k, img in enumerate(ws.images if ws is not None else ()):
             raw = read_image(ws.data, img)  # type: ignore[union-attr]
             media = "image/png" if raw[:4] == b"\x89PNG" else "image/jpeg"
@@ -155,7 +188,7 @@ class TrainingRecording:
         """One optimizer step's loss terms and learning rate."""
         self._at(iteration, epoch)
         for k, v in losses.items():
-            self.rec.log(f"{LOSS}/{k}", rr.Scalars(v))
+            self.rec.log(f"{LOSS}/{loss_group(k)}/{k}", rr.Scalars(v))
         self.rec.log(LR, rr.Scalars(lr))
 
     def epoch_end(self, iteration: int, epoch: int, val_loss: float | None) -> None:
@@ -177,19 +210,24 @@ class TrainingRecording:
                     self.rec.log(f"{WATCH_AP}/{c.value}/{name}", rr.Scalars(v))
             if point.all_ap[c] is not None:
                 self.rec.log(f"{WATCH_AP}/{c.value}/all", rr.Scalars(point.all_ap[c]))
+        cats = self.ws.categories
         lines = [
-            f"At iteration **{point.iteration}** (TP / FP / FN by masks at score >= 0.5; box AP at IoU 0.5)",
+            f"At iteration **{point.iteration}**: TP/FP/FN by masks at score >= 0.5, box AP at IoU 0.5",
             "",
-        ]
+            "| # | image | " + " | ".join(c.value for c in cats) + " |",
+            "|---|---|" + "---|" * len(cats),
+        ]  # a row an image: short enough to stay whole in its panel
         for k, (img, frames) in enumerate(zip(self.ws.images, self.frames, strict=True)):
-            lines.append(f"**#{k + 1}** `{img.file_name}`")
-            lines.append("")
             frames.fill_scale(point.iteration, fills.scale_for(img.width, img.height))
-            for c in self.ws.categories:
+            cells = []
+            for c in cats:
                 m = point.matches[(img.id, c)]
                 tp, fp, fn = m.errors("segm")
                 ap = point.image_ap[(img.id, c)]
-                lines.append(f"- {c.value}: TP {tp} FP {fp} FN {fn}, AP {'-' if ap is None else f'{ap:.3f}'}")
+                cells.append(f"{tp}/{fp}/{fn} {'-' if ap is None else f'{ap:.2f}'}")
+            lines.append(f"| #{k + 1} | `{img.file_name}` | " + " | ".join(cells) + " |")
+            for c in cats:
+                m = point.matches[(img.id, c)]
                 for path, drawn in (
                     (gt_path(c), drawn_ground_truth(img, c, m)),
                     (pred_path(c), drawn_predictions(img, c, m)),
@@ -198,7 +236,6 @@ class TrainingRecording:
                         path, c, img.width, img.height, drawn, scale=WATCH_GRID.scale(img.width, img.height)
                     )
                     frames.layer(point.iteration, layer, fills.render(layer.fill))
-            lines.append("")
             frames.next_frame()
             frames.flush()  # live: the viewer gets each point as it is made
         self.rec.log(WATCH_INFO, rr.TextDocument("\n".join(lines), media_type=rr.MediaType.MARKDOWN))

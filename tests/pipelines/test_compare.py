@@ -57,7 +57,7 @@ def test_compare_records_both_models_their_curves_and_tables(tiny_root, two_mode
                 curves, key = cells[f"{name} {s.display}"]
                 aps = [d.block(s, c, "bbox").ap[name] for d in docs]
                 shown = [(k, f"{ap:.3f}") for k, ap in enumerate(aps) if ap is not None]
-                assert key == [(t, MODEL_COLORS[k]) for k, t in shown]
+                assert key == [(f"{'AB'[k]} {t}", MODEL_COLORS[k]) for k, t in shown]  # whose AP, named
                 assert curves == [(f"{'AB'[k]} AP {t}", MODEL_COLORS[k]) for k, t in shown]
                 empty += not shown
         legend = _column(out, entity, "Points2D:labels")[0]

@@ -49,7 +49,7 @@ def test_shrunken_demo_end_to_end(tmp_path):
     # MAD-Net's training is recorded too, beside the evaluation recording, as train --rrd records it
     assert r.train_recording == tmp_path / "demo-train.rrd"
     trained = RrdReader(r.train_recording).store().summary()
-    assert "/train/loss/loss" in trained and "/watch/0/image" in trained and "/watch_info" in trained
+    assert "/train/loss/shared/loss" in trained and "/watch/0/image" in trained and "/watch_info" in trained
     # the viewer opens on the last frame: the demo puts Val-S1's first image there, not its worst
     texts = info_texts(cfg.recording)
     from momaviz.data.dataset import load_split

@@ -175,7 +175,7 @@ def test_spawn_starts_the_viewer_program_and_streams_into_it(tmp_path: Path, mon
     try:
         save(Destination(spawn=True), new_recording("t", "k"), blueprint(), points_fill(4))
     finally:
-        subprocess.run(["pkill", "-f", f"--port {port}"], timeout=30)
+        subprocess.run(["pkill", "-f", "--", f"--port {port}"], timeout=30)  # "--": the pattern is no option
     deadline = time.monotonic() + 30
     while not received.exists() and time.monotonic() < deadline:
         time.sleep(0.2)

@@ -40,14 +40,49 @@ def test_train_rrd_records_losses_and_the_watched_images(tiny_root, tmp_path):
     assert code == 0, err
     assert f"recording written to {rrd}" in out
     ents = entities(rrd)
-    assert {"/train/loss/loss", "/train/lr", "/watch/0/image", "/watch_info"} <= ents
+    assert {"/train/loss/shared/loss", "/train/lr", "/watch/0/image", "/watch_info"} <= ents
     assert {"/watch/0/objects/pred/boxes", "/watch/0/objects/gt/boxes", "/watch_ap/objects/all"} <= ents
     n_val = len(load_split(tiny_root, Split.VAL_S1).images)
     assert ("/watch/1/image" in ents) == (n_val >= 2) and "/watch/2/image" not in ents
-    assert _iterations(rrd, "/train/loss/loss") == [1, 2, 3, 4]  # every step
+    assert _iterations(rrd, "/train/loss/shared/loss") == [1, 2, 3, 4]  # every step
     watched = _iterations(rrd, "/watch_info")
     assert watched[:2] == [2, 4] and set(watched) <= {2, 4}  # every 2, and the epoch's end once
     assert len(RrdReader(rrd).blueprints()) == 1
+    # the loss terms in a view per head (few lines a legend: it stays whole), legends off the data
+    assert {"/train/loss/objects/objects_loss_mask", "/train/loss/shared/loss_objectness"} <= ents
+    assert not any(e.count("/") == 3 and e.startswith("/train/loss/") and e.split("/")[3] not in
+                   ("shared", "objects", "grasp_types", "task_regions") for e in ents)  # fmt: skip
+    bp = _blueprint_text(rrd)
+    for name in (
+        "loss: the sum and the RPN's terms",
+        "loss: the objects head's terms",
+        "loss: the task_regions head's terms",
+    ):
+        assert name in bp
+    assert "1.05" in bp  # the AP axes: 0 to 1.05
+    # each class's AP line in its class colour (the other recordings' palette), "all" neutral
+    from momaviz.data.taxonomy import CLASSES, COLORS
+    from momaviz.record.train import ALL_COLOR
+
+    from .test_recordings import _rgba, _static
+
+    for k, name in enumerate(CLASSES[Category.OBJECTS]):
+        (got,) = [v for _, v in _static(rrd, f"/watch_ap/objects/{name}", "SeriesLines:colors")]
+        assert _rgba(got[0])[:3] == COLORS[Category.OBJECTS][k]
+    (got,) = [v for _, v in _static(rrd, "/watch_ap/objects/all", "SeriesLines:colors")]
+    assert _rgba(got[0])[:3] == ALL_COLOR
+    # the watched images' panel: a row an image (whole in its panel), each view framed to its image
+    info = _column(rrd, "/watch_info", "TextDocument:text")[-1][0]
+    import re
+
+    assert len(re.findall(r"\n\| #\d", info)) == len(load_split(tiny_root, Split.VAL_S1).images[:2])
+    from .test_recordings import _image_view_bounds
+
+    img = load_split(tiny_root, Split.VAL_S1).images[0]
+    assert _image_view_bounds(rrd)["#1 ground truth"] == {
+        "x_range": [0.0, img.width],
+        "y_range": [0.0, img.height],
+    }
 
 
 @pytest.mark.timeout(600)
@@ -56,12 +91,12 @@ def test_resume_goes_on_on_the_same_timeline_in_the_same_file(tiny_root, tmp_pat
     args = ["train", tiny_root, *FAST, "--epochs", "1", "-o", ck, "--rrd", rrd, "--watch-every", "1000"]
     code, _, err = run_cli(*args)
     assert code == 0, err
-    first = _iterations(rrd, "/train/loss/loss")
+    first = _iterations(rrd, "/train/loss/shared/loss")
     code, _, err = run_cli(
         *args[:-6], "--epochs", "2", "-o", ck, "--rrd", rrd, "--resume", "--watch-every", "1000"
     )
     assert code == 0, err
-    both = _iterations(rrd, "/train/loss/loss")
+    both = _iterations(rrd, "/train/loss/shared/loss")
     assert both[: len(first)] == first and len(both) == 2 * len(first)
     assert both == list(range(1, len(both) + 1))  # the resumed run goes on from where it stopped
     assert not list(tmp_path.glob("*.part")) and not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
@@ -76,7 +111,7 @@ def test_train_streams_into_a_running_viewer(viewer, tiny_root, tmp_path):  # no
     assert code == 0, err
     assert f"streamed to the viewer at {url}" in out
     stop(p)
-    assert {"/train/loss/loss", "/watch/0/objects/pred/boxes"} <= entities(received)
+    assert {"/train/loss/shared/loss", "/watch/0/objects/pred/boxes"} <= entities(received)
 
 
 def test_training_recording_refuses_what_it_cannot_do(tiny_root, tmp_path):
@@ -101,7 +136,7 @@ def test_the_fcn_records_its_maps_of_the_watched_images(tiny_root, tmp_path):
         "/watch_miou/grasp_types/mean",
         "/watch_info",
     } <= ents
-    assert _iterations(rrd, "/train/loss/loss") == [1, 2, 3]
+    assert _iterations(rrd, "/train/loss/shared/loss") == [1, 2, 3]
     assert _iterations(rrd, "/watch/0/fill/maps/pred") == [1, 2, 3]
     static = [ch for ch in RrdReader(rrd).stream().filter(content="/watch/0/fill/maps/gt").to_chunks()]
     assert static and all("iteration" not in ch.to_record_batch().schema.names for ch in static)

@@ -39,10 +39,11 @@ def test_cells_scale_every_run_alike():
     assert np.allclose(x, [0.25, 0.5, 0.75]) and np.allclose(y, [0.5, 0.375, 0.25])  # top = 4, last = 4
     assert [lab for lab, *_ in val.lines] == ["a"]  # b has no validation loss
     assert np.allclose(val.lines[0][3], [2.5 / 4, 2.0 / 4])
-    # the axes named; whole epochs only: a 4-epoch axis is ticked at 2, a 5-epoch one not at 2.5
+    # the axes named; whole epochs only: a 4-epoch axis is ticked at 2, a 5-epoch run on 0..6 at 3
     assert train.y_ticks[-1] == "loss 4" and train.x_ticks == ("0", "2", "4 epochs")
     odd = LossCurve("odd", (1, 2, 3, 4, 5), (1.0,) * 5, (None,) * 5)
-    assert loss_cells([odd], [(1, 2, 3)])[0].x_ticks == ("0", "", "5 epochs")
+    (cell, _) = loss_cells([odd], [(1, 2, 3)])
+    assert cell.x_ticks == ("0", "3", "6 epochs") and np.allclose(cell.lines[0][2], np.arange(1, 6) / 6)
     # the axis ends at a round number above the largest loss: 7.83 is drawn on 0..8, ticked at 4
     c = LossCurve("c", (1, 2), (7.83, 5.1), (6.9, None))
     train, _ = loss_cells([c], [(1, 2, 3)])

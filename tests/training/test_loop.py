@@ -145,7 +145,10 @@ def test_torchrun_two_cpu_processes_train_with_the_val_s1_loss(tiny_root, tmp_pa
 
     its = sorted(
         int(v)
-        for ch in RrdReader(tmp_path / "tr.rrd").stream().filter(content="/train/loss/loss").to_chunks()
+        for ch in RrdReader(tmp_path / "tr.rrd")
+        .stream()
+        .filter(content="/train/loss/shared/loss")
+        .to_chunks()
         for v in ch.to_record_batch().column("iteration").to_pylist()
     )
     assert its == [1, 2, 3]
