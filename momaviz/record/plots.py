@@ -279,6 +279,10 @@ def _data_marks(m: _Marks, grid: Grid, c: Cell, ox: float, oy: float) -> None:
         # solid: a thin box outlined thicker than it is high (an outline no thicker left a seam
         # of background along the bar's middle, seen)
         r, b = 0.6 * half, 0.4 * half
+        if (
+            length > 0
+        ):  # the shortest drawn bar is a stub: an AP of 0.004 still shows one (its number after it)
+            end = max(end, ox + 2 * r + 0.5)
         if end - ox > 2 * r:
             m.boxes.append((ox + r, y - b, end - ox - 2 * r, 2 * b))
             m.bcol.append(col)

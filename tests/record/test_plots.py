@@ -56,3 +56,23 @@ def test_a_fitted_grid_keeps_its_labels_apart(grid):
 def test_a_grid_without_keys_keeps_the_plain_pitch():
     cells = tuple(Cell(r, k, "t", bars=[("1", (1, 2, 3), 0.5)]) for r in range(3) for k in range(5))
     assert Grid("c", cells, tuple(legend_entries(()))).fit.pitch == CELL
+
+
+def test_a_tiny_positive_bar_still_draws_a_stub_and_zero_none():
+    """An AP of 0.004 is a visible stub before its number (it drew nothing); an AP of 0 no bar."""
+    from momaviz.record.plots import _data_marks, _Marks
+
+    bars = [
+        ("0.004 (n 3)", (1, 2, 3), 0.004),
+        ("0.000 (n 2)", (1, 2, 3), 0.0),
+        ("0.500 (n 9)", (1, 2, 3), 0.5),
+    ]
+    cell = Cell(0, 0, "t", bars=bars, row_names=("a", "b", "c"))
+    grid = Grid("p", (cell,))
+    m = _Marks()
+    _data_marks(m, grid, cell, 0.0, 0.0)
+    assert len(m.boxes) == 2  # the stub and the half bar; nothing for 0
+    stub, half = sorted(m.boxes, key=lambda b: b[2])
+    r = stub[0]  # a bar box starts its outline radius in, and ends as much short of its end
+    assert 0 < stub[2] < 0.05 * PLOT and abs(half[0] + half[2] + r - 0.5 * PLOT) < 1e-6
+    assert [t for t in m.labels if "(n" in t] == [t for t, _, _ in bars]  # every number said
