@@ -134,55 +134,67 @@ class ImageGrid:
 
 
 class Place(Enum):
-    """Where a box's label is drawn: under the box (the viewer's own place for it), or, where that
-    would leave the image, above the box, or inside it along its bottom edge; or not at all (no room)."""
+    """Where a box's label is drawn: under the box (the viewer's own place for it, wrapped to the
+    box); under it on one line (where wrapped it would take more than ``MAX_LINES``, or reach past
+    the image's side); or, where under it would leave the image, above the box, or inside it along
+    its bottom edge; or not at all (no room). All but ``BELOW`` are point labels, kept inside the
+    image's width."""
 
     BELOW = "below"
+    UNDER = "under"
     ABOVE = "above"
     INSIDE = "inside"
     NONE = "none"
+
+
+MAX_LINES = 2  # a label wrapped to its box on more lines than this is drawn on one, under the box
 
 
 def label_room(
     items: Sequence[tuple[tuple[float, float, float, float], str]],
     scale: float,
     height: float | None = None,
+    width: float | None = None,
 ) -> list[Place]:
     """Where each of ``items`` ((box xyxy in image px, label), in priority order) has its label
     drawn in a view at ``scale`` screen px per image px (``place_labels`` with one text each)."""
-    return [p for p, _ in place_labels([(box, (text,)) for box, text in items], scale, height)]
+    return [p for p, _, _ in place_labels([(box, (text,)) for box, text in items], scale, height, width)]
 
 
 def place_labels(
     items: Sequence[tuple[tuple[float, float, float, float], Sequence[str]]],
     scale: float,
     height: float | None = None,
-) -> list[tuple[Place, str]]:
+    width: float | None = None,
+) -> list[tuple[Place, str, float]]:
     """Where each of ``items`` ((box xyxy in image px, its label's texts, longest first), in priority
     order) has its label drawn in a view at ``scale`` screen px per image px, and which text. Its
     place is under its box's bottom edge, centred and wrapped to the box's width; where that would
     reach below an image ``height`` px high, above the box (a point label, not wrapped), or where
-    that would leave the image's top, inside the box along its bottom edge. A text whose place
+    that would leave the image's top, inside the box along its bottom edge; one that would wrap on
+    more than ``MAX_LINES`` or cross a side of an image ``width`` px wide goes under the box on one
+    line (``Place.UNDER``). The third value is the x its text is centred on (a point label's kept
+    inside the width). A text whose place
     overlaps, with ``LABEL_GAP_PX`` to spare, a label kept before it gives way to the item's next,
     shorter text (``#3`` for ``#3 cup 0.91``), and the last to ``(Place.NONE, "")``: its text goes
     to the instance's details. Overlapping labels could not be read anyway; the boxes stay, heavier
     and coded."""
     kept: list[tuple[float, float, float, float]] = []
-    out: list[tuple[Place, str]] = []
+    out: list[tuple[Place, str, float]] = []
     for box, texts in items:
-        got: tuple[Place, str] = (Place.NONE, "")
+        got: tuple[Place, str, float] = (Place.NONE, "", 0.0)
         for text in texts:
-            place, r = _label_rect(box, text, scale, height)
+            place, r = _label_rect(box, text, scale, height, width)
             if all(r[0] >= k[2] or r[2] <= k[0] or r[1] >= k[3] or r[3] <= k[1] for k in kept):
                 kept.append(r)
-                got = (place, text)
+                got = (place, text, (r[0] + r[2]) / 2)
                 break
         out.append(got)
     return out
 
 
 def _label_rect(
-    box: tuple[float, float, float, float], text: str, scale: float, height: float | None
+    box: tuple[float, float, float, float], text: str, scale: float, height: float | None, width: float | None
 ) -> tuple[Place, tuple[float, float, float, float]]:
     """Where ``text``'s label for ``box`` goes, and the rectangle (image px) it takes there."""
     x0, y0, x1, y1 = box
@@ -191,11 +203,16 @@ def _label_rect(
     half = (min(label_px(text), wrap + LABEL_PAD_PX) + LABEL_GAP_PX) / 2 / scale
     high = (LABEL_PX + LINE_PX * (lines - 1) + LABEL_GAP_PX) / scale
     cx = (x0 + x1) / 2
+    one = (LABEL_PX + LABEL_GAP_PX) / scale  # a point label: one line
     place, top = Place.BELOW, y1
+    if lines > MAX_LINES or (width is not None and (cx - half < 0 or cx + half > width)):
+        place, high = Place.UNDER, one
     if height is not None and y1 + high > height:
-        one = (LABEL_PX + LABEL_GAP_PX) / scale  # a point label: one line
-        half = (label_px(text) + LABEL_GAP_PX) / 2 / scale
         place, top, high = (Place.ABOVE, y0 - one, one) if y0 - one >= 0 else (Place.INSIDE, y1 - one, one)
+    if place is not Place.BELOW:  # a point label: not wrapped, and kept inside the image's width
+        half = (label_px(text) + LABEL_GAP_PX) / 2 / scale
+        if width is not None:
+            cx = min(max(cx, half), max(width - half, half))
     return place, (cx - half, top, cx + half, top + high)
 
 
@@ -214,47 +231,49 @@ def _fill_of(category: Category, width: int, height: int, items: Sequence[Drawn]
 
 
 def _placed(
-    items: Sequence[Drawn], scale: float, height: int
-) -> tuple[list[Drawn], list[Drawn], dict[int, Place]]:
+    items: Sequence[Drawn], scale: float, height: int, width: int
+) -> tuple[list[Drawn], list[Drawn], dict[int, tuple[Place, float]]]:
     """Where each label goes (``label_room``, by rank, ties in ``items``' order): the items (those
     without room unlabelled, their text leading the details), those drawn off their box's top left
-    corner, and where (by ``id``)."""
+    corner, and where (by ``id``: the place and the x the text is centred on)."""
     wanted = sorted((d for d in items if d.shown), key=lambda d: -d.rank)  # stable: ties as given
     texts = [(d.shown or "",) + ((d.short,) if d.short else ()) for d in wanted]
-    fits = place_labels([(d.box_xyxy, t) for d, t in zip(wanted, texts, strict=True)], scale, height)
+    fits = place_labels([(d.box_xyxy, t) for d, t in zip(wanted, texts, strict=True)], scale, height, width)
     room = {id(d): ok for d, ok in zip(wanted, fits, strict=True)}
     out, moved, places = [], [], {}
     for d in items:
         if id(d) in room:
-            at, text = room[id(d)]
+            at, text, x = room[id(d)]
             if at is Place.NONE:
                 d = replace(d, detail=_lead(d.shown or "", d.detail), shown="")  # heavier, unlabelled
             elif text != d.shown:  # only its short text fits: the whole label leads the details
                 d = replace(d, detail=_lead(d.shown or "", d.detail), shown=text)
             if at not in (Place.NONE, Place.BELOW):
                 moved.append(d)
-                places[id(d)] = at
+                places[id(d)] = (at, x)
         out.append(d)
     return out, moved, places
 
 
-def _moved_labels(moved: list[Drawn], places: dict[int, Place], color_of: dict[int, RGB],
+def _moved_labels(moved: list[Drawn], places: dict[int, tuple[Place, float]], color_of: dict[int, RGB],
                   scale: float | None) -> tuple[tuple[str, tuple[float, float], RGB], ...]:  # fmt: skip
-    """(text, anchor xy in image px, colour) of the labels drawn above or below their box."""
+    """(text, anchor xy in image px, colour) of the labels drawn as point labels: above their box,
+    inside it along its bottom edge, or under it (a point's label hangs below the point)."""
     lift = POINT_LABEL_DROP_PX / scale if scale else 0.0
-    return tuple(
-        (
-            d.shown or "",
-            (
-                (d.box_xyxy[0] + d.box_xyxy[2]) / 2,
-                (d.box_xyxy[1] if places[id(d)] is Place.ABOVE else d.box_xyxy[3])
-                - (LABEL_PX + LABEL_GAP_PX) / (scale or 1.0)
-                - lift,
-            ),
-            color_of[id(d)],
-        )
-        for d in moved
-    )
+    px = 1 / (scale or 1.0)
+    out = []
+    for d in moved:
+        at, x = places[id(d)]
+        if at is Place.UNDER:
+            y = d.box_xyxy[3] + LABEL_GAP_PX * px - lift
+        else:
+            y = (
+                (d.box_xyxy[1] if at is Place.ABOVE else d.box_xyxy[3])
+                - (LABEL_PX + LABEL_GAP_PX) * px
+                - lift
+            )
+        out.append((d.shown or "", (x, y), color_of[id(d)]))
+    return tuple(out)
 
 
 def make_layer(
@@ -276,9 +295,9 @@ def make_layer(
     its text leads its details instead."""
     fill = _fill_of(category, width, height, items)
     moved: list[Drawn] = []
-    places: dict[int, Place] = {}
+    places: dict[int, tuple[Place, float]] = {}
     if labelled and scale is not None:
-        items, moved, places = _placed(items, scale, height)
+        items, moved, places = _placed(items, scale, height, width)
     its = sorted(items, key=lambda d: labelled and d.shown is not None)  # stable: quiet, then shown
     shown = [(d.shown or "") if labelled and id(d) not in places else "" for d in its]
 

@@ -384,15 +384,17 @@ def test_view_check_draws_problems_in_the_problem_style(tiny_copy, tmp_path):
     out = tmp_path / "c.rrd"
     run_cli("view", tiny_copy, "--split", "val-s1", "--limit", "2", "--check", "-o", out)
     drawn = []  # (label, colour, radius) of every box, frame by frame
-    for (_, lab), (_, col), (_, rad) in zip(
-        *(_raw_rows(out, "/objects/gt/boxes", f"Boxes2D:{k}") for k in ("labels", "colors", "radii")),
-        strict=True,
-    ):
-        colours = [_rgba(v) for v in col] or [None] * len(rad)  # none: the class colours (context)
-        drawn += zip(lab or [""] * len(rad), colours, rad, strict=True)
-    shown = {(c, r) for t, c, r in drawn if t}
-    assert shown == {(Code.PROBLEM.color, -2.0)}  # magenta, 2 UI points
-    quiet = {(c, r) for t, c, r in drawn if not t}
+    rows = {
+        k: dict(_raw_rows(out, "/objects/gt/boxes", f"Boxes2D:{k}")) for k in ("labels", "colors", "radii")
+    }
+    for t, rad in rows["radii"].items():
+        colours = [_rgba(v) for v in rows["colors"].get(t) or []] or [None] * len(rad)  # none: the context's
+        drawn += zip(rows["labels"].get(t) or [""] * len(rad), colours, rad, strict=True)
+    moved = [t for row in _column(out, "/objects/gt/labels", "Points2D:labels") for t in row]
+    heavy = {(c, r) for t, c, r in drawn if r == -2.0}
+    assert heavy == {(Code.PROBLEM.color, -2.0)}  # magenta, 2 UI points
+    assert [t for t, _, _ in drawn if t] + moved  # its finding said (on the box, or under it on one line)
+    quiet = {(c, r) for t, c, r in drawn if r != -2.0}
     assert quiet and quiet <= {(c, -1.0) for c in [None, *map(tuple, COLORS[CATEGORIES[0]])]}  # class colours
     assert Code.PROBLEM.value in _column(out, "/legend", "Points2D:labels")[0]  # beside the images
     assert Code.PROBLEM.value not in _column(out, "/counts", "Points2D:labels")[0]
@@ -536,17 +538,22 @@ def test_eval_recording_codes_tp_fp_fn_by_box_and_by_mask(tiny_root, tmp_path):
     matches = match_splits([data], preds, 0.5, 2, Order.WORST, (Category.OBJECTS,))
     out = tmp_path / "e.rrd"
     record_evaluation(out, doc, matches, "# tables", 2)
+
+    def said(layer: str, boxes: list) -> list[str]:  # on the box, or (a point label) under it on one line
+        moved = _column(out, f"/objects/{layer}/labels", "Points2D:labels")
+        return [t for t, *_ in boxes if t] + (list(moved[0]) if moved else [])
+
     gt = _drawn(out, "/objects/gt/boxes")
-    missed = [(t, c, r) for t, c, r, _ in gt if t]  # the news, labelled with its class as FPs are
-    assert len(missed) == 1 and missed[0][1:] == (Code.FN.color, -2.0)
-    assert missed[0][0].startswith("FN ") and missed[0][0][3:] in CLASSES[Category.OBJECTS]
-    assert {(c, r) for t, c, r, _ in gt if not t} == {(Code.TP.color, -1.0)}  # quiet, unlabelled
+    missed = [(c, r) for _, c, r, _ in gt if r == -2.0]  # the news, labelled with its class as FPs are
+    assert missed == [(Code.FN.color, -2.0)]
+    (fn,) = said("gt", gt)
+    assert fn.startswith("FN ") and fn[3:] in CLASSES[Category.OBJECTS]
+    assert {(c, r) for _, c, r, _ in gt if r != -2.0} == {(Code.TP.color, -1.0)}  # quiet, unlabelled
     pred = _drawn(out, "/objects/pred/boxes")
-    assert [(t, c, r) for t, c, r, _ in pred if t] == [
-        ("FP bottle 0.70", Code.FP.color, -2.0)
-    ]  # what it says
-    assert pred[-1][0] == "FP bottle 0.70"  # labelled boxes last: drawn on top
-    quiet = [(c, d) for t, c, _, d in pred if not t]
+    assert [(c, r) for _, c, r, _ in pred if r == -2.0] == [(Code.FP.color, -2.0)]
+    assert said("pred", pred) == ["FP bottle 0.70"]  # what it says
+    assert pred[-1][1] == Code.FP.color  # labelled boxes last: drawn on top
+    quiet = [(c, d) for _, c, r, d in pred if r != -2.0]
     assert {c for c, _ in quiet} == {Code.TP.color}
     assert sum(d.endswith("(mask FP)") for _, d in quiet) == 1  # box TP, mask FP: said in its details
     assert all(d.startswith("0.90") for _, d in quiet)  # every prediction's score in its details
@@ -639,9 +646,10 @@ def test_a_label_without_room_is_not_drawn_and_leads_the_details():
     assert label_room([(narrow, "unknown_category"), (below, "FN")], 1.0) == [True, False]
     wide, wide_below = (0.0, 0.0, 200.0, 10.0), (0.0, 0.0, 200.0, 35.0)
     assert label_room([(wide, "unknown_category"), (wide_below, "FN")], 1.0) == [True, True]
+    mid = (100.0, 0.0, 110.0, 10.0)  # clear of the image's sides (a label there: next test)
     items = [
-        Drawn(0, same, None, Code.FP, Code.FP, "0.90", "FP 0.90"),
-        Drawn(0, same, None, Code.FP, Code.FP, "0.80", "FP 0.80"),
+        Drawn(0, mid, None, Code.FP, Code.FP, "0.90", "FP 0.90"),
+        Drawn(0, mid, None, Code.FP, Code.FP, "0.80", "FP 0.80"),
         Drawn(1, far, None, Code.TP, Code.TP, "0.95"),
     ]
     b = make_layer("objects/pred", Category.OBJECTS, 300, 100, items, scale=1.0).boxes
@@ -658,12 +666,36 @@ def test_a_label_without_room_is_not_drawn_and_leads_the_details():
     assert ImageGrid(6, 2, (4, 1)).scale(1920, 270) == pytest.approx(640 / 1920)
 
 
+def test_a_label_that_would_cross_a_side_or_wrap_long_goes_under_its_box_on_one_line():
+    """Centred under a box at the image's left edge, a label would be cut by the view; wrapped to
+    a narrow box, a long one would stand five lines high: both go under the box on one line (a
+    point label), kept inside the image's width."""
+    from momaviz.data.taxonomy import Category
+    from momaviz.record.layout import LABEL_GAP_PX, Drawn, Place, label_px, label_room, make_layer
+    from momaviz.record.style import Code
+
+    edge, narrow = (0.0, 0.0, 10.0, 10.0), (150.0, 50.0, 160.0, 60.0)
+    long = "#1 region_outside_objects: precision_disk"
+    assert label_room([(edge, "FP cup 0.71"), (narrow, long)], 1.0, 100, 300) == [Place.UNDER, Place.UNDER]
+    assert label_room([(edge, "FP cup 0.71")], 1.0, 100) == [Place.BELOW]  # no width given: as before
+    items = [
+        Drawn(0, edge, None, Code.FP, Code.FP, "", "FP cup 0.71"),
+        Drawn(0, narrow, None, Code.FP, Code.FP, "", long),
+    ]
+    b = make_layer("objects/pred", Category.OBJECTS, 300, 100, items, scale=1.0).boxes
+    assert b.labels is None or not any(b.labels)  # none left to the viewer's wrapping
+    (t0, (x0, y0), _), (t1, (x1, y1), _) = b.moved
+    half = (label_px("FP cup 0.71") + LABEL_GAP_PX) / 2
+    assert t0 == "FP cup 0.71" and x0 == pytest.approx(half) and y0 > 10 - 3  # under the box, inside
+    assert t1 == long and x1 == pytest.approx(155.0) and y1 > 60 - 3
+
+
 def test_a_label_that_would_hang_below_the_image_is_drawn_above_or_inside_its_box():
     """The viewer draws a box's label under it; under a box at the image's bottom edge that is past
     the image (cut off by the panel, seen): it goes above the box, or inside it where the box also
     reaches the top, as text at a point (``Boxes.moved``), in the box's colour."""
     from momaviz.data.taxonomy import Category
-    from momaviz.record.layout import LABEL_GAP_PX, LABEL_PX, Drawn, Place, label_room, make_layer
+    from momaviz.record.layout import LABEL_GAP_PX, LABEL_PX, Drawn, Place, label_px, label_room, make_layer
     from momaviz.record.style import Code
 
     bottom, tall, free = (10.0, 60.0, 50.0, 98.0), (60.0, 2.0, 90.0, 99.0), (10.0, 5.0, 50.0, 15.0)
@@ -685,9 +717,9 @@ def test_a_label_that_would_hang_below_the_image_is_drawn_above_or_inside_its_bo
     (t0, (x0, y0), c0), (t1, (x1, y1), c1) = b.moved
     one = LABEL_PX + LABEL_GAP_PX
     assert (t0, x0) == ("FN", 30.0) and y0 < bottom[1] - one  # its label ends above the box's top
-    assert (t1, x1) == ("FP cup 0.70", 75.0) and tall[3] - one - 5 < y1 < tall[
-        3
-    ] - one  # inside, at the bottom
+    # inside, at the bottom, moved left so as not to cross the image's right side
+    half = (label_px("FP cup 0.70") + LABEL_GAP_PX) / 2
+    assert (t1, x1) == ("FP cup 0.70", pytest.approx(100 - half)) and tall[3] - one - 5 < y1 < tall[3] - one
     assert c0 == Code.FN.color and c1 == Code.FP.color
 
 
