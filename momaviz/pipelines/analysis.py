@@ -9,7 +9,6 @@ from ..analysis.document import AnalysisDoc, analysis_json
 from ..data.taxonomy import CATEGORIES, EVAL_SPLITS, Split
 from ..errors import UsageError
 from ..io import all_or_none, write_files_atomic
-from ..models.config import resolve_device
 from ..predictions.detections import CategoryIds, MatchBy
 from ..predictions.store import GroundTruthHeads
 from ..progress import Stage, silent
@@ -17,7 +16,7 @@ from ..record.destination import Destination
 from ..report import analysis_markdown
 from ..scoring.matching import match_splits
 from ..scoring.protocol import ANALYSIS_PREDICT_THRESHOLD, Protocol
-from .common import check_limit, checkpoint_paths, default_name, one_source
+from .common import check_limit, default_name, model_source
 from .predict import job_predictions
 
 
@@ -44,10 +43,7 @@ class AnalysisJob:
     max_size: int | None = None
 
     def __post_init__(self) -> None:
-        if self.checkpoint:
-            self.device = resolve_device(self.device)
-        self.checkpoint = checkpoint_paths(self.checkpoint)
-        one_source(self.predictions, self.checkpoint)
+        self.checkpoint, self.device = model_source(self.predictions, self.checkpoint, self.device)
         self.category_ids = CategoryIds(int(self.category_ids))
         if self.max_grasps < 1:
             raise UsageError("--max-grasps must be at least 1")

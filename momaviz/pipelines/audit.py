@@ -11,13 +11,12 @@ from ..data.dataset import MANIFEST
 from ..data.taxonomy import CATEGORIES, EVAL_SPLITS, Category, Split
 from ..errors import PredictionsError
 from ..io import all_or_none, sha256_file, write_files_atomic
-from ..models.config import resolve_device
 from ..predictions.detections import CategoryIds, MatchBy
 from ..predictions.store import GroundTruthHeads, Predictions
 from ..progress import Stage, silent
 from ..record.destination import Destination
 from ..report.text import audit_markdown
-from .common import check_limit, checkpoint_paths, default_name, one_source
+from .common import check_limit, default_name, model_source
 from .predict import job_predictions
 
 
@@ -42,10 +41,7 @@ class AuditJob:
     rrd_tab: str | None = None
 
     def __post_init__(self) -> None:
-        if self.checkpoint:
-            self.device = resolve_device(self.device)
-        self.checkpoint = checkpoint_paths(self.checkpoint)
-        one_source(self.predictions, self.checkpoint)
+        self.checkpoint, self.device = model_source(self.predictions, self.checkpoint, self.device)
         self.category_ids = CategoryIds(int(self.category_ids))
         self.name = self.name or default_name(self.predictions, self.checkpoint)
         if self.rrd is not None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import UsageError
+from ..models.config import resolve_device
 from ..predictions.class_names import ModelClasses, read_class_names
 from ..predictions.detections import CategoryIds, MatchBy
 from ..predictions.store import ReadRules
@@ -13,6 +14,16 @@ from ..predictions.store import ReadRules
 def one_source(predictions: Path | None, checkpoints: tuple[Path, ...]) -> None:
     if (predictions is None) == (not checkpoints):
         raise UsageError("give exactly one of --predictions PRED_DIR or --checkpoint CKPT (repeatable)")
+
+
+def model_source(
+    predictions: Path | None, checkpoint: Path | tuple[Path, ...] | list[Path] | None, device: str
+) -> tuple[tuple[Path, ...], str]:
+    """A job's source of detections checked: exactly one of a predictions folder and checkpoints;
+    the checkpoints as paths and the device (resolved where there are checkpoints to run)."""
+    checkpoints = checkpoint_paths(checkpoint)
+    one_source(predictions, checkpoints)
+    return checkpoints, resolve_device(device) if checkpoints else device
 
 
 def checkpoint_paths(value: Path | tuple[Path, ...] | list[Path] | None) -> tuple[Path, ...]:

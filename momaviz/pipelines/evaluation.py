@@ -10,7 +10,6 @@ from pathlib import Path
 from ..data.dataset import SplitData
 from ..data.taxonomy import CATEGORIES, EVAL_SPLITS, Category, Split
 from ..io import all_or_none
-from ..models.config import resolve_device
 from ..models.family import Produces, checkpoint_family
 from ..predictions.detections import CategoryIds, MatchBy
 from ..predictions.store import GroundTruthHeads, Predictions, ReadRules, load_predictions, write_predictions
@@ -31,7 +30,7 @@ from ..scoring.results import (
 )
 from ..scoring.results import semantic_section as results_semantic
 from ..scoring.semantic import SEMANTIC, SemanticScores, image_scores, instance_maps
-from .common import check_limit, checkpoint_paths, default_name, one_source, predictions_folder, read_rules
+from .common import check_limit, default_name, model_source, predictions_folder, read_rules
 from .predict import ModelSource, predict
 
 
@@ -67,10 +66,7 @@ class EvalJob:
     semantic: bool = False  # also per-image mIoU of the masks turned into per-class maps (Eq. 3.5)
 
     def __post_init__(self) -> None:
-        if self.checkpoint:
-            self.device = resolve_device(self.device)
-        self.checkpoint = checkpoint_paths(self.checkpoint)
-        one_source(self.predictions, self.checkpoint)
+        self.checkpoint, self.device = model_source(self.predictions, self.checkpoint, self.device)
         if self.rrd is not None:
             self.rrd = Destination.of(self.rrd)
             check_limit(self.rrd_limit, "--rrd-limit")

@@ -20,11 +20,19 @@ from ..predictions.store import Predictions
 from ..report.text import why
 from ..scoring.matching import result_box_xywh
 from .frames import Frame, read_image
-from .layout import Drawn, ImageGrid, drawn_from_instance, image_bounds, image_md, image_view, make_layer
-from .legend import legend_rows, legend_view
+from .layout import (
+    Drawn,
+    ImageGrid,
+    drawn_from_instance,
+    image_bounds,
+    image_md,
+    image_view,
+    images_tab,
+    make_layer,
+)
 from .matched import save_matched
 from .save import PANELS, Destination, new_recording
-from .style import INFO, TABLES, Code, layer_contents
+from .style import TABLES, Code, layer_contents
 
 GT, PRED = "audit/gt", "audit/pred"
 AUDIT_GRID = ImageGrid(views=2, columns=2, shares=(4, 1))
@@ -38,16 +46,7 @@ def audit_blueprint(bounds: rrb.VisualBounds2D | None = None) -> rrb.Blueprint:
         image_view("annotations", layer_contents(GT), bounds),
         image_view("model", layer_contents(PRED), bounds),
     ]
-    cand = rrb.Horizontal(
-        rrb.Grid(*views, grid_columns=AUDIT_GRID.columns),
-        rrb.Vertical(
-            rrb.TextDocumentView(origin=f"/{INFO}", name="why"),
-            legend_view(legend_rows(AUDIT_CODES)),
-            row_shares=[2, 1],
-        ),  # fmt: skip
-        column_shares=list(AUDIT_GRID.shares),
-        name="Candidates",
-    )
+    cand = images_tab(views, AUDIT_GRID, AUDIT_CODES, "Candidates", info="why", row_shares=[2, 1])
     return rrb.Blueprint(rrb.Tabs(cand, rrb.TextDocumentView(origin=f"/{TABLES}", name="List")), *PANELS)
 
 

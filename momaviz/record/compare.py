@@ -18,12 +18,20 @@ from ..scoring.results import ResultsDoc
 from ..training.curves import curves_from_doc
 from .evaluation import EVAL_CODES, drawn_predictions
 from .frames import Frame, read_image
-from .layout import Drawn, ImageGrid, drawn_from_instance, image_bounds, image_md, image_view, make_layer
-from .legend import legend_rows, legend_view
+from .layout import (
+    Drawn,
+    ImageGrid,
+    drawn_from_instance,
+    image_bounds,
+    image_md,
+    image_view,
+    images_tab,
+    make_layer,
+)
 from .matched import save_matched
 from .plots import MODEL_COLORS, Cell, Grid, ap_text, fill_columns, loss_grid, pr_line, pr_root
 from .save import PANELS, Destination, new_recording
-from .style import INFO, TABLES, Code, class_name, gt_path, layer_contents
+from .style import TABLES, Code, class_name, gt_path, layer_contents
 
 
 def model_root(k: int) -> str:
@@ -55,14 +63,7 @@ def compare_blueprint(
         for n, path in [("ground truth", gt_path(c))] + [(n, model_path(k, c)) for k, n in enumerate(names)]
     ]
     grid = image_grid(len(names))
-    det = rrb.Horizontal(
-        rrb.Grid(*views, grid_columns=grid.columns),
-        rrb.Vertical(
-            rrb.TextDocumentView(origin=f"/{INFO}", name="image"), legend_view(legend_rows(EVAL_CODES))
-        ),
-        column_shares=list(grid.shares),
-        name="Models side by side",
-    )
+    det = images_tab(views, grid, EVAL_CODES, "Models side by side")
     kind = {"bbox": "box", "segm": "mask"}
     return rrb.Blueprint(
         rrb.Tabs(

@@ -16,12 +16,20 @@ from ..scoring.protocol import IOU_TYPES
 from ..scoring.results import ResultsDoc
 from ..training.curves import curves_from_doc
 from .frames import Frame, read_image
-from .layout import Drawn, ImageGrid, drawn_from_instance, image_bounds, image_md, image_view, make_layer
-from .legend import legend_rows, legend_view
+from .layout import (
+    Drawn,
+    ImageGrid,
+    drawn_from_instance,
+    image_bounds,
+    image_md,
+    image_view,
+    images_tab,
+    make_layer,
+)
 from .matched import save_matched
 from .plots import MODEL_COLORS, Grid, loss_grid, pr_grid
 from .save import PANELS, Destination, new_recording
-from .style import INFO, TABLES, Code, class_name, gt_path, layer_contents, pred_path
+from .style import TABLES, Code, class_name, gt_path, layer_contents, pred_path
 
 IMAGE_GRID = ImageGrid(views=2 * len(CATEGORIES), columns=2, shares=(4, 1))
 
@@ -37,16 +45,7 @@ def eval_blueprint(
         for c in CATEGORIES
         for side, path in (("ground truth", gt_path), ("predictions", pred_path))
     ]
-    det = rrb.Horizontal(
-        rrb.Grid(*views, grid_columns=IMAGE_GRID.columns),
-        rrb.Vertical(
-            rrb.TextDocumentView(origin=f"/{INFO}", name="image"),
-            legend_view(legend_rows(EVAL_CODES)),
-            row_shares=[1, 1],
-        ),
-        column_shares=list(IMAGE_GRID.shares),
-        name="Detections",
-    )
+    det = images_tab(views, IMAGE_GRID, EVAL_CODES, "Detections", row_shares=[1, 1])
     return rrb.Blueprint(
         rrb.Tabs(
             det,

@@ -16,7 +16,8 @@ from ..data.taxonomy import CATEGORIES, CLASSES, Category, Split
 from ..predictions.detections import rle_for_pycocotools
 from . import fills
 from .fills import RGB
-from .style import Code, class_color, class_name, label_color, recording_class_id
+from .legend import legend_rows, legend_view
+from .style import INFO, Code, class_color, class_name, label_color, recording_class_id
 
 
 @dataclass(frozen=True, eq=False)
@@ -354,6 +355,26 @@ def image_bounds(sizes: Iterable[tuple[int, int]]) -> rrb.VisualBounds2D | None:
         return None
     return rrb.VisualBounds2D(
         x_range=[0.0, float(max(w for w, _ in got))], y_range=[0.0, float(max(h for _, h in got))]
+    )
+
+
+def images_tab(
+    views: Sequence[rrb.View],
+    grid: ImageGrid,
+    codes: Sequence[Code],
+    name: str,
+    info: str = "image",
+    row_shares: Sequence[float] | None = None,
+) -> rrb.Horizontal:
+    """A tab of image ``views`` laid out as ``grid``, with the per-image panel (named ``info``) above
+    the legend of ``codes`` beside them (``row_shares``: panel to legend)."""
+    side = rrb.Vertical(
+        rrb.TextDocumentView(origin=f"/{INFO}", name=info),
+        legend_view(legend_rows(codes)),
+        row_shares=list(row_shares) if row_shares is not None else None,
+    )
+    return rrb.Horizontal(
+        rrb.Grid(*views, grid_columns=grid.columns), side, column_shares=list(grid.shares), name=name
     )
 
 
