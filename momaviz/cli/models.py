@@ -10,6 +10,7 @@ import click
 from ..data.taxonomy import EVAL_SPLITS
 from ..models.config import BACKBONES, WATCH_EVERY, WATCH_IMAGES, ModelKind, RoiSampling, TaskHead
 from ..models.family import Family
+from ..training.recipe import Recipe
 from .app import main
 from .options import (
     _TRAIN_OPTIONS,
@@ -59,11 +60,12 @@ from .terminal import (
 @click.option("--weights", type=PathType, help="Local torchvision/COCO Mask R-CNN weights.")
 @click.option(
     "--recipe",
-    type=click.Choice(["default", "thesis"]),
+    type=click.Choice([r.value for r in Recipe]),
     default="default",
     show_default=True,
     help="thesis: Sec. 3.4's settings (R50, 800-1344 px, per-head proposals, SGD 1e-3 / 0.9, "
-    "no warm-up, clipping or weight decay, 10 epochs, batch 2); options given still win.",
+    "no warm-up, clipping or weight decay, 10 epochs, batch 2); cpu: the demo's light MAD-Net, "
+    "fast steps on a CPU, 10 minutes (--minutes N); options given still win.",
 )
 @click.option("--resume", is_flag=True, help="Continue from the checkpoint at -o (and its --rrd recording).")
 @click.option("-o", "--output", type=PathType, required=True, help="Checkpoint to write.")

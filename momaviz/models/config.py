@@ -62,6 +62,13 @@ PROFILES: dict[str, dict[str, Any]] = {
         mask_rois=16,  # per head and image (the quota at 25 % positives): keeps the mask cost down
     ),
 }
+# "cpu" (``--recipe cpu``, the demo's): the light profile with half its training ROIs (32 per image, of
+# which up to 50% positive; 8 per head and image train the mask), half its training proposals (300
+# before NMS, 150 after; inference keeps 600 / 300) and ROI-align as a gather (the same values, a
+# faster backward pass on a CPU: models.roi_align). docs/models.md, "--recipe cpu".
+PROFILES["cpu"] = {
+    **PROFILES["light"], "roi_batch": 32, "mask_rois": 8, "rpn_train": (300, 150), "roi_align": "gather",
+}  # fmt: skip
 # torchvision's own Mask R-CNN builders, for checkpoints momaviz did not train (see ``foreign``)
 TORCHVISION_BUILDERS = ("maskrcnn_resnet50_fpn", "maskrcnn_resnet50_fpn_v2")
 DEFAULT_PROFILE = {"resnet50": "standard", "resnet18": "light", "mobilenet_v3_large": "light"}

@@ -17,6 +17,7 @@ from torchvision.ops.feature_pyramid_network import LastLevelMaxPool
 
 from .config import ModelConfig
 from .multilabel import MultiLabelRoIHeads
+from .roi_align import GatherRoIAlign
 
 
 def group_norm(channels: int) -> nn.GroupNorm:
@@ -65,7 +66,7 @@ def make_roi_heads(cfg: ModelConfig, num_classes: int, multilabel: bool = False)
     names = ["0", "1", "2", "3"]
     cls = MultiLabelRoIHeads if multilabel else RoIHeads
     return cls(
-        MultiScaleRoIAlign(featmap_names=names, output_size=7, sampling_ratio=a["sampling_ratio"]),
+        _roi_pool(names, 7, a),
         TwoMLPHead(ch * 7 * 7, rep),
         FastRCNNPredictor(rep, num_classes),
         fg_iou_thresh=0.5,
@@ -76,12 +77,18 @@ def make_roi_heads(cfg: ModelConfig, num_classes: int, multilabel: bool = False)
         score_thresh=cfg.box_score_thresh,
         nms_thresh=0.5,
         detections_per_img=100,
-        mask_roi_pool=MultiScaleRoIAlign(
-            featmap_names=names, output_size=14, sampling_ratio=a["sampling_ratio"]
-        ),
+        mask_roi_pool=_roi_pool(names, 14, a),
         mask_head=MaskRCNNHeads(ch, layers, 1),
         mask_predictor=MaskRCNNPredictor(layers[-1], layers[-1], num_classes),
     )
+
+
+def _roi_pool(names: list[str], size: int, arch: dict[str, Any]) -> MultiScaleRoIAlign:
+    """torchvision's multi-level ROI-align, or (``roi_align: "gather"``, one sample per bin) the same
+    pooling as one gather (``roi_align.GatherRoIAlign``: equal values, a faster backward on a CPU)."""
+    if arch.get("roi_align") == "gather" and arch["sampling_ratio"] == 1:
+        return GatherRoIAlign(names, size)
+    return MultiScaleRoIAlign(featmap_names=names, output_size=size, sampling_ratio=arch["sampling_ratio"])
 
 
 def make_rpn_kwargs(cfg: ModelConfig) -> dict[str, Any]:

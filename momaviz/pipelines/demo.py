@@ -23,21 +23,17 @@ from ..scoring.results import ResultsDoc, write_results_file
 from ..synth.generate import SynthConfig, synthesize, total_images
 from ..training.loop import TrainObserver, train
 from ..training.meta import TrainingMeta
-from ..training.recipe import TrainOptions
+from ..training.recipe import CPU_RECIPE, Recipe, TrainOptions
 from . import ModelSource, predict, record_eval
 from .train import record_training
 
 log = logging.getLogger(__name__)
 
-# The light CPU configuration the demo trains (measured on a 2-core machine, see docs/demo.md).
-DEMO_BACKBONE = "mobilenet_v3_large"
-DEMO_MODEL = dict(backbone=DEMO_BACKBONE, min_size=180, max_size=320)
-# AdamW with a cosine decay over the time budget. Measured on the mini set (object box AP50 on Val-S1,
-# 600 iterations, about 7.5 min): lr 3e-3 0.471 vs 1e-3 0.385 (2e-3 0.440, 4e-3 0.455, 6e-3 0.337);
-# SGD lr 0.02 at a constant rate gave 0.266 in 7.5 min (docs/demo.md).
-DEMO_TRAIN = dict(
-    batch_size=4, lr=3e-3, optimizer="adamw", schedule="cosine", weight_decay=0.05, epochs=1000, workers=1
-)
+# The demo trains with --recipe cpu (training.recipe.CPU_RECIPE: a light MobileNetV3 MAD-Net at
+# 180-320 px, AdamW lr 2e-3 with a cosine decay over the time budget, fast CPU steps); how it was
+# chosen and what it measured is in docs/demo.md. The time budget is the demo's own (``minutes``).
+DEMO_MODEL = dict(CPU_RECIPE["model"])
+DEMO_TRAIN = {k: v for k, v in CPU_RECIPE["options"].items() if k != "minutes"}
 
 
 @dataclass
@@ -59,8 +55,8 @@ class DemoConfig:
 @dataclass(frozen=True)
 class DemoOutcome:
     """What the demo wrote (``dataset`` root, ``checkpoints``, ``result_files``, ``recording``,
-    ``tables``), its wall seconds per stage (and ``"total"``), and each model's results document
-    by checkpoint stem."""
+    ``tables``), its wall seconds per stage (and ``"total"``), each model's results document by
+    checkpoint stem, and MAD-Net's predictions."""
 
     dataset: Path
     checkpoints: list[Path]
@@ -70,6 +66,7 @@ class DemoOutcome:
     tables: Path
     seconds: dict[str, float]
     results: dict[str, ResultsDoc]
+    predictions: Predictions  # MAD-Net's on the evaluation splits (what the recording shows)
 
 
 def _named_stage(stage: Stage, name: str, what: str, total: int) -> Tracker:
@@ -105,7 +102,7 @@ class _Run:
             last[0] = it
 
         def run(observer: TrainObserver | None = None) -> TrainingMeta:
-            return train(self.data, mcfg, opts, ck, progress=progress, observer=observer)
+            return train(self.data, mcfg, opts, ck, progress=progress, observer=observer, recipe=Recipe.CPU)
 
         dest = Destination.of(self.train_recording)
         meta = record_training(dest, self.data, ck, mcfg, run) if recorded else run()
@@ -161,13 +158,13 @@ def run_demo(cfg: DemoConfig, stage: Stage = silent) -> DemoOutcome:
     t = time.perf_counter()
     table_md = build_tables(paths, reference="thesis")
     write_bytes_atomic(cfg.tables, table_md.encode())
-    record_eval(  # opens on Val-S1's first image: how the model does, before its worst images
+    record_eval(  # opens on Val-S1's showcase image: the model mostly right, a mistake still to see
         heads.splits_data(EVAL_SPLITS), results[ck.stem], preds, cfg.recording, cfg.rrd_limit, "\n" + table_md,
-        stage, Order.ID, opens_on_first=True,
+        stage, Order.SHOWCASE,
     )  # fmt: skip
     run.secs["tables and recording"] = time.perf_counter() - t
     run.secs["total"] = time.perf_counter() - t0
     log.info("demo stages: %s", ", ".join(f"{k} {v:.0f} s" for k, v in run.secs.items()))
     return DemoOutcome(
-        data, [p for _, p in models], paths, cfg.recording, train_recording, cfg.tables, run.secs, results
+        data, [p for _, p in models], paths, cfg.recording, train_recording, cfg.tables, run.secs, results, preds
     )

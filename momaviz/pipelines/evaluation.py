@@ -17,7 +17,7 @@ from ..progress import Stage, silent
 from ..record.destination import Destination
 from ..report import build_tables, results_markdown
 from ..scoring.evaluate import Engine, EvalRequest, evaluate
-from ..scoring.matching import match_splits
+from ..scoring.matching import SHOWCASE_RULE, match_splits
 from ..scoring.metric import MetricInputs
 from ..scoring.protocol import Order, Protocol
 from ..scoring.results import (
@@ -120,6 +120,11 @@ def evaluate_dir(
     return evaluate(EvalRequest(root, name, splits, categories, protocol, engine), preds, heads=heads)
 
 
+SHOWCASE_NOTE = (
+    f"**Opens here:** {SHOWCASE_RULE}. Back in time: the split in file order, then the next splits.\n\n"
+)
+
+
 def record_eval(
     datas: Sequence[SplitData],
     doc: ResultsDoc,
@@ -136,14 +141,18 @@ def record_eval(
 ) -> int:
     """The evaluation recording of ``doc`` on the loaded splits: matches at the protocol's operating point (images in
     ``order``, see ``matching.match_splits``), then logging. A ranked order opens the viewer on its
-    first image; ``opens_on_first`` does so for the file order too (the demo: Val-S1's first)."""
+    first image; ``opens_on_first`` does so for the file order too; ``Order.SHOWCASE`` (the demo)
+    opens on each split's showcase image (``matching.SHOWCASE_RULE``, said in its info panel)."""
     from ..record.evaluation import record_evaluation
 
     thr = Protocol(doc.protocol.name).operating_threshold
     matches = match_splits(datas, preds, thr, limit, order, worst_by, errors_only)
     bar = stage("recording", sum(len(m.images) for m in matches))
+    showcase = order is Order.SHOWCASE
     return record_evaluation(out, doc, matches, results_markdown(doc) + tables_md, limit, bar.update, tab,
-                             ranked=order is not Order.ID, opens_on_first=opens_on_first)  # fmt: skip
+                             ranked=order in (Order.WORST, Order.DISAGREE),
+                             opens_on_first=opens_on_first or showcase,
+                             first_note=SHOWCASE_NOTE if showcase else "")  # fmt: skip
 
 
 def semantic_section(

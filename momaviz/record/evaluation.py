@@ -146,11 +146,13 @@ def record_evaluation(
     tab: str | None = None,
     ranked: bool = False,
     opens_on_first: bool = False,
+    first_note: str = "",
 ) -> int:
     """Evaluation recording: GT | predictions per category coded by ``matches`` (the images in the
     order given), the PR curves of ``doc`` and ``tables_md``; returns the images logged. ``ranked``:
     the order is a ranking (worst first): the viewer opens on its first image (``log_frames``), as
-    it does with ``opens_on_first`` for an order that is not one."""
+    it does with ``opens_on_first`` for an order that is not one; ``first_note``: markdown that
+    heads the first image's info panel (why the recording opens there)."""
     root = Path(matches[0].data.root) if matches else Path(".")
     splits = [m.split for m in matches]
     rec = new_recording("eval", f"{root.resolve()}|{doc.model.name}|{limit}")
@@ -162,6 +164,7 @@ def record_evaluation(
     def frame(job: tuple[int, tuple[SplitMatches, ImageRecord]]) -> Frame:
         k, (sm, img) = job
         rank = f"**#{k + 1} of {len(jobs)}** by errors (back in time: the next)\n\n" if ranked else ""
+        rank = first_note + rank if k == 0 else rank
         layers = []
         scale = IMAGE_GRID.scale(img.width, img.height)
         for c in CATEGORIES:

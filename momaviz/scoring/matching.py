@@ -216,6 +216,33 @@ def image_errors(sm: SplitMatches, img: ImageRecord, categories: Sequence[Catego
     return sum(sum(sm.matches[(img.id, c)].errors("bbox")[1:]) for c in categories)
 
 
+SHOWCASE_MIN_GT = 3  # ground-truth instances (all categories) an image needs to be the showcase
+SHOWCASE_RULE = (
+    "the image of the split where the model matches most of what it draws and what is there: the "
+    "highest TP / (TP + FP + FN) at the operating point (box IoU 0.5, all categories) among images "
+    f"with at least {SHOWCASE_MIN_GT} ground-truth instances and at least one error; ties: more "
+    "instances, then file order"
+)
+
+
+def showcase(sm: SplitMatches, categories: Sequence[Category] = CATEGORIES) -> int | None:
+    """The id of the image ``SHOWCASE_RULE`` picks among ``sm.images`` (None: no image); where no
+    image has an error and enough instances, the best match share of all."""
+    best: tuple[bool, float, int, int] | None = None
+    chosen = None
+    for pos, img in enumerate(sm.images):
+        tp = fp = fn = 0
+        for c in categories:
+            a, b, d = sm.matches[(img.id, c)].errors("bbox")
+            tp, fp, fn = tp + a, fp + b, fn + d
+        n_gt = tp + fn
+        share = tp / (tp + fp + fn) if tp + fp + fn else 0.0
+        rank = (n_gt >= SHOWCASE_MIN_GT and fp + fn > 0, share, n_gt, -pos)
+        if best is None or rank > best:
+            best, chosen = rank, img.id
+    return chosen
+
+
 def _kept(
     preds: Predictions, split: Split, score_threshold: float
 ) -> dict[Category, dict[int, list[Result]]]:
@@ -312,6 +339,9 @@ def match_models(
         models = tuple(_match_all(pool, _kept(p, data.split, score_threshold)) for p in preds)
         if order is Order.DISAGREE:
             key = {img.id: disagreements(models, img, order_categories) for img in pool}
+        elif order is Order.SHOWCASE:  # that image first, the rest in file order
+            best = showcase(SplitMatches(data.split, data, tuple(pool), models[0]), order_categories)
+            key = {img.id: int(img.id == best) for img in pool}
         else:
             sms = [SplitMatches(data.split, data, tuple(pool), m) for m in models]
             key = {img.id: sum(image_errors(sm, img, order_categories) for sm in sms) for img in pool}

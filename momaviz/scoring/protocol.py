@@ -59,9 +59,11 @@ ANALYSIS_PREDICT_THRESHOLD = min(ANALYSIS_THRESHOLDS) / 2
 
 
 class Order(StrEnum):
-    """The order a recording shows images in: file order, most errors first, or (comparing models)
-    most disagreement first."""
+    """The order a recording shows images in: file order, most errors first, (comparing models)
+    most disagreement first, or (the demo) file order after one image that shows the model at its
+    best with a mistake still to see (``matching.showcase``)."""
 
     ID = "id"
     WORST = "worst"
     DISAGREE = "disagree"
+    SHOWCASE = "showcase"

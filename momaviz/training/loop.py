@@ -24,8 +24,8 @@ from ..models.checkpoint import load_checkpoint, save_checkpoint
 from ..models.config import ModelConfig, ModelKind
 from ..models.weights import load_pretrained
 from .meta import EpochRecord, ResumeState, TrainingMeta
-from .recipe import RANDOM_INIT_NOTE, Recipe, TrainOptions, learning_rate
-from .samples import DetectionDataset, EpochSampler, collate
+from .recipe import RANDOM_INIT_NOTE, Recipe, TrainOptions, departures, learning_rate
+from .samples import DetectionDataset, EpochSampler, OrientationBatches, collate
 
 log = logging.getLogger(__name__)
 
@@ -132,14 +132,14 @@ def make_loaders(
     if not len(train_ds):
         raise DatasetError(f"{root}/train-s: no annotated image for {', '.join(c.value for c in cats)}")
     sampler = EpochSampler(len(train_ds), opts.seed, where.rank, where.world)
-    loader = DataLoader(
-        train_ds,
-        batch_size=opts.batch_size,
-        sampler=sampler,
-        collate_fn=collate,
-        num_workers=opts.workers,
-        persistent_workers=opts.workers > 0,
+    # workers are made anew each epoch (not persistent): a worker's copy of the dataset would keep
+    # the epoch it was made in, and with it that epoch's augmentation draws
+    batching: dict[str, Any] = (
+        dict(batch_sampler=OrientationBatches(sampler, train_ds, opts.batch_size))
+        if opts.group_orientation
+        else dict(batch_size=opts.batch_size, sampler=sampler)
     )
+    loader = DataLoader(train_ds, collate_fn=collate, num_workers=opts.workers, **batching)
     val_loader = None
     if opts.val_loss and Split.VAL_S1 in available_splits(root) and where.rank == 0:
         val_loader = DataLoader(
@@ -161,6 +161,8 @@ def prepare_model(
 ) -> tuple[torch.nn.Module, torch.optim.Optimizer, TrainState]:
     """A fresh model and optimizer, resumed from ``out`` or initialised from ``weights`` if asked."""
     model = build_model(cfg).to(device)
+    if opts.channels_last:
+        model = model.to(memory_format=torch.channels_last)
     state = TrainState()
     optimizer = make_optimizer([p for p in model.parameters() if p.requires_grad], opts)
     if resume and out.is_file():
@@ -327,7 +329,8 @@ def train(
     prov: dict[str, Any] = {"recipe": Recipe(recipe).value, "pretrained": str(weights) if weights else None}
     if weights is None and Recipe(recipe) is Recipe.THESIS:
         log.warning(RANDOM_INIT_NOTE)
-        prov["departures"] = [RANDOM_INIT_NOTE]  # the checkpoint and every results file say so
+    if departed := departures(recipe, weights is not None):
+        prov["departures"] = departed  # the checkpoint and every results file say so
     where = setup_placement(opts)
     loaders = make_loaders(root, cfg, opts, where, val_s1)
     model, optimizer, state = prepare_model(cfg, opts, out, resume, weights, where.device)
@@ -383,10 +386,14 @@ def interrupted_text(out: Path, saved: str | None, had: str | None) -> str:
 
 
 def make_optimizer(params: list[torch.nn.Parameter], opts: TrainOptions) -> torch.optim.Optimizer:
-    """SGD with momentum (the thesis's) or AdamW (betas 0.9/0.999; ``momentum`` is not used)."""
+    """SGD with momentum (the thesis's) or AdamW (betas 0.9/0.999; ``momentum`` is not used); with
+    ``opts.fused``, torch's fused implementation of either (the same update, one kernel)."""
+    fused = {"fused": True} if opts.fused else {}  # one kernel for all parameters' updates
     if opts.optimizer == "adamw":
-        return torch.optim.AdamW(params, lr=opts.lr, weight_decay=opts.weight_decay)
-    return torch.optim.SGD(params, lr=opts.lr, momentum=opts.momentum, weight_decay=opts.weight_decay)
+        return torch.optim.AdamW(params, lr=opts.lr, weight_decay=opts.weight_decay, **fused)
+    return torch.optim.SGD(
+        params, lr=opts.lr, momentum=opts.momentum, weight_decay=opts.weight_decay, **fused
+    )
 
 
 def weights_digest(model: torch.nn.Module) -> str:

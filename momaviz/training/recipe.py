@@ -36,6 +36,9 @@ class TrainOptions:
     val_loss: bool = True
     optimizer: Literal["sgd", "adamw"] = "sgd"  # the thesis's SGD; AdamW trains faster from scratch
     schedule: Literal["constant", "cosine"] = "constant"  # cosine: decay to 0 over the budget
+    group_orientation: bool = False  # batches of one orientation (no padding of mixed ones to a square)
+    channels_last: bool = False  # the model's tensors in NHWC memory order (faster convolutions on a CPU)
+    fused: bool = False  # the optimizer's fused step
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "device", resolve_device(self.device))
@@ -62,10 +65,12 @@ class TrainOptions:
 
 class Recipe(StrEnum):
     """``default``: momaviz's (warm-up, clipping, weight decay: stable from random weights on a CPU);
-    ``thesis``: the thesis's Sec. 3.4 settings (docs/models.md, "Training recipes")."""
+    ``thesis``: the thesis's Sec. 3.4 settings; ``cpu``: the demo's, a light MAD-Net trained for
+    minutes on a CPU (docs/models.md, "Training recipes")."""
 
     DEFAULT = "default"
     THESIS = "thesis"
+    CPU = "cpu"
 
 
 # What --recipe thesis sets (options given on the command line still win). Model keys, then
@@ -78,6 +83,28 @@ THESIS_RECIPE: dict[str, dict[str, Any]] = {
         "flip": False, "zoom": 0.0, "color": 0.0,
     },
 }  # fmt: skip
+# What --recipe cpu sets: the demo's light MAD-Net and the settings that make its steps fast on a CPU
+# (docs/models.md, "--recipe cpu"); each is said in the checkpoint as a departure (CPU_DEPARTURES).
+CPU_RECIPE: dict[str, dict[str, Any]] = {
+    "model": {"backbone": "mobilenet_v3_large", "min_size": 180, "max_size": 320, "profile": "cpu",
+              "roi_sampling": "shared"},
+    "options": {
+        "optimizer": "adamw", "lr": 2e-3, "weight_decay": 0.05, "schedule": "cosine", "batch_size": 4,
+        "epochs": 1000, "minutes": 10.0, "workers": 0, "group_orientation": True, "channels_last": True,
+        "fused": True, "rotate": True, "flip": False, "zoom": 0.0, "color": 0.0,
+    },
+}  # fmt: skip
+CPU_DEPARTURES = (
+    "recipe cpu: MobileNetV3-Large backbone with a 64-channel FPN and light heads, 180-320 px input "
+    "(the thesis: ResNet-50, 800-1344 px)",
+    "recipe cpu: 32 sampled ROIs per image (up to 50% positive, 8 per head and image train the mask) "
+    "and 300/150 training proposals (the thesis: 512 ROIs, 25% positive, 2000/2000)",
+    "recipe cpu: AdamW lr 2e-3, weight decay 0.05, cosine decay over the time budget, batch 4 "
+    "(the thesis: SGD lr 1e-3, momentum 0.9, constant, batch 2)",
+    "recipe cpu: batches of one orientation, channels-last tensors, fused optimizer step, data "
+    "loaded on the training thread (speed only)",
+)
+RECIPES: dict[Recipe, dict[str, dict[str, Any]]] = {Recipe.THESIS: THESIS_RECIPE, Recipe.CPU: CPU_RECIPE}
 RANDOM_INIT_NOTE = (
     "trained from random weights: the thesis fine-tunes COCO-pretrained Mask R-CNNs (Sec. 3.4); "
     "give --weights for a local COCO checkpoint"
@@ -91,9 +118,19 @@ def apply_recipe(
     recipe's values, except for the keys in ``given`` (what the user set explicitly)."""
     if Recipe(recipe) is Recipe.DEFAULT:
         return model, options
-    m = {**model, **{k: v for k, v in THESIS_RECIPE["model"].items() if k not in given}}
-    o = {**options, **{k: v for k, v in THESIS_RECIPE["options"].items() if k not in given}}
+    r = RECIPES[Recipe(recipe)]
+    m = {**model, **{k: v for k, v in r["model"].items() if k not in given}}
+    o = {**options, **{k: v for k, v in r["options"].items() if k not in given}}
     return m, o
+
+
+def departures(recipe: Recipe, pretrained: bool) -> list[str]:
+    """What a run of ``recipe`` departs from the thesis's setting in (its checkpoint's and results
+    files' ``departures``): random initial weights (for the thesis's and the cpu recipe), and the
+    cpu recipe's own changes. The default recipe's are in docs/models.md, as before."""
+    r = Recipe(recipe)
+    out = [] if pretrained or r is Recipe.DEFAULT else [RANDOM_INIT_NOTE]
+    return out + (list(CPU_DEPARTURES) if r is Recipe.CPU else [])
 
 
 def learning_rate(opts: TrainOptions, iteration: int, total: int, elapsed: float) -> float:

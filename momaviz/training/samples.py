@@ -48,14 +48,25 @@ class DetectionDataset(Dataset):
     def set_epoch(self, epoch: int) -> None:
         self.epoch = epoch
 
+    def turn(self, i: int) -> tuple[int, bool]:
+        """Item ``i``'s rotation this epoch (``np.rot90``'s k: -1, 0 or 1) and whether it is flipped."""
+        if not (self.augment or self.flip):
+            return 0, False
+        u, v = np.random.default_rng([self.seed, self.epoch, i]).random(2)
+        k = (-1 if u < 0.25 else (1 if u < 0.5 else 0)) if self.augment else 0
+        return k, bool(self.flip and v < 0.5)
+
+    def portrait(self, i: int) -> bool:
+        """Whether item ``i`` is taller than wide as this epoch draws it (after its rotation; a zoom
+        crop keeps the aspect ratio)."""
+        rec = self.records[i]
+        tall = rec.height > rec.width
+        return tall != (self.turn(i)[0] != 0)
+
     def __getitem__(self, i: int) -> tuple[torch.Tensor, dict]:
         rec = self.records[i]
         img = self.data.read_rgb(rec)
-        k, flip = 0, False
-        if self.augment or self.flip:
-            u, v = np.random.default_rng([self.seed, self.epoch, i]).random(2)
-            k = (-1 if u < 0.25 else (1 if u < 0.5 else 0)) if self.augment else 0
-            flip = self.flip and v < 0.5
+        k, flip = self.turn(i)
         # zoom and colour draw from their own stream so that rotation and flip stay as they were
         extra = np.random.default_rng([self.seed, self.epoch, i, 1]) if self.zoom or self.color else None
         crop = (
@@ -162,3 +173,32 @@ class EpochSampler(Sampler[int]):
 
     def __len__(self) -> int:
         return math.ceil(self.n / self.world)
+
+
+class OrientationBatches(Sampler[list[int]]):
+    """Batches of ``sampler``'s items in its order, each of one orientation (landscape or portrait as
+    ``dataset.portrait`` says this epoch): a batch of mixed orientations is padded to a square, which
+    on 16:9 images costs the backbone about 1.8x the pixels. An item waits in its orientation's
+    bucket until the bucket holds ``batch_size``; at the epoch's end what is left goes out in at most
+    two batches, so an epoch has as many batches as ``ceil(len(sampler) / batch_size)``."""
+
+    def __init__(self, sampler: EpochSampler, dataset: DetectionDataset, batch_size: int) -> None:
+        self.sampler, self.dataset, self.batch_size = sampler, dataset, batch_size
+
+    def __iter__(self):  # noqa: ANN204
+        buckets: dict[bool, list[int]] = {False: [], True: []}
+        for i in self.sampler:
+            b = buckets[self.dataset.portrait(i)]
+            b.append(i)
+            if len(b) == self.batch_size:
+                yield list(b)
+                b.clear()
+        rest = buckets[False] + buckets[True]
+        if len(rest) > self.batch_size:  # two partial buckets that do not fit one batch
+            yield buckets[False]
+            yield buckets[True]
+        elif rest:
+            yield rest
+
+    def __len__(self) -> int:
+        return math.ceil(len(self.sampler) / self.batch_size)

@@ -50,13 +50,20 @@ def test_shrunken_demo_end_to_end(tmp_path):
     assert r.train_recording == tmp_path / "demo-train.rrd"
     trained = RrdReader(r.train_recording).store().summary()
     assert "/train/loss/shared/loss" in trained and "/watch/0/image" in trained and "/watch_info" in trained
-    # the viewer opens on the last frame: the demo puts Val-S1's first image there, not its worst
+    # the viewer opens on the last frame: the demo puts Val-S1's showcase image there (the rule's
+    # pick from the model's own matches, said in the panel), then the split in file order
     texts = info_texts(cfg.recording)
     from momaviz.data.dataset import load_split
     from momaviz.data.taxonomy import Split
+    from momaviz.scoring.matching import match_splits, showcase
 
-    first = load_split(cfg.out / "data", Split.VAL_S1).images[0]
-    assert texts[max(texts)].startswith("**Val-S1**") and f"`{first.file_name}`" in texts[max(texts)]
+    data = load_split(cfg.out / "data", Split.VAL_S1)
+    (sm,) = match_splits([data], r.predictions, 0.5, None)
+    best = next(i for i in data.images if i.id == showcase(sm))
+    opening = texts[max(texts)]
+    assert opening.startswith("**Opens here:** the image of the split where the model matches most")
+    assert "**Val-S1**" in opening and f"`{best.file_name}`" in opening
+    assert "Opens here" not in texts[max(texts) - 1]
     from momaviz.report.text import demo_text
 
     text = demo_text(r)

@@ -857,3 +857,38 @@ def test_view_opens_on_the_image_with_the_most_to_see(tiny_copy, tmp_path, check
             sum(int(n) for n in re.findall(r"(?:objects|grasp_types|task_regions): (\d+)", t)) for t in texts
         ]
     assert seen == sorted(seen) and seen[-1] == max(seen) and seen[-1] > seen[0]
+
+
+def test_showcase_order_opens_on_the_best_matched_image_with_an_error(tiny_root):
+    """Every object found on every image but one, where a spurious box is added: that image, with
+    the most instances of those that have an error, is first; the others follow in file order.
+    With the errors on two images of different match shares, the higher share wins."""
+    from momaviz.data.taxonomy import Category
+    from momaviz.predictions.detections import Result
+    from momaviz.predictions.store import Predictions
+    from momaviz.scoring.matching import SHOWCASE_MIN_GT
+    from momaviz.scoring.protocol import Order
+
+    data, preds, p = _planted(tiny_root)
+    objs = (Category.OBJECTS,)
+    (sm,) = match_splits([data], preds, 0.5, 4, Order.SHOWCASE, objs)
+    rest = [i.id for i in data.images if i.id != data.images[p].id][:3]
+    n_p = sum(not g.iscrowd for g in data.images[p].of(Category.OBJECTS))
+    assert n_p >= SHOWCASE_MIN_GT
+    assert [i.id for i in sm.images] == [data.images[p].id, *rest]
+    # a second image with one box dropped and a spurious one: a lower share than p's when it has
+    # fewer instances; the share TP / (TP + FP + FN) decides, not the error count
+    entries = list(preds.entries[(Split.VAL_S1, Category.OBJECTS)])
+    many = max(
+        (i for i in range(len(data.images)) if i != p), key=lambda i: len(data.images[i].of(Category.OBJECTS))
+    )
+    q = data.images[many]
+    q_results = [r for r in entries if r.image_id == q.id]
+    spurious = Result(q.id, 1, 0.95, [0.0, 0.0, 3.0, 3.0], q_results[0].segmentation)
+    worse = Predictions(entries={(Split.VAL_S1, Category.OBJECTS): [*entries, spurious]})
+    (sm2,) = match_splits([data], worse, 0.5, None, Order.SHOWCASE, objs)
+    shares = {}
+    for img in (data.images[p], q):
+        tp, fp, fn = sm2.matches[(img.id, Category.OBJECTS)].errors("bbox")
+        shares[img.id] = (tp / (tp + fp + fn), tp + fn)
+    assert sm2.images[0].id == max(shares, key=lambda k: shares[k])

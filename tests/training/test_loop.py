@@ -198,3 +198,27 @@ def test_thesis_recipe_reaches_the_optimizer_and_the_heads(tiny_root, tmp_path):
         and o2["clip_grad"] == 10.0
         and read_raw(ck2)["meta"]["recipe"] == "default"
     )
+
+
+def test_cpu_recipe_sets_its_options_and_says_its_departures(tiny_root, tmp_path):
+    from momaviz.models.checkpoint import read_raw
+
+    ck = tmp_path / "c.pt"
+    code, _, err = run_cli("train", tiny_root, "--recipe", "cpu", *TINY_TRAIN, "--max-iters", "3", "-o", ck)
+    assert code == 0, err
+    raw = read_raw(ck)
+    opts, meta, cfg = raw["meta"]["options"], raw["meta"], raw["config"]
+    assert (opts["optimizer"], opts["lr"], opts["weight_decay"]) == ("adamw", 2e-3, 0.05)
+    assert opts["schedule"] == "cosine"
+    assert (opts["batch_size"], opts["epochs"], opts["minutes"]) == (4, 1000, 10.0)  # ten minutes unless told
+    assert opts["group_orientation"] and opts["channels_last"] and opts["fused"] and opts["workers"] == 0
+    assert cfg["profile"] == "cpu" and cfg["arch"]["roi_align"] == "gather" and cfg["arch"]["roi_batch"] == 32
+    assert cfg["backbone"] == "resnet18" and cfg["min_size"] == 64  # given on the command line: they win
+    assert meta["recipe"] == "cpu" and meta["iterations"] == 3 and meta["stopped_by"] == "max_iters"
+    assert "random weights" in meta["departures"][0]
+    assert sum("recipe cpu" in d for d in meta["departures"]) == 4
+    # the checkpoint loads for inference with the gather pooling, and predicts
+    code, out, err = run_cli(
+        "eval", tiny_root, "--checkpoint", ck, "--split", "val-s1", "-o", tmp_path / "r.json"
+    )
+    assert code == 0, err

@@ -113,3 +113,49 @@ def test_color_jitter_changes_pixels_only(tiny_root):
     assert torch.allclose(jitter_colors(img, np.ones(3)), img)
     x = torch.full((3, 2, 2), 0.25)
     assert torch.allclose(jitter_colors(x, np.array([2.0, 1.0, 1.0])), torch.full((3, 2, 2), 0.5))
+
+
+def test_orientation_batches_keep_one_orientation_and_every_item(tiny_root):
+    import math
+
+    from momaviz.data.dataset import load_split
+    from momaviz.data.taxonomy import Split
+    from momaviz.training.samples import EpochSampler, OrientationBatches
+
+    ds = DetectionDataset(load_split(tiny_root, Split.TRAIN_S), CATEGORIES, augment=True, seed=3)
+    sampler = EpochSampler(len(ds), 3)
+    for batch_size in (2, 3, 4):
+        batches = OrientationBatches(sampler, ds, batch_size)
+        for epoch in range(3):
+            sampler.set_epoch(epoch)
+            ds.set_epoch(epoch)
+            got = list(batches)
+            assert sorted(i for b in got for i in b) == sorted(sampler)  # each item once
+            assert len(got) == len(batches) == math.ceil(len(ds) / batch_size)
+            mixed = [b for b in got if len({ds.portrait(i) for i in b}) > 1]
+            assert len(mixed) <= 1 and all(len(b) <= batch_size for b in got)
+            for b in got:  # what the dataset draws is what the batch was grouped by
+                for i in b[:2]:
+                    img, _ = ds[i]
+                    assert (img.shape[1] > img.shape[2]) == ds.portrait(i)
+    sampler.set_epoch(0)
+    ds.set_epoch(0)
+    assert list(OrientationBatches(sampler, ds, 4)) == list(OrientationBatches(sampler, ds, 4))
+
+
+@pytest.mark.timeout(120)
+def test_a_worker_process_draws_each_epoch_anew(tiny_root):
+    """A data-loading worker sees the epoch the loop is in (a persistent worker kept its first one,
+    and with it the first epoch's rotations, for the whole run)."""
+    from momaviz.models.config import ModelConfig
+    from momaviz.training.loop import make_loaders, setup_placement
+    from momaviz.training.recipe import TrainOptions
+
+    opts = TrainOptions(batch_size=2, workers=1, val_loss=False, device="cpu")
+    loaders = make_loaders(tiny_root, ModelConfig(backbone="resnet18"), opts, setup_placement(opts))
+    assert any(r.width != r.height for r in loaders.dataset.records)  # (square images would prove nothing)
+    for epoch in range(4):
+        loaders.sampler.set_epoch(epoch)
+        loaders.dataset.set_epoch(epoch)
+        drawn = [img.shape[1] > img.shape[2] for images, _ in loaders.train for img in images]
+        assert drawn == [loaders.dataset.portrait(i) for i in loaders.sampler]
