@@ -166,5 +166,13 @@ def run_demo(cfg: DemoConfig, stage: Stage = silent) -> DemoOutcome:
     run.secs["total"] = time.perf_counter() - t0
     log.info("demo stages: %s", ", ".join(f"{k} {v:.0f} s" for k, v in run.secs.items()))
     return DemoOutcome(
-        data, [p for _, p in models], paths, cfg.recording, train_recording, cfg.tables, run.secs, results, preds
+        data,
+        [p for _, p in models],
+        paths,
+        cfg.recording,
+        train_recording,
+        cfg.tables,
+        run.secs,
+        results,
+        preds,
     )
