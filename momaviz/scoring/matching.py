@@ -216,18 +216,18 @@ def image_errors(sm: SplitMatches, img: ImageRecord, categories: Sequence[Catego
     return sum(sum(sm.matches[(img.id, c)].errors("bbox")[1:]) for c in categories)
 
 
-SHOWCASE_MIN_GT = 3  # ground-truth instances (all categories) an image needs to be the showcase
+SHOWCASE_MIN_OBJECTS = 3  # ground-truth objects an image needs to be the showcase (a scene, not one item)
 SHOWCASE_RULE = (
     "the image of the split where the model matches most of what it draws and what is there: the "
     "highest TP / (TP + FP + FN) at the operating point (box IoU 0.5, all categories) among images "
-    f"with at least {SHOWCASE_MIN_GT} ground-truth instances and at least one error; ties: more "
-    "instances, then file order"
+    f"with at least {SHOWCASE_MIN_OBJECTS} objects and at least one error; ties: more instances, "
+    "then file order"
 )
 
 
 def showcase(sm: SplitMatches, categories: Sequence[Category] = CATEGORIES) -> int | None:
     """The id of the image ``SHOWCASE_RULE`` picks among ``sm.images`` (None: no image); where no
-    image has an error and enough instances, the best match share of all."""
+    image has an error and enough objects, the best match share of all."""
     best: tuple[bool, float, int, int] | None = None
     chosen = None
     for pos, img in enumerate(sm.images):
@@ -235,9 +235,9 @@ def showcase(sm: SplitMatches, categories: Sequence[Category] = CATEGORIES) -> i
         for c in categories:
             a, b, d = sm.matches[(img.id, c)].errors("bbox")
             tp, fp, fn = tp + a, fp + b, fn + d
-        n_gt = tp + fn
+        objects = sum(not g.iscrowd for g in img.of(Category.OBJECTS))
         share = tp / (tp + fp + fn) if tp + fp + fn else 0.0
-        rank = (n_gt >= SHOWCASE_MIN_GT and fp + fn > 0, share, n_gt, -pos)
+        rank = (objects >= SHOWCASE_MIN_OBJECTS and fp + fn > 0, share, tp + fn, -pos)
         if best is None or rank > best:
             best, chosen = rank, img.id
     return chosen

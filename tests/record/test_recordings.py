@@ -866,7 +866,7 @@ def test_showcase_order_opens_on_the_best_matched_image_with_an_error(tiny_root)
     from momaviz.data.taxonomy import Category
     from momaviz.predictions.detections import Result
     from momaviz.predictions.store import Predictions
-    from momaviz.scoring.matching import SHOWCASE_MIN_GT
+    from momaviz.scoring.matching import SHOWCASE_MIN_OBJECTS
     from momaviz.scoring.protocol import Order
 
     data, preds, p = _planted(tiny_root)
@@ -874,7 +874,7 @@ def test_showcase_order_opens_on_the_best_matched_image_with_an_error(tiny_root)
     (sm,) = match_splits([data], preds, 0.5, 4, Order.SHOWCASE, objs)
     rest = [i.id for i in data.images if i.id != data.images[p].id][:3]
     n_p = sum(not g.iscrowd for g in data.images[p].of(Category.OBJECTS))
-    assert n_p >= SHOWCASE_MIN_GT
+    assert n_p >= SHOWCASE_MIN_OBJECTS
     assert [i.id for i in sm.images] == [data.images[p].id, *rest]
     # a second image with one box dropped and a spurious one: a lower share than p's when it has
     # fewer instances; the share TP / (TP + FP + FN) decides, not the error count
@@ -890,5 +890,6 @@ def test_showcase_order_opens_on_the_best_matched_image_with_an_error(tiny_root)
     shares = {}
     for img in (data.images[p], q):
         tp, fp, fn = sm2.matches[(img.id, Category.OBJECTS)].errors("bbox")
-        shares[img.id] = (tp / (tp + fp + fn), tp + fn)
+        objects = sum(not g.iscrowd for g in img.of(Category.OBJECTS))
+        shares[img.id] = (objects >= SHOWCASE_MIN_OBJECTS, tp / (tp + fp + fn), tp + fn)
     assert sm2.images[0].id == max(shares, key=lambda k: shares[k])
