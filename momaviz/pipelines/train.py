@@ -158,6 +158,9 @@ class _InstanceTrainer:
         notes = (
             [f"warning: {RANDOM_INIT_NOTE}"] if job.recipe is Recipe.THESIS and job.weights is None else []
         )
+        if job.recipe is Recipe.CPU:
+            notes.append(f"note: --recipe cpu departs from the thesis's setting in {len(meta.departures)} ways, "
+                         "each in the checkpoint's departures (docs/models.md, \"--recipe cpu\")")  # fmt: skip
         if opts.minutes and meta.stopped_by == "epochs":
             notes.append(f"note: --epochs {opts.epochs} ended the run before --minutes {opts.minutes:g}; "
                          "raise --epochs to train for the whole time budget")  # fmt: skip

@@ -217,6 +217,7 @@ def test_cpu_recipe_sets_its_options_and_says_its_departures(tiny_root, tmp_path
     assert meta["recipe"] == "cpu" and meta["iterations"] == 3 and meta["stopped_by"] == "max_iters"
     assert "random weights" in meta["departures"][0]
     assert sum("recipe cpu" in d for d in meta["departures"]) == 4
+    assert "note: --recipe cpu departs from the thesis's setting in 5 ways" in err  # said, not printed whole
     # the checkpoint loads for inference with the gather pooling, and predicts
     code, out, err = run_cli(
         "eval", tiny_root, "--checkpoint", ck, "--split", "val-s1", "-o", tmp_path / "r.json"
