@@ -17,7 +17,8 @@ import tempfile
 import time
 from pathlib import Path
 
-# the demo's model and recipe (momaviz.pipelines.demo.DEMO_MODEL / DEMO_TRAIN), as train options
+# the demo's model and recipe as they were before `--recipe cpu` (what the figure in docs/benchmarks.md
+# was measured with), as train options; the demo now trains with `--recipe cpu`
 DEMO = ["--backbone", "mobilenet_v3_large", "--min-size", "180", "--max-size", "320", "--batch-size", "4",
         "--optimizer", "adamw", "--lr", "3e-3", "--schedule", "cosine", "--weight-decay", "0.05",
         "--workers", "1"]  # fmt: skip
